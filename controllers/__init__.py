@@ -1,0 +1,1 @@
+"""Distributed containment control laws (pure numpy; never imports mujoco)."""
