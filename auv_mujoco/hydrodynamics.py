@@ -1,0 +1,113 @@
+"""Hydrodynamics of eq. (3) with Table 1 (pure numpy, vectorised over M vehicles; no MuJoCo).
+
+    M nu_dot = -C(nu) nu - D(nu) nu - g(eta) - tau_w + tau,   g = 0 in the horizontal plane.
+
+With an irrotational ocean current V_c (world frame, held constant over a step), nu_c = R(psi)^T V_c and
+nu_r = nu - nu_c, Fossen's split M = M_RB + M_A gives (HYDRO-NOTES.md):
+
+    M nu_dot = tau - tau_w - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r - M_A S(r) nu_c,
+
+which reduces to eq. (3) exactly when V_c = 0 (C_RB(nu) nu + C_A(nu) nu = Table 1's C(nu) nu).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv_mujoco.params import FleetParams
+
+
+def coriolis_matrix(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """C(nu) of Table 1 (skew-symmetric): c13 = -m22 v, c23 = m11 u, c31 = m22 v, c32 = -m11 u.
+
+    Args:
+        nu: (..., 3) body velocity [u, v, r].
+        mass: (..., 3) [m11, m22, m33].
+    Returns:
+        (..., 3, 3).
+    """
+    u, v = nu[..., 0], nu[..., 1]
+    C = np.zeros(nu.shape[:-1] + (3, 3))
+    C[..., 0, 2] = -mass[..., 1] * v
+    C[..., 1, 2] = mass[..., 0] * u
+    C[..., 2, 0] = mass[..., 1] * v
+    C[..., 2, 1] = -mass[..., 0] * u
+    return C
+
+
+def damping_matrix(nu: np.ndarray, d_lin: np.ndarray, d_quad: np.ndarray) -> np.ndarray:
+    """D(nu) = diag(d_lin + d_quad |nu|) of Table 1: (..., 3) -> (..., 3, 3)."""
+    d = d_lin + d_quad * np.abs(nu)
+    D = np.zeros(nu.shape[:-1] + (3, 3))
+    D[..., 0, 0], D[..., 1, 1], D[..., 2, 2] = d[..., 0], d[..., 1], d[..., 2]
+    return D
+
+
+def coriolis_times_nu(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """C(nu) nu = [-m22 v r, m11 u r, (m22 - m11) u v] for any diagonal mass (M_RB, M_A or M): (M,3)."""
+    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
+    out = np.empty(np.broadcast_shapes(nu.shape, mass.shape))
+    out[..., 0] = -mass[..., 1] * v * r
+    out[..., 1] = mass[..., 0] * u * r
+    out[..., 2] = (mass[..., 1] - mass[..., 0]) * u * v
+    return out
+
+
+def damping_times_nu(nu: np.ndarray, d_lin: np.ndarray, d_quad: np.ndarray) -> np.ndarray:
+    """D(nu) nu = (d_lin + d_quad |nu|) * nu, element-wise: (M,3)."""
+    return (d_lin + d_quad * np.abs(nu)) * nu
+
+
+def hydro_force(nu: np.ndarray, p: FleetParams, nu_current: np.ndarray | None = None) -> np.ndarray:
+    """The state-dependent part h(nu) so that M nu_dot = tau - tau_w - h: (M, 3) body frame [N, N, N m].
+
+    Args:
+        nu: (M, 3) body velocity.
+        p: stacked parameters.
+        nu_current: (M, 3) current velocity in each body frame R^T V_c (r component 0), or None for no current.
+    """
+    if nu_current is None:
+        return coriolis_times_nu(nu, p.mass) + damping_times_nu(nu, p.d_lin, p.d_quad)
+    nu_r = nu - nu_current
+    r = nu[..., 2]
+    # M_A S(r) nu_c with S(r) nu_c = [-r v_c, r u_c, 0]
+    ma_s_nuc = np.zeros_like(nu)
+    ma_s_nuc[..., 0] = -p.added[..., 0] * r * nu_current[..., 1]
+    ma_s_nuc[..., 1] = p.added[..., 1] * r * nu_current[..., 0]
+    return (
+        coriolis_times_nu(nu, p.rigid)
+        + coriolis_times_nu(nu_r, p.added)
+        + damping_times_nu(nu_r, p.d_lin, p.d_quad)
+        + ma_s_nuc
+    )
+
+
+def nu_dot(
+    nu: np.ndarray,
+    tau: np.ndarray,
+    tau_w: np.ndarray,
+    p: FleetParams,
+    nu_current: np.ndarray | None = None,
+) -> np.ndarray:
+    """Body-frame acceleration of eq. (3): nu_dot = M^-1 (tau - tau_w - h(nu)), (M, 3)."""
+    return (tau - tau_w - hydro_force(nu, p, nu_current)) / p.mass
+
+
+def unknown_dynamics(
+    nu: np.ndarray,
+    tau: np.ndarray,
+    tau_w: np.ndarray,
+    p: FleetParams,
+    mass_nominal: np.ndarray,
+    nu_current: np.ndarray | None = None,
+) -> np.ndarray:
+    """The f of eq. (5) that the network must learn: Mbar nu_dot = -f + tau, so f = tau - Mbar nu_dot.
+
+    Without a current this is f = Mbar M^-1 (C nu + D nu + tau_w) + (I - Mbar M^-1) tau.
+    """
+    return tau - mass_nominal * nu_dot(nu, tau, tau_w, p, nu_current)
+
+
+def kinetic_energy(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """1/2 nu^T M nu per vehicle: (..., 3) -> (...)."""
+    return 0.5 * np.sum(mass * nu * nu, axis=-1)

@@ -1,0 +1,101 @@
+"""Vehicle parameters of eq. (3) with Table 1 of Peng et al. 2015, as frozen, validated dataclasses."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from auv_mujoco.errors import ConfigError
+
+
+def _check_finite(name: str, value: float, *, positive: bool = False, nonnegative: bool = False) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"{name}: must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(f"{name}: must be > 0, got {value!r}")
+    if nonnegative and value < 0:
+        raise ConfigError(f"{name}: must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """True plant parameters of one follower (Table 1; SI units).
+
+    M = diag(m11, m22, m33); C(nu) nu = [-m22 v r, m11 u r, (m22 - m11) u v];
+    D(nu) = diag(d_lin + d_quad * |nu|), i.e. d11 = 70 + 100|u|, d22 = 100 + 200|v|, d33 = 50 + 100|r|.
+
+    The rigid/added split of M (used only when an ocean current acts, through the relative velocity) is not in
+    the paper (reconstructed): rigid mass 180 kg and rigid yaw inertia 60 kg m^2 by default, so the added
+    masses are (20, 70, 20). It must satisfy 0 < rigid <= the matching diagonal of M.
+    """
+
+    m11_kg: float = 200.0
+    m22_kg: float = 250.0
+    m33_kgm2: float = 80.0
+    d_lin: tuple[float, float, float] = (70.0, 100.0, 50.0)
+    """Linear damping [N s/m, N s/m, N m s/rad]."""
+    d_quad: tuple[float, float, float] = (100.0, 200.0, 100.0)
+    """Quadratic damping [N s^2/m^2, N s^2/m^2, N m s^2/rad^2]."""
+    rigid_mass_kg: float = 180.0
+    rigid_inertia_kgm2: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("m11_kg", "m22_kg", "m33_kgm2", "rigid_mass_kg", "rigid_inertia_kgm2"):
+            _check_finite(name, getattr(self, name), positive=True)
+        for name in ("d_lin", "d_quad"):
+            value = getattr(self, name)
+            if not isinstance(value, (tuple, list)) or len(value) != 3:
+                raise ConfigError(f"{name}: must be 3 numbers [surge, sway, yaw], got {value!r}")
+            for axis, v in zip("uvr", value, strict=True):
+                _check_finite(f"{name}[{axis}]", v, nonnegative=True)
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+        if self.rigid_mass_kg > min(self.m11_kg, self.m22_kg):
+            raise ConfigError(
+                f"rigid_mass_kg: must be <= m11_kg and m22_kg (added mass >= 0), got {self.rigid_mass_kg}"
+            )
+        if self.rigid_inertia_kgm2 > self.m33_kgm2:
+            raise ConfigError(
+                f"rigid_inertia_kgm2: must be <= m33_kgm2 (added inertia >= 0), got {self.rigid_inertia_kgm2}"
+            )
+
+    @property
+    def mass_diag(self) -> np.ndarray:
+        """diag(M) = [m11, m22, m33] (3,)."""
+        return np.array([self.m11_kg, self.m22_kg, self.m33_kgm2])
+
+    @property
+    def rigid_diag(self) -> np.ndarray:
+        """diag(M_RB) = [m, m, Iz] (3,)."""
+        return np.array([self.rigid_mass_kg, self.rigid_mass_kg, self.rigid_inertia_kgm2])
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True)
+class FleetParams:
+    """Per-vehicle parameters stacked for vectorised maths (M vehicles, arrays of shape (M, 3))."""
+
+    mass: np.ndarray
+    rigid: np.ndarray
+    d_lin: np.ndarray
+    d_quad: np.ndarray
+    added: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "added", self.mass - self.rigid)
+
+    @classmethod
+    def stack(cls, params: Sequence[VehicleParams]) -> FleetParams:
+        return cls(
+            mass=np.array([p.mass_diag for p in params], dtype=float).reshape(-1, 3),
+            rigid=np.array([p.rigid_diag for p in params], dtype=float).reshape(-1, 3),
+            d_lin=np.array([p.d_lin for p in params], dtype=float).reshape(-1, 3),
+            d_quad=np.array([p.d_quad for p in params], dtype=float).reshape(-1, 3),
+        )

@@ -1,0 +1,194 @@
+"""The simulated plant: MuJoCo integrates eq. (3) with Table 1 exactly, by analytic force injection.
+
+MuJoCo's body has an isotropic mass m_mj and yaw inertia I_mj, while eq. (3) has the anisotropic
+M = diag(m11, m22, m33). At every evaluation of the dynamics (each of RK4's four stages) the force callback
+
+1. reads the stage state (eta, eta_dot) and forms nu = R(psi)^T eta_dot,
+2. computes the acceleration of eq. (3): nu_dot = M^-1 (tau - tau_w - C(nu) nu - D(nu) nu),
+3. applies the generalised force that gives MuJoCo's rigid body exactly that motion:
+   F_world = m_mj R(psi) (nu_dot + S(r) nu) on the slides and N = I_mj r_dot on the hinge,
+   with S(r) nu = [-r v, r u, 0] (the world-frame acceleration of a body moving with nu).
+
+So MuJoCo's trajectory *is* the solution of eq. (3), independent of m_mj (HYDRO-NOTES.md; not the
+previous-step-acceleration scheme, which is unstable when the added mass exceeds m_mj). tau and tau_w are
+held over each call of `step` (zero-order hold, as a digital controller and a sampled disturbance are).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from auv_mujoco.errors import DivergenceError
+from auv_mujoco.frames import body_to_world, wrap_angle, world_to_body
+from auv_mujoco.hydrodynamics import nu_dot
+from auv_mujoco.params import FleetParams, VehicleParams
+from auv_mujoco.scene import Scene
+
+_BAD_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
+
+
+class _ForceInjection:
+    """mjcb_control callback: writes the exact eq. (3) generalised force into qfrc_applied at the stage state."""
+
+    def __init__(self, plant: Plant) -> None:
+        self.p = plant
+
+    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:  # noqa: ARG002
+        p = self.p
+        q, qd = p._qpos3(), p._qvel3()
+        psi = q[:, 2]
+        nu = world_to_body(psi, qd)
+        nu_c = None if p._current_world is None else world_to_body(psi, np.broadcast_to(p._current_world, nu.shape))
+        acc = nu_dot(nu, p.tau, p.tau_w, p.fleet, nu_c)
+        acc[:, 0] -= nu[:, 2] * nu[:, 1]  # + S(r) nu
+        acc[:, 1] += nu[:, 2] * nu[:, 0]
+        f_world = body_to_world(psi, acc) * p._mj_mass
+        p._write_qfrc(f_world)
+
+
+class Plant:
+    """M followers (eq. 3) and L kinematic leaders in MuJoCo.
+
+    Args:
+        scene: composed scene.
+        params: true parameters per follower (M).
+    """
+
+    def __init__(self, scene: Scene, params: Sequence[VehicleParams]) -> None:
+        self.scene = scene
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.names = scene.follower_names
+        self.n = len(self.names)
+        self.fleet = FleetParams.stack(list(params))
+        m = self.model
+        hb = scene.hull_body
+        if np.any(np.abs(m.body_ipos[hb]) > 0):
+            raise ValueError("the AUV model must have its centre of mass on the yaw axis (body ipos = 0)")
+        # MuJoCo's own rigid-body mass, read from the compiled model (so the injection is exact for any value)
+        self._mj_mass = np.stack([m.body_mass[hb], m.body_mass[hb], m.body_inertia[hb, 2]], axis=1)
+        self.tau = np.zeros((self.n, 3))
+        self.tau_w = np.zeros((self.n, 3))
+        self._current_world: np.ndarray | None = None
+        d = self.data
+        if scene.contiguous:
+            q3, v3, f3 = (d.qpos.reshape(self.n, 3), d.qvel.reshape(self.n, 3), d.qfrc_applied.reshape(self.n, 3))
+            self._qpos3 = lambda: q3
+            self._qvel3 = lambda: v3
+
+            def write(f: np.ndarray) -> None:
+                f3[:] = f
+
+        else:
+            qa, da = scene.qpos_adr, scene.dof_adr
+            self._qpos3 = lambda: d.qpos[qa]
+            self._qvel3 = lambda: d.qvel[da]
+
+            def write(f: np.ndarray) -> None:
+                d.qfrc_applied[da] = f
+
+        self._write_qfrc = write
+        self._callback = _ForceInjection(self)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t_s(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def reset(self, eta: np.ndarray, nu: np.ndarray, leader_eta: np.ndarray | None = None) -> None:
+        """Set the initial state: eta (M, 3), nu (M, 3) body frame; leaders' poses (L, 3)."""
+        mujoco.mj_resetData(self.model, self.data)
+        eta = np.asarray(eta, dtype=float).reshape(self.n, 3)
+        nu = np.asarray(nu, dtype=float).reshape(self.n, 3)
+        self.data.qpos[self.scene.qpos_adr] = eta
+        self.data.qvel[self.scene.dof_adr] = body_to_world(eta[:, 2], nu)
+        if leader_eta is not None:
+            self.set_leaders(leader_eta)
+        mujoco.mj_forward(self.model, self.data)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """eta (M, 3) [x, y, psi] with psi wrapped to (-pi, pi], and nu (M, 3) body frame [u, v, r]."""
+        q = np.array(self._qpos3(), dtype=float)
+        nu = world_to_body(q[:, 2], np.asarray(self._qvel3()))
+        q[:, 2] = wrap_angle(q[:, 2])
+        return q, nu
+
+    def set_leaders(self, leader_eta: np.ndarray) -> None:
+        """Pose the mocap leaders: leader_eta (L, 3) [x, y, psi]."""
+        if len(self.scene.leader_mocap) == 0:
+            return
+        le = np.asarray(leader_eta, dtype=float).reshape(-1, 3)
+        idx = self.scene.leader_mocap
+        self.data.mocap_pos[idx, 0] = le[:, 0]
+        self.data.mocap_pos[idx, 1] = le[:, 1]
+        self.data.mocap_pos[idx, 2] = 0.0
+        half = 0.5 * le[:, 2]
+        self.data.mocap_quat[idx] = np.stack([np.cos(half), 0 * half, 0 * half, np.sin(half)], axis=1)
+
+    def leaders_pose(self) -> np.ndarray:
+        """Leaders' poses as MuJoCo holds them (L, 3), from the bodies' world positions and orientations."""
+        ids = [self.model.body(f"{n}/body").id for n in self.scene.leader_names]
+        xpos = self.data.xpos[ids]
+        xquat = self.data.xquat[ids]
+        psi = 2.0 * np.arctan2(xquat[:, 3], xquat[:, 0])
+        return np.stack([xpos[:, 0], xpos[:, 1], wrap_angle(psi)], axis=1)
+
+    # ------------------------------------------------------------------ dynamics
+    def acceleration(self, nu: np.ndarray, tau: np.ndarray, tau_w: np.ndarray) -> np.ndarray:
+        """nu_dot of eq. (3) at the present heading and current, for the given nu (M, 3)."""
+        psi = wrap_angle(np.asarray(self._qpos3())[:, 2])
+        nu_c = None
+        if self._current_world is not None:
+            nu_c = world_to_body(psi, np.broadcast_to(self._current_world, nu.shape))
+        return nu_dot(nu, tau, tau_w, self.fleet, nu_c)
+
+    def current_body(self) -> np.ndarray | None:
+        """The current in each follower's body frame, nu_c = R^T V_c (M, 3), or None without current."""
+        if self._current_world is None:
+            return None
+        psi = np.asarray(self._qpos3())[:, 2]
+        return world_to_body(psi, np.broadcast_to(self._current_world, (self.n, 3)))
+
+    def set_current(self, velocity_world: np.ndarray | None) -> None:
+        """World-frame current V_c = [vx, vy, 0] (m/s), or None for still water; held until changed."""
+        self._current_world = None if velocity_world is None else np.asarray(velocity_world, dtype=float)
+
+    def step(self, tau: np.ndarray, tau_w: np.ndarray, nstep: int = 1) -> None:
+        """Advance nstep physics steps with tau (M, 3) body-frame thrust and tau_w (M, 3) held constant.
+
+        Raises:
+            DivergenceError: a non-finite state or a MuJoCo warning (bad qacc/qvel/qpos).
+        """
+        self.tau[:] = tau
+        self.tau_w[:] = tau_w
+        t0 = self.t_s
+        before = [self.data.warning[w].number for w in _BAD_WARNINGS]
+        mujoco.set_mjcb_control(self._callback)
+        try:
+            mujoco.mj_step(self.model, self.data, nstep)
+        finally:
+            mujoco.set_mjcb_control(None)
+        warned = any(self.data.warning[w].number != b for w, b in zip(_BAD_WARNINGS, before, strict=True))
+        q, v = self._qpos3(), self._qvel3()
+        if warned or not (np.isfinite(q).all() and np.isfinite(v).all()):
+            bad = ~(np.isfinite(q).all(axis=1) & np.isfinite(v).all(axis=1))
+            if not bad.any():
+                bad = np.abs(v).max(axis=1) == np.abs(v).max()
+            who = self.names[int(np.argmax(bad))]
+            raise DivergenceError(
+                f"simulation diverged at t = {t0:.3f} s: vehicle {who} has a non-finite or exploding state"
+                + (" (MuJoCo warning)" if warned else ""),
+                t_s=t0,
+                vehicle=who,
+            )
