@@ -1,0 +1,67 @@
+"""Preallocated run record (no per-step appends) and the derived signals computed after the run.
+
+Array layout (K samples, M followers, L leaders; SI units, float64) is the run directory's `trajectory.npz`
+(README "The run directory"). Signals are sampled at the start t_k of a control step; inputs (tau, tau_w)
+are the values held over [t_k, t_k+1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from auv_mujoco import metrics
+from auv_mujoco.network import Graph
+
+PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d", "nu_hat")
+"""Recorded (K, M, 3) signals."""
+
+
+@dataclass
+class Recorder:
+    """Preallocated arrays for n_steps control steps, keeping one in `every`."""
+
+    n_steps: int
+    n_followers: int
+    n_leaders: int
+    every: int = 1
+    arrays: dict[str, np.ndarray] = field(init=False)
+    count: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        k = -(-self.n_steps // self.every)  # ceil
+        m, nl = self.n_followers, self.n_leaders
+        a = {"t_s": np.full(k, np.nan)}
+        for name in PER_FOLLOWER_3:
+            a[name] = np.full((k, m, 3), np.nan)
+        a["w_hat_dot_norm"] = np.full((k, m), np.nan)
+        a["leaders_eta"] = np.full((k, nl, 3), np.nan)
+        a["leaders_eta_dot"] = np.full((k, nl, 3), np.nan)
+        a["current_world"] = np.full((k, 3), np.nan)
+        self.arrays = a
+
+    def wants(self, step: int) -> bool:
+        return step % self.every == 0
+
+    def write(self, step: int, **values: np.ndarray | float) -> None:
+        """Store one sample (call only when `wants(step)`)."""
+        j = step // self.every
+        a = self.arrays
+        for name, v in values.items():
+            a[name][j] = v
+        self.count = j + 1
+
+    def trimmed(self) -> dict[str, np.ndarray]:
+        """The arrays cut to what was written."""
+        return {k: v[: self.count] for k, v in self.arrays.items()}
+
+
+def derived_signals(arrays: dict[str, np.ndarray], graph: Graph) -> dict[str, np.ndarray]:
+    """Targets phi_d (eq. 8) and each follower's planar distance to the leaders' convex hull (0 inside)."""
+    leaders = arrays["leaders_eta"]
+    target = graph.targets(leaders) if len(leaders) else np.zeros_like(arrays["eta"])
+    hull = metrics.hull_distance(arrays["eta"][..., :2], leaders[..., :2]) if len(leaders) else np.zeros(
+        arrays["eta"].shape[:2]
+    )
+    return {"target_eta": target, "hull_distance_m": hull}
