@@ -1,8 +1,10 @@
 """Frames and angles: the paper's eta = [x north, y east, psi yaw], nu = [u, v, r] body frame.
 
-MuJoCo's world is used directly as the paper's horizontal plane: MuJoCo x = north, MuJoCo y = east and the
-yaw hinge turns about MuJoCo +z (so the MuJoCo frame is a right-handed x-north/y-east/z-up frame and the
-paper's psi is MuJoCo's hinge angle). This is the one place where that convention is written down.
+MuJoCo's world is used directly as the paper's horizontal plane: MuJoCo x = north, MuJoCo y = east, and the
+yaw hinge turns about MuJoCo +z, so the paper's psi is MuJoCo's hinge angle and R(psi) maps body to world as in
+eq. (3). MuJoCo's frame is right-handed, so its +z axis is the paper's *down* axis (north x east = down): a
+positive psi turns north towards east, as in the paper. Nothing depends on z (the motion is planar, gravity is
+off); plots show north up and east right. This is the one place where that convention is written down.
 """
 
 from __future__ import annotations

@@ -1,0 +1,222 @@
+"""Metrics of recorded runs: pure functions of logged arrays (NOTES.md section 4).
+
+Shapes follow the log: K samples, M followers, L leaders. Poses are eta = [x north m, y east m,
+psi rad]; planar quantities use only x and y.
+"""
+
+from __future__ import annotations
+
+import itertools
+from functools import lru_cache
+
+import numpy as np
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import wrap_angle
+
+__all__ = [
+    "heading_error",
+    "hull_distance",
+    "is_inside_hull",
+    "l2_norm",
+    "norm_per_sample",
+    "rms",
+    "settle_time",
+    "target_error",
+]
+
+
+@lru_cache(maxsize=64)
+def _hull_index(n_vertices: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, int], ...]]:
+    """Segments (i, j) and fan triangles (0, j, k) that together describe the hull of n points."""
+    if n_vertices == 1:
+        return ((0, 0),), ()
+    pairs = tuple(itertools.combinations(range(n_vertices), 2))
+    fan = tuple(itertools.combinations(range(1, n_vertices), 2))
+    return pairs, fan
+
+
+def _cross(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
+    return ax * by - ay * bx
+
+
+def hull_distance(points: np.ndarray, hull_vertices: np.ndarray) -> np.ndarray:
+    """Planar distance from each point to the convex hull of the vertices of the same sample.
+
+    Method (exact for any L, fully vectorised over samples and points, no per-sample hull build):
+
+    * Outside the hull, the nearest hull point lies on a hull edge; every hull edge is a segment
+      between two vertices and every such segment lies inside the hull, so the distance is the
+      minimum point-segment distance over all L (L - 1) / 2 vertex pairs.
+    * The point is inside (or on) the hull iff it lies in one of the fan triangles (v_0, v_j, v_k),
+      1 <= j < k < L: the hull is star-shaped from v_0, so the ray from v_0 through the point
+      leaves the hull on an edge (v_j, v_k) and the point lies in that triangle. The in-triangle
+      test compares the signs of three cross products (either orientation; boundary counts as
+      inside); triangles with zero area are skipped (their points are covered by the segments).
+
+    So L = 1 (a point), L = 2 (a segment), collinear or repeated vertices need no special case; L = 3
+    is one triangle and three segments (the fast path), and the cost grows as L^2. Non-finite
+    input gives NaN.
+
+    Args:
+        points: (K, M, 2) follower positions [x, y], m; any leading shape (..., M, 2) works.
+        hull_vertices: (K, L, 2) leader positions, m; leading shape broadcastable with ``points``'s
+            (e.g. (L, 2) for one fixed hull).
+
+    Returns:
+        (K, M) distances, m, 0 inside or on the boundary.
+
+    Raises:
+        ConfigError: if the last axes are not 2 or L == 0.
+    """
+    p = np.asarray(points, dtype=float)
+    v = np.asarray(hull_vertices, dtype=float)
+    if p.ndim < 2 or p.shape[-1] != 2:
+        raise ConfigError(f"hull_distance: points must have shape (K, M, 2), got {p.shape}")
+    if v.ndim < 2 or v.shape[-1] != 2 or v.shape[-2] == 0:
+        raise ConfigError(f"hull_distance: hull_vertices must have shape (K, L >= 1, 2), got {v.shape}")
+    px, py = p[..., 0], p[..., 1]  # (..., M)
+    vx, vy = v[..., 0], v[..., 1]  # (..., L)
+    pairs, fan = _hull_index(v.shape[-2])
+    # Column k of the vertices as (..., 1), broadcasting against the (..., M) points.
+    cx = [vx[..., k, None] for k in range(v.shape[-2])]
+    cy = [vy[..., k, None] for k in range(v.shape[-2])]
+
+    d2 = None
+    for i, j in pairs:
+        ex, ey = cx[j] - cx[i], cy[j] - cy[i]
+        qx, qy = px - cx[i], py - cy[i]
+        len2 = ex * ex + ey * ey
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = np.where(len2 > 0.0, (qx * ex + qy * ey) / len2, 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        rx, ry = qx - s * ex, qy - s * ey
+        dij = rx * rx + ry * ry
+        d2 = dij if d2 is None else np.minimum(d2, dij)
+
+    inside = np.zeros(np.broadcast_shapes(px.shape, cx[0].shape), dtype=bool)
+    for j, k in fan:
+        ax, ay, bx, by, kx, ky = cx[0], cy[0], cx[j], cy[j], cx[k], cy[k]
+        area2 = _cross(bx - ax, by - ay, kx - ax, ky - ay)
+        c0 = _cross(bx - ax, by - ay, px - ax, py - ay)
+        c1 = _cross(kx - bx, ky - by, px - bx, py - by)
+        c2 = _cross(ax - kx, ay - ky, px - kx, py - ky)
+        pos = (c0 >= 0.0) & (c1 >= 0.0) & (c2 >= 0.0)
+        neg = (c0 <= 0.0) & (c1 <= 0.0) & (c2 <= 0.0)
+        inside |= (pos | neg) & (area2 != 0.0)
+    return np.where(inside, 0.0, np.sqrt(d2))
+
+
+def is_inside_hull(points: np.ndarray, hull_vertices: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Whether each point is within ``tol`` m of the hull: ``hull_distance(...) <= tol``.
+
+    Args:
+        points: (K, M, 2) positions, m.
+        hull_vertices: (K, L, 2) hull vertices, m.
+        tol: distance tolerance, m.
+
+    Returns:
+        (K, M) booleans (False for non-finite input).
+    """
+    return hull_distance(points, hull_vertices) <= tol
+
+
+def norm_per_sample(x: np.ndarray) -> np.ndarray:
+    """Stacked Euclidean norm ||x(t)|| over everything but the sample axis (Fig. 4 and 7).
+
+    For z1 (K, M, 3) this is the paper's ||z1|| with all followers stacked; it mixes metres and
+    radians as the paper does.
+
+    Args:
+        x: (K, ...) samples, e.g. (K, M, 3).
+
+    Returns:
+        (K,) norms.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim < 1:
+        raise ConfigError("norm_per_sample: x needs a sample axis")
+    return np.sqrt(np.sum(a.reshape(a.shape[0], -1) ** 2, axis=1))
+
+
+def _check_time(name: str, t_s: np.ndarray, k: int) -> np.ndarray:
+    t = np.asarray(t_s, dtype=float)
+    if t.shape != (k,):
+        raise ConfigError(f"{name}: t_s must have shape ({k},) to match the signal, got {t.shape}")
+    if k > 1 and np.any(np.diff(t) < 0.0):
+        raise ConfigError(f"{name}: t_s must be non-decreasing")
+    return t
+
+
+def l2_norm(signal: np.ndarray, t_s: np.ndarray) -> float:
+    """Truncated L2 norm sqrt(int_{t_0}^{t_{K-1}} ||s(t)||^2 dt) of a zero-order-held signal.
+
+    Sample k is taken to hold over [t_k, t_{k+1}) (what a sampled controller applies), so the
+    integral is the left rectangle rule ``sum_{k < K-1} ||s_k||^2 (t_{k+1} - t_k)``; the last sample
+    starts an interval outside the record and does not count. Non-uniform steps are fine.
+
+    Args:
+        signal: (K, ...) samples; the norm at each sample is taken over all other axes
+            (e.g. What_dot stacked over followers).
+        t_s: (K,) non-decreasing sample times, s.
+
+    Returns:
+        The norm, in the signal's unit times sqrt(s); 0.0 for K < 2.
+    """
+    a = np.asarray(signal, dtype=float)
+    t = _check_time("l2_norm", t_s, a.shape[0] if a.ndim else -1)
+    if a.shape[0] < 2:
+        return 0.0
+    sq = np.sum(a.reshape(a.shape[0], -1) ** 2, axis=1)
+    return float(np.sqrt(np.sum(sq[:-1] * np.diff(t))))
+
+
+def settle_time(z1_norm: np.ndarray, t_s: np.ndarray, threshold: float) -> float:
+    """First sample time from which the signal stays strictly below ``threshold`` to the end.
+
+    Args:
+        z1_norm: (K,) signal, e.g. ``norm_per_sample(z1)``; NaN counts as not settled.
+        t_s: (K,) non-decreasing sample times, s.
+        threshold: level in the signal's unit.
+
+    Returns:
+        The settling time, s: ``t_s[0]`` if the signal is below throughout, ``inf`` if its last
+        sample is not below (never settles, or K == 0).
+    """
+    z = np.asarray(z1_norm, dtype=float)
+    if z.ndim != 1:
+        raise ConfigError(f"settle_time: z1_norm must have shape (K,), got {z.shape}")
+    t = _check_time("settle_time", t_s, z.shape[0])
+    above = np.flatnonzero(~(z < threshold))
+    if z.size == 0 or (above.size and above[-1] == z.size - 1):
+        return float("inf")
+    return float(t[0] if above.size == 0 else t[above[-1] + 1])
+
+
+def rms(x: np.ndarray, axis: int | tuple[int, ...] | None = None) -> np.ndarray | float:
+    """Root mean square sqrt(mean(x^2)) along ``axis`` (all axes when None)."""
+    a = np.asarray(x, dtype=float)
+    out = np.sqrt(np.mean(a * a, axis=axis))
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def target_error(eta: np.ndarray, target_eta: np.ndarray) -> np.ndarray:
+    """Planar distance ||[x, y] - [x_d, y_d]|| of each follower from its target.
+
+    Args:
+        eta: (K, M, 3) follower poses, m and rad.
+        target_eta: (K, M, 3) targets (e.g. ``Graph.targets`` of the leaders' poses).
+
+    Returns:
+        (K, M) distances, m.
+    """
+    e, d = np.asarray(eta, dtype=float), np.asarray(target_eta, dtype=float)
+    if e.shape[-1] != 3 or d.shape[-1] != 3:
+        raise ConfigError(f"target_error: poses must end with 3 (x, y, psi), got {e.shape} and {d.shape}")
+    return np.hypot(e[..., 0] - d[..., 0], e[..., 1] - d[..., 1])
+
+
+def heading_error(eta: np.ndarray, target_eta: np.ndarray) -> np.ndarray:
+    """Yaw error psi - psi_d wrapped to (-pi, pi], rad, shape (K, M) for (K, M, 3) poses."""
+    e, d = np.asarray(eta, dtype=float), np.asarray(target_eta, dtype=float)
+    return wrap_angle(e[..., 2] - d[..., 2])

@@ -1,0 +1,453 @@
+"""Communication graph of the fleet: adjacency, Laplacian and containment targets (NOTES.md section 2).
+
+Nodes are the M followers (indices 0..M-1) followed by the L leaders (indices M..M+L-1), so every
+node-indexed array in this module has its columns in the order ``follower_names + leader_names``.
+``a_ij > 0`` (default weight 1.0) means that follower i *receives* the state of node j. Leaders
+receive from nobody (their Laplacian rows are zero), so
+
+    L = D - A = [[L1, L2], [0, 0]],   L1 (M, M),  L2 (M, L).
+
+Assumption 1 (every follower has a directed path from at least one leader) is checked when a
+:class:`Graph` is built; under it Lemma 2 holds: the eigenvalues of L1 have positive real parts and
+every row of ``-L1^-1 L2`` is non-negative and sums to 1, so the containment target of eq. (8)
+
+    phi_d = -(L1^-1 L2 (x) I3) phi
+
+puts each follower in the convex hull of the leaders.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from numbers import Real
+
+import numpy as np
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import wrap_angle
+
+__all__ = ["Graph", "build_graph", "random_graph", "ring_graph", "sparse_graph"]
+
+_ARROW = "<-"
+
+
+def _check_names(follower_names: Sequence[str], leader_names: Sequence[str]) -> None:
+    if len(follower_names) < 1:
+        raise ConfigError("graph: at least one follower is required")
+    if len(leader_names) < 1:
+        raise ConfigError("graph: at least one leader is required")
+    seen: set[str] = set()
+    for kind, names in (("follower", follower_names), ("leader", leader_names)):
+        for name in names:
+            if not isinstance(name, str) or not name or name != name.strip() or _ARROW in name:
+                raise ConfigError(
+                    f"graph: {kind} name {name!r} is not a non-empty string without surrounding "
+                    f"whitespace and without {_ARROW!r}"
+                )
+            if name in seen:
+                if name in follower_names and name in leader_names:
+                    raise ConfigError(f"graph: name {name!r} is used both as a follower and as a leader")
+                raise ConfigError(f"graph: duplicate {kind} name {name!r}")
+            seen.add(name)
+
+
+def _unreachable_followers(adjacency: np.ndarray, n_followers: int) -> np.ndarray:
+    """Boolean (M,) mask of followers with no directed path from any leader (breadth-first, numpy)."""
+    linked = adjacency > 0.0
+    reached = linked[:, n_followers:].any(axis=1)  # hears a leader directly
+    while True:
+        grown = reached | linked[:, :n_followers][:, reached].any(axis=1)
+        if np.array_equal(grown, reached):
+            return ~reached
+        reached = grown
+
+
+def _absorption_weights(adjacency: np.ndarray, n_followers: int) -> np.ndarray:
+    """-L1^-1 L2, (M, L), by subtraction-free elimination (Grassmann-Taksar-Heyman).
+
+    Row i of -L1^-1 L2 is the probability that a random walk which, from follower k, steps to node j
+    with probability a_kj / d_k ends in each leader (leaders absorb). Eliminating followers one by
+    one, redirecting the walk through the eliminated node and dropping self-loops (which do not
+    change where the walk ends), uses only additions, products and divisions of non-negative
+    numbers, so every entry is computed to full relative accuracy, is non-negative by construction
+    and every row sums to 1 to rounding, even for badly conditioned L1.
+    """
+    m = n_followers
+    w = np.array(adjacency, dtype=float)  # (M, M+L), reduced in place
+    for k in range(m):
+        w[k, k] = 0.0
+        w[k] /= w[k].sum()  # > 0 under Assumption 1: elimination keeps k's path to a leader
+        into_k = w[k + 1 :, k].copy()
+        w[k + 1 :] += np.outer(into_k, w[k])
+        w[k + 1 :, k] = 0.0
+    # Row k now references only followers after k and the leaders: back-substitute.
+    out = np.zeros((m, adjacency.shape[1] - m))
+    for k in range(m - 1, -1, -1):
+        out[k] = w[k, m:] + w[k, k + 1 : m] @ out[k + 1 :]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Graph:
+    """A directed, weighted communication graph satisfying Assumption 1.
+
+    Attributes:
+        follower_names: the M follower names; row i / column i of the adjacency is follower i.
+        leader_names: the L leader names; column M + l of the adjacency is leader l.
+        adjacency: (M, M + L) non-negative weights (dimensionless), ``adjacency[i, j] > 0`` iff
+            follower i receives from node j; columns are the followers then the leaders; zero
+            diagonal. Stored as a read-only copy.
+
+    Raises:
+        ConfigError: bad names, a badly shaped, negative, non-finite or self-looped adjacency, or a
+            follower with no directed path from any leader (named in the message).
+    """
+
+    follower_names: tuple[str, ...]
+    leader_names: tuple[str, ...]
+    adjacency: np.ndarray
+    _weights: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """Validate the fields; raise ConfigError naming the one at fault."""
+        followers = tuple(self.follower_names)
+        leaders = tuple(self.leader_names)
+        _check_names(followers, leaders)
+        m, n = len(followers), len(followers) + len(leaders)
+        a = np.array(self.adjacency, dtype=float)
+        if a.shape != (m, n):
+            raise ConfigError(f"graph: adjacency must have shape (M, M+L) = ({m}, {n}), got {a.shape}")
+        if not np.all(np.isfinite(a)) or np.any(a < 0.0):
+            raise ConfigError("graph: adjacency weights must be finite and non-negative")
+        loops = [followers[i] for i in range(m) if a[i, i] != 0.0]
+        if loops:
+            raise ConfigError(f"graph: self-loop at {', '.join(repr(x) for x in loops)}")
+        lost = _unreachable_followers(a, m)
+        if lost.any():
+            names = [followers[i] for i in np.flatnonzero(lost)]
+            what = "follower" if len(names) == 1 else "followers"
+            raise ConfigError(
+                f"graph: {what} {', '.join(repr(x) for x in names)} "
+                f"{'has' if len(names) == 1 else 'have'} no directed path from any leader (Assumption 1)"
+            )
+        a.flags.writeable = False
+        weights = _absorption_weights(a, m)
+        weights.flags.writeable = False
+        object.__setattr__(self, "follower_names", followers)
+        object.__setattr__(self, "leader_names", leaders)
+        object.__setattr__(self, "adjacency", a)
+        object.__setattr__(self, "_weights", weights)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal names and adjacency (arrays compared by value)."""
+        if not isinstance(other, Graph):
+            return NotImplemented
+        return (
+            self.follower_names == other.follower_names
+            and self.leader_names == other.leader_names
+            and np.array_equal(self.adjacency, other.adjacency)
+        )
+
+    @property
+    def n_followers(self) -> int:
+        """M, the number of followers."""
+        return len(self.follower_names)
+
+    @property
+    def n_leaders(self) -> int:
+        """L, the number of leaders."""
+        return len(self.leader_names)
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        """All M + L node names in column order: followers, then leaders."""
+        return self.follower_names + self.leader_names
+
+    @property
+    def follower_adjacency(self) -> np.ndarray:
+        """(M, M) read-only block a_ij, j a follower (the first sum of eq. 58)."""
+        return self.adjacency[:, : self.n_followers]
+
+    @property
+    def leader_adjacency(self) -> np.ndarray:
+        """(M, L) read-only block a_il, l a leader (the second sum of eq. 58)."""
+        return self.adjacency[:, self.n_followers :]
+
+    @property
+    def in_degree(self) -> np.ndarray:
+        """(M,) weighted in-degrees d_i = sum_j a_ij; all positive under Assumption 1."""
+        return self.adjacency.sum(axis=1)
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        """(M + L, M + L) Laplacian L = D - A; the leader rows are zero."""
+        m, n = self.n_followers, self.n_followers + self.n_leaders
+        lap = np.zeros((n, n))
+        lap[:m] = -self.adjacency
+        lap[np.arange(m), np.arange(m)] += self.in_degree
+        return lap
+
+    @property
+    def L1(self) -> np.ndarray:
+        """(M, M) follower block of the Laplacian, D - A_ff."""
+        return self.laplacian[: self.n_followers, : self.n_followers]
+
+    @property
+    def L2(self) -> np.ndarray:
+        """(M, L) follower-to-leader block of the Laplacian, -A_fl."""
+        return self.laplacian[: self.n_followers, self.n_followers :]
+
+    def containment_weights(self) -> np.ndarray:
+        """Convex weights W = -L1^-1 L2 of eq. (8).
+
+        Computed once at construction by subtraction-free elimination (see
+        ``_absorption_weights``), so the Lemma 2 properties hold numerically: entries >= 0 exactly
+        and rows summing to 1 to rounding.
+
+        Returns:
+            (M, L) read-only array; row i holds follower i's weights over the leaders.
+        """
+        return self._weights
+
+    def targets(self, leader_eta: np.ndarray) -> np.ndarray:
+        """Containment targets phi_d = -(L1^-1 L2 (x) I3) phi of eq. (8).
+
+        Positions are the plain convex combination ``W @ [x, y]``. Yaw angles live on a circle, so
+        they are combined in a chart centred on the first leader's yaw psi_1:
+        ``psi_d = wrap(psi_1 + W @ wrap(psi - psi_1))``. This equals the paper's linear formula
+        whenever the leaders' yaws lie in an arc shorter than pi (the relative angles are then the
+        unwrapped ones), is independent of how each leader's angle is wrapped, and keeps the
+        target on the short arc: leaders at pi - 0.01 and -pi + 0.01 give about pi, not 0. It is
+        also consistent with eq. (58), which sums wrapped yaw differences.
+
+        Args:
+            leader_eta: (L, 3) or (K, L, 3) leader poses [x north m, y east m, psi rad], leaders in
+                ``leader_names`` order.
+
+        Returns:
+            (M, 3) or (K, M, 3) targets [x m, y m, psi rad in (-pi, pi]].
+
+        Raises:
+            ConfigError: if ``leader_eta`` does not have shape (..., L, 3).
+        """
+        phi = np.asarray(leader_eta, dtype=float)
+        if phi.ndim < 2 or phi.shape[-2:] != (self.n_leaders, 3):
+            raise ConfigError(
+                f"graph.targets: leader_eta must have shape (..., {self.n_leaders}, 3), got {phi.shape}"
+            )
+        w = self._weights
+        out = np.empty(phi.shape[:-2] + (self.n_followers, 3))
+        out[..., :2] = w @ phi[..., :2]
+        psi_ref = phi[..., :1, 2]  # (..., 1)
+        rel = wrap_angle(phi[..., 2] - psi_ref)  # (..., L)
+        out[..., 2] = wrap_angle(psi_ref + rel @ w.T)
+        return out
+
+    def in_neighbours(self, follower: str) -> tuple[str, ...]:
+        """Names of the nodes follower ``follower`` receives from, in column order.
+
+        Raises:
+            ConfigError: if ``follower`` is not a follower name.
+        """
+        try:
+            i = self.follower_names.index(follower)
+        except ValueError:
+            raise ConfigError(
+                f"graph: unknown follower {follower!r}; followers are {', '.join(self.follower_names)}"
+            ) from None
+        return tuple(self.node_names[j] for j in np.flatnonzero(self.adjacency[i] > 0.0))
+
+    def edges(self) -> tuple[tuple[str, str, float], ...]:
+        """Every edge as (receiver, sender, weight), receivers in follower order."""
+        rows, cols = np.nonzero(self.adjacency)
+        names = self.node_names
+        return tuple(
+            (self.follower_names[i], names[j], float(self.adjacency[i, j]))
+            for i, j in zip(rows, cols, strict=True)
+        )
+
+
+def _parse_edge(edge: object) -> tuple[str, str, float]:
+    if isinstance(edge, str):
+        parts = edge.split(_ARROW)
+        if len(parts) != 2 or not parts[0].strip() or not parts[1].strip():
+            raise ConfigError(
+                f"graph: malformed edge {edge!r}; expected 'receiver <- sender', e.g. 'F2 <- F1'"
+            )
+        return parts[0].strip(), parts[1].strip(), 1.0
+    if isinstance(edge, Sequence) and len(edge) in (2, 3) and all(isinstance(x, str) for x in edge[:2]):
+        weight = edge[2] if len(edge) == 3 else 1.0
+        if isinstance(weight, bool) or not isinstance(weight, Real):
+            raise ConfigError(f"graph: edge {tuple(edge)!r} has a weight that is not a number")
+        w = float(weight)
+        if not math.isfinite(w) or w <= 0.0:
+            raise ConfigError(f"graph: edge {tuple(edge)!r} needs a finite positive weight, got {w}")
+        return edge[0], edge[1], w
+    raise ConfigError(
+        f"graph: malformed edge {edge!r}; expected 'receiver <- sender' or (receiver, sender[, weight])"
+    )
+
+
+def build_graph(
+    follower_names: Sequence[str],
+    leader_names: Sequence[str],
+    edges: Iterable[str | tuple[str, str] | tuple[str, str, float]],
+) -> Graph:
+    """Build a :class:`Graph` from named edges.
+
+    Args:
+        follower_names: the M follower names, e.g. ``("F1", ..., "F5")``.
+        leader_names: the L leader names, e.g. ``("L1", "L2", "L3")``.
+        edges: each either a string ``"F2 <- F1"`` (F2 receives from F1, weight 1.0) or a tuple or
+            list ``(receiver, sender)`` / ``(receiver, sender, weight)`` with a finite weight > 0.
+
+    Returns:
+        The graph, checked against Assumption 1.
+
+    Raises:
+        ConfigError: naming the problem: duplicate node names, a name used as both follower and
+            leader, a malformed edge, an unknown name, a self-loop, an edge into a leader, a
+            duplicate edge, a non-positive or non-finite weight, or followers with no directed path
+            from any leader (Assumption 1; all of them are named).
+    """
+    followers, leaders = tuple(follower_names), tuple(leader_names)
+    _check_names(followers, leaders)
+    index = {name: k for k, name in enumerate(followers + leaders)}
+    m = len(followers)
+    adjacency = np.zeros((m, m + len(leaders)))
+    for edge in edges:
+        receiver, sender, weight = _parse_edge(edge)
+        label = f"{receiver} {_ARROW} {sender}"
+        for name in (receiver, sender):
+            if name not in index:
+                raise ConfigError(f"graph: edge '{label}' names unknown node {name!r}")
+        if receiver == sender:
+            raise ConfigError(f"graph: edge '{label}' is a self-loop")
+        if receiver in leaders:
+            raise ConfigError(
+                f"graph: edge '{label}' goes into leader {receiver!r}; leaders have no neighbours"
+            )
+        i, j = index[receiver], index[sender]
+        if adjacency[i, j] != 0.0:
+            raise ConfigError(f"graph: duplicate edge '{label}'")
+        adjacency[i, j] = weight
+    return Graph(followers, leaders, adjacency)
+
+
+def _default_names(n_followers: int, n_leaders: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    for label, n in (("n_followers", n_followers), ("n_leaders", n_leaders)):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ConfigError(f"graph: {label} must be an integer >= 1, got {n!r}")
+    return (
+        tuple(f"F{i + 1}" for i in range(n_followers)),
+        tuple(f"L{i + 1}" for i in range(n_leaders)),
+    )
+
+
+def random_graph(
+    n_followers: int,
+    n_leaders: int,
+    rng: np.random.Generator,
+    p_edge: float = 0.3,
+    weight_range: tuple[float, float] = (1.0, 1.0),
+) -> Graph:
+    """A random directed graph that always satisfies Assumption 1 (names F1.., L1..).
+
+    Followers are visited in a random order; each first receives from one node drawn uniformly from
+    the leaders and the followers visited before it (a random spanning forest rooted at leaders, so
+    every follower has a path from a leader). Every other possible edge (follower receiver, any
+    other node sender) is then added with probability ``p_edge``, cycles included.
+
+    Args:
+        n_followers: M >= 1.
+        n_leaders: L >= 1.
+        rng: the random source.
+        p_edge: probability of each extra edge, in [0, 1].
+        weight_range: (low, high) of uniform edge weights, 0 < low <= high; (1, 1) gives a_ij = 1.
+
+    Returns:
+        The graph.
+
+    Raises:
+        ConfigError: for counts < 1, p_edge outside [0, 1] or a bad weight range.
+    """
+    followers, leaders = _default_names(n_followers, n_leaders)
+    if not 0.0 <= p_edge <= 1.0:
+        raise ConfigError(f"graph: p_edge must be in [0, 1], got {p_edge}")
+    lo, hi = (float(x) for x in weight_range)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+        raise ConfigError(f"graph: weight_range must satisfy 0 < low <= high (finite), got {weight_range}")
+    m, n = n_followers, n_followers + n_leaders
+    linked = np.zeros((m, n), dtype=bool)
+    order = rng.permutation(m)
+    for q, i in enumerate(order):
+        candidates = np.concatenate([np.arange(m, n), order[:q]])
+        linked[i, rng.choice(candidates)] = True
+    extra = rng.random((m, n)) < p_edge
+    extra[np.arange(m), np.arange(m)] = False
+    linked |= extra
+    weights = rng.uniform(lo, hi, size=(m, n)) if hi > lo else np.full((m, n), lo)
+    return Graph(followers, leaders, np.where(linked, weights, 0.0))
+
+
+def sparse_graph(n_followers: int, n_leaders: int, rng: np.random.Generator) -> Graph:
+    """A random sparse graph, each follower with 1 or 2 in-neighbours (for 20-100 followers).
+
+    Followers are visited in a random order. The first ``min(M, L)`` of them each receive from a
+    different leader (so, when M >= L, every leader is heard); each later one receives from a node
+    drawn uniformly from the leaders and the followers visited before it, which guarantees
+    Assumption 1. Then every follower gets, with probability 1/2, a second in-neighbour drawn
+    uniformly from all other nodes; these edges close cycles and mix the leaders' influence.
+    Weights are 1.
+
+    Args:
+        n_followers: M >= 1.
+        n_leaders: L >= 1.
+        rng: the random source.
+
+    Returns:
+        The graph (names F1.., L1..).
+    """
+    followers, leaders = _default_names(n_followers, n_leaders)
+    m, n = n_followers, n_followers + n_leaders
+    adjacency = np.zeros((m, n))
+    order = rng.permutation(m)
+    for q, i in enumerate(order):
+        if q < n_leaders:
+            j = m + q
+        else:
+            j = rng.choice(np.concatenate([np.arange(m, n), order[:q]]))
+        adjacency[i, j] = 1.0
+    for i in range(m):
+        if rng.random() < 0.5:
+            free = np.flatnonzero(adjacency[i] == 0.0)
+            free = free[free != i]
+            if free.size:
+                adjacency[i, rng.choice(free)] = 1.0
+    return Graph(followers, leaders, adjacency)
+
+
+def ring_graph(n_followers: int, n_leaders: int) -> Graph:
+    """A deterministic directed ring: F(i+1) <- F(i), F1 <- FM, and leader l -> F(1 + l*M // L).
+
+    With L <= M every follower has 1 or 2 in-neighbours and the leaders feed evenly spaced points
+    of the ring, so each follower's target mixes all leaders. With M = 1 the single follower hears
+    every leader.
+
+    Args:
+        n_followers: M >= 1.
+        n_leaders: L >= 1.
+
+    Returns:
+        The graph (names F1.., L1..), unit weights.
+    """
+    followers, leaders = _default_names(n_followers, n_leaders)
+    m = n_followers
+    adjacency = np.zeros((m, m + n_leaders))
+    if m > 1:
+        adjacency[np.arange(m), np.roll(np.arange(m), 1)] = 1.0
+    for k in range(n_leaders):
+        adjacency[(k * m) // n_leaders, m + k] = 1.0
+    return Graph(followers, leaders, adjacency)

@@ -1,0 +1,172 @@
+"""Graph module: Lemma 2, Assumption 1 and every refusal (NOTES.md section 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.metrics import hull_distance
+from auv_mujoco.network import Graph, build_graph, random_graph, ring_graph, sparse_graph
+
+FOLLOWERS = ("F1", "F2", "F3", "F4", "F5")
+LEADERS = ("L1", "L2", "L3")
+EDGES = (
+    "F1 <- L1",
+    "F1 <- F5",
+    "F2 <- F1",
+    "F2 <- L2",
+    "F3 <- F2",
+    "F4 <- F3",
+    "F4 <- L3",
+    "F5 <- F4",
+)
+
+
+def example() -> Graph:
+    return build_graph(FOLLOWERS, LEADERS, EDGES)
+
+
+def test_example_structure() -> None:
+    g = example()
+    assert g.adjacency.shape == (5, 8)
+    np.testing.assert_array_equal(g.in_degree, [2, 2, 1, 2, 1])
+    lap = g.laplacian
+    assert lap.shape == (8, 8)
+    np.testing.assert_array_equal(lap[5:], 0.0)
+    np.testing.assert_allclose(lap.sum(axis=1), 0.0)
+    np.testing.assert_array_equal(np.hstack([g.L1, g.L2]), lap[:5])
+    assert g.in_neighbours("F2") == ("F1", "L2")
+    assert g.in_neighbours("F3") == ("F2",)
+    assert ("F1", "F5", 1.0) in g.edges()
+    assert not g.adjacency.flags.writeable
+
+
+def test_tuple_edges_and_weights() -> None:
+    g = build_graph(("A", "B"), ("X",), [("A", "X", 2.5), ["B", "A"], ("B", "X", 0.5)])
+    assert g.adjacency[0, 2] == 2.5
+    assert g.adjacency[1, 0] == 1.0
+    np.testing.assert_allclose(g.containment_weights(), [[1.0], [1.0]], atol=1e-15)
+
+
+def _check_lemma2(g: Graph) -> None:
+    eig = np.linalg.eigvals(g.L1)
+    assert np.all(eig.real > 0.0), eig
+    w = g.containment_weights()
+    assert np.all(w >= -1e-12)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=0, atol=1e-12)
+    # Independent route: the weights equal -L1^-1 L2 from a dense solve.
+    np.testing.assert_allclose(w, -np.linalg.solve(g.L1, g.L2), rtol=0, atol=1e-9)
+
+
+def test_lemma2_on_random_graphs() -> None:
+    rng = np.random.default_rng(20150918)
+    for _ in range(200):
+        m, n_l = int(rng.integers(1, 16)), int(rng.integers(1, 5))
+        g = random_graph(m, n_l, rng, p_edge=float(rng.uniform(0.0, 0.6)), weight_range=(0.1, 10.0))
+        _check_lemma2(g)
+
+
+@pytest.mark.parametrize("m", [20, 60, 100])
+def test_lemma2_on_sparse_and_ring_graphs(m: int) -> None:
+    rng = np.random.default_rng(m)
+    for g in (sparse_graph(m, 3, rng), ring_graph(m, 3)):
+        assert np.all((g.in_degree >= 1) & (g.in_degree <= 2))
+        _check_lemma2(g)
+    g = sparse_graph(m, 3, rng)
+    assert np.all(g.leader_adjacency.sum(axis=0) >= 1)  # every leader is heard
+
+
+def test_targets_in_leaders_convex_hull() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        g = random_graph(int(rng.integers(1, 10)), 3, rng, p_edge=0.3)
+        leaders = np.column_stack([rng.normal(size=(3, 2)) * 20.0, rng.uniform(-0.5, 0.5, 3)])
+        phi_d = g.targets(leaders)
+        assert phi_d.shape == (g.n_followers, 3)
+        assert np.all(hull_distance(phi_d[:, :2], leaders[:, :2]) <= 1e-9)
+        psi_d = phi_d[:, 2]
+        assert np.all((psi_d >= leaders[:, 2].min() - 1e-12) & (psi_d <= leaders[:, 2].max() + 1e-12))
+
+
+def test_targets_batched_over_samples() -> None:
+    g = example()
+    phi = np.random.default_rng(1).normal(size=(4, 3, 3))
+    out = g.targets(phi)
+    assert out.shape == (4, 5, 3)
+    np.testing.assert_allclose(out[2], g.targets(phi[2]))
+
+
+def test_target_yaw_wraps_the_short_way() -> None:
+    g = build_graph(("F1",), ("L1", "L2"), ["F1 <- L1", "F1 <- L2"])
+    leaders = np.array([[0.0, 0.0, np.pi - 0.01], [2.0, 0.0, -np.pi + 0.01]])
+    phi_d = g.targets(leaders)
+    np.testing.assert_allclose(phi_d[0, :2], [1.0, 0.0])
+    assert abs(abs(phi_d[0, 2]) - np.pi) < 1e-12
+    # Same result whichever 2 pi representative each leader's yaw uses.
+    shifted = leaders.copy()
+    shifted[:, 2] += [2 * np.pi, -4 * np.pi]
+    assert abs(abs(g.targets(shifted)[0, 2]) - np.pi) < 1e-12
+    # Away from the cut it is the plain convex combination.
+    leaders[:, 2] = [0.2, 0.6]
+    np.testing.assert_allclose(g.targets(leaders)[0, 2], 0.4)
+
+
+@pytest.mark.parametrize(
+    ("followers", "leaders", "edges", "match"),
+    [
+        (FOLLOWERS, LEADERS, EDGES + ("F9 <- F1",), "unknown node 'F9'"),
+        (FOLLOWERS, LEADERS, EDGES + ("F2 <- F1",), "duplicate edge 'F2 <- F1'"),
+        (FOLLOWERS, LEADERS, EDGES + (("F2", "F1", 3.0),), "duplicate edge 'F2 <- F1'"),
+        (FOLLOWERS, LEADERS, EDGES + ("F3 <- F3",), "self-loop"),
+        (FOLLOWERS, LEADERS, EDGES + ("L1 <- F1",), "into leader 'L1'"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3", "L1", 0.0),), "positive weight"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3", "L1", -1.0),), "positive weight"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3", "L1", float("nan")),), "finite positive weight"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3", "L1", float("inf")),), "finite positive weight"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3", "L1", "1"),), "not a number"),
+        (("F1", "F2", "F1"), LEADERS, ["F1 <- L1"], "duplicate follower name 'F1'"),
+        (FOLLOWERS, ("L1", "L1"), EDGES, "duplicate leader name 'L1'"),
+        (("F1", "L1"), LEADERS, ["F1 <- L1"], "'L1' is used both as a follower and as a leader"),
+        (FOLLOWERS, LEADERS, EDGES + ("F3 -> F1",), "malformed edge 'F3 -> F1'"),
+        (FOLLOWERS, LEADERS, EDGES + ("F3 <- F1 <- F2",), "malformed edge"),
+        (FOLLOWERS, LEADERS, EDGES + (" <- F1",), "malformed edge"),
+        (FOLLOWERS, LEADERS, EDGES + (("F3",),), "malformed edge"),
+        (FOLLOWERS, LEADERS, EDGES + (42,), "malformed edge"),
+        ((), LEADERS, [], "at least one follower"),
+        (FOLLOWERS, (), [], "at least one leader"),
+    ],
+)
+def test_refusals(followers, leaders, edges, match) -> None:
+    with pytest.raises(ConfigError, match=match):
+        build_graph(followers, leaders, edges)
+
+
+def test_assumption1_names_the_follower() -> None:
+    edges = [e for e in EDGES if e != "F4 <- F3"]
+    build_graph(FOLLOWERS, LEADERS, edges)  # F4 still hears L3
+    cut = ["F1 <- L1", "F2 <- F1", "F3 <- F4", "F4 <- F3", "F5 <- F2"]
+    msg = r"followers 'F3', 'F4' have no directed path from any leader \(Assumption 1\)"
+    with pytest.raises(ConfigError, match=msg):
+        build_graph(FOLLOWERS, LEADERS, cut)
+    with pytest.raises(ConfigError, match=r"follower 'F5' has no directed path"):
+        build_graph(FOLLOWERS, LEADERS, ["F1 <- L1", "F2 <- F1", "F3 <- F2", "F4 <- L2"])
+
+
+def test_graph_constructor_validates_too() -> None:
+    with pytest.raises(ConfigError, match="shape"):
+        Graph(("F1",), ("L1",), np.ones((1, 3)))
+    with pytest.raises(ConfigError, match="self-loop"):
+        Graph(("F1",), ("L1",), np.array([[1.0, 1.0]]))
+    with pytest.raises(ConfigError, match="non-negative"):
+        Graph(("F1", "F2"), ("L1",), np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 1.0]]))
+    with pytest.raises(ConfigError, match="'F2' has no directed path"):
+        Graph(("F1", "F2"), ("L1",), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]))
+    with pytest.raises(ConfigError, match="unknown follower"):
+        example().in_neighbours("L1")
+
+
+def test_random_graph_is_deterministic_given_seed() -> None:
+    a = random_graph(8, 3, np.random.default_rng(3))
+    b = random_graph(8, 3, np.random.default_rng(3))
+    assert a == b
