@@ -6,8 +6,9 @@ This module only wires the parts (DESIGN.md); it knows no file format, no plotti
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -28,6 +29,21 @@ from auv_mujoco.trajectories import evaluate_all
 
 Progress = Callable[[int, int, float], None]
 """progress(step, n_steps, wall_elapsed_s), called about every 0.2 s of wall time."""
+
+
+class Observer(Protocol):
+    """A sink fed while the run goes on (e.g. a live Rerun stream), without the loop knowing what it does.
+
+    update() is called about every `interval_s` of wall time with the recorder's (growing) arrays and the
+    number of samples written so far; finish() once at the end with the complete result (also after a
+    divergence or Ctrl-C).
+    """
+
+    interval_s: float
+
+    def update(self, arrays: dict[str, np.ndarray], n_recorded: int) -> None: ...
+
+    def finish(self, result: RunResult) -> None: ...
 
 
 @dataclass
@@ -87,7 +103,7 @@ class ClosedLoop:
         phi, phi_dot, _ = evaluate_all(self.trajectories, t_s)
         return phi, phi_dot
 
-    def run(self, *, progress: Progress | None = None) -> RunResult:
+    def run(self, *, progress: Progress | None = None, observers: Sequence[Observer] = ()) -> RunResult:
         """Simulate the whole scenario; never raises for divergence or Ctrl-C (see RunResult.status)."""
         sc, plant, ctrl = self.scenario, self.plant, self.controller
         n, m, nl = self.n_steps, len(sc.followers), len(sc.leaders)
@@ -108,6 +124,7 @@ class ClosedLoop:
         status, error, k = "ok", None, 0
         t_ctrl = t_plant = 0.0
         wall0 = last = time.perf_counter()
+        next_obs = [wall0 + o.interval_s for o in observers]
         try:
             for k in range(n):
                 t0 = time.perf_counter()
@@ -143,6 +160,10 @@ class ClosedLoop:
                 if progress is not None and t3 - last > 0.2:
                     last = t3
                     progress(k + 1, n, t3 - wall0)
+                for i, o in enumerate(observers):
+                    if t3 >= next_obs[i]:
+                        o.update(rec.arrays, rec.count)
+                        next_obs[i] = time.perf_counter() + o.interval_s
             k = n
         except DivergenceError as e:
             status, error = "diverged", str(e)
@@ -153,12 +174,17 @@ class ClosedLoop:
             progress(k, n, wall)
         arrays = rec.trimmed()
         arrays.update(derived_signals(arrays, self.graph))
-        return RunResult(
+        result = RunResult(
             scenario=sc, graph=self.graph, arrays=arrays, status=status, error=error, wall_time_s=wall,
             steps=k, timings_s={"controller": t_ctrl, "plant": t_plant},
         )
+        for o in observers:
+            o.finish(result)
+        return result
 
 
-def simulate(scenario: Scenario, *, progress: Progress | None = None) -> RunResult:
+def simulate(
+    scenario: Scenario, *, progress: Progress | None = None, observers: Sequence[Observer] = ()
+) -> RunResult:
     """Build and run a scenario (the library's main entry point)."""
-    return ClosedLoop(scenario).run(progress=progress)
+    return ClosedLoop(scenario).run(progress=progress, observers=observers)
