@@ -1,0 +1,310 @@
+"""Distributed neural dynamic-surface containment control: the part PNDSC and NDSC share (eqs. 58-63).
+
+Every follower i = 0..M-1 runs, with a_ij its in-neighbour weights (followers j, leaders l) and
+d_i = sum of row i of the adjacency matrix (NOTES.md section 3):
+
+    z1_i     = R(psi_i)^T [ sum_j a_ij (eta_i - eta_j) + sum_l a_il (eta_i - phi_l) ]          (58)
+    alpha_i  = (1/d_i) { -k1 z1_i + sum_j a_ij R(psi_i)^T R(psi_j) nu_j
+                                  + sum_l a_il R(psi_i)^T phi_dot_l }                          (60')
+    nu_d_dot = (alpha - nu_d) / gamma                                                          (61)
+    z2       = nu - nu_d                                                                       (62)
+    tau      = -k2 z2 + Mbar nu_d_dot + What^T phi(xi)                                         (63)
+
+with the yaw entry of every pose difference wrapped to (-pi, pi] before summing. The laws differ only in
+how What adapts (:mod:`controllers.pndsc`: predictor eqs. 64-65; :mod:`controllers.ndsc`: tracking
+error). Everything is vectorised over the followers (arrays of shape (M, 3)); the neighbour sums are
+masked by ``a_ij != 0`` so row i uses only its in-neighbours' broadcasts (distributed by construction).
+
+This module never imports mujoco or auv_mujoco: it maps measurements and messages to commands.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from controllers.gains import GainError, Gains, NeuralConfig
+from controllers.messages import MessageError, Messages
+from controllers.neural import FeatureMap, build_xi
+
+__all__ = [
+    "wrap_angle",
+    "body_to_world",
+    "world_to_body",
+    "coordinate_error",
+    "virtual_control",
+    "NeuralDSC",
+]
+
+
+def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to (-pi, pi] [rad], elementwise, any shape."""
+    a = np.asarray(angle_rad, dtype=float)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # [-pi, pi)
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def body_to_world(psi_rad: np.ndarray, v_body: np.ndarray) -> np.ndarray:
+    """R(psi) v, R = [[c, -s, 0], [s, c, 0], [0, 0, 1]] of eq. (3); psi (M,), v_body (M, 3) -> (M, 3)."""
+    c, s = np.cos(psi_rad), np.sin(psi_rad)
+    out = np.empty(np.shape(v_body))
+    out[..., 0] = c * v_body[..., 0] - s * v_body[..., 1]
+    out[..., 1] = s * v_body[..., 0] + c * v_body[..., 1]
+    out[..., 2] = v_body[..., 2]
+    return out
+
+
+def world_to_body(psi_rad: np.ndarray, v_world: np.ndarray) -> np.ndarray:
+    """R(psi)^T v; psi (M,), v_world (M, 3) -> (M, 3)."""
+    c, s = np.cos(psi_rad), np.sin(psi_rad)
+    out = np.empty(np.shape(v_world))
+    out[..., 0] = c * v_world[..., 0] + s * v_world[..., 1]
+    out[..., 1] = -s * v_world[..., 0] + c * v_world[..., 1]
+    out[..., 2] = v_world[..., 2]
+    return out
+
+
+def _masked_sum(adjacency: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """sum_j a_ij values_ij over nodes j with a_ij != 0 only.
+
+    Args:
+        adjacency: (M, N) weights.
+        values: (M, N, 3) per-pair values (may be non-finite where a_ij = 0).
+
+    Returns:
+        (M, 3). Masked pairs contribute an exact 0.0, so the result of row i does not depend, bit for
+        bit, on data of nodes that are not in-neighbours of i.
+    """
+    mask = (adjacency != 0.0)[:, :, None]
+    return np.where(mask, adjacency[:, :, None] * values, 0.0).sum(axis=1)
+
+
+def _check_state(name: str, value: np.ndarray, m: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (m, 3):
+        raise MessageError(f"{name}: expected shape ({m}, 3), got {arr.shape}")
+    return arr
+
+
+def coordinate_error(eta: np.ndarray, messages: Messages) -> np.ndarray:
+    """Distributed containment error z1 of eq. (58), in each follower's body frame.
+
+    Args:
+        eta: (M, 3) the followers' own measured poses [x, y, psi] (world; m, m, rad).
+        messages: what the followers receive (neighbour poses).
+
+    Returns:
+        (M, 3) z1 [m, m, rad]; yaw differences are wrapped to (-pi, pi] before they are summed.
+    """
+    m = messages.n_followers
+    eta = _check_state("eta", eta, m)
+    a = messages.adjacency
+    nodes = np.concatenate((messages.follower_eta, messages.leader_phi), axis=0)  # (N, 3)
+    diff = eta[:, None, :] - nodes[None, :, :]  # (M, N, 3): eta_i - eta_j
+    diff[..., 2] = wrap_angle(diff[..., 2])
+    return world_to_body(eta[:, 2], _masked_sum(a, diff))
+
+
+def virtual_control(z1: np.ndarray, eta: np.ndarray, messages: Messages, k1: np.ndarray) -> np.ndarray:
+    """Virtual velocity alpha of eq. (60'), body frame.
+
+    Uses ``sum_j a_ij R_i^T R_j nu_j = R_i^T sum_j a_ij (R_j nu_j)``: the neighbours' world-frame rates.
+
+    Args:
+        z1: (M, 3) eq. (58) error.
+        eta: (M, 3) own poses (only psi_i is used).
+        messages: neighbour body velocities and leader rates.
+        k1: (3,) per-axis gain [1/s].
+
+    Returns:
+        (M, 3) alpha [m/s, m/s, rad/s].
+
+    Raises:
+        MessageError: a follower has no in-neighbour (d_i = 0), which breaks Assumption 1.
+    """
+    a = messages.adjacency
+    d = a.sum(axis=1)
+    if np.any(d <= 0.0):
+        i = int(np.flatnonzero(d <= 0.0)[0])
+        raise MessageError(
+            f"messages.adjacency: follower {i} has no in-neighbour (d_{i} = 0); Assumption 1 needs a "
+            "directed path from a leader to every follower"
+        )
+    rates = np.concatenate(
+        (body_to_world(messages.follower_eta[:, 2], messages.follower_nu), messages.leader_phi_dot), axis=0
+    )  # (N, 3) world-frame rates of every node
+    rates_b = np.broadcast_to(rates[None, :, :], (a.shape[0],) + rates.shape)
+    feed = world_to_body(np.asarray(eta, dtype=float)[:, 2], _masked_sum(a, rates_b))
+    return (-np.asarray(k1) * z1 + feed) / d[:, None]
+
+
+class NeuralDSC(ABC):
+    """Shared machinery of the neural DSC containment laws (eqs. 58-63), vectorised over M followers.
+
+    Subclasses implement :meth:`_adapt` (the weight update and, for PNDSC, the predictor).
+
+    Args:
+        gains: the law's gains (same for every follower).
+        neural: the network configuration.
+        M_bar: (M, 3) nominal inertia diagonal [kg, kg, kg m^2] the controller believes (eq. 5).
+        dt_s: control period [s]; the internal states are advanced by forward Euler over it. Must be
+            < 2 gamma_s (else the Euler step of the filter (61) is unstable).
+        n_followers: M.
+
+    Attributes (after :meth:`step`, the values of that step; shape (M, 3) unless said):
+        z1, z2, alpha, nu_d, nu_d_dot, f_hat (= What^T phi, the network output [N, N, N m]),
+        w_hat_dot_norm ((M,) Frobenius norm of What_dot), nu_hat, tau [N, N, N m], phi ((M, s+1)).
+        W_hat: (M, s+1, 3) the current weights (already advanced to the next step).
+        n_delay: t_d_s rounded to whole control periods.
+    """
+
+    def __init__(
+        self, *, gains: Gains, neural: NeuralConfig, M_bar: np.ndarray, dt_s: float, n_followers: int
+    ) -> None:
+        if not isinstance(gains, Gains):
+            raise GainError(f"gains: expected a Gains instance, got {type(gains).__name__}")
+        if not isinstance(neural, NeuralConfig):
+            raise GainError(f"neural: expected a NeuralConfig instance, got {type(neural).__name__}")
+        if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
+            raise GainError(f"n_followers: must be an integer >= 1, got {n_followers!r}")
+        if (
+            isinstance(dt_s, bool)
+            or not isinstance(dt_s, int | float)
+            or not math.isfinite(dt_s)
+            or dt_s <= 0
+        ):
+            raise GainError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+        if dt_s >= 2.0 * gains.gamma_s:
+            raise GainError(
+                f"dt_s: must be < 2 * gains.gamma_s = {2.0 * gains.gamma_s} s for a stable Euler step of the "
+                f"filter (61), got {dt_s}"
+            )
+        mb = np.array(M_bar, dtype=float)
+        if mb.shape == (3,):
+            mb = np.tile(mb, (n_followers, 1))
+        if mb.shape != (n_followers, 3):
+            raise GainError(f"M_bar: expected shape ({n_followers}, 3), got {mb.shape}")
+        if not np.all(np.isfinite(mb)) or not np.all(mb > 0.0):
+            raise GainError(f"M_bar: nominal inertias must be finite and > 0, got {mb.tolist()}")
+        self.gains = gains
+        self.neural = neural
+        self.M_bar = mb
+        self.dt_s = float(dt_s)
+        self.n_followers = n_followers
+        self.features = FeatureMap(neural)
+        self.n_delay = int(round(neural.t_d_s / self.dt_s))
+        self._k1 = np.asarray(gains.k1)
+        self._k2 = np.asarray(gains.k2)
+        self._kappa = np.asarray(gains.kappa)
+        m, p = n_followers, self.features.n_features
+        self.W_hat = np.zeros((m, p, 3))
+        self._nu_hist = np.zeros((self.n_delay + 1, m, 3))  # ring buffer of nu over the last n_delay steps
+        self._hist_pos = 0
+        self._tau_prev = np.zeros((m, 3))
+        self._nu_d = np.zeros((m, 3))
+        self._nu_hat = np.full((m, 3), np.nan)
+        self._ready = False
+        nan = np.full((m, 3), np.nan)
+        self.z1 = nan.copy()
+        self.z2 = nan.copy()
+        self.alpha = nan.copy()
+        self.nu_d = nan.copy()
+        self.nu_d_dot = nan.copy()
+        self.f_hat = nan.copy()
+        self.nu_hat = nan.copy()
+        self.tau = nan.copy()
+        self.w_hat_dot_norm = np.full(m, np.nan)
+        self.phi = np.full((m, p), np.nan)
+
+    def reset(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> None:
+        """Initialise the internal states at t = 0.
+
+        nuhat(0) = nu(0) (Remark 2: no initial prediction error, hence no learning kick); What(0) = 0;
+        nu_d(0) = alpha(0) (**reconstructed**: the paper does not say; this avoids an initial kick
+        Mbar nu_d_dot of the filter (61)); the nu history is filled with nu(0), so that
+        nu(t - t_d) = nu(0) for t < t_d; tau(-dt) = 0.
+
+        Args:
+            eta: (M, 3) own poses [m, m, rad].
+            nu: (M, 3) own body velocities [m/s, m/s, rad/s].
+            messages: the messages at t = 0.
+        """
+        m = self.n_followers
+        self._check_messages(messages)
+        eta = _check_state("eta", eta, m)
+        nu = _check_state("nu", nu, m)
+        z1 = coordinate_error(eta, messages)
+        self._nu_d = virtual_control(z1, eta, messages, self._k1).copy()
+        self._nu_hat = nu.copy()
+        self.W_hat = np.zeros_like(self.W_hat)
+        self._nu_hist[:] = nu
+        self._hist_pos = 0
+        self._tau_prev = np.zeros((m, 3))
+        self._ready = True
+
+    def step(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> np.ndarray:
+        """One control period dt_s: return tau, then advance the internal states by forward Euler.
+
+        Args:
+            eta: (M, 3) own measured poses [x, y, psi] (world; m, m, rad).
+            nu: (M, 3) own measured body velocities [u, v, r] (m/s, m/s, rad/s).
+            messages: what the followers receive this step.
+
+        Returns:
+            (M, 3) tau, body frame [N, N, N m] (eq. 63). A fresh array (safe to keep).
+        """
+        if not self._ready:
+            raise RuntimeError(f"{type(self).__name__}.step() called before reset()")
+        m = self.n_followers
+        self._check_messages(messages)
+        eta = _check_state("eta", eta, m)
+        nu = _check_state("nu", nu, m)
+        g = self.gains
+
+        z1 = coordinate_error(eta, messages)  # (58)
+        alpha = virtual_control(z1, eta, messages, self._k1)  # (60')
+        nu_d = self._nu_d
+        nu_d_dot = (alpha - nu_d) / g.gamma_s  # (61)
+        z2 = nu - nu_d  # (62)
+
+        # nu(t - t_d): the ring buffer holds the last n_delay + 1 samples; write now, read the oldest.
+        self._nu_hist[self._hist_pos] = nu
+        nu_delayed = self._nu_hist[(self._hist_pos + 1) % (self.n_delay + 1)]
+        xi = build_xi(nu, nu_delayed, self._tau_prev)  # tau of the previous step: algebraic loop
+        phi = self.features(xi)  # (M, s+1)
+        f_hat = np.einsum("mk,mkj->mj", phi, self.W_hat)  # What^T phi
+        tau = -self._k2 * z2 + self.M_bar * nu_d_dot + f_hat  # (63)
+
+        w_hat_dot, nu_hat_dot = self._adapt(phi=phi, f_hat=f_hat, tau=tau, nu=nu, z2=z2)
+
+        self.z1, self.z2, self.alpha = z1, z2, alpha
+        self.nu_d, self.nu_d_dot = nu_d.copy(), nu_d_dot
+        self.f_hat, self.tau, self.phi = f_hat, tau, phi
+        self.nu_hat = self._nu_hat.copy()
+        self.w_hat_dot_norm = np.sqrt(np.sum(w_hat_dot**2, axis=(1, 2)))
+
+        dt = self.dt_s  # forward Euler
+        self._nu_d = nu_d + dt * nu_d_dot
+        self.W_hat = self.W_hat + dt * w_hat_dot
+        if nu_hat_dot is not None:
+            self._nu_hat = self._nu_hat + dt * nu_hat_dot
+        self._tau_prev = tau
+        self._hist_pos = (self._hist_pos + 1) % (self.n_delay + 1)
+        return tau.copy()
+
+    def _check_messages(self, messages: Messages) -> None:
+        if not isinstance(messages, Messages):
+            raise MessageError(f"messages: expected a Messages instance, got {type(messages).__name__}")
+        if messages.n_followers != self.n_followers:
+            raise MessageError(
+                f"messages.follower_eta: controller built for {self.n_followers} followers, "
+                f"messages carry {messages.n_followers}"
+            )
+
+    @abstractmethod
+    def _adapt(
+        self, *, phi: np.ndarray, f_hat: np.ndarray, tau: np.ndarray, nu: np.ndarray, z2: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Return (What_dot (M, s+1, 3), nuhat_dot (M, 3) or None) for this step."""

@@ -1,0 +1,201 @@
+"""Gains of the containment laws and the configuration of their neural network.
+
+Both are frozen dataclasses that refuse bad values in ``__post_init__`` with a :class:`GainError` whose
+message names the field (``gains.k2: ...``). They are pure data: no numpy state, no randomness (the
+random hidden layer is drawn by :class:`controllers.neural.FeatureMap` from ``NeuralConfig.seed``).
+
+References are to Peng, Wang, Wang, Liu, "Containment control of networked autonomous underwater
+vehicles: A predictor-based neural DSC design", ISA Transactions (2015), and to the project's
+``NOTES.md`` which restates eqs. (58)-(65) with corrected signs.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["GainError", "Gains", "NeuralConfig", "ACTIVATIONS"]
+
+ACTIVATIONS: tuple[str, ...] = ("sigmoid", "tanh", "rbf")
+"""Hidden-layer kinds understood by :class:`controllers.neural.FeatureMap`."""
+
+
+class GainError(ValueError):
+    """A gain, a network setting or a controller choice that cannot be used.
+
+    The message always starts with the dotted name of the offending field, e.g.
+    ``gains.k2: must be > 0 on every axis, got (1000, -1, 160)``.
+    """
+
+
+def _fmt(value: Any) -> str:
+    """Short repr of a user value for an error message."""
+    if isinstance(value, tuple | list):
+        return "(" + ", ".join(_fmt(v) for v in value) + ")"
+    if isinstance(value, float) and value.is_integer() and math.isfinite(value):
+        return str(int(value))
+    return repr(value)
+
+
+def check_scalar(name: str, value: Any, *, strict: bool = True) -> float:
+    """Validate one finite scalar that must be > 0 (``strict``) or >= 0.
+
+    Args:
+        name: dotted field name used in the message (``gains.Gamma``).
+        value: the user value.
+        strict: require > 0 when True, >= 0 when False.
+
+    Returns:
+        ``float(value)``.
+
+    Raises:
+        GainError: not a real number, not finite, or out of range.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise GainError(f"{name}: must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise GainError(f"{name}: must be finite, got {_fmt(value)}")
+    if strict and not v > 0.0:
+        raise GainError(f"{name}: must be > 0, got {_fmt(value)}")
+    if not strict and not v >= 0.0:
+        raise GainError(f"{name}: must be >= 0, got {_fmt(value)}")
+    return v
+
+
+def check_axes(name: str, value: Any, *, n: int = 3) -> tuple[float, ...]:
+    """Validate an ``n``-tuple of finite gains, each > 0 (one per axis u, v, r).
+
+    Args:
+        name: dotted field name used in the message.
+        value: the user value (tuple or list; a numpy array is accepted and converted).
+        n: required length.
+
+    Returns:
+        The value as a tuple of floats.
+
+    Raises:
+        GainError: wrong type or length, a non-finite entry, or an entry <= 0.
+    """
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise GainError(f"{name}: must be a sequence of {n} numbers (u, v, r axes), got {value!r}") from None
+    if len(items) != n:
+        raise GainError(f"{name}: must have {n} entries (u, v, r axes), got {len(items)}: {_fmt(items)}")
+    out = []
+    for x in items:
+        if isinstance(x, bool) or not isinstance(x, int | float) and not hasattr(x, "__float__"):
+            raise GainError(f"{name}: entries must be real numbers, got {_fmt(items)}")
+        out.append(float(x))
+    if not all(math.isfinite(x) for x in out):
+        raise GainError(f"{name}: must be finite on every axis, got {_fmt(items)}")
+    if not all(x > 0.0 for x in out):
+        raise GainError(f"{name}: must be > 0 on every axis, got {_fmt(items)}")
+    return tuple(out)
+
+
+def _check_int(name: str, value: Any, *, minimum: int) -> int:
+    """Validate an integer (Python or numpy, not bool) >= ``minimum``."""
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = operator.index(value)
+    except TypeError:
+        raise GainError(f"{name}: must be an integer >= {minimum}, got {value!r}") from None
+    if v < minimum:
+        raise GainError(f"{name}: must be an integer >= {minimum}, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of the PNDSC/NDSC containment laws, eqs. (58)-(65); the same for every follower.
+
+    Defaults are the paper's Section 5 values. Per-axis gains are the diagonals of the paper's diagonal
+    matrices, ordered (surge u, sway v, yaw r).
+
+    Attributes:
+        k1: kinematic gain of eq. (60') [1/s], diag(k1), shape (3,).
+        k2: velocity-error gain of eq. (63) [N s/m, N s/m, N m s/rad], shape (3,).
+        kappa: extra predictor damping of eq. (64), same units as k2, shape (3,). Remark 6 suggests
+            ``kappa = 2 sqrt(Gamma) - k2`` in the normalised (unit-inertia) case.
+        Gamma: adaptation gain of eqs. (65) / NDSC [dimensionless x units of f per unit of phi], scalar.
+        k_W: leakage (sigma-modification) of the weight update [-]; ``Gamma * k_W`` is the weight decay
+            rate in 1/s (1 /s with the defaults). May be 0 (no leakage).
+        gamma_s: time constant of the first-order command filter of eq. (61) [s].
+    """
+
+    k1: tuple[float, float, float] = (5.0, 5.0, 5.0)
+    k2: tuple[float, float, float] = (1000.0, 1250.0, 160.0)
+    kappa: tuple[float, float, float] = (2000.0, 2500.0, 800.0)
+    Gamma: float = 10000.0
+    k_W: float = 1e-4
+    gamma_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        for field in ("k1", "k2", "kappa"):
+            object.__setattr__(self, field, check_axes(f"gains.{field}", getattr(self, field)))
+        object.__setattr__(self, "Gamma", check_scalar("gains.Gamma", self.Gamma))
+        object.__setattr__(self, "k_W", check_scalar("gains.k_W", self.k_W, strict=False))
+        object.__setattr__(self, "gamma_s", check_scalar("gains.gamma_s", self.gamma_s))
+
+
+@dataclass(frozen=True)
+class NeuralConfig:
+    """The single-hidden-layer network ``f_hat = What^T phi(xi)`` of eqs. (63)-(65).
+
+    ``phi(xi) = [b, phi_1(xi), ..., phi_s(xi)]`` in R^(s+1) with the input
+    ``xi = [1, nu(t), nu(t - t_d), tau(t - dt)]`` in R^10 (Section 4; the tau entry is the previous
+    control step's command because tau(t) itself is what the law is computing). The paper gives neither
+    the size nor the kind of the hidden layer for the AUV example: the defaults below are
+    **reconstructed** and are scenario parameters.
+
+    Input scaling (before the hidden layer): the nu entries are divided by ``nu_scale`` and the tau
+    entries by ``tau_scale``, so that every entry is of order 1 (velocities ~1 m/s and forces ~1000 N
+    otherwise differ by three orders of magnitude). The leading constant 1 is not scaled.
+
+    Attributes:
+        n_hidden: number s of hidden neurons (reconstructed: 24).
+        activation: ``"sigmoid"`` (1/(1+exp(-a x)), Example 1's choice), ``"tanh"`` or ``"rbf"``
+            (Gaussian exp(-|xi' - c|^2 / (2 w^2)) on the 9 scaled nu/tau entries xi').
+        sigmoid_a: slope a of the sigmoid [-] (Example 1: a = 2). Unused by tanh/rbf.
+        bias: the constant b, first entry of phi [-].
+        t_d_s: delay of the nu(t - t_d) input [s], >= 0. The controller rounds it to a whole number
+            ``round(t_d_s / dt_s)`` of control periods (0 means nu(t - t_d) = nu(t)).
+        nu_scale: divisors of (u, v, r) in xi [m/s, m/s, rad/s].
+        tau_scale: divisors of (tau_u, tau_v, tau_r) in xi [N, N, N m].
+        weight_scale: standard deviation of the fixed random hidden-layer input weights [-].
+        rbf_width: width w of the Gaussian units in scaled input units [-] (reconstructed: 1, about
+            the distance from the origin to a centre drawn uniformly in [-1, 1]^9 is sqrt(3)).
+        seed: seed of ``np.random.default_rng`` drawing the fixed hidden layer (weights or centres).
+    """
+
+    n_hidden: int = 24
+    activation: str = "sigmoid"
+    sigmoid_a: float = 2.0
+    bias: float = 1.0
+    t_d_s: float = 0.05
+    nu_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    tau_scale: tuple[float, float, float] = (1000.0, 1000.0, 200.0)
+    weight_scale: float = 1.0
+    rbf_width: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_hidden", _check_int("neural.n_hidden", self.n_hidden, minimum=1))
+        if self.activation not in ACTIVATIONS:
+            raise GainError(f"neural.activation: must be one of {ACTIVATIONS}, got {self.activation!r}")
+        object.__setattr__(self, "sigmoid_a", check_scalar("neural.sigmoid_a", self.sigmoid_a))
+        b = self.bias
+        if isinstance(b, bool) or not isinstance(b, int | float) or not math.isfinite(float(b)):
+            raise GainError(f"neural.bias: must be a finite real number, got {b!r}")
+        object.__setattr__(self, "bias", float(b))
+        object.__setattr__(self, "t_d_s", check_scalar("neural.t_d_s", self.t_d_s, strict=False))
+        object.__setattr__(self, "nu_scale", check_axes("neural.nu_scale", self.nu_scale))
+        object.__setattr__(self, "tau_scale", check_axes("neural.tau_scale", self.tau_scale))
+        object.__setattr__(self, "weight_scale", check_scalar("neural.weight_scale", self.weight_scale))
+        object.__setattr__(self, "rbf_width", check_scalar("neural.rbf_width", self.rbf_width))
+        object.__setattr__(self, "seed", _check_int("neural.seed", self.seed, minimum=0))

@@ -1,0 +1,99 @@
+"""What the followers receive from the network in one control step (Section 2, eqs. 58 and 60').
+
+Nodes are numbered followers first (0..M-1) then leaders (M..M+L-1), as in the paper (followers
+1..M, leaders M+1..N). Follower i may only use row i of the adjacency matrix and the broadcast data of
+the nodes j with ``a_ij != 0``; the laws in :mod:`controllers.dsc` enforce this by masking, so even a
+non-finite value broadcast by a non-neighbour cannot reach follower i's command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MessageError", "Messages"]
+
+
+class MessageError(ValueError):
+    """A message array with the wrong shape or an unusable adjacency matrix; names the field."""
+
+
+def _frozen_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.array(value, dtype=float)  # copy: the caller may reuse its buffers
+    if arr.shape != shape:
+        raise MessageError(f"{name}: expected shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Messages:
+    """What the followers receive in one control step. N = M + L nodes, followers first then leaders.
+
+    Attributes:
+        adjacency: (M, M+L) a_ij >= 0 (1 when follower i receives from node j, or a weight); a_ii = 0.
+            Leaders have no in-neighbours, so their rows are not part of the matrix.
+        follower_eta: (M, 3) poses [x, y, psi] broadcast by the followers (world frame north-east-yaw;
+            m, m, rad).
+        follower_nu: (M, 3) body-frame velocities [u, v, r] broadcast by the followers (m/s, m/s, rad/s).
+        leader_phi: (L, 3) leader poses phi_l = [x, y, psi] (world frame; m, m, rad).
+        leader_phi_dot: (L, 3) leader pose rates phi_dot_l (world frame; m/s, m/s, rad/s).
+
+    The arrays are copied and made read-only. Only the adjacency matrix is required to be finite here;
+    non-finite state values are left to the simulation loop's divergence check (and cannot leak to
+    followers that are not their out-neighbours).
+
+    Raises:
+        MessageError: inconsistent shapes, a negative or non-finite weight, a non-zero diagonal.
+    """
+
+    adjacency: np.ndarray
+    follower_eta: np.ndarray
+    follower_nu: np.ndarray
+    leader_phi: np.ndarray
+    leader_phi_dot: np.ndarray
+
+    def __post_init__(self) -> None:
+        eta = np.asarray(self.follower_eta)
+        phi = np.asarray(self.leader_phi)
+        if eta.ndim != 2 or eta.shape[1] != 3:
+            raise MessageError(f"messages.follower_eta: expected shape (M, 3), got {eta.shape}")
+        if phi.ndim != 2 or phi.shape[1] != 3:
+            raise MessageError(f"messages.leader_phi: expected shape (L, 3), got {phi.shape}")
+        m, n_leaders = eta.shape[0], phi.shape[0]
+        if m < 1:
+            raise MessageError("messages.follower_eta: at least one follower is required")
+        object.__setattr__(self, "follower_eta", _frozen_array("messages.follower_eta", eta, (m, 3)))
+        object.__setattr__(
+            self, "follower_nu", _frozen_array("messages.follower_nu", self.follower_nu, (m, 3))
+        )
+        object.__setattr__(self, "leader_phi", _frozen_array("messages.leader_phi", phi, (n_leaders, 3)))
+        object.__setattr__(
+            self,
+            "leader_phi_dot",
+            _frozen_array("messages.leader_phi_dot", self.leader_phi_dot, (n_leaders, 3)),
+        )
+        a = _frozen_array("messages.adjacency", self.adjacency, (m, m + n_leaders))
+        if not np.all(np.isfinite(a)):
+            raise MessageError("messages.adjacency: weights must be finite")
+        if np.any(a < 0.0):
+            i, j = np.argwhere(a < 0.0)[0]
+            raise MessageError(f"messages.adjacency: weights must be >= 0, got a[{i}, {j}] = {a[i, j]}")
+        diag = np.diagonal(a[:, :m])
+        if np.any(diag != 0.0):
+            i = int(np.flatnonzero(diag)[0])
+            raise MessageError(
+                f"messages.adjacency: a_ii must be 0 (no self-loop), got a[{i}, {i}] = {diag[i]}"
+            )
+        object.__setattr__(self, "adjacency", a)
+
+    @property
+    def n_followers(self) -> int:
+        """M, the number of followers."""
+        return int(self.follower_eta.shape[0])
+
+    @property
+    def n_leaders(self) -> int:
+        """L, the number of leaders."""
+        return int(self.leader_phi.shape[0])
