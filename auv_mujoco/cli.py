@@ -1,0 +1,394 @@
+"""The `auv-mujoco` command line. Turns the library's exceptions into one line and an exit code.
+
+Exit codes: 0 success, 1 a check failed, 2 bad input, 3 the simulation diverged (what was recorded up to
+then is written), 4 an internal error (a bug: please report it with --debug output), 130 interrupted (Ctrl-C;
+what was recorded is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+
+
+class UsageError(Exception):
+    """Bad command-line input (exit 2)."""
+
+
+# ----------------------------------------------------------------------------------------------- helpers
+def _load(args: argparse.Namespace):
+    from auv_mujoco.scenario_io import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    return scenario.with_overrides(
+        controller=getattr(args, "controller", None),
+        duration_s=getattr(args, "duration", None),
+        seed=getattr(args, "seed", None),
+        logging_every=getattr(args, "every", None),
+    )
+
+
+def _default_out(scenario, suffix: str) -> Path:
+    return Path("runs") / f"{scenario.name}-{suffix}"
+
+
+def _say(args: argparse.Namespace, text: str = "") -> None:
+    if not getattr(args, "quiet", False):
+        print(text, flush=True)
+
+
+def _progress(args: argparse.Namespace, scenario, label: str):
+    if getattr(args, "quiet", False):
+        return None
+    from auv_mujoco.progress import ProgressLine
+
+    return ProgressLine(label, scenario.simulation.control_period_s)
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.4g}{(' ' + unit) if unit else ''}"
+    return f"{v}{(' ' + unit) if unit else ''}"
+
+
+SUMMARY_ROWS = (
+    ("status", "status", ""),
+    ("settle time", "settle_time_s", "s"),
+    ("max hull distance after settling", "max_hull_distance_m", "m"),
+    ("max target error after settling", "max_target_error_m", "m"),
+    ("max ||z1|| after settling", "max_z1_norm", ""),
+    ("peak ||tau||", "tau_peak_N", "N"),
+    ("L2 norm of ||tau||", "tau_l2", "N s^0.5"),
+    ("L2 norm of What_dot", "w_hat_dot_l2", ""),
+    ("RMS f_hat - f, transient", "f_rms_error_transient", "N"),
+    ("RMS f_hat - f, after transient", "f_rms_error_after_transient", "N"),
+    ("wall time", "wall_time_s", "s"),
+    ("real-time factor", "real_time_factor", "x"),
+)
+
+
+def summary_table(summaries: dict[str, dict[str, Any]]) -> str:
+    names = list(summaries)
+    w0 = max(len(r[0]) for r in SUMMARY_ROWS)
+    cols = [max(12, len(n)) for n in names]
+    lines = [f"{'':<{w0}}  " + "  ".join(f"{n:>{c}}" for n, c in zip(names, cols, strict=True))]
+    for label, key, unit in SUMMARY_ROWS:
+        cells = [_fmt(summaries[n].get(key), unit) for n in names]
+        lines.append(f"{label:<{w0}}  " + "  ".join(f"{v:>{c}}" for v, c in zip(cells, cols, strict=True)))
+    return "\n".join(lines)
+
+
+def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rrd: Path | None, spawn: bool,
+                        label: str):
+    """Run one scenario, write its run directory (and recording); returns (result, summary, sink)."""
+    from auv_mujoco.outputs import write_run_dir
+    from auv_mujoco.scenario_io import dump_scenario
+    from auv_mujoco.simulation import ClosedLoop
+    from auv_mujoco.summary import compute_summary
+
+    loop = ClosedLoop(scenario)
+    toml_text = dump_scenario(scenario)
+    observers = []
+    sink = None
+    if rrd is not None or spawn:
+        from auv_mujoco.rerun_log import RerunSink
+
+        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=spawn, scenario_text=toml_text)
+        observers.append(sink)
+    result = loop.run(progress=_progress(args, scenario, label), observers=observers)
+    summary = compute_summary(result)
+    write_run_dir(result, out_dir, summary=summary, scenario_toml=toml_text)
+    return result, summary, sink
+
+
+def _status_exit(result) -> int | None:
+    if result.status == "diverged":
+        print(f"auv-mujoco: {result.error} (recorded data kept)", file=sys.stderr)
+        return EXIT_DIVERGED
+    if result.status == "interrupted":
+        print(f"auv-mujoco: {result.error} (recorded data kept)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return None
+
+
+def _rrd_path(args: argparse.Namespace, out_dir: Path) -> Path | None:
+    if getattr(args, "no_rrd", False):
+        return None
+    return Path(args.rrd) if getattr(args, "rrd", None) else out_dir / "recording.rrd"
+
+
+# ----------------------------------------------------------------------------------------------- commands
+def cmd_run(args: argparse.Namespace) -> int:
+    scenario = _load(args)
+    out_dir = Path(args.out) if args.out else _default_out(scenario, scenario.controller.kind)
+    _say(args, f"running {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} s, "
+               f"seed {scenario.simulation.seed}) -> {out_dir}")
+    result, summary, sink = _simulate_and_write(
+        args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=args.spawn, label=scenario.controller.kind)
+    if sink is not None:
+        sink.close()
+    code = _status_exit(result)
+    _say(args, summary_table({scenario.controller.kind: summary}))
+    _say(args, f"wrote {out_dir}/")
+    return EXIT_OK if code is None else code
+
+
+def _junit(path: Path, scenario, results, summary: dict[str, Any]) -> None:
+    import xml.etree.ElementTree as ET
+
+    suite = ET.Element("testsuite", name=f"auv-mujoco check {scenario.name}", tests=str(len(results)),
+                       failures=str(sum(not r.passed for r in results)), time=f"{summary.get('wall_time_s', 0):.3f}")
+    for r in results:
+        case = ET.SubElement(suite, "testcase", classname=f"auv_mujoco.check.{scenario.name}", name=r.name)
+        if not r.passed:
+            fail = ET.SubElement(case, "failure", message=r.line())
+            fail.text = r.line()
+        out = ET.SubElement(case, "system-out")
+        out.text = r.line()
+    ET.ElementTree(ET.Element("testsuites")).getroot().append(suite)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from auv_mujoco.summary import evaluate_checks
+
+    scenario = _load(args)
+    if not scenario.checks:
+        raise UsageError(f"{scenario.source or scenario.name}: checks: the scenario has no [checks] bounds")
+    out_dir = Path(args.out) if args.out else _default_out(scenario, "check")
+    _say(args, f"checking {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} s, "
+               f"seed {scenario.simulation.seed}) -> {out_dir}")
+    result, summary, sink = _simulate_and_write(
+        args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=False, label="check")
+    checks = evaluate_checks(summary, scenario.checks)
+    if sink is not None:
+        for c in checks:
+            sink.event(result.simulated_s, c.line(), "INFO" if c.passed else "ERROR")
+        sink.close()
+    for c in checks:
+        print(c.line())
+    if args.junit:
+        _junit(Path(args.junit), scenario, checks, summary)
+    code = _status_exit(result)
+    if code is not None:
+        return code
+    failed = [c for c in checks if not c.passed]
+    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
+    return EXIT_CHECK_FAILED if failed else EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from auv_mujoco.outputs import write_json
+
+    base = _load(args)
+    out_dir = Path(args.out) if args.out else _default_out(base, "compare")
+    results, summaries = {}, {}
+    worst = None
+    for kind in ("ndsc", "pndsc"):
+        sc = base.with_overrides(controller=kind)
+        _say(args, f"running {sc.name} with {kind} ({sc.simulation.duration_s:g} s, seed {sc.simulation.seed})")
+        rrd = None if args.no_rrd else out_dir / kind / "recording.rrd"
+        result, summary, sink = _simulate_and_write(args, sc, out_dir / kind, rrd=rrd, spawn=False, label=kind)
+        if sink is not None:
+            sink.close()
+        results[kind], summaries[kind] = result, summary
+        worst = worst or _status_exit(result)
+    ratios = {}
+    for key in ("tau_peak_N", "tau_l2", "w_hat_dot_l2", "f_rms_error_transient", "settle_time_s"):
+        a, b = summaries["pndsc"].get(key), summaries["ndsc"].get(key)
+        ratios[key] = (a / b) if (a is not None and b) else None
+    write_json(out_dir / "comparison.json", {"pndsc": summaries["pndsc"], "ndsc": summaries["ndsc"],
+                                            "ratio_pndsc_over_ndsc": ratios})
+    figs = []
+    if not args.no_figures and all(r.arrays["t_s"].size > 1 for r in results.values()):
+        from auv_mujoco.figures import compare_figures
+
+        figs = compare_figures(results, out_dir)
+    _say(args, summary_table(summaries))
+    _say(args, "ratio PNDSC / NDSC: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ratios.items()))
+    _say(args, f"wrote {out_dir}/comparison.json" + (f" and {len(figs)} figures" if figs else ""))
+    return EXIT_OK if worst is None else worst
+
+
+def cmd_example1(args: argparse.Namespace) -> int:
+    from controllers.example1 import Example1Params, run_example1
+
+    from auv_mujoco.outputs import write_json
+
+    out_dir = Path(args.out) if args.out else Path("runs") / "example1"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
+    res = {kind: run_example1(kind, params) for kind in ("pndsc", "ndsc")}
+    import numpy as np
+
+    summary = {}
+    for kind, r in res.items():
+        late = r.t_s >= r.t_s[-1] / 2
+        summary[kind] = {
+            "max_abs_x1_second_half": float(np.max(np.abs(r.x1[late]))),
+            "u_l2": r.l2(r.u),
+            "u_rate_l2": r.l2(r.u_rate()),
+            "u_peak": float(np.max(np.abs(r.u))),
+        }
+    np.savez_compressed(out_dir / "example1.npz", **{f"{k}_{f}": getattr(r, f) for k, r in res.items()
+                                                    for f in ("t_s", "x1", "x2", "u", "f", "f_hat")})
+    write_json(out_dir / "metrics.json", summary)
+    figs = []
+    if not args.no_figures:
+        from auv_mujoco.figures import example1_figures
+
+        figs = example1_figures(res["pndsc"], res["ndsc"], out_dir)
+    for kind, s in summary.items():
+        _say(args, f"{kind:>6}: max |x1| (second half) {s['max_abs_x1_second_half']:.3g}, L2(u) {s['u_l2']:.4g}, "
+                   f"L2(du/dt) {s['u_rate_l2']:.4g}, peak |u| {s['u_peak']:.4g}")
+    _say(args, f"wrote {out_dir}/" + (f" ({len(figs)} figure)" if figs else ""))
+    return EXIT_OK
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    if not path.is_file():
+        raise UsageError(f"{path}: no such recording")
+    from auv_mujoco.rerun_log import replay
+
+    print(replay(path))
+    return EXIT_OK
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from auv_mujoco.scenario_io import load_scenario, shipped_scenarios
+
+    if args.reference:
+        from auv_mujoco.scenario_io import reference_table
+
+        print(reference_table())
+        return EXIT_OK
+    for name in shipped_scenarios():
+        sc = load_scenario(name)
+        print(f"{name:<22} {len(sc.followers):>3} followers, {len(sc.leaders)} leaders, "
+              f"{sc.simulation.duration_s:g} s  {sc.description.splitlines()[0] if sc.description else ''}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="auv-mujoco",
+        description="MuJoCo testbed for containment control of networked AUVs (Peng et al. 2015, PNDSC).",
+        epilog="Exit codes: 0 ok, 1 a check failed, 2 bad input, 3 simulation diverged, 130 interrupted. "
+               "SCENARIO is a path to a .toml file or the name of a shipped scenario (see 'auv-mujoco scenarios').",
+    )
+    p.add_argument("--debug", action="store_true", help="show the full traceback of errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    def scenario_arg(sp, default=None):
+        kw = {"nargs": "?", "default": default} if default else {}
+        sp.add_argument("scenario", metavar="SCENARIO", help="scenario file or shipped name"
+                        + (f" (default: {default})" if default else ""), **kw)
+
+    def common(sp, *, controller=True):
+        if controller:
+            sp.add_argument("--controller", choices=("pndsc", "ndsc"), help="override controller.kind")
+        sp.add_argument("--duration", type=float, metavar="S", help="override simulation.duration_s (seconds)")
+        sp.add_argument("--seed", type=int, metavar="N", help="override simulation.seed")
+        sp.add_argument("--every", type=int, metavar="N", help="override logging.every (keep 1 control step in N)")
+        sp.add_argument("--out", metavar="DIR", help="run directory (default: runs/<scenario>-<what>)")
+        sp.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+
+    r = sub.add_parser("run", help="run a scenario headless and write its run directory",
+                       description="Run a scenario headless: writes trajectory.npz, metrics.json, scenario.toml "
+                                   "and recording.rrd into the run directory and prints a summary table.")
+    scenario_arg(r, "paper")
+    common(r)
+    r.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
+    r.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+    r.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("check", help="run a scenario and check its [checks] bounds (exit 1 if one fails)",
+                       description="Run a scenario and compare its metrics with the scenario's [checks] bounds: "
+                                   "one line per bound, exit 0 when all hold, 1 when any fails.")
+    scenario_arg(c)
+    common(c)
+    c.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report")
+    c.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
+    c.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+    c.set_defaults(func=cmd_check)
+
+    m = sub.add_parser("compare", help="the same scenario and seed under PNDSC and NDSC, side by side",
+                       description="Run the scenario with NDSC and PNDSC (same seed): DIR/ndsc/, DIR/pndsc/, "
+                                   "DIR/comparison.json and the paper's Fig. 3-7 as PNG files.")
+    scenario_arg(m)
+    common(m, controller=False)
+    m.add_argument("--no-rrd", action="store_true", help="do not write Rerun recordings")
+    m.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    m.set_defaults(func=cmd_compare)
+
+    e = sub.add_parser("example1", help="the paper's scalar Example 1 (Section 3), PNDSC vs NDSC",
+                       description="Run Example 1 of the paper (no MuJoCo) with PNDSC and NDSC; writes "
+                                   "example1.npz, metrics.json and the Fig. 1 analogue.")
+    e.add_argument("--duration", type=float, metavar="S", help="simulated time (default 20 s)")
+    e.add_argument("--out", metavar="DIR", help="output directory (default: runs/example1)")
+    e.add_argument("--no-figures", action="store_true", help="do not draw the figure")
+    e.add_argument("--quiet", action="store_true", help="print nothing")
+    e.set_defaults(func=cmd_example1)
+
+    rp = sub.add_parser("replay", help="open a .rrd recording in the Rerun viewer (summary when headless)",
+                        description="Open a recording in the Rerun viewer; with no display, print a one-screen "
+                                    "summary (entities, time range, number of samples).")
+    rp.add_argument("file", metavar="FILE.rrd")
+    rp.set_defaults(func=cmd_replay)
+
+    s = sub.add_parser("scenarios", help="list the shipped scenarios (or print the key reference)",
+                       description="List the shipped scenarios; with --reference, print every scenario key with "
+                                   "its type, default and meaning.")
+    s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
+    s.set_defaults(func=cmd_scenarios)
+
+    extra = getattr(sys.modules[__name__], "_extra_commands", None)
+    if extra:
+        extra(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    from auv_mujoco.errors import ConfigError
+
+    try:
+        return args.func(args)
+    except (ConfigError, UsageError) as e:
+        if args.debug:
+            raise
+        print(f"auv-mujoco: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("auv-mujoco: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as e:  # a bug, not a user mistake
+        if args.debug:
+            raise
+        print(f"auv-mujoco: internal error: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''} "
+              "(run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,145 @@
+"""Summary metrics of a run (metrics.json) and the evaluation of a scenario's [checks] bounds.
+
+All numbers are pure functions of the recorded arrays (auv_mujoco.metrics), so `run`, `check`, `compare`,
+the figures and the tests compute them the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+from auv_mujoco import metrics
+from auv_mujoco.scenario import CHECK_KEYS
+from auv_mujoco.simulation import RunResult
+
+PACKAGES = ("auv-mujoco", "mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
+
+
+def package_versions() -> dict[str, str]:
+    out = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def compute_summary(result: RunResult) -> dict[str, Any]:
+    """The metrics.json dictionary (SI units; None where a value is undefined, e.g. never settled).
+
+    Definitions (README "metrics.json"):
+      settle_time_s: first time after which ||z1|| (all followers stacked) stays below
+        settle_fraction * ||z1(0)||; the "after settling" maxima are taken over [settle_time_s, end].
+      tau_peak_N, tau_l2: peak and truncated L2 norm of ||tau(t)|| (stacked) over the run.
+      w_hat_dot_l2: truncated L2 norm of What_dot, sqrt(sum_i int ||What_dot_i||_F^2 dt).
+      f_rms_error_transient / _after_transient: RMS over followers and axes of f_hat - f over
+        [0, transient_s] and [transient_s, end]; f_rms_* the RMS of f over the same windows (relative errors).
+    """
+    sc, a = result.scenario, result.arrays
+    t = a["t_s"]
+    out: dict[str, Any] = {
+        "scenario": sc.name,
+        "controller": sc.controller.kind,
+        "seed": sc.simulation.seed,
+        "status": result.status,
+        "error": result.error,
+        "duration_s": sc.simulation.duration_s,
+        "simulated_s": result.simulated_s,
+        "steps": result.steps,
+        "samples": int(len(t)),
+        "wall_time_s": result.wall_time_s,
+        "real_time_factor": _finite_or_none(result.real_time_factor),
+        "versions": package_versions(),
+        "n_followers": len(sc.followers),
+        "n_leaders": len(sc.leaders),
+    }
+    if len(t) < 2:
+        return out
+    z1n = metrics.norm_per_sample(a["z1"])
+    settle = metrics.settle_time(z1n, t, sc.metrics.settle_fraction * z1n[0])
+    after = t >= settle if math.isfinite(settle) else np.zeros_like(t, dtype=bool)
+    tau_n = metrics.norm_per_sample(a["tau"])
+    target_err = metrics.target_error(a["eta"], a["target_eta"])
+    w_dot = np.sqrt(np.sum(a["w_hat_dot_norm"] ** 2, axis=1))
+    trans = t <= sc.metrics.transient_s
+    err = a["f_hat"] - a["f"]
+
+    def window_max(x: np.ndarray) -> float | None:
+        return float(np.max(x[after])) if after.any() else None
+
+    def window_rms(x: np.ndarray, mask: np.ndarray) -> float | None:
+        return float(np.sqrt(np.mean(x[mask] ** 2))) if mask.any() else None
+
+    out.update(
+        {
+            "z1_norm_initial": float(z1n[0]),
+            "settle_fraction": sc.metrics.settle_fraction,
+            "settle_time_s": _finite_or_none(settle),
+            "max_hull_distance_m": window_max(a["hull_distance_m"]),
+            "max_target_error_m": window_max(target_err),
+            "max_z1_norm": window_max(z1n),
+            "tau_peak_N": float(np.max(tau_n)),
+            "tau_l2": metrics.l2_norm(tau_n, t),
+            "w_hat_dot_l2": metrics.l2_norm(w_dot, t),
+            "transient_s": sc.metrics.transient_s,
+            "f_rms_transient": window_rms(a["f"], trans),
+            "f_rms_error_transient": window_rms(err, trans),
+            "f_rms_after_transient": window_rms(a["f"], ~trans),
+            "f_rms_error_after_transient": window_rms(err, ~trans),
+        }
+    )
+    return out
+
+
+# the summary key each check bound is compared with
+CHECK_TO_METRIC = {
+    "settle_time_s": "settle_time_s",
+    "max_hull_distance_m": "max_hull_distance_m",
+    "max_target_error_m": "max_target_error_m",
+    "max_z1_norm": "max_z1_norm",
+    "max_tau_norm_N": "tau_peak_N",
+    "max_w_hat_dot_l2": "w_hat_dot_l2",
+}
+assert set(CHECK_TO_METRIC) == set(CHECK_KEYS)
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    name: str
+    measured: float | None
+    limit: float
+    passed: bool
+    note: str = ""
+
+    def line(self) -> str:
+        m = "n/a" if self.measured is None else f"{self.measured:.6g}"
+        mark = "PASS" if self.passed else "FAIL"
+        return f"{mark}  {self.name:<22} measured {m:>12}  limit {self.limit:.6g}" + (
+            f"  ({self.note})" if self.note else ""
+        )
+
+
+def evaluate_checks(summary: dict[str, Any], checks: dict[str, float]) -> list[CheckResult]:
+    """Each bound is an upper limit: measured <= limit. An undefined measurement (a run that never settled,
+    or that stopped early) fails, with the reason."""
+    out = []
+    status = summary.get("status", "ok")
+    for name, limit in checks.items():
+        value = summary.get(CHECK_TO_METRIC[name])
+        if status != "ok":
+            out.append(CheckResult(name, value, limit, False, f"run {status}"))
+        elif value is None:
+            out.append(CheckResult(name, None, limit, False, "never settled"))
+        else:
+            out.append(CheckResult(name, float(value), limit, bool(value <= limit)))
+    return out
