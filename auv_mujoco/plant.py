@@ -59,12 +59,13 @@ class Plant:
     Args:
         scene: composed scene.
         params: true parameters per follower (M).
+        data: an MjData of scene.model to drive (e.g. a dm_control Physics' data); a new one by default.
     """
 
-    def __init__(self, scene: Scene, params: Sequence[VehicleParams]) -> None:
+    def __init__(self, scene: Scene, params: Sequence[VehicleParams], data: mujoco.MjData | None = None) -> None:
         self.scene = scene
         self.model = scene.model
-        self.data = mujoco.MjData(self.model)
+        self.data = mujoco.MjData(self.model) if data is None else data
         self.names = scene.follower_names
         self.n = len(self.names)
         self.fleet = FleetParams.stack(list(params))

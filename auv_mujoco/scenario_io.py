@@ -34,7 +34,7 @@ import re
 import tomllib
 import types
 import typing
-from collections import Counter, OrderedDict
+from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -60,7 +60,7 @@ from auv_mujoco.scenario import (
     SimulationSpec,
 )
 from auv_mujoco.scene import INTEGRATORS, check_name
-from auv_mujoco.trajectories import TRAJECTORY_KINDS, Offset, Trajectory, WaypointSpline
+from auv_mujoco.trajectories import TRAJECTORY_KINDS, Offset, Trajectory
 
 __all__ = [
     "dump_scenario",
@@ -590,28 +590,6 @@ def _follower(
     return FollowerSpec(name=name, eta0=eta0, nu0=nu0, vehicle=vehicle, disturbance=disturbance)
 
 
-# Splines have identity equality (WaypointSpline is eq=False), so the same spline read twice is made the same
-# object: a scenario read back from its own dump then compares equal. Trajectories are immutable.
-_SPLINES: OrderedDict[tuple, WaypointSpline] = OrderedDict()
-_SPLINE_CACHE_SIZE = 128
-
-
-def _spline_key(waypoints: Any, times_s: Any, heading: Any) -> tuple:
-    return (
-        tuple(tuple(float(x) for x in p) for p in np.asarray(waypoints, dtype=float).tolist()),
-        tuple(float(x) for x in np.asarray(times_s, dtype=float).tolist()),
-        None if heading is None else float(heading),
-    )
-
-
-def _remember_spline(key: tuple, spline: WaypointSpline) -> WaypointSpline:
-    _SPLINES[key] = spline
-    _SPLINES.move_to_end(key)
-    while len(_SPLINES) > _SPLINE_CACHE_SIZE:
-        _SPLINES.popitem(last=False)
-    return spline
-
-
 def _own_path(
     t: Mapping[str, Any], path: str, extra_keys: tuple[str, ...]
 ) -> tuple[Trajectory, dict[str, Any]]:
@@ -632,15 +610,7 @@ def _own_path(
             raise _Issue(
                 _join(path, fname), f"required key missing (kind {kind!r} needs {', '.join(required)})"
             )
-    if cls is WaypointSpline:
-        key = _spline_key(params.get("waypoints", ()), params.get("times_s", ()), params.get("heading"))
-        if key in _SPLINES:
-            _SPLINES.move_to_end(key)
-            traj = _SPLINES[key]
-        else:
-            traj = _remember_spline(key, _construct(cls, params, path, (f"{kind}: ",)))
-    else:
-        traj = _construct(cls, params, path, (f"{kind}: ",))
+    traj = _construct(cls, params, path, (f"{kind}: ",))
     return traj, {"kind": kind, **{k: _plain(v) for k, v in params.items()}}
 
 
@@ -828,10 +798,7 @@ def _most_common(items: list[Any], fallback: Any) -> Any:
 def _path_table(traj: Trajectory, leader: str) -> dict[str, Any]:
     for kind, cls in TRAJECTORY_KINDS.items():
         if type(traj) is cls:
-            table = {"kind": kind, **_dc_table(traj)}
-            if cls is WaypointSpline:
-                _remember_spline(_spline_key(traj.waypoints, traj.times_s, traj.heading), traj)
-            return table
+            return {"kind": kind, **_dc_table(traj)}
     raise ConfigError(
         f"leader {leader!r}: a {type(traj).__name__} trajectory has no scenario-file form "
         f"(writable: {', '.join(sorted(TRAJECTORY_KINDS))}, or an Offset of one of them)"

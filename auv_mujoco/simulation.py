@@ -86,9 +86,6 @@ class ClosedLoop:
         dt = sim.control_period_s
         self.dt_s = dt
         self.n_steps = sim.n_control_steps
-        self.disturbance = GaussMarkov(sc.follower_names, [f.disturbance for f in sc.followers], dt_s=dt,
-                                       seed=sim.seed)
-        self.current = Current(sc.current, dt_s=dt, seed=sim.seed) if sc.current.active else None
         self.mass_nominal = self.plant.fleet.mass * np.asarray(sc.controller.nominal_mass_scale)
         try:
             self.controller = make_controller(
@@ -103,81 +100,115 @@ class ClosedLoop:
         phi, phi_dot, _ = evaluate_all(self.trajectories, t_s)
         return phi, phi_dot
 
-    def run(self, *, progress: Progress | None = None, observers: Sequence[Observer] = ()) -> RunResult:
-        """Simulate the whole scenario; never raises for divergence or Ctrl-C (see RunResult.status)."""
-        sc, plant, ctrl = self.scenario, self.plant, self.controller
+    # ------------------------------------------------------------------ stepping API
+    def start(self) -> None:
+        """Reset plant, controller, disturbances and recorder to t = 0 (a scenario can be run many times)."""
+        sc, plant = self.scenario, self.plant
         n, m, nl = self.n_steps, len(sc.followers), len(sc.leaders)
-        sub = sc.simulation.substeps
-        rec = Recorder(n, m, nl, every=sc.logging.every)
-        t_grid = np.arange(n) * self.dt_s
-        phi_all, phi_dot_all = self.leaders_at(t_grid)  # analytic, all at once: (n, L, 3)
-        adjacency = self.graph.adjacency
+        sim = sc.simulation
+        self.disturbance = GaussMarkov(sc.follower_names, [f.disturbance for f in sc.followers],
+                                       dt_s=self.dt_s, seed=sim.seed)
+        self.current = Current(sc.current, dt_s=self.dt_s, seed=sim.seed) if sc.current.active else None
+        self.recorder = Recorder(n, m, nl, every=sc.logging.every)
+        self.t_grid = np.arange(n) * self.dt_s
+        self.phi_all, self.phi_dot_all = self.leaders_at(self.t_grid)  # analytic, all at once: (n, L, 3)
         eta0 = np.array([f.eta0 for f in sc.followers], dtype=float)
         nu0 = np.array([f.nu0 for f in sc.followers], dtype=float)
-        plant.reset(eta0, nu0, phi_all[0] if nl else None)
-        current = self.current
-        v_c = current.velocity_world if current is not None else np.zeros(3)
-        plant.set_current(v_c if current is not None else None)
+        plant.reset(eta0, nu0, self.phi_all[0] if nl else None)
+        self.v_c = self.current.velocity_world if self.current is not None else np.zeros(3)
+        plant.set_current(self.v_c if self.current is not None else None)
         eta, nu = plant.state()
-        ctrl.reset(eta, nu, Messages(adjacency, eta, nu, phi_all[0], phi_dot_all[0]))
-        tau_w = self.disturbance.value
-        status, error, k = "ok", None, 0
-        t_ctrl = t_plant = 0.0
+        self.controller.reset(eta, nu, self.messages(0, eta, nu))
+        self.tau_w = self.disturbance.value
+        self.k = 0
+        self.t_ctrl = self.t_plant = 0.0
+
+    def messages(self, k: int, eta: np.ndarray, nu: np.ndarray) -> Messages:
+        """What the followers receive at control step k (own poses/velocities broadcast, leaders' phi)."""
+        return Messages(self.graph.adjacency, eta, nu, self.phi_all[k], self.phi_dot_all[k])
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.n_steps
+
+    def step(self, tau_fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
+        """One control period: measure, exchange, control, record, step the plant.
+
+        Args:
+            tau_fn: optional hook ``tau_applied = tau_fn(tau_law, eta, nu)`` (e.g. an agent's action, or a
+                residual on top of the law); the law's own command is used when None.
+
+        Raises:
+            DivergenceError: non-finite command or state (the recorder keeps what came before).
+        """
+        k, plant, ctrl, sc = self.k, self.plant, self.controller, self.scenario
+        t0 = time.perf_counter()
+        if len(sc.leaders):
+            plant.set_leaders(self.phi_all[k])
+        eta, nu = plant.state()
+        tau = ctrl.step(eta, nu, self.messages(k, eta, nu))
+        if tau_fn is not None:
+            tau = tau_fn(tau, eta, nu)
+        t1 = time.perf_counter()
+        if not np.isfinite(tau).all():
+            bad = int(np.argmax(~np.isfinite(tau).all(axis=1)))
+            raise DivergenceError(
+                f"simulation diverged at t = {self.t_grid[k]:.3f} s: the command of {sc.follower_names[bad]} "
+                "is not finite", t_s=float(self.t_grid[k]), vehicle=sc.follower_names[bad])
+        rec, tau_w = self.recorder, self.tau_w
+        if rec.wants(k):
+            f = unknown_dynamics(nu, tau, tau_w, plant.fleet, self.mass_nominal, plant.current_body())
+            rec.write(
+                k, t_s=self.t_grid[k], eta=eta, nu=nu, tau=tau, tau_w=tau_w, f=f, f_hat=ctrl.f_hat,
+                z1=ctrl.z1, z2=ctrl.z2, nu_d=ctrl.nu_d, nu_hat=ctrl.nu_hat,
+                w_hat_dot_norm=ctrl.w_hat_dot_norm, leaders_eta=self.phi_all[k],
+                leaders_eta_dot=self.phi_dot_all[k], current_world=self.v_c,
+            )
+        t2 = time.perf_counter()
+        plant.step(tau, tau_w, nstep=sc.simulation.substeps)
+        self.tau_w = self.disturbance.advance()
+        if self.current is not None:
+            self.v_c = self.current.advance()
+            plant.set_current(self.v_c)
+        self.k = k + 1
+        self.t_ctrl += t1 - t0
+        self.t_plant += time.perf_counter() - t2
+
+    def result(self, *, status: str = "ok", error: str | None = None, wall_time_s: float = 0.0) -> RunResult:
+        """The run so far (trimmed arrays plus targets and hull distances)."""
+        arrays = self.recorder.trimmed()
+        arrays.update(derived_signals(arrays, self.graph))
+        return RunResult(
+            scenario=self.scenario, graph=self.graph, arrays=arrays, status=status, error=error,
+            wall_time_s=wall_time_s, steps=self.k, timings_s={"controller": self.t_ctrl, "plant": self.t_plant},
+        )
+
+    def run(self, *, progress: Progress | None = None, observers: Sequence[Observer] = ()) -> RunResult:
+        """Simulate the whole scenario; never raises for divergence or Ctrl-C (see RunResult.status)."""
+        self.start()
+        n = self.n_steps
+        status, error = "ok", None
         wall0 = last = time.perf_counter()
         next_obs = [wall0 + o.interval_s for o in observers]
         try:
-            for k in range(n):
-                t0 = time.perf_counter()
-                if nl:
-                    plant.set_leaders(phi_all[k])
-                eta, nu = plant.state()
-                msgs = Messages(adjacency, eta, nu, phi_all[k], phi_dot_all[k])
-                tau = ctrl.step(eta, nu, msgs)
-                t1 = time.perf_counter()
-                if not np.isfinite(tau).all():
-                    bad = int(np.argmax(~np.isfinite(tau).all(axis=1)))
-                    raise DivergenceError(
-                        f"simulation diverged at t = {t_grid[k]:.3f} s: controller of {sc.follower_names[bad]} "
-                        "produced a non-finite command", t_s=float(t_grid[k]), vehicle=sc.follower_names[bad])
-                if rec.wants(k):
-                    nu_c = plant.current_body()
-                    f = unknown_dynamics(nu, tau, tau_w, plant.fleet, self.mass_nominal, nu_c)
-                    rec.write(
-                        k, t_s=t_grid[k], eta=eta, nu=nu, tau=tau, tau_w=tau_w, f=f, f_hat=ctrl.f_hat,
-                        z1=ctrl.z1, z2=ctrl.z2, nu_d=ctrl.nu_d, nu_hat=ctrl.nu_hat,
-                        w_hat_dot_norm=ctrl.w_hat_dot_norm, leaders_eta=phi_all[k],
-                        leaders_eta_dot=phi_dot_all[k], current_world=v_c,
-                    )
-                t2 = time.perf_counter()
-                plant.step(tau, tau_w, nstep=sub)
-                tau_w = self.disturbance.advance()
-                if current is not None:
-                    v_c = current.advance()
-                    plant.set_current(v_c)
-                t3 = time.perf_counter()
-                t_ctrl += t1 - t0
-                t_plant += t3 - t2
-                if progress is not None and t3 - last > 0.2:
-                    last = t3
-                    progress(k + 1, n, t3 - wall0)
+            while self.k < n:
+                self.step()
+                now = time.perf_counter()
+                if progress is not None and now - last > 0.2:
+                    last = now
+                    progress(self.k, n, now - wall0)
                 for i, o in enumerate(observers):
-                    if t3 >= next_obs[i]:
-                        o.update(rec.arrays, rec.count)
+                    if now >= next_obs[i]:
+                        o.update(self.recorder.arrays, self.recorder.count)
                         next_obs[i] = time.perf_counter() + o.interval_s
-            k = n
         except DivergenceError as e:
             status, error = "diverged", str(e)
         except KeyboardInterrupt:
-            status, error = "interrupted", f"interrupted by the user at t = {k * self.dt_s:.3f} s"
+            status, error = "interrupted", f"interrupted by the user at t = {self.k * self.dt_s:.3f} s"
         wall = time.perf_counter() - wall0
         if progress is not None:
-            progress(k, n, wall)
-        arrays = rec.trimmed()
-        arrays.update(derived_signals(arrays, self.graph))
-        result = RunResult(
-            scenario=sc, graph=self.graph, arrays=arrays, status=status, error=error, wall_time_s=wall,
-            steps=k, timings_s={"controller": t_ctrl, "plant": t_plant},
-        )
+            progress(self.k, n, wall)
+        result = self.result(status=status, error=error, wall_time_s=wall)
         for o in observers:
             o.finish(result)
         return result

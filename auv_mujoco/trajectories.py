@@ -286,6 +286,19 @@ class WaypointSpline(_PlanarPath):
     MIN_SPEED_M_S = 1e-3
     """Smallest speed, m/s, for which the path heading is accepted."""
 
+    def __eq__(self, other: object) -> bool:
+        """Value equality (the arrays and the heading), so that scenarios compare and round-trip."""
+        if not isinstance(other, WaypointSpline):
+            return NotImplemented
+        return (
+            np.array_equal(self.waypoints, other.waypoints)
+            and np.array_equal(self.times_s, other.times_s)
+            and self.heading == other.heading
+        )
+
+    def __hash__(self) -> int:
+        return hash((np.asarray(self.waypoints).tobytes(), np.asarray(self.times_s).tobytes(), self.heading))
+
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the one at fault."""
         try:
