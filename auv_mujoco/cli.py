@@ -356,9 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
     s.set_defaults(func=cmd_scenarios)
 
-    extra = getattr(sys.modules[__name__], "_extra_commands", None)
-    if extra:
-        extra(sub)
+    import importlib
+
+    for module in ("auv_mujoco.bench", "auv_mujoco.sweep"):  # each adds its own subcommand
+        try:
+            importlib.import_module(module).register(sub)
+        except ModuleNotFoundError as e:
+            if e.name != module:
+                raise
     return p
 
 

@@ -23,6 +23,10 @@ def scenarios_dir() -> Path:
     return _data_dir("scenarios")
 
 
+def sweeps_dir() -> Path:
+    return _data_dir("sweeps")
+
+
 def model_path(kind: str) -> Path:
     """Path of a shipped model: `auv` or `leader`."""
     return models_dir() / kind / f"{kind}.xml"
