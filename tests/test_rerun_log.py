@@ -1,0 +1,307 @@
+"""Rerun recordings: entity layout, decimation rate, hull membership, streaming vs one-shot, failed runs.
+
+Every test reads the .rrd back with ``rerun.chunk.RrdReader`` (no viewer, no network).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from auv_mujoco import metrics
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.scenario import (
+    ControllerSpec,
+    FollowerSpec,
+    LeaderSpec,
+    LoggingSpec,
+    Scenario,
+    SimulationSpec,
+)
+from auv_mujoco.simulation import simulate
+from auv_mujoco.trajectories import Offset, make_trajectory
+
+rerun_log = pytest.importorskip("auv_mujoco.rerun_log")
+from rerun.chunk import RrdReader
+
+DURATION_S = 5.0
+RATE_HZ = 50.0
+RERUN_CLI = Path(sys.executable).parent / "rerun"
+
+
+def paper_like(kind: str = "pndsc", duration_s: float = DURATION_S, rate_hz: float = RATE_HZ) -> Scenario:
+    """The paper's Section 5 layout (3 leaders on a sine, 5 followers), short; F5 starts outside the hull."""
+    base = {"start": [0.0, 0.0], "velocity": [0.7, 0.0], "amplitude_m": 8.0, "period_s": 80.0}
+    offsets = {"L1": (6.0, 0.0), "L2": (-4.0, 6.0), "L3": (-4.0, -6.0)}
+    leaders = tuple(LeaderSpec(n, Offset(base=make_trajectory("sine", base), offset_body=o))
+                    for n, o in offsets.items())
+    eta0 = [(-3.0, 2.0, 0.3), (2.0, -3.0, -0.2), (-1.0, -1.0, 0.5), (1.5, 2.5, 0.0),
+            (-7.0, -2.0, -0.4)]  # F5 starts outside
+    followers = tuple(FollowerSpec(f"F{i + 1}", e) for i, e in enumerate(eta0))
+    edges = (("F1", "L1", 1.0), ("F1", "F2", 1.0), ("F2", "L2", 1.0), ("F2", "F3", 1.0), ("F3", "L3", 1.0),
+             ("F3", "F1", 1.0), ("F4", "F1", 1.0), ("F4", "F2", 1.0), ("F5", "F3", 1.0), ("F5", "F4", 1.0),
+             ("F5", "L1", 1.0))
+    return Scenario("paper_short", followers, leaders, edges, controller=ControllerSpec(kind=kind),
+                    simulation=SimulationSpec(duration_s=duration_s, seed=1),
+                    logging=LoggingSpec(rerun_rate_hz=rate_hz))
+
+
+class CountingSink(rerun_log.RerunSink):
+    """A RerunSink that counts the loop's update() calls."""
+
+    n_updates = 0
+
+    def update(self, arrays, n_recorded):
+        self.n_updates += 1
+        super().update(arrays, n_recorded)
+
+
+def read_rrd(path: Path) -> dict[str, dict]:
+    """entity -> {"t": sim_time (s) of the rows, "columns": {name: [values]}, "static": {name: value}}."""
+    out: dict[str, dict] = defaultdict(lambda: {"t": [], "columns": defaultdict(list), "static": {}})
+    for chunk in RrdReader(path).stream():
+        rb = chunk.to_record_batch()
+        e = out[chunk.entity_path]
+        names = [n for n in rb.schema.names if ":" in n]
+        if chunk.is_static:
+            for n in names:
+                e["static"][n] = rb.column(n).to_pylist()[-1]
+            continue
+        e["t"] += list(np.asarray(rb.column("sim_time").cast(pa.int64())) * 1e-9)
+        for n in names:
+            rows = rb.column(n).to_pylist()
+            e["columns"][n] += [r[0] for r in rows] if n.startswith("TextLog:") else rows  # one line per row
+    for e in out.values():  # chunks of one entity may come in any order: sort rows by time
+        order = np.argsort(e["t"], kind="stable")
+        e["t"] = np.asarray(e["t"])[order]
+        for n, v in e["columns"].items():
+            e["columns"][n] = [v[i] for i in order]
+    return dict(out)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """One 5 s paper-like run recorded while it runs (streaming) and once more after the fact (one-shot)."""
+    d = tmp_path_factory.mktemp("rrd")
+    sc = paper_like()
+    sink = CountingSink(sc, None, rrd_path=d / "stream.rrd", interval_s=0.05,
+                        scenario_text="# toml\nname = 'x'\n", recording_id="stream-run")
+    result = simulate(sc, observers=[sink])
+    sink.event(result.simulated_s, "check settle_time_s: PASS", "INFO")  # late event, as the CLI logs checks
+    sink.close()
+    oneshot = rerun_log.write_recording(result, d / "oneshot.rrd", recording_id="oneshot-run",
+                                        events=[(result.simulated_s, "check max_tau_norm_N: FAIL", "ERROR")])
+    slow = rerun_log.write_recording(result, d / "rate20.rrd", rate_hz=20.0)
+    return {"result": result, "sink": sink, "stream": d / "stream.rrd", "oneshot": oneshot, "rate20": slow,
+            "stream_data": read_rrd(d / "stream.rrd"), "oneshot_data": read_rrd(oneshot), "dir": d}
+
+
+def series_entities(names):
+    ents = ["/metrics/z1_norm", "/metrics/tau_norm", "/world/leaders", "/world/hull", "/world/targets"]
+    for n in names:
+        ents += [f"/world/followers/{n}", f"/metrics/hull_distance/{n}", f"/metrics/inside_hull/{n}"]
+        ents += [f"/learning/{n}/{ax}" for ax in "uvr"]
+    return ents
+
+
+def test_entity_layout_and_ids(run):
+    data, sc = run["oneshot_data"], run["result"].scenario
+    expected = set(series_entities(sc.follower_names)) | {"/events", "/scenario"}
+    expected |= {f"/world/followers/{n}/trail" for n in sc.follower_names}
+    assert expected <= set(data), sorted(expected - set(data))
+    reader = RrdReader(run["oneshot"])
+    ids = [(r.application_id, r.recording_id) for r in reader.recordings()]
+    assert ids == [("auv_mujoco", "oneshot-run")]
+    assert len(reader.blueprints()) == 1
+    assert "TextDocument:text" in data["/scenario"]["static"]
+    assert data["/learning/F1/u"]["static"]["SeriesLines:names"] == ["f_u", "f_hat_u"]
+    assert data["/world/leaders"]["static"]["Points2D:labels"] == list(sc.leader_names)
+    assert "name = 'x'" in run["stream_data"]["/scenario"]["static"]["TextDocument:text"][0]
+
+
+@pytest.mark.parametrize("which", ["stream_data", "oneshot_data"])
+def test_samples_follow_the_rate(run, which):
+    data = run[which]
+    n_expected = DURATION_S * RATE_HZ  # 250
+    for ent in series_entities(run["result"].scenario.follower_names):
+        t = data[ent]["t"]
+        assert abs(len(t) - n_expected) <= 1, (ent, len(t))
+        np.testing.assert_allclose(np.diff(t), 1.0 / RATE_HZ, atol=1e-9)  # on the 50 Hz grid
+    assert len(data["/learning/F2/v"]["columns"]["Scalars:scalars"][0]) == 2  # f and f_hat in one row
+
+
+def test_other_rate_changes_the_count(run):
+    data = read_rrd(run["rate20"])
+    for ent in ("/metrics/z1_norm", "/metrics/hull_distance/F3", "/learning/F5/r"):
+        assert abs(len(data[ent]["t"]) - DURATION_S * 20.0) <= 1
+
+
+def test_streaming_and_one_shot_agree(run):
+    assert run["sink"].n_updates >= 3  # the loop really streamed in several pieces
+    s, o = run["stream_data"], run["oneshot_data"]
+    for ent in series_entities(run["result"].scenario.follower_names):
+        np.testing.assert_array_equal(s[ent]["t"], o[ent]["t"])
+    np.testing.assert_array_equal(np.array(s["/metrics/z1_norm"]["columns"]["Scalars:scalars"]),
+                                  np.array(o["/metrics/z1_norm"]["columns"]["Scalars:scalars"]))
+    assert len(s["/world/followers/F1/trail"]["t"]) == len(o["/world/followers/F1/trail"]["t"])
+
+
+def test_values_match_the_run(run):
+    """Logged scalars, positions (east, -north) and hull membership agree with the run's arrays."""
+    a, data = run["result"].arrays, run["stream_data"]
+    t_log = data["/metrics/z1_norm"]["t"]
+    k = np.searchsorted(a["t_s"], t_log - 1e-9)
+    np.testing.assert_allclose(a["t_s"][k], t_log, atol=1e-9)
+    z1 = np.array(data["/metrics/z1_norm"]["columns"]["Scalars:scalars"])[:, 0]
+    np.testing.assert_allclose(z1, metrics.norm_per_sample(a["z1"])[k], rtol=1e-12)
+    n_inside = 0
+    for i, name in enumerate(run["result"].scenario.follower_names):
+        inside = np.array(data[f"/metrics/inside_hull/{name}"]["columns"]["Scalars:scalars"])[:, 0]
+        expect = a["hull_distance_m"][k, i] <= rerun_log.HULL_TOL_M
+        np.testing.assert_array_equal(inside == 1.0, expect)
+        n_inside += int(expect.sum())
+        dist = np.array(data[f"/metrics/hull_distance/{name}"]["columns"]["Scalars:scalars"])[:, 0]
+        np.testing.assert_allclose(dist, a["hull_distance_m"][k, i], rtol=1e-12, atol=1e-12)
+        pos = np.array([p[0] for p in data[f"/world/followers/{name}"]["columns"]["Points2D:positions"]])
+        np.testing.assert_allclose(pos[:, 0], a["eta"][k, i, 1], atol=1e-5)  # east right (float32)
+        np.testing.assert_allclose(pos[:, 1], -a["eta"][k, i, 0], atol=1e-5)  # north up (y-down view)
+        colors = np.array([c[0] for c in data[f"/world/followers/{name}"]["columns"]["Points2D:colors"]])
+        green = (colors >> 8 & 0xFF) > (colors >> 24 & 0xFF)  # packed 0xRRGGBBAA: G > R means inside
+        np.testing.assert_array_equal(green, expect)
+        fu = np.array(data[f"/learning/{name}/u"]["columns"]["Scalars:scalars"])
+        np.testing.assert_allclose(fu[:, 0], a["f"][k, i, 0], rtol=1e-12)
+        np.testing.assert_allclose(fu[:, 1], a["f_hat"][k, i, 0], rtol=1e-12)
+    assert 0 < n_inside < len(k) * len(run["result"].scenario.follower_names)  # both colours occur
+
+
+def test_events(run):
+    texts = run["stream_data"]["/events"]["columns"]["TextLog:text"]
+    assert texts[0].startswith("run start")
+    assert any(x.startswith("run end: status ok") for x in texts)
+    assert any(x.startswith(("settled", "not settled")) for x in texts)
+    assert "check settle_time_s: PASS" in texts
+    o = run["oneshot_data"]["/events"]
+    assert "check max_tau_norm_N: FAIL" in o["columns"]["TextLog:text"]
+    assert "ERROR" in o["columns"]["TextLog:level"]
+    # The settle event sits where the arrays say ||z1|| falls below the fraction for good.
+    a, sc = run["result"].arrays, run["result"].scenario
+    z = metrics.norm_per_sample(a["z1"])
+    ts = metrics.settle_time(z, a["t_s"], sc.metrics.settle_fraction * z[0])
+    ev = [(t, x) for t, x in zip(o["t"], o["columns"]["TextLog:text"], strict=True)
+          if x.startswith("settled")]
+    if np.isfinite(ts):
+        assert len(ev) == 1 and abs(ev[0][0] - ts) < 1e-9
+
+
+def test_event_after_close_raises_and_file_stays_valid(run):
+    with pytest.raises(RuntimeError, match="closed"):
+        run["sink"].event(0.0, "too late")
+    with pytest.raises(ConfigError, match="level"):
+        rerun_log.RerunSink(run["result"].scenario, None, rrd_path=None).event(0.0, "x", "LOUD")
+
+
+@pytest.mark.skipif(not RERUN_CLI.exists(), reason="the rerun CLI is not installed next to python")
+def test_rrd_verify(run):
+    files = [run["stream"], run["oneshot"], run["rate20"]]
+    p = subprocess.run([str(RERUN_CLI), "rrd", "verify", *map(str, files)], check=False,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+
+
+def test_diverged_and_interrupted_runs_still_give_valid_files(run, tmp_path):
+    res = run["result"]
+    k = len(res.arrays["t_s"]) // 2
+    arrays = {n: v[:k].copy() for n, v in res.arrays.items()}
+    arrays["eta"][-1, 2] = np.nan  # the last sample of a diverging run
+    arrays["tau"][-1] = np.inf
+    arrays["hull_distance_m"][-1, 2] = np.nan
+    diverged = dataclasses.replace(res, arrays=arrays, status="diverged", steps=k,
+                                   error="simulation diverged at t = 2.500 s: F3")
+    empty = dataclasses.replace(res, arrays={n: v[:0] for n, v in res.arrays.items()}, status="interrupted",
+                                steps=0, error="interrupted by the user at t = 0.000 s")
+    for name, r in (("diverged", diverged), ("empty", empty)):
+        p = rerun_log.write_recording(r, tmp_path / f"{name}.rrd")
+        data = read_rrd(p)
+        texts = data["/events"]["columns"]["TextLog:text"]
+        assert any(x.startswith(("diverged", "interrupted")) for x in texts), texts
+        if RERUN_CLI.exists():
+            assert subprocess.run([str(RERUN_CLI), "rrd", "verify", str(p)], check=False, capture_output=True,
+                                  timeout=60).returncode == 0
+    d = read_rrd(tmp_path / "diverged.rrd")
+    assert abs(len(d["/metrics/z1_norm"]["t"]) - k / 1000 * RATE_HZ) <= 1  # + the last sample (stop)
+    assert d["/metrics/z1_norm"]["t"][-1] == pytest.approx(arrays["t_s"][-1], abs=1e-9)
+    assert d["/metrics/inside_hull/F3"]["columns"]["Scalars:scalars"][-1] == [0.0]  # NaN distance: outside
+
+
+class Interrupt:
+    """An observer that presses Ctrl-C after its second update."""
+
+    interval_s = 0.05
+    n = 0
+
+    def update(self, arrays, n_recorded):
+        self.n += 1
+        if self.n == 2:
+            raise KeyboardInterrupt
+
+    def finish(self, result):
+        pass
+
+
+def test_really_interrupted_streaming_run(tmp_path):
+    sc = paper_like(duration_s=3.0)
+    sink = rerun_log.RerunSink(sc, None, rrd_path=tmp_path / "int.rrd", interval_s=0.05, close_on_finish=True)
+    result = simulate(sc, observers=[sink, Interrupt()])
+    assert result.status == "interrupted"
+    data = read_rrd(tmp_path / "int.rrd")
+    assert any(x.startswith("interrupted") for x in data["/events"]["columns"]["TextLog:text"])
+    n = len(data["/metrics/z1_norm"]["t"])
+    t = result.arrays["t_s"]
+    ticks = np.floor(t * RATE_HZ + 1e-6)
+    on_grid = len(np.unique(ticks))  # the first sample of each 20 ms tick ...
+    assert n == on_grid + (ticks[-1] == ticks[-2])  # ... plus the last one, where the run stopped
+    if RERUN_CLI.exists():
+        assert subprocess.run([str(RERUN_CLI), "rrd", "verify", str(tmp_path / "int.rrd")],
+                              check=False, capture_output=True, timeout=60).returncode == 0
+
+
+def test_summary_and_headless_replay(run, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    s = rerun_log.summarize_rrd(run["oneshot"])
+    assert "'auv_mujoco'" in s and "'oneshot-run'" in s
+    assert "/learning/<name>/u" in s and "F1, F2, F3, F4, F5" in s and "250" in s
+    assert "0.000 s .. 5.000 s" in s
+    assert rerun_log.replay(run["oneshot"]) == s  # no display: the summary, at once
+    forced = rerun_log.replay(run["oneshot"], spawn_viewer=True)
+    assert "no display" in forced and s in forced
+    with pytest.raises(ConfigError, match="no such file"):
+        rerun_log.summarize_rrd(run["dir"] / "missing.rrd")
+
+
+def test_spawn_without_display_is_graceful(monkeypatch, tmp_path):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    sc = paper_like(duration_s=0.5)
+    sink = rerun_log.RerunSink(sc, None, rrd_path=tmp_path / "s.rrd", spawn=True, close_on_finish=True)
+    assert "no display" in sink.viewer_message
+    simulate(sc, observers=[sink])
+    assert abs(len(read_rrd(tmp_path / "s.rrd")["/metrics/tau_norm"]["t"]) - 25) <= 1
+    nothing = rerun_log.RerunSink(sc, None, rrd_path=None, spawn=True)  # no file, no viewer: a no-op sink
+    simulate(sc, observers=[nothing])
+    nothing.close()
+
+
+def test_plan_convention_and_blueprint():
+    np.testing.assert_allclose(rerun_log.plan_xy(np.array([[3.0, 4.0]])), [[4.0, -3.0]])  # (east, -north)
+    assert rerun_log.default_blueprint(("F1", "F2")) is not None
+    assert rerun_log.default_blueprint() is not None
+    with pytest.raises(ConfigError, match="rate_hz"):
+        rerun_log.RerunSink(paper_like(), None, rrd_path=None, rate_hz=0.0)

@@ -1,0 +1,61 @@
+"""Every shipped scenario runs (short), and passes its own [checks] at full length (slow-marked).
+
+The full-length `auv-mujoco check scenarios/paper.toml` here is the project's CI gate on containment.
+"""
+
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_mujoco.resources import scenarios_dir
+from auv_mujoco.scenario_io import load_scenario, shipped_scenarios
+from auv_mujoco.simulation import simulate
+
+SHIPPED = shipped_scenarios()
+
+
+def test_the_issue_scenarios_are_shipped():
+    assert {"paper", "current", "turning", "large"} <= set(SHIPPED)
+    large = load_scenario("large")
+    assert len(large.followers) >= 20 and len(large.leaders) >= 4
+    from auv_mujoco.network import build_graph
+
+    g = build_graph(large.follower_names, large.leader_names, large.edges)
+    assert g.in_degree.max() <= 2  # sparse
+    assert load_scenario("current").current.active
+    turning = load_scenario("turning")
+    assert all(ld.trajectory.offset_end_body is not None for ld in turning.leaders)  # changes shape
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_runs_briefly(name):
+    sc = load_scenario(name)
+    short = replace(sc, simulation=replace(sc.simulation, duration_s=0.3))
+    result = simulate(short)
+    assert result.status == "ok", result.error
+    a = result.arrays
+    assert np.isfinite(a["eta"]).all() and np.isfinite(a["tau"]).all()
+    assert len(a["t_s"]) == -(-300 // sc.logging.every)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_passes_its_checks_at_full_length(name, tmp_path):
+    sc = load_scenario(name)
+    assert sc.checks, f"{name} has no [checks]"
+    script = Path(sys.executable).parent / "auv-mujoco"
+    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.cli"]
+    target = str(scenarios_dir() / f"{name}.toml") if name == "paper" else name
+    junit = tmp_path / "junit.xml"
+    proc = subprocess.run([*exe, "check", target, "--no-rrd", "--out", str(tmp_path / "run"), "--junit", str(junit)],
+                          capture_output=True, text=True, env={**os.environ, "MUJOCO_GL": "disable"}, timeout=1800)
+    print(proc.stdout)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    suite = ET.parse(junit).getroot()
+    assert suite.get("failures") == "0" and int(suite.get("tests")) == len(sc.checks)
