@@ -206,7 +206,7 @@ def _plot_pair(ax_tr: Axes, ax_all: Axes, curves: Sequence[tuple[np.ndarray, np.
 
 
 def _whole_run_title(what: str, clipped: bool, t_tr_s: float) -> str:
-    return f"{what}, whole run" + (f" (y-range of t >= {t_tr_s:g} s)" if clipped else "")
+    return f"{what}, whole run" + (f" (y-range of t >= {t_tr_s:.3g} s)" if clipped else "")
 
 
 def _check_results(results: Mapping[str, RunResult], what: str) -> list[tuple[str, RunResult]]:
@@ -259,7 +259,7 @@ def figure_example1(pndsc: Example1Result, ndsc: Example1Result, path: Path | st
         for row, (title, ylabel, window, curves) in enumerate(rows):
             ax_tr, ax_all = _pair_axes(fig, gs, row)
             clipped = _plot_pair(ax_tr, ax_all, curves, window)
-            ax_tr.set(title=f"first {window:g} s", ylabel=ylabel)
+            ax_tr.set(title=f"first {window:.3g} s", ylabel=ylabel)
             ax_all.set(title=_whole_run_title(title, clipped, window))
             if row == len(rows) - 1:
                 ax_tr.set_xlabel("time t (s)")
@@ -449,7 +449,7 @@ def figure_learning(result: RunResult, path: Path | str, *, follower: int | str 
             ax_tr, ax_all = _pair_axes(fig, gs, j)
             clipped = _plot_pair(ax_tr, ax_all, [(t, f[:, j], _F_STYLE), (t, fh[:, j], _FHAT_STYLE)], t_tr)
             ax_tr.set(ylabel=f"$f_{axis}$, $\\hat f_{axis}$ ({unit})",
-                      title=f"{what} ({axis}), first {t_tr:g} s")
+                      title=f"{what} ({axis}), first {t_tr:.3g} s")
             ax_all.set(title=_whole_run_title(f"{what} ({axis})", clipped, t_tr))
             if j == len(_AXES) - 1:
                 ax_tr.set_xlabel("time t (s)")
