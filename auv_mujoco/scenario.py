@@ -126,6 +126,110 @@ class MetricsSpec:
             raise ConfigError(f"metrics.transient_s: must be > 0, got {self.transient_s!r}")
 
 
+AGENT_MODES = ("direct", "residual")
+OUT_OF_BOUNDS_POLICIES = ("error", "clip")
+
+
+def _weight(value: object, path: str, *, positive: bool = False) -> None:
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    if not ok or value < 0 or (positive and value == 0):
+        raise ConfigError(f"{path}: must be a finite number {'> 0' if positive else '>= 0'}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """Weights of the learning environment's reward (``auv_mujoco.env``), all finite and >= 0.
+
+    reward = -(hull_distance * mean_i d_hull_i + target_error * mean_i e_i + effort * mean_i
+    ||tau_i / action_limit||^2) - termination * [the episode was terminated], the means over the rewarded
+    followers (the agent's, or all).
+
+    Attributes:
+        hull_distance: weight of the planar distance to the leaders' convex hull (containment error), 1/m.
+        target_error: weight of the planar distance to the containment target phi_d of eq. (8), 1/m.
+        effort: weight of the squared applied thrust, normalised by the action limits (dimensionless).
+        termination: penalty added once when the episode is terminated (divergence, or a follower beyond
+            `terminate_distance_m`), so that ending an episode early never pays.
+        average_over: "agent" (the agent's followers) or "all" (the whole fleet) enter the means.
+    """
+
+    hull_distance: float = 1.0
+    target_error: float = 0.0
+    effort: float = 0.01
+    termination: float = 100.0
+    average_over: str = "agent"
+
+    def __post_init__(self) -> None:
+        for name in ("hull_distance", "target_error", "effort", "termination"):
+            _weight(getattr(self, name), f"agent.reward.{name}")
+        if self.average_over not in ("agent", "all"):
+            raise ConfigError(
+                f"agent.reward.average_over: must be 'agent' or 'all', got {self.average_over!r}"
+            )
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """Who a learning agent drives in ``auv_mujoco.env`` and how (ignored by ``run``).
+
+    Attributes:
+        followers: names of the followers the agent drives (None: every follower); the others keep the
+            configured law.
+        mode: "direct" (the action is the follower's thrust) or "residual" (added to the law's command).
+        action_limit: bound |a| <= limit per body axis [surge N, sway N, yaw N m], > 0.
+        out_of_bounds: "error" (refuse an action beyond the limits) or "clip" (clip it to them).
+        observe_target: whether a follower observes its containment target phi_d (eq. 8).
+        action_period_s: how long an action is held, s; a whole multiple of the control period (None:
+            one control period). The law still runs every control period.
+        terminate_distance_m: end the episode (discount 0) once a rewarded follower is farther than this
+            from the leaders' hull, m (None: never).
+        reward: the reward weights.
+    """
+
+    followers: tuple[str, ...] | None = None
+    mode: str = "direct"
+    action_limit: tuple[float, float, float] = (2000.0, 2000.0, 500.0)
+    out_of_bounds: str = "error"
+    observe_target: bool = False
+    action_period_s: float | None = None
+    terminate_distance_m: float | None = None
+    reward: RewardSpec = field(default_factory=RewardSpec)
+
+    def __post_init__(self) -> None:
+        if self.followers is not None:
+            names = tuple(self.followers)
+            if not names:
+                raise ConfigError("agent.followers: give at least one follower (or leave it out for all)")
+            if not all(isinstance(n, str) for n in names):
+                raise ConfigError(f"agent.followers: expected follower names, got {list(names)!r}")
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ConfigError(f"agent.followers: repeated {', '.join(dup)}")
+            object.__setattr__(self, "followers", names)
+        if self.mode not in AGENT_MODES:
+            raise ConfigError(f"agent.mode: must be one of {', '.join(AGENT_MODES)}, got {self.mode!r}")
+        if self.out_of_bounds not in OUT_OF_BOUNDS_POLICIES:
+            raise ConfigError(
+                f"agent.out_of_bounds: must be one of {', '.join(OUT_OF_BOUNDS_POLICIES)}, "
+                f"got {self.out_of_bounds!r}"
+            )
+        lim = tuple(self.action_limit)
+        if len(lim) != 3:
+            raise ConfigError(
+                f"agent.action_limit: expected 3 numbers [surge N, sway N, yaw N m], got {len(lim)}"
+            )
+        for i, x in enumerate(lim):
+            _weight(x, f"agent.action_limit[{i}]", positive=True)
+        object.__setattr__(self, "action_limit", tuple(float(x) for x in lim))
+        if not isinstance(self.observe_target, bool):
+            raise ConfigError(f"agent.observe_target: expected true or false, got {self.observe_target!r}")
+        for name in ("action_period_s", "terminate_distance_m"):
+            if getattr(self, name) is not None:
+                _weight(getattr(self, name), f"agent.{name}", positive=True)
+        if not isinstance(self.reward, RewardSpec):
+            raise ConfigError(f"agent.reward: expected a RewardSpec, got {type(self.reward).__name__}")
+
+
 CHECK_KEYS = {
     "settle_time_s": "settle time (s) <= bound",
     "max_hull_distance_m": "max distance to the leaders' hull after settling (m) <= bound",
@@ -138,7 +242,7 @@ CHECK_KEYS = {
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole experiment."""
+    """A whole experiment (``agent`` matters only to the learning environment, ``auv_mujoco.env``)."""
 
     name: str
     followers: tuple[FollowerSpec, ...]
@@ -152,6 +256,7 @@ class Scenario:
     metrics: MetricsSpec = field(default_factory=MetricsSpec)
     checks: dict[str, float] = field(default_factory=dict)
     source: str | None = field(default=None, compare=False)
+    agent: AgentSpec = field(default_factory=AgentSpec)
 
     @property
     def follower_names(self) -> tuple[str, ...]:

@@ -21,6 +21,8 @@ Shape of a file (see :func:`reference_table` for every key)::
                              (+ offset_end, morph_start_s, morph_duration_s, heading)
     [network]      edges = ["F1 <- L1", ["F2", "F1", 0.5], ...]
     [controller]   kind, nominal_mass_scale, [controller.gains], [controller.neural]
+    [agent]        followers, mode, action_limit, ... and [agent.reward] (only the learning environment,
+                   auv_mujoco.env, reads them)
 """
 
 from __future__ import annotations
@@ -49,13 +51,17 @@ from auv_mujoco.network import build_graph
 from auv_mujoco.params import VehicleParams
 from auv_mujoco.resources import scenarios_dir
 from auv_mujoco.scenario import (
+    AGENT_MODES,
     CHECK_KEYS,
+    OUT_OF_BOUNDS_POLICIES,
+    AgentSpec,
     CONTROLLER_KINDS,
     ControllerSpec,
     FollowerSpec,
     LeaderSpec,
     LoggingSpec,
     MetricsSpec,
+    RewardSpec,
     Scenario,
     SimulationSpec,
 )
@@ -88,6 +94,7 @@ TOP_KEYS = (
     "logging",
     "metrics",
     "checks",
+    "agent",
 )
 FOLLOWER_KEYS = ("name", "eta0", "nu0", "vehicle", "disturbance")
 SHARED_LEADER_KEYS = ("name", "path", "offset", "offset_end", "morph_start_s", "morph_duration_s", "heading")
@@ -232,6 +239,10 @@ def dump_scenario(scenario: Scenario) -> str:
     doc["metrics"] = _dc_table(s.metrics)
     if s.checks:
         doc["checks"] = {k: float(v) for k, v in s.checks.items()}
+    if s.agent != AgentSpec():  # only the learning environment reads it: written only when set
+        agent = {k: v for k, v in _dc_table(s.agent).items() if k != "reward"}
+        agent["reward"] = _dc_table(s.agent.reward)
+        doc["agent"] = agent
     return toml_dumps(doc)
 
 
@@ -345,6 +356,9 @@ class _Field:
 _CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (SimulationSpec, "integrator"): tuple(INTEGRATORS),
     (NeuralConfig, "activation"): tuple(ACTIVATIONS),
+    (AgentSpec, "mode"): AGENT_MODES,
+    (AgentSpec, "out_of_bounds"): OUT_OF_BOUNDS_POLICIES,
+    (RewardSpec, "average_over"): ("agent", "all"),
 }
 _LABELS = {
     "eta0": "[x, y, psi]",
@@ -354,6 +368,7 @@ _LABELS = {
     "offset_body": "[dx, dy]",
     "offset_end_body": "[dx, dy]",
     "velocity": "[vx, vy]",
+    "action_limit": "[surge N, sway N, yaw N m]",
 }
 
 
@@ -557,6 +572,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
     logging = _section(LoggingSpec, data.get("logging"), "logging", ("logging.",))
     metrics = _section(MetricsSpec, data.get("metrics"), "metrics", ("metrics.",))
     checks = _checks(data.get("checks"))
+    agent = _agent(data.get("agent"), [f.name for f in followers])
     return Scenario(
         name=name,
         followers=followers,
@@ -570,6 +586,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
         metrics=metrics,
         checks=checks,
         source=source,
+        agent=agent,
     )
 
 
@@ -745,6 +762,37 @@ def _controller(value: Any) -> ControllerSpec:
     gains = _section(Gains, t.get("gains"), f"{p}.gains", ("gains.",))
     neural = _section(NeuralConfig, t.get("neural"), f"{p}.neural", ("neural.",))
     return ControllerSpec(kind=kind, gains=gains, neural=neural, nominal_mass_scale=scale)
+
+
+def _agent(value: Any, followers: list[str]) -> AgentSpec:
+    p = "agent"
+    t = _table(value, p)
+    spec = _fields(AgentSpec)
+    _unknown_keys(t, list(spec), p)
+    kwargs: dict[str, Any] = {}
+    for k, v in t.items():
+        kp = _join(p, k)
+        if k == "followers":
+            if not isinstance(v, (list, tuple)):
+                raise _Issue(kp, f"expected an array of follower names, got {_what(v)}")
+            if not v:
+                raise _Issue(kp, "give at least one follower (or leave the key out: every follower)")
+            names: list[str] = []
+            for i, n in enumerate(v):
+                n = _str(n, f"{kp}[{i}]")
+                if n not in followers:
+                    close = difflib.get_close_matches(n, followers, n=1, cutoff=0.6)
+                    hint = f"did you mean {close[0]!r}?" if close else f"followers: {', '.join(followers)}"
+                    raise _Issue(f"{kp}[{i}]", f"unknown follower {n!r} ({hint})")
+                if n in names:
+                    raise _Issue(f"{kp}[{i}]", f"follower {n!r} is listed twice")
+                names.append(n)
+            kwargs[k] = tuple(names)
+        elif k == "reward":
+            kwargs[k] = _section(RewardSpec, v, f"{p}.reward", ("agent.reward.",))
+        else:
+            kwargs[k] = _coerce(v, spec[k], kp)
+    return _construct(AgentSpec, kwargs, p, ("agent.",))
 
 
 def _checks(value: Any) -> dict[str, float]:
@@ -990,6 +1038,27 @@ _DOC: dict[str, dict[str, str]] = {
         "re-simulated).",
         "rerun_rate_hz": "Rate of the Rerun recording, in simulated time, Hz.",
     },
+    "agent": {
+        "followers": "Names of the followers a learning agent drives; absent: every follower. The others "
+        "keep the [controller] law.",
+        "mode": "direct: the action is the follower's body-frame thrust; residual: it is added to the "
+        "law's command.",
+        "action_limit": "Action bound |a| <= limit per axis [surge N, sway N, yaw N m], > 0.",
+        "out_of_bounds": "An action beyond the limits: error (refused with a message) or clip (clipped); "
+        "a non-finite action is always refused.",
+        "observe_target": "true: each agent follower also observes its containment target phi_d (eq. 8).",
+        "action_period_s": "How long an action is held, s; a whole multiple of `control_period_s` that "
+        "divides `duration_s`; absent: one control period.",
+        "terminate_distance_m": "End the episode (discount 0) once a rewarded follower is farther than "
+        "this from the leaders' hull, m; absent: never.",
+    },
+    "reward": {
+        "hull_distance": "Weight of the mean distance to the leaders' convex hull, 1/m.",
+        "target_error": "Weight of the mean planar distance to the containment target phi_d, 1/m.",
+        "effort": "Weight of the mean squared applied thrust ||tau / action_limit||^2 (dimensionless).",
+        "termination": "Penalty when the episode is terminated (divergence or `terminate_distance_m`).",
+        "average_over": "Whose errors enter the means: agent (the agent's followers) or all (the fleet).",
+    },
     "metrics": {
         "settle_fraction": "Settled once ||z1|| stays below settle_fraction * ||z1(0)|| for the rest of "
         "the run.",
@@ -1145,6 +1214,26 @@ def reference_table() -> str:
         "`[controller.neural]`",
         "The single-hidden-layer network (reconstructed defaults: the paper gives none).",
         _rows(NeuralConfig, "neural"),
+    )
+    arows = []
+    for name, f in _fields(AgentSpec).items():
+        if name == "reward":
+            continue
+        if name == "followers":
+            arows.append(_row(name, "array of strings", "absent", _DOC["agent"][name]))
+        else:
+            arows.append(_row(name, _type_text(f, name), _default_text(f), _DOC["agent"][name]))
+    section(
+        "`[agent]`",
+        "The learning environment (`auv_mujoco.env`): which followers an agent drives and how. `run` "
+        "ignores this table.",
+        arows,
+    )
+    section(
+        "`[agent.reward]`",
+        "reward = -(hull_distance * mean d_hull + target_error * mean e_target + effort * mean "
+        "||tau / action_limit||^2) - termination * [terminated]; every weight finite and >= 0.",
+        _rows(RewardSpec, "reward"),
     )
     section("`[logging]`", "What is recorded.", _rows(LoggingSpec, "logging"))
     section("`[metrics]`", "How the summary metrics are defined.", _rows(MetricsSpec, "metrics"))
