@@ -66,7 +66,7 @@ SUMMARY_ROWS = (
     ("settle time", "settle_time_s", "s"),
     ("max hull distance after settling", "max_hull_distance_m", "m"),
     ("max target error after settling", "max_target_error_m", "m"),
-    ("max ||z1|| after settling", "max_z1_norm", ""),
+    ("max ||z1||, steady state", "max_z1_norm", ""),
     ("peak ||tau||", "tau_peak_N", "N"),
     ("L2 norm of ||tau||", "tau_l2", "N s^0.5"),
     ("L2 norm of What_dot", "w_hat_dot_l2", ""),

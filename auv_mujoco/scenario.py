@@ -234,7 +234,7 @@ CHECK_KEYS = {
     "settle_time_s": "settle time (s) <= bound",
     "max_hull_distance_m": "max distance to the leaders' hull after settling (m) <= bound",
     "max_target_error_m": "max planar distance to phi_d after settling (m) <= bound",
-    "max_z1_norm": "max ||z1|| after settling <= bound",
+    "max_z1_norm": "steady-state max ||z1|| over [max(settle time, transient_s), end] <= bound",
     "max_tau_norm_N": "peak ||tau|| over the run (all followers stacked) <= bound",
     "max_w_hat_dot_l2": "truncated L2 norm of What_dot <= bound",
 }

@@ -39,7 +39,10 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
 
     Definitions (README "metrics.json"):
       settle_time_s: first time after which ||z1|| (all followers stacked) stays below
-        settle_fraction * ||z1(0)||; the "after settling" maxima are taken over [settle_time_s, end].
+        settle_fraction * ||z1(0)||; max_hull_distance_m and max_target_error_m are maxima over
+        [settle_time_s, end].
+      max_z1_norm: the steady-state maximum of ||z1|| over [max(settle_time_s, transient_s), end] (after
+        settling it is below the settle threshold by definition, so the steady window is what says more).
       tau_peak_N, tau_l2: peak and truncated L2 norm of ||tau(t)|| (stacked) over the run.
       w_hat_dot_l2: truncated L2 norm of What_dot, sqrt(sum_i int ||What_dot_i||_F^2 dt).
       f_rms_error_transient / _after_transient: RMS over followers and axes of f_hat - f over
@@ -74,8 +77,10 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
     trans = t <= sc.metrics.transient_s
     err = a["f_hat"] - a["f"]
 
-    def window_max(x: np.ndarray) -> float | None:
-        return float(np.max(x[after])) if after.any() else None
+    steady = after & (t >= sc.metrics.transient_s)
+
+    def window_max(x: np.ndarray, mask: np.ndarray = after) -> float | None:
+        return float(np.max(x[mask])) if mask.any() else None
 
     def window_rms(x: np.ndarray, mask: np.ndarray) -> float | None:
         return float(np.sqrt(np.mean(x[mask] ** 2))) if mask.any() else None
@@ -87,7 +92,7 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
             "settle_time_s": _finite_or_none(settle),
             "max_hull_distance_m": window_max(a["hull_distance_m"]),
             "max_target_error_m": window_max(target_err),
-            "max_z1_norm": window_max(z1n),
+            "max_z1_norm": window_max(z1n, steady),
             "tau_peak_N": float(np.max(tau_n)),
             "tau_l2": metrics.l2_norm(tau_n, t),
             "w_hat_dot_l2": metrics.l2_norm(w_dot, t),

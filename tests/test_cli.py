@@ -130,7 +130,7 @@ def test_run_without_scenario_runs_paper(tmp_path):
 
 # ------------------------------------------------------------------------------------------------- check
 def test_check_fails_with_exit_1_on_a_bound_that_is_too_tight(tmp_path):
-    sc = variant(tmp_path, "tight", ("max_z1_norm = 0.08", "max_z1_norm = 1e-9"),
+    sc = variant(tmp_path, "tight", ("max_z1_norm = 0.02", "max_z1_norm = 1e-9"),
                  ("settle_time_s = 10.0", "settle_time_s = 100.0"))
     junit = tmp_path / "report.xml"
     proc = cli("check", sc, "--duration", "2", "--no-rrd", "--out", tmp_path / "c", "--junit", junit)
@@ -146,7 +146,7 @@ def test_check_fails_with_exit_1_on_a_bound_that_is_too_tight(tmp_path):
 
 def test_check_passes_with_exit_0_when_every_bound_holds(tmp_path):
     sc = variant(tmp_path, "loose", ("settle_time_s = 10.0", "settle_time_s = 2.0"),
-                 ("max_z1_norm = 0.08", "max_z1_norm = 0.2"))
+                 ("transient_s = 10.0", "transient_s = 2.0"), ("max_z1_norm = 0.02", "max_z1_norm = 0.05"))
     proc = cli("check", sc, "--duration", "3", "--no-rrd", "--out", tmp_path / "c")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "4 passed, 0 failed" in proc.stdout
@@ -180,8 +180,8 @@ MALFORMED = [
     ("assumption 1", ('"F4 <- F1", "F4 <- F3",\n  "F5 <- F4", "F5 <- L2",', '"F4 <- F5",\n  "F5 <- F4",'), None),
     ("control period", ("control_period_s = 0.001", "control_period_s = 0.0015"), "simulation.control_period_s"),
     ("unknown controller", ('kind = "pndsc"', 'kind = "pid"'), "controller.kind"),
-    ("unknown check", ("max_z1_norm = 0.08", "max_z1_nrom = 0.08"), "checks.max_z1_nrom"),
-    ("negative bound", ("max_z1_norm = 0.08", "max_z1_norm = -1.0"), "checks.max_z1_norm"),
+    ("unknown check", ("max_z1_norm = 0.02", "max_z1_nrom = 0.02"), "checks.max_z1_nrom"),
+    ("negative bound", ("max_z1_norm = 0.02", "max_z1_norm = -1.0"), "checks.max_z1_norm"),
     ("bool for number", ("seed = 1", "seed = true"), "simulation.seed"),
     ("toml syntax", ("seed = 1", "seed = = 1"), "line"),
     ("unknown activation", ('activation = "sigmoid"', 'activation = "relu6"'), "controller.neural.activation"),
@@ -239,7 +239,9 @@ def test_diverging_run_exits_3_and_keeps_what_it_recorded(tmp_path):
 def test_sigint_leaves_a_readable_run_directory(tmp_path):
     out = tmp_path / "i"
     env = {**os.environ, "MUJOCO_GL": "disable"}
-    proc = subprocess.Popen([*_exe(), "run", "paper", "--no-rrd", "--out", str(out), "--quiet"],
+    # long enough (600 s simulated, kept at 10 Hz) that the run cannot end before the signal
+    proc = subprocess.Popen([*_exe(), "run", "paper", "--duration", "600", "--every", "100", "--no-rrd",
+                             "--out", str(out), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     time.sleep(4.0)
     proc.send_signal(signal.SIGINT)
@@ -249,7 +251,7 @@ def test_sigint_leaves_a_readable_run_directory(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     z = np.load(out / "trajectory.npz")
     assert metrics["status"] == "interrupted"
-    assert 0 < len(z["t_s"]) < 80000 and len(z["t_s"]) == metrics["steps"]
+    assert 0 < metrics["steps"] < 600_000 and len(z["t_s"]) == -(-metrics["steps"] // 100)
     assert np.isfinite(z["eta"]).all()
 
 
