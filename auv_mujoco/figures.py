@@ -307,7 +307,7 @@ def figure_formation(result: RunResult, path: Path | str, *, n_snapshots: int = 
             order = [len(snaps) - 1, *range(len(snaps) - 1)]  # the last instant is always labelled
             for j in order:
                 s = snaps[j]
-                poly = _hull_ring(leaders[s, :, :2])
+                poly = metrics.hull_polygon(leaders[s, :, :2])
                 col = plt.cm.Blues(shade[j])
                 ax.fill(poly[:, 1], poly[:, 0], color=col, alpha=0.10, zorder=1)
                 ax.plot(poly[:, 1], poly[:, 0], color=col, lw=1.3, zorder=2)
@@ -351,28 +351,6 @@ def figure_formation(result: RunResult, path: Path | str, *, n_snapshots: int = 
         return _save(fig, path)
 
 
-def _hull_ring(vertices: np.ndarray) -> np.ndarray:
-    """Closed convex hull ring of (L, 2) points [x, y] (monotone chain), for drawing."""
-    v = np.asarray(vertices, dtype=float)
-    v = v[np.isfinite(v).all(axis=1)]
-    if len(v) <= 2:
-        return np.vstack([v, v[:1]]) if len(v) else np.zeros((0, 2))
-    pts = sorted(map(tuple, v))
-
-    def half(seq: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0.0:
-                out.pop()
-            out.append(p)
-        return out
-
-    ring = half(pts)[:-1] + half(pts[::-1])[:-1]
-    return np.array(ring + ring[:1])
-
-
-# ---------------------------------------------------------------------------------------------- Figs. 4, 7
 def _norm_figure(results: Mapping[str, RunResult], path: Path | str, *, signal: str, name: str, symbol: str,
                  unit: str, title: str) -> Path:
     items = _check_results(results, f"figure_{name}")

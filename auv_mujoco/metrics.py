@@ -10,6 +10,7 @@ import itertools
 from functools import lru_cache
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
@@ -220,3 +221,25 @@ def heading_error(eta: np.ndarray, target_eta: np.ndarray) -> np.ndarray:
     """Yaw error psi - psi_d wrapped to (-pi, pi], rad, shape (K, M) for (K, M, 3) poses."""
     e, d = np.asarray(eta, dtype=float), np.asarray(target_eta, dtype=float)
     return wrap_angle(e[..., 2] - d[..., 2])
+
+
+def hull_polygon(vertices: np.ndarray) -> np.ndarray:
+    """The convex hull of (L, 2) planar points as a closed ring (n + 1, 2), counter-clockwise, for drawing.
+
+    Non-finite rows are dropped. Fewer than three points, or collinear ones (for which Qhull has no 2-D hull),
+    give the segment between the two extreme points, closed; no points give an empty (0, 2) array.
+    """
+    v = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    v = v[np.isfinite(v).all(axis=1)]
+    if len(v) == 0:
+        return np.zeros((0, 2))
+    if len(v) == 1:
+        return np.vstack([v, v])
+    try:
+        ring = v[ConvexHull(v).vertices]
+    except (QhullError, ValueError):  # < 3 points, or all on a line: the segment between the extremes
+        d = v - v.mean(axis=0)
+        axis = np.linalg.svd(d, full_matrices=False)[2][0]
+        proj = d @ axis
+        ring = v[[int(np.argmin(proj)), int(np.argmax(proj))]]
+    return np.vstack([ring, ring[:1]])

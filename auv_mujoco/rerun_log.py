@@ -120,27 +120,6 @@ def _heading_vectors(psi: np.ndarray, length_m: float = _ARROW_M) -> np.ndarray:
     return length_m * np.stack([np.sin(psi), -np.cos(psi)], axis=-1)
 
 
-def _hull_polygon(vertices: np.ndarray) -> np.ndarray:
-    """Closed convex hull polygon of (L, 2) points (Andrew's monotone chain); degenerate cases as-is."""
-    v = np.asarray(vertices, dtype=float)
-    if len(v) <= 2 or not np.isfinite(v).all():
-        return v if len(v) <= 1 else np.vstack([v, v[:1]])
-    pts = sorted(map(tuple, v))
-
-    def half(seq: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0.0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(reversed(pts))
-    ring = lower[:-1] + upper[:-1]
-    return np.array(ring + ring[:1])
-
-
 def _time_index(t_s: np.ndarray) -> list[Any]:
     """The ``sim_time`` index column; seconds rounded to whole nanoseconds (Rerun would truncate 4.1 s to
     4.099999999 s)."""
@@ -486,7 +465,7 @@ class RerunSink:
             *rr.Arrows2D.columns(origins=lxy, vectors=_heading_vectors(leaders[..., 2]).reshape(-1, 2)
                                  ).partition([nl] * k),
         ])
-        strips = [plan_xy(_hull_polygon(leaders[j, :, :2])) for j in range(k)]
+        strips = [plan_xy(metrics.hull_polygon(leaders[j, :, :2])) for j in range(k)]
         rec.send_columns("/world/hull", indexes=times,
                          columns=rr.LineStrips2D.columns(strips=strips).partition([1] * k))
         rec.send_columns("/world/targets", indexes=times,

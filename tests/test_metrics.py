@@ -194,3 +194,17 @@ def test_rms_target_and_heading_error() -> None:
     target[0, 1, 2] = -np.pi + 0.1
     np.testing.assert_allclose(target_error(eta, target), [[0.0, 0.0], [5.0, 0.0]])
     np.testing.assert_allclose(heading_error(eta, target), [[0.0, -0.2], [-1.0, 0.0]], atol=1e-12)
+
+
+def test_hull_polygon_is_the_closed_convex_hull() -> None:
+    from auv_mujoco.metrics import hull_polygon
+
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 2.0]])  # (1, 1) is interior
+    ring = hull_polygon(square)
+    assert ring.shape == (5, 2) and np.array_equal(ring[0], ring[-1])
+    x, y = ring[:, 0], ring[:, 1]
+    assert np.isclose(0.5 * np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]), 4.0)  # counter-clockwise, area 4
+    collinear = hull_polygon(np.array([[0.0, 0.0], [1.0, 1.0], [3.0, 3.0]]))
+    assert {tuple(p) for p in collinear} == {(0.0, 0.0), (3.0, 3.0)} and len(collinear) == 3
+    assert hull_polygon(np.array([[1.0, 2.0]])).tolist() == [[1.0, 2.0], [1.0, 2.0]]
+    assert hull_polygon(np.full((3, 2), np.nan)).shape == (0, 2)
