@@ -12,15 +12,22 @@ M = diag(m11, m22, m33). At every evaluation of the dynamics (each of RK4's four
 So MuJoCo's trajectory *is* the solution of eq. (3), independent of m_mj (HYDRO-NOTES.md; not the
 previous-step-acceleration scheme, which is unstable when the added mass exceeds m_mj). tau and tau_w are
 held over each call of `step` (zero-order hold, as a digital controller and a sampled disturbance are).
+
+The callback is compiled C (`auv_mujoco.native`, the same operations in the same order, no Python per RK4
+stage) unless AUV_MUJOCO_NATIVE=0 or no compiler is available; `_ForceInjection` below is the reference it
+reproduces and the fallback.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import time
+from collections.abc import Iterator, Sequence
 
 import mujoco
 import numpy as np
 
+from auv_mujoco import native
 from auv_mujoco.errors import DivergenceError
 from auv_mujoco.frames import body_to_world, wrap_angle, world_to_body
 from auv_mujoco.hydrodynamics import nu_dot
@@ -42,6 +49,15 @@ class _ForceInjection:
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:  # noqa: ARG002
         p = self.p
+        if p.profile:
+            t0 = time.perf_counter()
+            self._forces(p)
+            p._forces_s += time.perf_counter() - t0
+        else:
+            self._forces(p)
+
+    @staticmethod
+    def _forces(p: Plant) -> None:
         q, qd = p._qpos3(), p._qvel3()
         psi = q[:, 2]
         nu = world_to_body(psi, qd)
@@ -75,9 +91,13 @@ class Plant:
             raise ValueError("the AUV model must have its centre of mass on the yaw axis (body ipos = 0)")
         # MuJoCo's own rigid-body mass, read from the compiled model (so the injection is exact for any value)
         self._mj_mass = np.stack([m.body_mass[hb], m.body_mass[hb], m.body_inertia[hb, 2]], axis=1)
+        # written in place only: the native callback reads these buffers
         self.tau = np.zeros((self.n, 3))
         self.tau_w = np.zeros((self.n, 3))
         self._current_world: np.ndarray | None = None
+        self._current_buf = np.zeros(3)
+        self._profile = False
+        self._forces_s = 0.0
         d = self.data
         if scene.contiguous:
             q3, v3, f3 = (d.qpos.reshape(self.n, 3), d.qvel.reshape(self.n, 3), d.qfrc_applied.reshape(self.n, 3))
@@ -96,7 +116,35 @@ class Plant:
                 d.qfrc_applied[da] = f
 
         self._write_qfrc = write
-        self._callback = _ForceInjection(self)
+        lib = native.library()
+        self._native = native.PlantBinding(lib, self) if lib is not None else None
+        self._callback = self._native.callback if self._native is not None else _ForceInjection(self)
+
+    @property
+    def native(self) -> bool:
+        """True when the forces are injected by the compiled callback."""
+        return self._native is not None
+
+    @property
+    def profile(self) -> bool:
+        """Time the force callback (see `forces_s`); off by default."""
+        return self._profile
+
+    @profile.setter
+    def profile(self, on: bool) -> None:
+        self._profile = bool(on)
+        if self._native is not None:
+            self._native.struct.profile = int(self._profile)
+
+    @property
+    def forces_s(self) -> float:
+        """Wall time spent computing the injected forces while `profile` was on, s."""
+        return self._native.struct.forces_s if self._native is not None else self._forces_s
+
+    def reset_forces_timer(self) -> None:
+        self._forces_s = 0.0
+        if self._native is not None:
+            self._native.struct.forces_s = 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -164,6 +212,10 @@ class Plant:
     def set_current(self, velocity_world: np.ndarray | None) -> None:
         """World-frame current V_c = [vx, vy, 0] (m/s), or None for still water; held until changed."""
         self._current_world = None if velocity_world is None else np.asarray(velocity_world, dtype=float)
+        if self._current_world is not None:
+            self._current_buf[:] = self._current_world
+        if self._native is not None:
+            self._native.set_current(self._current_world is not None)
 
     def step(self, tau: np.ndarray, tau_w: np.ndarray, nstep: int = 1) -> None:
         """Advance nstep physics steps with tau (M, 3) body-frame thrust and tau_w (M, 3) held constant.
@@ -175,21 +227,36 @@ class Plant:
         self.tau_w[:] = tau_w
         t0 = self.t_s
         before = [self.data.warning[w].number for w in _BAD_WARNINGS]
-        mujoco.set_mjcb_control(self._callback)
-        try:
+        with self.callback_installed():
             mujoco.mj_step(self.model, self.data, nstep)
-        finally:
-            mujoco.set_mjcb_control(None)
         warned = any(self.data.warning[w].number != b for w, b in zip(_BAD_WARNINGS, before, strict=True))
         q, v = self._qpos3(), self._qvel3()
         if warned or not (np.isfinite(q).all() and np.isfinite(v).all()):
-            bad = ~(np.isfinite(q).all(axis=1) & np.isfinite(v).all(axis=1))
-            if not bad.any():
-                bad = np.abs(v).max(axis=1) == np.abs(v).max()
-            who = self.names[int(np.argmax(bad))]
-            raise DivergenceError(
-                f"simulation diverged at t = {t0:.3f} s: vehicle {who} has a non-finite or exploding state"
-                + (" (MuJoCo warning)" if warned else ""),
-                t_s=t0,
-                vehicle=who,
-            )
+            self._raise_diverged(t0, warned)
+
+    @contextlib.contextmanager
+    def callback_installed(self) -> Iterator[None]:
+        """Install the force callback for this plant around a block of mj_step calls (removed on exit)."""
+        nat = self._native
+        previous = nat.activate() if nat is not None else None
+        mujoco.set_mjcb_control(self._callback)
+        try:
+            yield
+        finally:
+            mujoco.set_mjcb_control(None)
+            if nat is not None:
+                nat.restore(previous)
+
+    def _raise_diverged(self, t0: float, warned: bool) -> None:
+        """Raise the DivergenceError of a step that started at t0 (s), naming the vehicle."""
+        q, v = self._qpos3(), self._qvel3()
+        bad = ~(np.isfinite(q).all(axis=1) & np.isfinite(v).all(axis=1))
+        if not bad.any():
+            bad = np.abs(v).max(axis=1) == np.abs(v).max()
+        who = self.names[int(np.argmax(bad))]
+        raise DivergenceError(
+            f"simulation diverged at t = {t0:.3f} s: vehicle {who} has a non-finite or exploding state"
+            + (" (MuJoCo warning)" if warned else ""),
+            t_s=t0,
+            vehicle=who,
+        )

@@ -1,6 +1,16 @@
 """The closed loop: leaders move, followers measure and exchange, controllers compute tau, the plant steps.
 
 This module only wires the parts (DESIGN.md); it knows no file format, no plotting and no Rerun.
+
+Two implementations of the same loop body, bit for bit (tests/test_native.py):
+
+* the reference, in Python: `ClosedLoop._step_python` with the numpy controller and `Plant.step`;
+* the native one (`auv_mujoco.native`): the same body in C. `step()` makes one C call per control step (two
+  with a ``tau_fn`` hook, which acts between the law and the plant); `run()` makes one C call per block of
+  control steps, with the disturbances of the block drawn beforehand from the same generators.
+
+The native loop is used when the library is available and the controller is a PNDSC/NDSC it implements
+(AUV_MUJOCO_NATIVE=0 selects the reference; AUV_MUJOCO_NATIVE=forces keeps only the native force callback).
 """
 
 from __future__ import annotations
@@ -16,6 +26,7 @@ from controllers import make_controller
 from controllers.gains import GainError
 from controllers.messages import Messages
 
+from auv_mujoco import native
 from auv_mujoco.currents import Current
 from auv_mujoco.disturbances import GaussMarkov
 from auv_mujoco.errors import ConfigError, DivergenceError
@@ -27,6 +38,18 @@ from auv_mujoco.scenario import Scenario
 from auv_mujoco.scene import build_scene
 from auv_mujoco.trajectories import evaluate_all
 
+TIMING_KEYS = ("controller", "recording", "plant", "forces", "disturbances", "loop")
+"""RunResult.timings_s: wall time (s) spent in the leaders + measurement + law ("controller"), the recorder
+("recording"), the plant step including the force callback ("plant"), the force callback alone ("forces",
+a part of "plant"; measured only when ClosedLoop.profile is on, else 0), drawing the disturbances and the
+current ("disturbances"), and the rest of the loop ("loop": Python overhead, progress and observers)."""
+
+_BLOCK_MIN, _BLOCK_MAX, _BLOCK_WALL_S = 16, 4096, 0.05
+"""run(): control steps per native call, adapted so that one call takes about _BLOCK_WALL_S of wall time."""
+
+OBSERVER_PIECES = 16
+"""run(): observers are updated at least this many times over a run, however fast it goes."""
+
 Progress = Callable[[int, int, float], None]
 """progress(step, n_steps, wall_elapsed_s), called about every 0.2 s of wall time."""
 
@@ -34,9 +57,10 @@ Progress = Callable[[int, int, float], None]
 class Observer(Protocol):
     """A sink fed while the run goes on (e.g. a live Rerun stream), without the loop knowing what it does.
 
-    update() is called about every `interval_s` of wall time with the recorder's (growing) arrays and the
-    number of samples written so far; finish() once at the end with the complete result (also after a
-    divergence or Ctrl-C).
+    update() is called about every `interval_s` of wall time, and at least every 1/OBSERVER_PIECES of the run
+    (so that a sink sees a fast run in pieces too), with the recorder's (growing) arrays and the number of
+    samples written so far; finish() once at the end with the complete result (also after a divergence or
+    Ctrl-C).
     """
 
     interval_s: float
@@ -95,6 +119,10 @@ class ClosedLoop:
         except GainError as e:
             raise ConfigError(str(e)) from e
         self.trajectories = [ld.trajectory for ld in sc.leaders]
+        self.profile = False
+        """Time the force callback too (RunResult.timings_s["forces"]); costs a little, used by bench."""
+        self._fast: native.LoopBinding | None = None
+        self._timings = dict.fromkeys(TIMING_KEYS, 0.0)
 
     def leaders_at(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         phi, phi_dot, _ = evaluate_all(self.trajectories, t_s)
@@ -121,7 +149,33 @@ class ClosedLoop:
         self.controller.reset(eta, nu, self.messages(0, eta, nu))
         self.tau_w = self.disturbance.value
         self.k = 0
-        self.t_ctrl = self.t_plant = 0.0
+        self._timings = dict.fromkeys(TIMING_KEYS, 0.0)
+        plant.profile = self.profile
+        plant.reset_forces_timer()
+        self._fast = self._native_loop()
+
+    def _native_loop(self) -> native.LoopBinding | None:
+        lib = native.library() if native.native_mode() == "all" else None
+        if lib is None or self.plant._native is None or native.controller_unsupported(self.controller):
+            return None
+        return native.LoopBinding(lib, self, max_block=_BLOCK_MAX)
+
+    @property
+    def t_ctrl(self) -> float:
+        """Wall time in the controller so far, s (timings()["controller"])."""
+        return self.timings()["controller"]
+
+    @property
+    def t_plant(self) -> float:
+        """Wall time in the plant step so far, s (timings()["plant"])."""
+        return self.timings()["plant"]
+
+    @property
+    def native(self) -> str:
+        """What runs in C: "loop" (law, record and plant), "forces" (the force callback only) or "none"."""
+        if self._fast is not None:
+            return "loop"
+        return "forces" if self.plant.native else "none"
 
     def messages(self, k: int, eta: np.ndarray, nu: np.ndarray) -> Messages:
         """What the followers receive at control step k (own poses/velocities broadcast, leaders' phi)."""
@@ -141,6 +195,13 @@ class ClosedLoop:
         Raises:
             DivergenceError: non-finite command or state (the recorder keeps what came before).
         """
+        if self._fast is not None:
+            self._step_native(tau_fn)
+        else:
+            self._step_python(tau_fn)
+
+    def _step_python(self, tau_fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None) -> None:
+        """The reference loop body (numpy law, Plant.step)."""
         k, plant, ctrl, sc = self.k, self.plant, self.controller, self.scenario
         t0 = time.perf_counter()
         if len(sc.leaders):
@@ -148,13 +209,11 @@ class ClosedLoop:
         eta, nu = plant.state()
         tau = ctrl.step(eta, nu, self.messages(k, eta, nu))
         if tau_fn is not None:
-            tau = tau_fn(tau, eta, nu)
+            tau = _applied(tau_fn(tau, eta, nu), tau.shape)
         t1 = time.perf_counter()
         if not np.isfinite(tau).all():
-            bad = int(np.argmax(~np.isfinite(tau).all(axis=1)))
-            raise DivergenceError(
-                f"simulation diverged at t = {self.t_grid[k]:.3f} s: the command of {sc.follower_names[bad]} "
-                "is not finite", t_s=float(self.t_grid[k]), vehicle=sc.follower_names[bad])
+            self._timings["controller"] += t1 - t0
+            self._raise_bad_command(k, int(np.argmax(~np.isfinite(tau).all(axis=1))))
         rec, tau_w = self.recorder, self.tau_w
         if rec.wants(k):
             f = unknown_dynamics(nu, tau, tau_w, plant.fleet, self.mass_nominal, plant.current_body())
@@ -165,14 +224,97 @@ class ClosedLoop:
                 leaders_eta_dot=self.phi_dot_all[k], current_world=self.v_c,
             )
         t2 = time.perf_counter()
-        plant.step(tau, tau_w, nstep=sc.simulation.substeps)
+        try:
+            plant.step(tau, tau_w, nstep=sc.simulation.substeps)
+        finally:
+            t3 = time.perf_counter()
+            self._timings["controller"] += t1 - t0
+            self._timings["recording"] += t2 - t1
+            self._timings["plant"] += t3 - t2
+        self._advance_inputs()
+        self.k = k + 1
+        self._timings["disturbances"] += time.perf_counter() - t3
+
+    def _advance_inputs(self) -> None:
         self.tau_w = self.disturbance.advance()
         if self.current is not None:
             self.v_c = self.current.advance()
-            plant.set_current(self.v_c)
+            self.plant.set_current(self.v_c)
+
+    def _step_native(self, tau_fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None) -> None:
+        """The loop body in C: one call, or two with tau_fn acting between the law and the plant."""
+        fast, k = self._fast, self.k
+        assert fast is not None
+        if k >= self.n_steps:
+            raise IndexError(f"ClosedLoop.step: the run is over (k = {k} = n_steps); call start() to run again")
+        fast.tau_w_seq[0] = self.tau_w
+        if fast.current_seq is not None:
+            fast.current_seq[0] = self.v_c
+        fast.struct.seq_k0 = k
+        if tau_fn is None:
+            status = fast.run(k, k + 1)
+        else:
+            fast.control(k)
+            t0 = time.perf_counter()
+            tau = _applied(tau_fn(fast.tau_law.copy(), fast.eta.copy(), fast.nu.copy()), fast.tau_law.shape)
+            fast.tau_applied[...] = tau
+            self._timings["controller"] += time.perf_counter() - t0
+            status = fast.finish(k, fast.tau_applied)
+        self.recorder.count = int(fast.struct.rec_count)
+        if status:
+            self._raise_native(status, k)
+        t0 = time.perf_counter()
+        self._advance_inputs()
         self.k = k + 1
-        self.t_ctrl += t1 - t0
-        self.t_plant += time.perf_counter() - t2
+        self._timings["disturbances"] += time.perf_counter() - t0
+
+    def _sync_native(self) -> None:
+        """Step counter and recorder count from the C loop (idempotent: also after a Ctrl-C mid-update)."""
+        if self._fast is not None:
+            self.k = int(self._fast.struct.k_done)
+            self.recorder.count = int(self._fast.struct.rec_count)
+
+    def _raise_native(self, status: int, k: int) -> None:
+        fast = self._fast
+        assert fast is not None
+        if status == 1:
+            self._raise_bad_command(k, int(fast.struct.bad))
+        self.plant._raise_diverged(float(fast.struct.t_before), bool(fast.struct.warned))
+
+    def _raise_bad_command(self, k: int, bad: int) -> None:
+        names = self.scenario.follower_names
+        raise DivergenceError(
+            f"simulation diverged at t = {self.t_grid[k]:.3f} s: the command of {names[bad]} "
+            "is not finite", t_s=float(self.t_grid[k]), vehicle=names[bad])
+
+    def _run_block(self, n_block: int) -> None:
+        """Control steps k .. k + n_block - 1 in one native call (no tau_fn)."""
+        fast, k0 = self._fast, self.k
+        assert fast is not None
+        k1 = min(self.n_steps, k0 + n_block)
+        b = k1 - k0
+        t0 = time.perf_counter()
+        fast.tau_w_seq[0] = self.tau_w
+        _advance_many(self.disturbance, fast.tau_w_seq[1:b])
+        if fast.current_seq is not None:
+            fast.current_seq[0] = self.v_c
+            for i in range(1, b):
+                fast.current_seq[i] = self.current.advance()
+        fast.struct.seq_k0 = k0
+        self._timings["disturbances"] += time.perf_counter() - t0
+        try:
+            status = fast.run(k0, k1)
+        finally:
+            self._sync_native()
+        if status:
+            j = self.k - k0
+            self.tau_w = fast.tau_w_seq[j].copy()
+            if fast.current_seq is not None:
+                self.v_c = fast.current_seq[j].copy()
+            self._raise_native(status, self.k)
+        t0 = time.perf_counter()
+        self._advance_inputs()
+        self._timings["disturbances"] += time.perf_counter() - t0
 
     def result(self, *, status: str = "ok", error: str | None = None, wall_time_s: float = 0.0) -> RunResult:
         """The run so far (trimmed arrays plus targets and hull distances)."""
@@ -180,8 +322,20 @@ class ClosedLoop:
         arrays.update(derived_signals(arrays, self.graph))
         return RunResult(
             scenario=self.scenario, graph=self.graph, arrays=arrays, status=status, error=error,
-            wall_time_s=wall_time_s, steps=self.k, timings_s={"controller": self.t_ctrl, "plant": self.t_plant},
+            wall_time_s=wall_time_s, steps=self.k, timings_s=self.timings(wall_time_s),
         )
+
+    def timings(self, wall_time_s: float | None = None) -> dict[str, float]:
+        """Wall time per part of the loop so far, s (TIMING_KEYS); "loop" is the rest of wall_time_s."""
+        t = dict(self._timings)
+        if self._fast is not None:
+            for key, v in self._fast.timings().items():  # the C loop's own timers (since start())
+                t[key] += v
+        t["forces"] = self.plant.forces_s if self.profile else 0.0
+        if wall_time_s is not None:
+            t["loop"] = max(0.0, wall_time_s - sum(t[k] for k in ("controller", "recording", "plant",
+                                                                  "disturbances")))
+        return t
 
     def run(self, *, progress: Progress | None = None, observers: Sequence[Observer] = ()) -> RunResult:
         """Simulate the whole scenario; never raises for divergence or Ctrl-C (see RunResult.status)."""
@@ -190,20 +344,33 @@ class ClosedLoop:
         status, error = "ok", None
         wall0 = last = time.perf_counter()
         next_obs = [wall0 + o.interval_s for o in observers]
+        piece = max(1, -(-n // OBSERVER_PIECES))
+        next_piece = piece if observers else n + 1
+        block = _BLOCK_MIN
         try:
             while self.k < n:
-                self.step()
+                if self._fast is not None:
+                    k0, t_block = self.k, time.perf_counter()
+                    self._run_block(min(block, max(1, next_piece - k0)))
+                    per_step = (time.perf_counter() - t_block) / max(1, self.k - k0)
+                    block = int(min(_BLOCK_MAX, 4 * block, max(_BLOCK_MIN, _BLOCK_WALL_S / max(per_step, 1e-9))))
+                else:
+                    self.step()
                 now = time.perf_counter()
                 if progress is not None and now - last > 0.2:
                     last = now
                     progress(self.k, n, now - wall0)
+                due = self.k >= next_piece
+                if due:
+                    next_piece = (self.k // piece + 1) * piece
                 for i, o in enumerate(observers):
-                    if now >= next_obs[i]:
+                    if due or now >= next_obs[i]:
                         o.update(self.recorder.arrays, self.recorder.count)
                         next_obs[i] = time.perf_counter() + o.interval_s
         except DivergenceError as e:
             status, error = "diverged", str(e)
         except KeyboardInterrupt:
+            self._sync_native()
             status, error = "interrupted", f"interrupted by the user at t = {self.k * self.dt_s:.3f} s"
         wall = time.perf_counter() - wall0
         if progress is not None:
@@ -212,6 +379,39 @@ class ClosedLoop:
         for o in observers:
             o.finish(result)
         return result
+
+
+def _applied(tau: object, shape: tuple[int, ...]) -> np.ndarray:
+    """The command a tau_fn hook returned, as a float array of the law's shape."""
+    out = np.asarray(tau, dtype=float)
+    if out.shape != shape:
+        raise ValueError(f"tau_fn must return an array of shape {shape}, got {out.shape}")
+    return out
+
+
+def _advance_many(disturbance: object, out: np.ndarray) -> None:
+    """out[i] = disturbance.advance() for every i, in one pass over GaussMarkov's pre-drawn block buffer.
+
+    Same values and the same generator state as calling advance() len(out) times (tests/test_native.py); any
+    other disturbance object is simply advanced one step at a time.
+    """
+    n = len(out)
+    if type(disturbance) is not GaussMarkov or not all(
+        hasattr(disturbance, a) for a in ("_k", "_block", "_buf", "_dev_buf", "_refill")
+    ):
+        for i in range(n):
+            out[i] = disturbance.advance()  # type: ignore[attr-defined]
+        return
+    d, i = disturbance, 0
+    while i < n:
+        if d._k >= d._block:
+            d._refill()
+        take = min(n - i, d._block - d._k)
+        out[i:i + take] = d._buf[d._k:d._k + take]
+        d._k += take
+        d._x = d._buf[d._k - 1].copy()
+        d._dev = d._dev_buf[d._k - 1]
+        i += take
 
 
 def simulate(

@@ -1,0 +1,609 @@
+/* Native hot path of the closed loop: the eq. (3) force injection (an mjcb_control callback), the PNDSC/NDSC
+ * containment law (eqs. 58-65) and a loop that runs many control steps per call from Python.
+ *
+ * Every function here is a transcription of a numpy reference, operation for operation and in the same order:
+ *   auv_forces      <- auv_mujoco.plant._ForceInjection.__call__ (and auv_mujoco.hydrodynamics.nu_dot)
+ *   auv_ctrl_step   <- controllers.dsc.NeuralDSC.step with controllers.pndsc / controllers.ndsc._adapt
+ *   auv_loop_*      <- auv_mujoco.simulation.ClosedLoop.step (leaders, measurement, law, record, plant step)
+ * Sums run in numpy's order (sequential over neighbours, inputs and features; numpy's pairwise sum for the
+ * contiguous reductions), the build disables floating-point contraction (-ffp-contract=off), and the
+ * transcendental functions are numpy's own float64 inner loops when auv_mujoco.native could validate them
+ * (libm otherwise). The result is the reference's, bit for bit, when those loops are used.
+ *
+ * The Python side (auv_mujoco/native.py) owns every buffer; the structs below only point into numpy arrays.
+ * Their layout is mirrored by ctypes structures there and checked at load time through auv_sizeof().
+ */
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+#include <time.h>
+
+#include <mujoco/mujoco.h>
+
+#define AUV_ABI 1
+
+typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
+
+/* One float64 -> float64 elementwise function: numpy's inner loop, or libm when fn is NULL. */
+typedef struct {
+  auv_npy_loop fn;
+  void *data;
+} auv_func;
+
+typedef struct {
+  auv_func sin, cos, tanh, exp;
+} auv_math;
+
+/* The plant: M followers of eq. (3) in one MjData. */
+typedef struct {
+  mjData *d;              /* the MjData this plant drives; the callback leaves any other one alone */
+  const auv_math *math;
+  int n;                  /* M */
+  int profile;            /* accumulate the wall time spent in the callback */
+  const int *qadr;        /* (M, 3) qpos addresses of x, y, yaw */
+  const int *dadr;        /* (M, 3) dof addresses */
+  const double *mass;     /* (M, 3) diag(M) */
+  const double *rigid;    /* (M, 3) diag(M_RB) */
+  const double *added;    /* (M, 3) diag(M_A) */
+  const double *d_lin;    /* (M, 3) */
+  const double *d_quad;   /* (M, 3) */
+  const double *mj_mass;  /* (M, 3) MuJoCo's own m, m, Izz */
+  double *tau;            /* (M, 3) body-frame thrust held over the step */
+  double *tau_w;          /* (M, 3) disturbance held over the step */
+  double *current;        /* (3,) world-frame current V_c */
+  int has_current;
+  int pad_;
+  double *scratch;        /* (3 M): psi, cos, sin */
+  double forces_s;        /* profiling: wall time inside the callback */
+  long long n_calls;      /* number of callback evaluations */
+} auv_plant;
+
+/* The containment law of every follower, vectorised over M (controllers/dsc.py). */
+typedef struct {
+  const auv_math *math;
+  int m;                  /* M followers */
+  int n_leaders;          /* L */
+  int n_in;               /* length of xi (10) */
+  int n_hidden;           /* s */
+  int n_feat;             /* s + 1 */
+  int activation;         /* 0 sigmoid, 1 tanh, 2 rbf */
+  int kind;               /* 0 PNDSC, 1 NDSC */
+  int n_delay;            /* t_d in control periods */
+  const int *nb_ptr;      /* (M + 1) CSR rows of the in-neighbours (a_ij != 0), node index j */
+  const int *nb_idx;
+  const double *nb_w;     /* a_ij */
+  const double *deg;      /* (M,) d_i = sum_j a_ij */
+  const double *k1, *k2, *kappa_k2;  /* (3,) each; kappa_k2 = kappa + k2 */
+  const double *M_bar;    /* (M, 3) */
+  const double *in_scale; /* (n_in,) */
+  const double *V;        /* (n_in, s) sigmoid/tanh input weights */
+  const double *centres;  /* (s, n_in - 1) rbf centres */
+  double Gamma, k_W, gamma_s, dt, bias, half_a, rbf_den;
+  /* internal state (advanced by forward Euler at every step) */
+  double *W_hat;          /* (M, s+1, 3) */
+  double *nu_hist;        /* (n_delay + 1, M, 3) ring buffer */
+  long long *hist_pos;
+  double *nu_d_state;     /* (M, 3) */
+  double *nu_hat_state;   /* (M, 3) */
+  double *tau_prev;       /* (M, 3) */
+  /* this step's values */
+  double *z1, *z2, *alpha, *nu_d, *nu_d_dot, *f_hat, *nu_hat, *tau; /* (M, 3) */
+  double *phi;            /* (M, s+1) */
+  double *wdot_norm;      /* (M,) */
+  double *scratch;        /* see auv_ctrl_scratch_len() */
+} auv_ctrl;
+
+/* The closed loop around one plant and one law (auv_mujoco/simulation.py). */
+typedef struct {
+  const mjModel *m;
+  mjData *d;
+  auv_plant *plant;
+  auv_ctrl *ctrl;
+  const auv_math *math;
+  int n;                  /* M */
+  int n_leaders;          /* L */
+  int substeps;           /* physics steps per control step */
+  int every;              /* record one control step in `every` */
+  const int *mocap;       /* (L,) mocap index of each leader */
+  const double *phi_all, *phi_dot_all;  /* (K, L, 3) leaders' poses and rates */
+  const double *t_grid;   /* (K,) */
+  const double *mass_nominal;           /* (M, 3) Mbar of the recorded f */
+  const double *tau_w_seq;              /* (B, M, 3) disturbance of steps seq_k0 .. seq_k0 + B - 1 */
+  const double *current_seq;            /* (B, 3) current of the same steps, or NULL without current */
+  long long seq_k0;
+  /* recorder arrays (trajectory.npz layout) */
+  double *r_t, *r_eta, *r_nu, *r_tau, *r_tau_w, *r_f, *r_f_hat, *r_z1, *r_z2, *r_nu_d, *r_nu_hat, *r_wnorm;
+  double *r_leaders_eta, *r_leaders_eta_dot, *r_current;
+  long long rec_count;    /* samples written */
+  /* this step's measurement and command */
+  double *eta, *nu;       /* (M, 3) measured (psi wrapped) */
+  double *tau_law;        /* (M, 3) the law's command */
+  double *scratch;        /* (3 M) raw psi, cos, sin */
+  /* outcome of the last call */
+  long long k_done;       /* control steps completed (the next k) */
+  int status;             /* 0 ok, 1 non-finite command, 2 the plant diverged */
+  int bad;                /* follower with the non-finite command (status 1) */
+  int warned;             /* a MuJoCo warning was raised (status 2) */
+  int pad_;
+  double t_before;        /* simulated time before the failed plant step (status 2) */
+  /* wall time, s */
+  double t_control, t_record, t_step;
+} auv_loop;
+
+int auv_abi(void) { return AUV_ABI; }
+
+/* where this library sees MuJoCo's callback pointer (must be the Python bindings' one: one libmujoco) */
+void *auv_mjcb_control_address(void) { return (void *)&mjcb_control; }
+
+long long auv_sizeof(int which) {
+  switch (which) {
+    case 0: return (long long)sizeof(auv_func);
+    case 1: return (long long)sizeof(auv_math);
+    case 2: return (long long)sizeof(auv_plant);
+    case 3: return (long long)sizeof(auv_ctrl);
+    case 4: return (long long)sizeof(auv_loop);
+    default: return -1;
+  }
+}
+
+/* ------------------------------------------------------------------------------------------- helpers */
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* y[i] = f(x[i]) over a contiguous run of n doubles */
+static void vapply(const auv_func *f, double (*libm)(double), const double *x, double *y, ptrdiff_t n) {
+  if (n <= 0) return;
+  if (f->fn) {
+    char *args[2] = {(char *)x, (char *)y};
+    ptrdiff_t dims[1] = {n};
+    ptrdiff_t steps[2] = {sizeof(double), sizeof(double)};
+    f->fn(args, dims, steps, f->data);
+  } else {
+    for (ptrdiff_t i = 0; i < n; i++) y[i] = libm(x[i]);
+  }
+}
+
+void auv_apply(const auv_math *mf, int which, const double *x, double *y, long long n) {
+  switch (which) {
+    case 0: vapply(&mf->sin, sin, x, y, n); break;
+    case 1: vapply(&mf->cos, cos, x, y, n); break;
+    case 2: vapply(&mf->tanh, tanh, x, y, n); break;
+    case 3: vapply(&mf->exp, exp, x, y, n); break;
+    default: break;
+  }
+}
+
+/* numpy's float64 pairwise summation (numpy/_core/src/umath/loops_utils.h.src), as np.sum uses it for a
+ * contiguous reduction; PW_BLOCKSIZE = 128. */
+static double pairwise_sum(const double *a, ptrdiff_t n) {
+  if (n < 8) {
+    double res = -0.0;
+    for (ptrdiff_t i = 0; i < n; i++) res += a[i];
+    return res;
+  } else if (n <= 128) {
+    double r[8], res;
+    ptrdiff_t i;
+    for (int j = 0; j < 8; j++) r[j] = a[j];
+    for (i = 8; i < n - (n % 8); i += 8) {
+      for (int j = 0; j < 8; j++) r[j] += a[i + j];
+    }
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < n; i++) res += a[i];
+    return res;
+  } else {
+    ptrdiff_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+  }
+}
+
+/* np.add.reduce over a contiguous run: the identity 0.0 plus the pairwise sum */
+static double np_sum(const double *a, ptrdiff_t n) { return 0.0 + pairwise_sum(a, n); }
+
+/* wrap_angle of frames.py / controllers/dsc.py: np.mod(a + pi, 2 pi) - pi, with -pi mapped to pi.
+ * np.mod of float64 is numpy's npy_divmod remainder: fmod, moved to the sign of the divisor. */
+static double wrap_angle(double a) {
+  const double two_pi = 2.0 * M_PI;
+  double x = a + M_PI;
+  double mod = fmod(x, two_pi);
+  if (mod != 0.0) {
+    if ((two_pi < 0) != (mod < 0)) mod += two_pi;
+  } else {
+    mod = copysign(0.0, two_pi);
+  }
+  double w = mod - M_PI;
+  return (w == -M_PI) ? M_PI : w;
+}
+
+void auv_wrap(const double *x, double *y, long long n) {
+  for (long long i = 0; i < n; i++) y[i] = wrap_angle(x[i]);
+}
+
+/* ------------------------------------------------------------------------------------------- plant */
+
+/* h(nu) of hydrodynamics.hydro_force for vehicle i, then nu_dot = (tau - tau_w - h) / M (eq. 3).
+ * nuc: the current in the body frame, or NULL without current. */
+static void nu_dot_i(const auv_plant *p, int i, const double nu[3], const double *nuc, const double tau[3],
+                     const double tau_w[3], double out[3]) {
+  const double *dl = p->d_lin + 3 * i, *dq = p->d_quad + 3 * i;
+  double h[3];
+  if (!nuc) {
+    const double *ms = p->mass + 3 * i;
+    double u = nu[0], v = nu[1], r = nu[2];
+    double c0 = -ms[1] * v * r, c1 = ms[0] * u * r, c2 = (ms[1] - ms[0]) * u * v;
+    h[0] = c0 + (dl[0] + dq[0] * fabs(u)) * u;
+    h[1] = c1 + (dl[1] + dq[1] * fabs(v)) * v;
+    h[2] = c2 + (dl[2] + dq[2] * fabs(r)) * r;
+  } else {
+    const double *rb = p->rigid + 3 * i, *ad = p->added + 3 * i;
+    double u = nu[0], v = nu[1], r = nu[2];
+    double ur = u - nuc[0], vr = v - nuc[1], rr = r - nuc[2];
+    double crb[3] = {-rb[1] * v * r, rb[0] * u * r, (rb[1] - rb[0]) * u * v};
+    double ca[3] = {-ad[1] * vr * rr, ad[0] * ur * rr, (ad[1] - ad[0]) * ur * vr};
+    double dm[3] = {(dl[0] + dq[0] * fabs(ur)) * ur, (dl[1] + dq[1] * fabs(vr)) * vr,
+                    (dl[2] + dq[2] * fabs(rr)) * rr};
+    double ms[3] = {-ad[0] * r * nuc[1], ad[1] * r * nuc[0], 0.0};
+    for (int a = 0; a < 3; a++) h[a] = ((crb[a] + ca[a]) + dm[a]) + ms[a];
+  }
+  const double *mm = p->mass + 3 * i;
+  for (int a = 0; a < 3; a++) out[a] = ((tau[a] - tau_w[a]) - h[a]) / mm[a];
+}
+
+/* nu_c = R(psi)^T V_c (frames.world_to_body) */
+static void current_body(const double *V, double c, double s, double out[3]) {
+  out[0] = c * V[0] + s * V[1];
+  out[1] = -s * V[0] + c * V[1];
+  out[2] = V[2];
+}
+
+static _Thread_local auv_plant *active_plant = NULL;
+
+/* Make p the plant the callback serves in this thread (NULL: none). Returns the previous one. */
+auv_plant *auv_set_plant(auv_plant *p) {
+  auv_plant *old = active_plant;
+  active_plant = p;
+  return old;
+}
+
+/* mjcb_control: the exact eq. (3) generalised force at the stage state (RK4 calls it 4 times a step). */
+void auv_forces(const mjModel *m, mjData *d) {
+  (void)m;
+  auv_plant *p = active_plant;
+  if (!p || p->d != d) return;
+  double t0 = p->profile ? now_s() : 0.0;
+  int n = p->n;
+  double *psi = p->scratch, *cs = p->scratch + n, *sn = p->scratch + 2 * n;
+  for (int i = 0; i < n; i++) psi[i] = d->qpos[p->qadr[3 * i + 2]];
+  vapply(&p->math->cos, cos, psi, cs, n);
+  vapply(&p->math->sin, sin, psi, sn, n);
+  for (int i = 0; i < n; i++) {
+    const int *da = p->dadr + 3 * i;
+    double c = cs[i], s = sn[i];
+    double xd = d->qvel[da[0]], yd = d->qvel[da[1]], r = d->qvel[da[2]];
+    double nu[3] = {c * xd + s * yd, -s * xd + c * yd, r};
+    double nuc[3], acc[3];
+    if (p->has_current) current_body(p->current, c, s, nuc);
+    nu_dot_i(p, i, nu, p->has_current ? nuc : NULL, p->tau + 3 * i, p->tau_w + 3 * i, acc);
+    acc[0] -= nu[2] * nu[1]; /* + S(r) nu */
+    acc[1] += nu[2] * nu[0];
+    const double *mj = p->mj_mass + 3 * i;
+    d->qfrc_applied[da[0]] = (c * acc[0] - s * acc[1]) * mj[0];
+    d->qfrc_applied[da[1]] = (s * acc[0] + c * acc[1]) * mj[1];
+    d->qfrc_applied[da[2]] = acc[2] * mj[2];
+  }
+  p->n_calls++;
+  if (p->profile) p->forces_s += now_s() - t0;
+}
+
+/* ------------------------------------------------------------------------------------------- law */
+
+long long auv_ctrl_scratch_len(int m, int n_leaders, int n_in, int n_hidden) {
+  long long n_feat = n_hidden + 1;
+  /* cos, sin (M); world rates (M + L, 3); xs (M, n_in); pre (M, s); What_dot and its square (s+1, 3) */
+  return 2LL * m + 3LL * (m + n_leaders) + (long long)m * n_in + (long long)m * n_hidden + 6 * n_feat;
+}
+
+/* One control period of NeuralDSC.step: eta (M, 3) own poses (psi wrapped), nu (M, 3) own body velocities,
+ * leaders' phi and phi_dot (L, 3). The followers' broadcasts are their own eta and nu (ClosedLoop.messages). */
+void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const double *lphi, const double *lphid) {
+  const int M = c->m, L = c->n_leaders, NI = c->n_in, S = c->n_hidden, P = c->n_feat;
+  double *cs = c->scratch, *sn = cs + M, *rates = sn + M, *xs = rates + 3 * (M + L), *pre = xs + M * NI,
+         *wdot = pre + M * S, *sq = wdot + 3 * P;
+
+  /* cos/sin of the own (wrapped) headings (the headings are gathered in `rates` before it is filled) */
+  for (int i = 0; i < M; i++) rates[i] = eta[3 * i + 2];
+  vapply(&c->math->cos, cos, rates, cs, M);
+  vapply(&c->math->sin, sin, rates, sn, M);
+  /* world-frame rates of every node: R(psi_j) nu_j for followers, phi_dot for leaders */
+  for (int j = 0; j < M; j++) {
+    const double *v = nu + 3 * j;
+    rates[3 * j + 0] = cs[j] * v[0] - sn[j] * v[1];
+    rates[3 * j + 1] = sn[j] * v[0] + cs[j] * v[1];
+    rates[3 * j + 2] = v[2];
+  }
+  for (int l = 0; l < L; l++)
+    for (int a = 0; a < 3; a++) rates[3 * (M + l) + a] = lphid[3 * l + a];
+
+  const long long D1 = c->n_delay + 1;
+  long long pos = *c->hist_pos;
+  double *hist_now = c->nu_hist + pos * 3 * M;
+  memcpy(hist_now, nu, sizeof(double) * 3 * M);
+  const double *nu_delayed = c->nu_hist + ((pos + 1) % D1) * 3 * M;
+
+  for (int i = 0; i < M; i++) {
+    const double *ei = eta + 3 * i;
+    double sz[3] = {0.0, 0.0, 0.0}, sr[3] = {0.0, 0.0, 0.0};
+    for (int e = c->nb_ptr[i]; e < c->nb_ptr[i + 1]; e++) {
+      int j = c->nb_idx[e];
+      double a = c->nb_w[e];
+      const double *node = j < M ? eta + 3 * j : lphi + 3 * (j - M);
+      double d0 = ei[0] - node[0], d1 = ei[1] - node[1], d2 = wrap_angle(ei[2] - node[2]);
+      sz[0] += a * d0;
+      sz[1] += a * d1;
+      sz[2] += a * d2;
+      const double *rj = rates + 3 * j;
+      sr[0] += a * rj[0];
+      sr[1] += a * rj[1];
+      sr[2] += a * rj[2];
+    }
+    double ci = cs[i], si = sn[i];
+    double z1[3] = {ci * sz[0] + si * sz[1], -si * sz[0] + ci * sz[1], sz[2]};   /* (58) */
+    double feed[3] = {ci * sr[0] + si * sr[1], -si * sr[0] + ci * sr[1], sr[2]};
+    for (int a = 0; a < 3; a++) {
+      double alpha = (-c->k1[a] * z1[a] + feed[a]) / c->deg[i];                  /* (60') */
+      double nu_d = c->nu_d_state[3 * i + a];
+      c->z1[3 * i + a] = z1[a];
+      c->alpha[3 * i + a] = alpha;
+      c->nu_d[3 * i + a] = nu_d;
+      c->nu_d_dot[3 * i + a] = (alpha - nu_d) / c->gamma_s;                     /* (61) */
+      c->z2[3 * i + a] = nu[3 * i + a] - nu_d;                                   /* (62) */
+    }
+    /* xi = [1, nu, nu(t - t_d), tau(t - dt)], scaled */
+    double *x = xs + NI * i;
+    x[0] = 1.0 / c->in_scale[0];
+    for (int a = 0; a < 3; a++) {
+      x[1 + a] = nu[3 * i + a] / c->in_scale[1 + a];
+      x[4 + a] = nu_delayed[3 * i + a] / c->in_scale[4 + a];
+      x[7 + a] = c->tau_prev[3 * i + a] / c->in_scale[7 + a];
+    }
+  }
+
+  /* hidden layer: pre-activations of all followers, then one elementwise call (as numpy does) */
+  if (c->activation == 2) {
+    double diff[64];
+    const int nd = NI - 1;
+    for (int i = 0; i < M; i++)
+      for (int k = 0; k < S; k++) {
+        const double *ck = c->centres + nd * k;
+        for (int j = 0; j < nd; j++) {
+          double t = xs[NI * i + 1 + j] - ck[j];
+          diff[j] = t * t;
+        }
+        pre[S * i + k] = -np_sum(diff, nd) / c->rbf_den;
+      }
+    vapply(&c->math->exp, exp, pre, pre, (ptrdiff_t)M * S);
+    for (int i = 0; i < M; i++)
+      for (int k = 0; k < S; k++) c->phi[P * i + 1 + k] = pre[S * i + k];
+  } else {
+    for (int i = 0; i < M; i++) {
+      const double *x = xs + NI * i;
+      for (int k = 0; k < S; k++) {
+        double acc = x[0] * c->V[k];
+        for (int j = 1; j < NI; j++) acc += x[j] * c->V[S * j + k];
+        pre[S * i + k] = c->activation == 0 ? c->half_a * acc : acc;
+      }
+    }
+    vapply(&c->math->tanh, tanh, pre, pre, (ptrdiff_t)M * S);
+    for (int i = 0; i < M; i++)
+      for (int k = 0; k < S; k++) {
+        double t = pre[S * i + k];
+        c->phi[P * i + 1 + k] = c->activation == 0 ? 0.5 * (1.0 + t) : t;
+      }
+  }
+
+  const double dt = c->dt;
+  for (int i = 0; i < M; i++) {
+    double *ph = c->phi + P * i;
+    double *W = c->W_hat + (ptrdiff_t)P * 3 * i;
+    ph[0] = c->bias;
+    double fh[3];
+    for (int a = 0; a < 3; a++) {
+      double acc = 0.0;
+      for (int k = 0; k < P; k++) acc += ph[k] * W[3 * k + a];
+      fh[a] = acc;                                                                  /* What^T phi */
+    }
+    double tau[3], nut[3], nhd[3];
+    for (int a = 0; a < 3; a++) {
+      tau[a] = (-c->k2[a] * c->z2[3 * i + a] + c->M_bar[3 * i + a] * c->nu_d_dot[3 * i + a]) + fh[a]; /* (63) */
+      c->f_hat[3 * i + a] = fh[a];
+      c->tau[3 * i + a] = tau[a];
+      c->nu_hat[3 * i + a] = c->nu_hat_state[3 * i + a];
+    }
+    if (c->kind == 0) { /* PNDSC (64)-(65) */
+      for (int a = 0; a < 3; a++) {
+        nut[a] = c->nu_hat_state[3 * i + a] - nu[3 * i + a];
+        nhd[a] = ((-fh[a] + tau[a]) - c->kappa_k2[a] * nut[a]) / c->M_bar[3 * i + a];
+      }
+      for (int k = 0; k < P; k++)
+        for (int a = 0; a < 3; a++) wdot[3 * k + a] = c->Gamma * (ph[k] * nut[a] - c->k_W * W[3 * k + a]);
+    } else { /* NDSC */
+      const double *z2 = c->z2 + 3 * i;
+      for (int k = 0; k < P; k++)
+        for (int a = 0; a < 3; a++) wdot[3 * k + a] = -c->Gamma * (ph[k] * z2[a] + c->k_W * W[3 * k + a]);
+    }
+    /* ||What_dot||_F, summed in np.sum's pairwise order over the contiguous (s+1) x 3 block */
+    for (int q = 0; q < 3 * P; q++) sq[q] = wdot[q] * wdot[q];
+    c->wdot_norm[i] = sqrt(np_sum(sq, 3 * P));
+    /* forward Euler */
+    for (int a = 0; a < 3; a++) {
+      c->nu_d_state[3 * i + a] = c->nu_d[3 * i + a] + dt * c->nu_d_dot[3 * i + a];
+      if (c->kind == 0) c->nu_hat_state[3 * i + a] = c->nu_hat_state[3 * i + a] + dt * nhd[a];
+      c->tau_prev[3 * i + a] = tau[a];
+    }
+    for (int q = 0; q < 3 * P; q++) W[q] = W[q] + dt * wdot[q];
+  }
+  *c->hist_pos = (pos + 1) % D1;
+}
+
+/* ------------------------------------------------------------------------------------------- loop */
+
+/* Pose the mocap leaders at phi (L, 3) (Plant.set_leaders). */
+static void set_leaders(auv_loop *L, const double *phi) {
+  int nl = L->n_leaders;
+  if (nl == 0) return;
+  double half[64], ch[64], sh[64];
+  for (int b = 0; b < nl; b += 64) {
+    int cnt = nl - b < 64 ? nl - b : 64;
+    for (int l = 0; l < cnt; l++) half[l] = 0.5 * phi[3 * (b + l) + 2];
+    vapply(&L->math->cos, cos, half, ch, cnt);
+    vapply(&L->math->sin, sin, half, sh, cnt);
+    for (int l = 0; l < cnt; l++) {
+      int id = L->mocap[b + l];
+      const double *p = phi + 3 * (b + l);
+      L->d->mocap_pos[3 * id + 0] = p[0];
+      L->d->mocap_pos[3 * id + 1] = p[1];
+      L->d->mocap_pos[3 * id + 2] = 0.0;
+      L->d->mocap_quat[4 * id + 0] = ch[l];
+      L->d->mocap_quat[4 * id + 1] = 0.0 * half[l];
+      L->d->mocap_quat[4 * id + 2] = 0.0 * half[l];
+      L->d->mocap_quat[4 * id + 3] = sh[l];
+    }
+  }
+}
+
+/* Plant.state(): eta with psi wrapped, nu = R(psi)^T eta_dot with the unwrapped psi; keeps cos/sin of the
+ * unwrapped psi in scratch for the recorded f. */
+static void measure(auv_loop *L) {
+  const auv_plant *p = L->plant;
+  int n = L->n;
+  double *psi = L->scratch, *cs = psi + n, *sn = cs + n;
+  for (int i = 0; i < n; i++) psi[i] = L->d->qpos[p->qadr[3 * i + 2]];
+  vapply(&L->math->cos, cos, psi, cs, n);
+  vapply(&L->math->sin, sin, psi, sn, n);
+  for (int i = 0; i < n; i++) {
+    const int *qa = p->qadr + 3 * i, *da = p->dadr + 3 * i;
+    double xd = L->d->qvel[da[0]], yd = L->d->qvel[da[1]];
+    L->eta[3 * i + 0] = L->d->qpos[qa[0]];
+    L->eta[3 * i + 1] = L->d->qpos[qa[1]];
+    L->eta[3 * i + 2] = wrap_angle(psi[i]);
+    L->nu[3 * i + 0] = cs[i] * xd + sn[i] * yd;
+    L->nu[3 * i + 1] = -sn[i] * xd + cs[i] * yd;
+    L->nu[3 * i + 2] = L->d->qvel[da[2]];
+  }
+}
+
+/* Leaders, measurement and the law at control step k: fills L->eta, L->nu, L->tau_law. */
+void auv_loop_control(auv_loop *L, long long k) {
+  double t0 = now_s();
+  const double *phi = L->phi_all + k * 3 * L->n_leaders, *phid = L->phi_dot_all + k * 3 * L->n_leaders;
+  set_leaders(L, phi);
+  measure(L);
+  auv_ctrl_step(L->ctrl, L->eta, L->nu, phi, phid);
+  memcpy(L->tau_law, L->ctrl->tau, sizeof(double) * 3 * L->n);
+  L->t_control += now_s() - t0;
+}
+
+static int warning_counts(const mjData *d, int out[3]) {
+  out[0] = d->warning[mjWARN_BADQACC].number;
+  out[1] = d->warning[mjWARN_BADQVEL].number;
+  out[2] = d->warning[mjWARN_BADQPOS].number;
+  return 0;
+}
+
+/* Check, record and step control step k with the applied command tau (M, 3). Returns L->status. */
+int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
+  const int n = L->n, nl = L->n_leaders;
+  double t0 = now_s();
+  L->status = 0;
+  for (int i = 0; i < n; i++) {
+    if (!(isfinite(tau[3 * i]) && isfinite(tau[3 * i + 1]) && isfinite(tau[3 * i + 2]))) {
+      L->status = 1;
+      L->bad = i;
+      L->t_control += now_s() - t0;
+      return 1;
+    }
+  }
+  const double *tau_w = L->tau_w_seq + (k - L->seq_k0) * 3 * n;
+  const double *vc = L->current_seq ? L->current_seq + (k - L->seq_k0) * 3 : NULL;
+  double t1 = now_s();
+  L->t_control += t1 - t0;
+  if (k % L->every == 0) {
+    long long j = k / L->every;
+    const auv_plant *p = L->plant;
+    const double *cs = L->scratch + n, *sn = L->scratch + 2 * n;
+    L->r_t[j] = L->t_grid[k];
+    for (int i = 0; i < n; i++) {
+      long long o = (j * n + i) * 3;
+      double nuc[3], acc[3];
+      if (vc) current_body(vc, cs[i], sn[i], nuc);
+      nu_dot_i(p, i, L->nu + 3 * i, vc ? nuc : NULL, tau + 3 * i, tau_w + 3 * i, acc);
+      for (int a = 0; a < 3; a++) {
+        L->r_eta[o + a] = L->eta[3 * i + a];
+        L->r_nu[o + a] = L->nu[3 * i + a];
+        L->r_tau[o + a] = tau[3 * i + a];
+        L->r_tau_w[o + a] = tau_w[3 * i + a];
+        L->r_f[o + a] = tau[3 * i + a] - L->mass_nominal[3 * i + a] * acc[a]; /* unknown_dynamics */
+        L->r_f_hat[o + a] = L->ctrl->f_hat[3 * i + a];
+        L->r_z1[o + a] = L->ctrl->z1[3 * i + a];
+        L->r_z2[o + a] = L->ctrl->z2[3 * i + a];
+        L->r_nu_d[o + a] = L->ctrl->nu_d[3 * i + a];
+        L->r_nu_hat[o + a] = L->ctrl->nu_hat[3 * i + a];
+      }
+      L->r_wnorm[j * n + i] = L->ctrl->wdot_norm[i];
+    }
+    memcpy(L->r_leaders_eta + j * 3 * nl, L->phi_all + k * 3 * nl, sizeof(double) * 3 * nl);
+    memcpy(L->r_leaders_eta_dot + j * 3 * nl, L->phi_dot_all + k * 3 * nl, sizeof(double) * 3 * nl);
+    for (int a = 0; a < 3; a++) L->r_current[j * 3 + a] = vc ? vc[a] : 0.0;
+    L->rec_count = j + 1;
+  }
+  double t2 = now_s();
+  L->t_record += t2 - t1;
+  /* Plant.step */
+  auv_plant *p = L->plant;
+  memcpy(p->tau, tau, sizeof(double) * 3 * n);
+  memcpy(p->tau_w, tau_w, sizeof(double) * 3 * n);
+  if (vc) memcpy(p->current, vc, sizeof(double) * 3);
+  int before[3], after[3];
+  warning_counts(L->d, before);
+  L->t_before = L->d->time;
+  /* the callback slot is process-global: install ours for this step and put back what was there */
+  auv_plant *old = auv_set_plant(p);
+  mjfGeneric old_cb = mjcb_control;
+  mjcb_control = auv_forces;
+  for (int s = 0; s < L->substeps; s++) mj_step(L->m, L->d);
+  mjcb_control = old_cb;
+  auv_set_plant(old);
+  warning_counts(L->d, after);
+  int warned = before[0] != after[0] || before[1] != after[1] || before[2] != after[2];
+  int finite = 1;
+  for (int i = 0; i < n && finite; i++)
+    for (int a = 0; a < 3; a++) {
+      if (!isfinite(L->d->qpos[p->qadr[3 * i + a]]) || !isfinite(L->d->qvel[p->dadr[3 * i + a]])) {
+        finite = 0;
+        break;
+      }
+    }
+  L->t_step += now_s() - t2;
+  if (warned || !finite) {
+    L->status = 2;
+    L->warned = warned;
+    return 2;
+  }
+  L->k_done = k + 1;
+  return 0;
+}
+
+/* Control steps k0 .. k1 - 1 with the law's own commands; stops at the first failure (see L->status). */
+int auv_loop_run(auv_loop *L, long long k0, long long k1) {
+  for (long long k = k0; k < k1; k++) {
+    auv_loop_control(L, k);
+    int st = auv_loop_finish(L, k, L->tau_law);
+    if (st) return st;
+  }
+  return 0;
+}

@@ -1,0 +1,435 @@
+"""`auv-mujoco bench`: what one control step of the closed loop costs, where the time goes, and how it scales.
+
+For a scenario (default ``paper``) it runs the closed loop at the scenario's settings (recording on, as ``run``
+does) and reports per control step: the total wall time, its split into plant forces (the force callback),
+controller (leaders, measurement, law), MuJoCo step (mj_step without the callback), recording and drawing the
+disturbances, the real-time factor, the peak memory of the process (``resource.getrusage().ru_maxrss``: the
+resident-set high-water mark, imports included), and, measured in the same process on the same compiled scene
+and integrator, the cost of a bare ``mj_step`` and the ratio of the two.
+
+Options add: the fleet-size scaling (``--followers 5 20 100``: sparse graphs and a square of 4 leaders along a
+sine path, generated as for a large scenario), the three implementations of the loop side by side (``--paths``:
+Python reference, native forces only, native loop), the Rerun sink (``--rerun``) and the start-up time of a
+fresh process (import to the end of the first control step).
+
+The split comes from timers in the loop (C ``clock_gettime`` in the native loop, ``perf_counter`` in Python);
+the force callback is timed only in bench runs (``ClosedLoop.profile``), which costs about 2 x 4 clock reads
+per step; with ``--rerun`` the sink's update() calls are timed as "observers". What the timers do not cover
+(the Python driver between native blocks) is printed as "unaccounted"; the measured parts add up to the total
+within a few per cent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from auv_mujoco.errors import ConfigError
+
+# The CLI imports this module to build its parser for every command: numpy, MuJoCo and the simulation stack are
+# imported only when bench runs.
+if TYPE_CHECKING:
+    from auv_mujoco.scenario import Scenario
+
+PARTS = ("forces", "controller", "mujoco", "recording", "disturbances", "observers")
+"""The measured parts of a control step, in print order."""
+
+LABELS = {
+    "forces": "plant forces (eq. 3 callback, 4 RK4 stages)",
+    "controller": "controller (leaders, measure, law)",
+    "mujoco": "MuJoCo step (mj_step minus forces)",
+    "recording": "recording (Recorder arrays)",
+    "disturbances": "disturbances (and current)",
+    "observers": "observers (Rerun sink updates)",
+    "unaccounted": "unaccounted (Python driver)",
+    "total": "total",
+}
+
+PATH_LABELS = {"off": "Python reference (numpy law, Python callback)",
+               "forces": "native force callback, numpy law",
+               "all": "native loop (C law + callback, blocks)"}
+
+REFERENCE_PATH_MAX_S = 10.0
+"""--paths: the slower implementations run at most this much simulated time (their cost per step is steady)."""
+
+
+# ---------------------------------------------------------------------------------------------- scenarios
+def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenario:
+    """A fleet of `n_followers` with 4 leaders in a square along a sine path and a sparse graph.
+
+    The graph is `network.sparse_graph(n, 4, rng)` (1 or 2 in-neighbours each); the leaders' square grows with
+    the fleet (side max(6, 2.1 sqrt(n)) m), the followers start on a grid behind it.
+    Controller, simulation and logging settings are the base scenario's.
+    """
+    import numpy as np
+
+    from auv_mujoco.network import sparse_graph
+    from auv_mujoco.scenario import FollowerSpec, LeaderSpec, Scenario
+    from auv_mujoco.trajectories import Offset, Sine
+
+    if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
+        raise ConfigError(f"bench: --followers must be integers >= 1, got {n_followers!r}")
+    rng = np.random.default_rng(seed)
+    graph = sparse_graph(n_followers, 4, rng)
+    half = 0.5 * max(6.0, 2.1 * math.sqrt(n_followers))  # m
+    path = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)
+    corners = ((half, half), (-half, half), (-half, -half), (half, -half))
+    leaders = tuple(LeaderSpec(name=name, trajectory=Offset(base=path, offset_body=c))
+                    for name, c in zip(graph.leader_names, corners, strict=True))
+    cols = math.ceil(math.sqrt(n_followers))
+    spacing = 2.0 * half / max(cols, 1)
+    followers = []
+    for i, name in enumerate(graph.follower_names):
+        r, c = divmod(i, cols)
+        x = -half - 2.0 - spacing * r
+        y = -half + spacing * (c + 0.5)
+        followers.append(FollowerSpec(name=name, eta0=(x, y, float(rng.uniform(-0.3, 0.3)))))
+    return Scenario(
+        name=f"fleet{n_followers}", followers=tuple(followers), leaders=leaders, edges=graph.edges(),
+        description=f"bench fleet: {n_followers} followers, 4 leaders, sparse graph",
+        controller=base.controller, simulation=base.simulation, logging=base.logging,
+    )
+
+
+# ---------------------------------------------------------------------------------------------- measuring
+class _Timed:
+    """An observer wrapper that times its update() and finish() calls."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.interval_s = inner.interval_s
+        self.update_s = self.finish_s = 0.0
+
+    def update(self, arrays: dict[str, Any], n_recorded: int) -> None:
+        t0 = time.perf_counter()
+        self.inner.update(arrays, n_recorded)
+        self.update_s += time.perf_counter() - t0
+
+    def finish(self, result: Any) -> None:
+        t0 = time.perf_counter()
+        self.inner.finish(result)
+        self.finish_s += time.perf_counter() - t0
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, MB (ru_maxrss is KiB on Linux, bytes on macOS)."""
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / 2**20 if sys.platform == "darwin" else r / 2**10
+
+
+def bare_step_us(loop: Any, *, steps: int = 2000, repeats: int = 5) -> float:
+    """Median wall time of one bare mj_step (no callback) of the loop's own model from its initial state, us."""
+    import mujoco
+    import numpy as np
+
+    m = loop.plant.model
+    d = mujoco.MjData(m)
+    sc = loop.scenario
+    eta0 = np.array([f.eta0 for f in sc.followers], dtype=float)
+    times = []
+    for _ in range(repeats):
+        mujoco.mj_resetData(m, d)
+        d.qpos[loop.scene.qpos_adr] = eta0
+        mujoco.mj_forward(m, d)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, steps)
+        times.append((time.perf_counter() - t0) / steps * 1e6)
+    return float(np.median(times))
+
+
+def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False) -> dict[str, Any]:
+    """Run `scenario` once with the loop implementation `mode` ("all", "forces", "off"; default: what
+    AUV_MUJOCO_NATIVE selects) and return the per-step numbers (us)."""
+    from auv_mujoco import native
+    from auv_mujoco.simulation import ClosedLoop
+
+    mode = native.native_mode() if mode is None else mode
+    observers = []
+    tmp = None
+    with native.override(mode):
+        loop = ClosedLoop(scenario)
+        loop.profile = True
+        if rerun:
+            from auv_mujoco.rerun_log import RerunSink
+
+            tmp = tempfile.TemporaryDirectory(prefix="auv-bench-")
+            observers.append(_Timed(RerunSink(scenario, loop.graph, rrd_path=Path(tmp.name) / "bench.rrd",
+                                              close_on_finish=True)))
+        bare_before = bare_step_us(loop)
+        t0 = time.perf_counter()
+        result = loop.run(observers=observers)  # its wall time excludes start() (leaders' table, resets)
+        setup = time.perf_counter() - t0 - result.wall_time_s - sum(o.finish_s for o in observers)
+        bare = min(bare_before, bare_step_us(loop))
+    if tmp is not None:
+        tmp.cleanup()
+    if result.status != "ok":
+        raise ConfigError(f"bench: scenario {scenario.name!r} did not run to the end: {result.error}")
+    k = result.steps
+    wall = result.wall_time_s
+    t = result.timings_s
+    # (.get: a loop without some timer, e.g. an older ClosedLoop, leaves that part in "unaccounted")
+    per = {
+        "forces": t.get("forces", 0.0), "controller": t.get("controller", 0.0),
+        "mujoco": t.get("plant", 0.0) - t.get("forces", 0.0), "recording": t.get("recording", 0.0),
+        "disturbances": t.get("disturbances", 0.0), "observers": sum(o.update_s for o in observers),
+    }
+    per = {key: v / k * 1e6 for key, v in per.items()}
+    total = wall / k * 1e6
+    per["unaccounted"] = total - sum(per[p] for p in PARTS)
+    substeps = scenario.simulation.substeps
+    rec_mb = sum(a.nbytes for a in loop.recorder.arrays.values()) / 2**20
+    return {
+        "scenario": scenario.name, "mode": mode, "native": getattr(loop, "native", "none"), "followers": len(scenario.followers),
+        "leaders": len(scenario.leaders), "controller": scenario.controller.kind,
+        "integrator": scenario.simulation.integrator, "timestep_s": scenario.simulation.timestep_s,
+        "control_period_s": scenario.simulation.control_period_s, "substeps": substeps,
+        "logging_every": scenario.logging.every, "simulated_s": result.simulated_s, "steps": k,
+        "wall_s": wall, "start_s": setup, "rerun": rerun,
+        "observers_finish_s": sum(o.finish_s for o in observers),
+        "timers": sorted(t),
+        "per_step_us": {**per, "total": total},
+        "real_time_factor": result.simulated_s / wall,
+        "bare_mj_step_us": bare, "bare_control_step_us": bare * substeps,
+        "ratio_to_bare": total / (bare * substeps),
+        "split_sum_us": sum(per[p] for p in PARTS),
+        "peak_rss_mb": peak_rss_mb(), "recorded_mb": rec_mb,
+    }
+
+
+_STARTUP = r"""
+import time
+t0 = time.perf_counter()
+from auv_mujoco.scenario_io import load_scenario
+from auv_mujoco.simulation import ClosedLoop
+loop = ClosedLoop(load_scenario({scenario!r}))
+loop.start()
+loop.step()
+t1 = time.perf_counter()
+print(repr((t1 - t0, getattr(loop, "native", "none"))))
+"""
+
+
+def startup_s(scenario: str, *, mode: str = "all") -> tuple[float, str, float]:
+    """(import -> end of the first control step, s; what is native; whole process wall time, s), measured in
+    a fresh interpreter with the given native mode."""
+    from auv_mujoco import native
+
+    env = {**os.environ, native.ENV: {"all": "1", "forces": "forces", "off": "0"}[mode]}
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", _STARTUP.format(scenario=scenario)], capture_output=True,
+                         text=True, env=env, timeout=300, check=False)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"start-up probe failed: {out.stderr.strip().splitlines()[-1:]}")
+    s, what = ast.literal_eval(out.stdout.strip().splitlines()[-1])  # the (float, str) printed by the probe
+    return float(s), str(what), wall
+
+
+# ---------------------------------------------------------------------------------------------- report
+def _fmt_row(label: str, us: float, total: float) -> str:
+    return f"  {label:<46}{us:9.2f} us {100.0 * us / total:6.1f} %"
+
+
+def format_main(r: dict[str, Any]) -> list[str]:
+    p = r["per_step_us"]
+    head = (f"{r['scenario']}: {r['followers']} followers, {r['leaders']} leaders, {r['controller'].upper()}, "
+            f"{r['integrator']} dt {r['timestep_s'] * 1e3:g} ms, control every {r['control_period_s'] * 1e3:g} ms, "
+            f"{r['simulated_s']:g} s = {r['steps']} control steps, recording every {r['logging_every']}")
+    lines = [
+        head + (", Rerun sink on" if r["rerun"] else ""),
+        f"loop implementation: {PATH_LABELS.get(r['mode'], r['mode'])} [native: {r['native']}]",
+        "per control step:",
+    ]
+    timers = set(r.get("timers", ()))
+    for key in (*PARTS, "unaccounted"):
+        if key == "observers" and not r["rerun"]:
+            continue
+        label = LABELS[key]
+        if key == "mujoco" and "forces" not in timers:  # a loop without a force timer (older code)
+            label = "plant step (mj_step with the forces)"
+        elif key != "mujoco" and key in ("forces", "recording", "disturbances") and key not in timers:
+            label = label.split(" (")[0] + " (no timer here)"
+        lines.append(_fmt_row(label, p[key], p["total"]))
+    lines.append(_fmt_row(LABELS["total"], p["total"], p["total"]))
+    rtf = (f"{r['real_time_factor']:9.1f} x ({r['wall_s']:.2f} s wall for {r['simulated_s']:g} s, "
+           f"plus {r['start_s']:.2f} s in start())")
+    bare = f"{r['bare_mj_step_us']:9.2f} us per physics step ({r['substeps']} per control step)"
+    mem = f"{r['peak_rss_mb']:9.0f} MB  (recorded arrays {r['recorded_mb']:.1f} MB)"
+    rows = (
+        ("  split (measured parts) / total", f"{r['split_sum_us'] / p['total']:9.3f}"),
+        ("real-time factor", rtf),
+        ("bare mj_step, same scene and integrator", bare),
+        ("closed loop / bare mj_step", f"{r['ratio_to_bare']:9.2f} x   (target <= 6 x)"),
+        ("peak memory (ru_maxrss of this process)", mem),
+    )
+    lines += [f"{label:<47}{value}" for label, value in rows]
+    return lines
+
+
+def format_paths(rows: list[dict[str, Any]]) -> list[str]:
+    ref = next((r for r in rows if r["mode"] == "off"), rows[0])
+    header = f"  {'':<48}{'us/step':>9}{'x bare':>8}{'speed-up':>10}{'sim s':>7}"
+    lines = ["implementations of the loop (same scenario, same process):", header]
+    for r in rows:
+        t = r["per_step_us"]["total"]
+        lines.append(f"  {PATH_LABELS[r['mode']]:<48}{t:9.1f}{r['ratio_to_bare']:8.1f}"
+                     f"{ref['per_step_us']['total'] / t:9.1f}x{r['simulated_s']:7g}")
+    return lines
+
+
+def format_fleet(rows: list[dict[str, Any]]) -> list[str]:
+    base = rows[0]
+    header = (f"  {'followers':>9}{'us/step':>10}{'forces':>8}{'ctrl':>8}{'mujoco':>8}{'rec':>7}{'x bare':>8}"
+              f"{'us/foll.':>9}{'x first':>9}{'RTF':>8}{'rss MB':>8}{'rec MB':>8}")
+    lines = ["fleet scaling (sparse graph, 4 leaders):", header]
+    for r in rows:
+        p = r["per_step_us"]
+        lines.append(
+            f"  {r['followers']:>9}{p['total']:10.1f}{p['forces']:8.1f}{p['controller']:8.1f}{p['mujoco']:8.1f}"
+            f"{p['recording']:7.1f}{r['ratio_to_bare']:8.2f}{p['total'] / r['followers']:9.2f}"
+            f"{p['total'] / base['per_step_us']['total']:9.2f}{r['real_time_factor']:8.1f}"
+            f"{r['peak_rss_mb']:8.0f}{r['recorded_mb']:8.0f}")
+    if len(rows) > 1:
+        last = rows[-1]
+        growth = last["per_step_us"]["total"] / base["per_step_us"]["total"]
+        size = last["followers"] / base["followers"]
+        lines.append(f"  cost x{growth:.2f} for x{size:g} followers (linear would be x{size:g}; "
+                     f"target: 100 followers <= 20 x the cost of 5)")
+    return lines
+
+
+# ---------------------------------------------------------------------------------------------- command
+def run_bench(args: argparse.Namespace) -> dict[str, Any]:
+    """Everything the command measures, as a JSON-able dict (also used by the tests)."""
+    import mujoco
+    import numpy as np
+
+    from auv_mujoco import native
+    from auv_mujoco.scenario_io import load_scenario
+
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise ConfigError(f"bench: --duration must be a number > 0, got {args.duration}")
+    if args.every is not None and args.every < 1:
+        raise ConfigError(f"bench: --every must be an integer >= 1, got {args.every}")
+    for n in args.followers or ():
+        if n < 1:
+            raise ConfigError(f"bench: --followers must be integers >= 1, got {n}")
+    base = load_scenario(args.scenario).with_overrides(controller=args.controller, duration_s=args.duration,
+                                                       logging_every=args.every)
+    out: dict[str, Any] = {"native": native.info(), "python": sys.version.split()[0],
+                           "mujoco": mujoco.__version__, "numpy": np.__version__}
+    out["main"] = measure(base, rerun=False)
+    if args.rerun:
+        if not _has_rerun_sink():
+            raise ConfigError("bench: --rerun needs auv_mujoco.rerun_log.RerunSink, which is not available")
+        out["rerun"] = measure(base, rerun=True)
+    if args.paths:
+        short = base.with_overrides(duration_s=min(base.simulation.duration_s, REFERENCE_PATH_MAX_S))
+        out["paths"] = [measure(short, mode="off"), measure(short, mode="forces"), measure(short, mode="all")]
+    if args.followers:
+        dur = args.duration if args.duration is not None else REFERENCE_PATH_MAX_S
+        fleet_base = base.with_overrides(duration_s=dur)
+        out["fleet"] = [measure(fleet_scenario(fleet_base, n)) for n in args.followers]
+    if not args.no_startup:
+        s, what, wall = startup_s(str(args.scenario), mode=native.native_mode())
+        out["startup"] = {"import_to_first_step_s": s, "native": what, "process_wall_s": wall}
+    return out
+
+
+def format_report(out: dict[str, Any]) -> str:
+    from auv_mujoco import native
+
+    info = out["native"]
+    lines = [f"auv-mujoco bench (Python {out['python']}, MuJoCo {out['mujoco']}, numpy {out['numpy']})"]
+    if info.get("available"):
+        if info.get("bitwise"):
+            fn = "bit for bit with the numpy reference"
+        else:
+            fn = "libm for " + ", ".join(k for k, v in info["numpy_math"].items() if not v)
+        lines.append(f"native library: {info['path']} (numpy's float64 loops: {fn})")
+    else:
+        lines.append(f"native code: off ({info.get('reason', native.ENV + '=0')})")
+    lines += ["", *format_main(out["main"])]
+    if "rerun" in out:
+        r, m = out["rerun"], out["main"]
+        t, dt = r["per_step_us"]["total"], r["per_step_us"]["total"] - m["per_step_us"]["total"]
+        summary = (f"  total {t:.2f} us per control step (+{dt:.2f} us), {r['ratio_to_bare']:.2f} x bare, "
+                   f"real-time factor {r['real_time_factor']:.1f} x; of which sink updates "
+                   f"{r['per_step_us']['observers']:.2f} us; its finish() {r['observers_finish_s']:.2f} s at the end")
+        lines += ["", *format_main(r), "with the Rerun sink (recording to a temporary .rrd):", summary]
+    if "paths" in out:
+        lines += ["", *format_paths(out["paths"])]
+    if "fleet" in out:
+        lines += ["", *format_fleet(out["fleet"])]
+    if "startup" in out:
+        s = out["startup"]
+        startup = (f"start-up, fresh process (import -> first control step): {s['import_to_first_step_s']:.2f} s "
+                   f"(native: {s['native']}; whole process {s['process_wall_s']:.2f} s; target < 2 s)")
+        lines += ["", startup]
+    return "\n".join(lines)
+
+
+def _has_rerun_sink() -> bool:
+    try:
+        from auv_mujoco.rerun_log import RerunSink  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    out = run_bench(args)
+    print(format_report(out), flush=True)
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {path}")
+    return 0
+
+
+def build_args(argv: list[str]) -> argparse.Namespace:
+    """Parse bench's own arguments, as ``auv-mujoco bench ARGV`` would (for scripts and tests)."""
+    p = argparse.ArgumentParser(prog="auv-mujoco")
+    register(p.add_subparsers(dest="command"))
+    return p.parse_args(["bench", *argv])
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `bench` subcommand to the auv-mujoco parser."""
+    b = subparsers.add_parser(
+        "bench", help="time the closed loop per control step and compare with a bare mj_step",
+        description="Run the closed loop at the scenario's settings (recording on) and print, per control step, "
+                    "the total wall time and its split into plant forces, controller, MuJoCo step and recording; "
+                    "the real-time factor; the peak memory (ru_maxrss); and the cost of a bare mj_step of the "
+                    "same scene and integrator, measured in the same process, with the ratio of the two.",
+        epilog="Native code: AUV_MUJOCO_NATIVE=0 runs the Python reference, AUV_MUJOCO_NATIVE=forces only the "
+               "compiled force callback (--paths shows all three).",
+    )
+    b.add_argument("scenario", nargs="?", default="paper", help="scenario file or shipped name (default: paper)")
+    b.add_argument("--followers", type=int, nargs="+", metavar="N",
+                   help="also time generated fleets of N followers (4 leaders, sparse graph), e.g. 5 20 100")
+    b.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time of each run (default: the scenario's; 10 s for --followers)")
+    b.add_argument("--controller", choices=("pndsc", "ndsc"), help="override the scenario's law")
+    b.add_argument("--every", type=int, metavar="K", help="record one control step in K (default: the scenario's)")
+    b.add_argument("--paths", action="store_true",
+                   help=f"also time the Python reference and the forces-only path (at most "
+                        f"{REFERENCE_PATH_MAX_S:g} s simulated each): what each native step gains")
+    b.add_argument("--rerun", action="store_true", help="also time the run with the Rerun sink recording a .rrd")
+    b.add_argument("--no-startup", action="store_true", help="skip the fresh-process start-up measurement")
+    b.add_argument("--json", metavar="PATH", help="also write every number to PATH as JSON")
+    b.set_defaults(func=cmd_bench)
+
+
+__all__ = ["build_args", "fleet_scenario", "format_report", "measure", "register", "run_bench"]

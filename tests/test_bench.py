@@ -1,0 +1,117 @@
+"""`auv-mujoco bench`: complete and self-consistent output (no timing thresholds: machines are noisy)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_mujoco import bench
+from auv_mujoco.network import build_graph
+from auv_mujoco.scenario_io import load_scenario
+from auv_mujoco.simulation import ClosedLoop
+
+
+def _bench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "auv_mujoco.cli", "bench", *args], capture_output=True,
+                          text=True, timeout=600, check=False, env={**os.environ, "MUJOCO_GL": "disable", **(env or {})})
+
+
+def _check_row(r: dict, *, steps: int) -> None:
+    p = r["per_step_us"]
+    assert r["steps"] == steps
+    assert set(p) == {*bench.PARTS, "unaccounted", "total"}
+    assert all(np.isfinite(v) for v in p.values()) and p["total"] > 0
+    parts = sum(p[k] for k in bench.PARTS)
+    assert all(p[k] >= 0 for k in bench.PARTS)
+    assert abs(parts - p["total"]) <= 0.10 * p["total"], p  # the split adds up to the total within 10 %
+    assert r["split_sum_us"] == pytest.approx(parts)
+    assert r["ratio_to_bare"] == pytest.approx(p["total"] / (r["bare_mj_step_us"] * r["substeps"]))
+    assert r["real_time_factor"] == pytest.approx(r["simulated_s"] / r["wall_s"])
+    assert r["simulated_s"] == pytest.approx(steps * r["control_period_s"])
+    assert r["peak_rss_mb"] > 10 and r["recorded_mb"] > 0 and r["bare_mj_step_us"] > 0
+
+
+def test_bench_output_is_complete_and_adds_up(tmp_path):
+    out = tmp_path / "b.json"
+    proc = _bench("--duration", "0.5", "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    text = proc.stdout
+    parts = [k for k in bench.PARTS if k != "observers"]  # printed only with a sink (--rerun)
+    for label in (*(bench.LABELS[k] for k in (*parts, "unaccounted", "total")), "real-time factor",
+                  "bare mj_step", "closed loop / bare mj_step", "peak memory (ru_maxrss", "start-up"):
+        assert label in text, label
+    data = json.loads(out.read_text())
+    _check_row(data["main"], steps=500)
+    assert data["main"]["scenario"] == "paper" and data["main"]["followers"] == 5
+    assert data["main"]["native"] in ("loop", "forces", "none")
+    assert data["startup"]["import_to_first_step_s"] > 0
+    # the printed total is the JSON one
+    total = float(re.search(r"total\s+([\d.]+) us", text).group(1))
+    assert total == pytest.approx(data["main"]["per_step_us"]["total"], abs=0.01)
+
+
+def test_bench_paths_fleet_and_rerun_sink():
+    args = bench.build_args(["--duration", "0.2", "--paths", "--followers", "3", "6", "--no-startup", "--rerun"])
+    data = bench.run_bench(args)
+    _check_row(data["main"], steps=200)
+    assert [r["mode"] for r in data["paths"]] == ["off", "forces", "all"]
+    for r in data["paths"]:
+        _check_row(r, steps=200)
+    assert [r["followers"] for r in data["fleet"]] == [3, 6]
+    for r in data["fleet"]:
+        _check_row(r, steps=200)
+        assert r["leaders"] == 4
+    _check_row(data["rerun"], steps=200)
+    assert data["rerun"]["rerun"] is True
+    text = bench.format_report(data)
+    assert "fleet scaling" in text and "implementations of the loop" in text and "Rerun sink" in text
+
+
+def test_bench_works_with_native_code_off():
+    proc = _bench("--duration", "0.1", "--no-startup", env={"AUV_MUJOCO_NATIVE": "0"})
+    assert proc.returncode == 0, proc.stderr
+    assert "native code: off" in proc.stdout and "[native: none]" in proc.stdout
+
+
+@pytest.mark.parametrize("args,message", [
+    (("--duration", "-1"), "--duration"),
+    (("--followers", "0", "--duration", "0.1"), "--followers"),
+    (("no-such-scenario",), "no-such-scenario"),
+])
+def test_bad_bench_input_is_one_line_and_exit_2(args, message):
+    proc = _bench(*args, "--no-startup")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_bench_help():
+    proc = _bench("--help")
+    assert proc.returncode == 0 and "--followers" in proc.stdout and "AUV_MUJOCO_NATIVE" in proc.stdout
+
+
+@pytest.mark.parametrize("n", [1, 5, 24])
+def test_fleet_scenarios_are_valid_and_run(n):
+    base = load_scenario("paper").with_overrides(duration_s=0.05)
+    sc = bench.fleet_scenario(base, n)
+    assert len(sc.followers) == n and len(sc.leaders) == 4
+    g = build_graph(sc.follower_names, sc.leader_names, sc.edges)
+    assert ((g.adjacency != 0).sum(axis=1) <= 2).all()  # sparse: 1 or 2 in-neighbours
+    assert bench.fleet_scenario(base, n) == sc  # deterministic
+    result = ClosedLoop(sc).run()
+    assert result.status == "ok" and np.isfinite(result.arrays["eta"]).all()
+
+
+def test_module_is_registered_by_the_cli():
+    from auv_mujoco.cli import build_parser
+
+    args = build_parser().parse_args(["bench", "--duration", "1"])
+    assert args.func is bench.cmd_bench and args.duration == 1.0
+    assert Path(bench.__file__).name == "bench.py"
