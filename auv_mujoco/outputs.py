@@ -42,7 +42,9 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
 
 def write_trajectory(result: RunResult, path: Path) -> Path:
     a = result.arrays
-    np.savez_compressed(
+    # uncompressed: float64 state with noise does not compress (105 MB zipped vs 108 MB raw for the 80 s paper
+    # run) and zlib took more than half of the run's wall time
+    np.savez(
         path,
         **{k: np.asarray(a[k], dtype=float) for k in TRAJECTORY_KEYS},
         follower_names=np.array(result.scenario.follower_names),
