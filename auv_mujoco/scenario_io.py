@@ -49,7 +49,7 @@ from auv_mujoco.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.network import build_graph
 from auv_mujoco.params import VehicleParams
-from auv_mujoco.resources import scenarios_dir
+from auv_mujoco.resources import find_shipped, shipped
 from auv_mujoco.scenario import (
     AGENT_MODES,
     CHECK_KEYS,
@@ -108,11 +108,7 @@ NETWORK_KEYS = ("edges",)
 # ---------------------------------------------------------------------------------------------- public API
 def shipped_scenarios() -> list[str]:
     """Names of the shipped scenarios (``scenarios/*.toml``), sorted."""
-    try:
-        folder = scenarios_dir()
-    except FileNotFoundError:
-        return []
-    return sorted(p.stem for p in folder.glob("*.toml") if p.is_file())
+    return shipped("scenarios")
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -124,19 +120,7 @@ def load_scenario(source: str | Path) -> Scenario:
     Raises:
         ConfigError: one line naming the file, the key and the problem; also for a missing file.
     """
-    path = Path(source)
-    if path.is_file():
-        label = str(source)
-    else:
-        name = str(source)
-        shipped = shipped_scenarios()
-        if name not in shipped:
-            raise ConfigError(
-                f"scenario {name!r} not found: not a file, and not a shipped scenario "
-                f"(shipped: {', '.join(shipped) if shipped else 'none'})"
-            )
-        path = scenarios_dir() / f"{name}.toml"
-        label = f"{name}.toml"
+    path, label = find_shipped(source, "scenarios", "scenario")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

@@ -55,7 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.resources import scenarios_dir, sweeps_dir
+from auv_mujoco.resources import find_shipped, scenarios_dir, shipped
 
 __all__ = [
     "BACKENDS",
@@ -494,26 +494,12 @@ def _names(v: Any, path: str, known: tuple[str, ...], what: str) -> tuple[str, .
 # ---------------------------------------------------------------------------------------------- loading
 def shipped_sweeps() -> list[str]:
     """Names of the shipped sweeps (``sweeps/*.toml``), sorted."""
-    try:
-        folder = sweeps_dir()
-    except FileNotFoundError:
-        return []
-    return sorted(p.stem for p in folder.glob("*.toml") if p.is_file())
+    return shipped("sweeps")
 
 
 def find_sweep(source: str | Path) -> Path:
     """The file of a sweep given as a path or as the name of a shipped sweep."""
-    path = Path(source)
-    if path.is_file():
-        return path
-    name = str(source)
-    shipped = shipped_sweeps()
-    if name in shipped:
-        return sweeps_dir() / f"{name}.toml"
-    raise ConfigError(
-        f"sweep {name!r} not found: not a file, and not a shipped sweep "
-        f"(shipped: {', '.join(shipped) if shipped else 'none'})"
-    )
+    return find_shipped(source, "sweeps", "sweep")[0]
 
 
 def load_sweep(source: str | Path) -> Sweep:

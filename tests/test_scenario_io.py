@@ -362,7 +362,9 @@ def test_load_from_file_names_the_file(tmp_path) -> None:
 
 def test_load_shipped_by_name(tmp_path, monkeypatch) -> None:
     (tmp_path / "demo.toml").write_text(BASE)
-    monkeypatch.setattr(scenario_io, "scenarios_dir", lambda: tmp_path)
+    from auv_mujoco import resources
+
+    monkeypatch.setattr(resources, "_data_dir", lambda folder: tmp_path)
     assert shipped_scenarios() == ["demo"]
     assert load_scenario("demo").name == "t"
     (tmp_path / "broken.toml").write_text(edit("period_s = 40.0", "period_s = -2"))
