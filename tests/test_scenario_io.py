@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from controllers.gains import Gains, NeuralConfig
 
-from auv_mujoco import scenario_io
 from auv_mujoco.currents import CurrentParams
 from auv_mujoco.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
