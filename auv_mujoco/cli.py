@@ -8,9 +8,9 @@ what was recorded is written).
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -100,12 +100,21 @@ def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rr
     toml_text = dump_scenario(scenario)
     observers = []
     sink = None
-    if rrd is not None or spawn:
+    if spawn:  # a live viewer: the sink streams while the run goes on
         from auv_mujoco.rerun_log import RerunSink
 
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=spawn, scenario_text=toml_text)
+        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=True, scenario_text=toml_text)
+        if sink.viewer_message and not getattr(args, "quiet", False):
+            print(f"auv-mujoco: {sink.viewer_message}", file=sys.stderr)
         observers.append(sink)
     result = loop.run(progress=_progress(args, scenario, label), observers=observers)
+    if rrd is not None and sink is None:
+        # a file-only recording is written in one batch after the run (cheaper than streaming it), also
+        # after a divergence or Ctrl-C
+        from auv_mujoco.rerun_log import RerunSink
+
+        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, scenario_text=toml_text)
+        sink.finish(result)
     summary = compute_summary(result)
     write_run_dir(result, out_dir, summary=summary, scenario_toml=toml_text)
     return result, summary, sink
@@ -356,14 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
     s.set_defaults(func=cmd_scenarios)
 
-    import importlib
-
     for module in ("auv_mujoco.bench", "auv_mujoco.sweep"):  # each adds its own subcommand
-        try:
-            importlib.import_module(module).register(sub)
-        except ModuleNotFoundError as e:
-            if e.name != module:
-                raise
+        importlib.import_module(module).register(sub)
     return p
 
 

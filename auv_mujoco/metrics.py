@@ -243,3 +243,30 @@ def hull_polygon(vertices: np.ndarray) -> np.ndarray:
         proj = d @ axis
         ring = v[[int(np.argmin(proj)), int(np.argmax(proj))]]
     return np.vstack([ring, ring[:1]])
+
+
+def hull_polygons(vertices: np.ndarray) -> np.ndarray:
+    """hull_polygon for every sample at once: (K, L, 2) -> (K, L + 1, 2) closed rings of equal length.
+
+    Rings with fewer than L hull vertices are padded by repeating their closing point (which draws nothing
+    extra). Three leaders (the paper's case) are handled without Qhull: a triangle is its own hull, put in
+    counter-clockwise order.
+    """
+    v = np.asarray(vertices, dtype=float)
+    k, n = v.shape[0], v.shape[1]
+    out = np.empty((k, n + 1, 2))
+    if n == 3 and np.isfinite(v).all():
+        a, b, c = v[:, 0], v[:, 1], v[:, 2]
+        cw = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) < 0
+        out[:, :3] = v
+        out[cw, 1], out[cw, 2] = v[cw, 2], v[cw, 1]
+        out[:, 3] = v[:, 0]
+        return out
+    for j in range(k):
+        ring = hull_polygon(v[j])
+        if len(ring) == 0:
+            out[j] = np.nan
+            continue
+        out[j, : len(ring)] = ring
+        out[j, len(ring):] = ring[-1]
+    return out

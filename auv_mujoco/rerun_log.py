@@ -247,6 +247,9 @@ class RerunSink:
         scenario_text: the resolved scenario as TOML, logged as the static ``/scenario`` document.
         recording_id: Rerun recording id; default ``<scenario>-<controller>-<random hex>``.
         interval_s: wall time between two ``update`` calls of the loop, s.
+        stream: send samples while the run goes on (each ``update``). Default: only when a live viewer is
+            attached; a file-only recording is sent in one batch at ``finish`` (also after a divergence or
+            Ctrl-C), which costs a fraction of streaming (per-call overhead dominates).
         close_on_finish: close the file at the end of ``finish``. By default it stays open for late events
             (:meth:`event`) until :meth:`close` (or until the sink is garbage collected).
         trail_rate_hz: rate of the follower trail updates in simulated time, Hz.
@@ -269,6 +272,7 @@ class RerunSink:
         interval_s: float = 1.0,
         close_on_finish: bool = False,
         trail_rate_hz: float = 5.0,
+        stream: bool | None = None,
     ) -> None:
         rate = scenario.logging.rerun_rate_hz if rate_hz is None else rate_hz
         for name, v in (("rate_hz", rate), ("interval_s", interval_s), ("trail_rate_hz", trail_rate_hz)):
@@ -305,10 +309,13 @@ class RerunSink:
         if self.rrd_path is not None:
             self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(self.rrd_path)))
+        live = False
         if spawn:
             url = self._spawn_viewer()
             if url is not None:
                 sinks.append(rr.GrpcSink(url))
+                live = True
+        self.stream = live if stream is None else bool(stream)
         self._enabled = bool(sinks)
         if not self._enabled:
             self._closed = True  # nothing to write to: every call is a no-op
@@ -360,8 +367,9 @@ class RerunSink:
 
     # -- observer interface -------------------------------------------------------------------------------
     def update(self, arrays: dict[str, np.ndarray], n_recorded: int) -> None:
-        """Send the samples recorded since the last call that fall on the rate grid (observer hook)."""
-        if not self._closed:
+        """Send the samples recorded since the last call that fall on the rate grid (observer hook; only when
+        streaming, see ``stream``)."""
+        if self.stream and not self._closed:
             self._ingest(arrays, int(n_recorded))
 
     def finish(self, result: RunResult, *, events: Iterable[tuple[float, str] | tuple[float, str, str]] = ()
@@ -465,7 +473,7 @@ class RerunSink:
             *rr.Arrows2D.columns(origins=lxy, vectors=_heading_vectors(leaders[..., 2]).reshape(-1, 2)
                                  ).partition([nl] * k),
         ])
-        strips = [plan_xy(metrics.hull_polygon(leaders[j, :, :2])) for j in range(k)]
+        strips = plan_xy(metrics.hull_polygons(leaders[..., :2]))  # (k, L + 1, 2): Rerun's numpy fast path
         rec.send_columns("/world/hull", indexes=times,
                          columns=rr.LineStrips2D.columns(strips=strips).partition([1] * k))
         rec.send_columns("/world/targets", indexes=times,
@@ -520,8 +528,10 @@ class RerunSink:
         self._trail_n = need
         self._trail_idx_last = int(idx[rows[-1]])
         times = _time_index(t[rows])
+        # row r is the trail up to point ends[r], padded with its last point to one length (one numpy array)
+        pick = np.minimum(np.arange(need)[None, :], (ends - 1)[:, None])  # (rows, need)
         for i, n in enumerate(self.names):
-            strips = [self._trail[:e, i] for e in ends]
+            strips = self._trail[pick, i]  # (rows, need, 2)
             self.rec.send_columns(f"/world/followers/{n}/trail", indexes=times,
                                   columns=rr.LineStrips2D.columns(strips=strips).partition([1] * len(rows)))
 

@@ -208,3 +208,22 @@ def test_hull_polygon_is_the_closed_convex_hull() -> None:
     assert {tuple(p) for p in collinear} == {(0.0, 0.0), (3.0, 3.0)} and len(collinear) == 3
     assert hull_polygon(np.array([[1.0, 2.0]])).tolist() == [[1.0, 2.0], [1.0, 2.0]]
     assert hull_polygon(np.full((3, 2), np.nan)).shape == (0, 2)
+
+
+def test_hull_polygons_match_hull_polygon_per_sample() -> None:
+    from auv_mujoco.metrics import hull_polygon, hull_polygons
+
+    rng = np.random.default_rng(3)
+    for n_leaders in (3, 4, 6):
+        v = rng.normal(size=(50, n_leaders, 2))
+        rings = hull_polygons(v)
+        assert rings.shape == (50, n_leaders + 1, 2)
+        for j in range(50):
+            ref = hull_polygon(v[j])
+            ring = rings[j]
+            assert np.array_equal(ring[0], ring[-1])
+            # the same closed polygon: same vertex set, same signed area (counter-clockwise)
+            assert {tuple(p) for p in ring} == {tuple(p) for p in ref}
+            area = 0.5 * np.sum(ring[:-1, 0] * ring[1:, 1] - ring[1:, 0] * ring[:-1, 1])
+            ref_area = 0.5 * np.sum(ref[:-1, 0] * ref[1:, 1] - ref[1:, 0] * ref[:-1, 1])
+            assert np.isclose(area, ref_area) and area > 0

@@ -91,7 +91,7 @@ def run(tmp_path_factory):
     """One 5 s paper-like run recorded while it runs (streaming) and once more after the fact (one-shot)."""
     d = tmp_path_factory.mktemp("rrd")
     sc = paper_like()
-    sink = CountingSink(sc, None, rrd_path=d / "stream.rrd", interval_s=0.05,
+    sink = CountingSink(sc, None, rrd_path=d / "stream.rrd", interval_s=0.05, stream=True,
                         scenario_text="# toml\nname = 'x'\n", recording_id="stream-run")
     result = simulate(sc, observers=[sink])
     sink.event(result.simulated_s, "check settle_time_s: PASS", "INFO")  # late event, as the CLI logs checks
@@ -257,7 +257,8 @@ class Interrupt:
 
 def test_really_interrupted_streaming_run(tmp_path):
     sc = paper_like(duration_s=3.0)
-    sink = rerun_log.RerunSink(sc, None, rrd_path=tmp_path / "int.rrd", interval_s=0.05, close_on_finish=True)
+    sink = rerun_log.RerunSink(sc, None, rrd_path=tmp_path / "int.rrd", interval_s=0.05, close_on_finish=True,
+                               stream=True)
     result = simulate(sc, observers=[sink, Interrupt()])
     assert result.status == "interrupted"
     data = read_rrd(tmp_path / "int.rrd")
