@@ -431,3 +431,10 @@ def test_unknown_sweep_name_and_help(capsys):
     text = capsys.readouterr().out
     for option in ("--backend", "--workers", "--address", "--keep-runs", "--duration", "paper_robustness"):
         assert option in text
+
+
+@pytest.mark.parametrize("name", shipped_sweeps())
+def test_every_shipped_sweep_loads_and_expands(name):
+    s = load_sweep(name)
+    runs = s.runs()
+    assert s.n_runs >= 1 and len({r.run_id for r in runs}) == len(runs) == s.n_runs
