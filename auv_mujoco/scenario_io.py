@@ -50,6 +50,16 @@ from auv_mujoco.errors import ConfigError
 from auv_mujoco.network import build_graph
 from auv_mujoco.params import VehicleParams
 from auv_mujoco.resources import find_shipped, shipped
+from auv_mujoco.validation import Issue as _Issue
+from auv_mujoco.validation import as_string as _str
+from auv_mujoco.validation import as_table as _table
+from auv_mujoco.validation import check_unknown_keys as _unknown_keys
+from auv_mujoco.validation import describe as _what
+from auv_mujoco.validation import is_number as _is_num
+from auv_mujoco.validation import join_key as _join
+from auv_mujoco.validation import key_part as _key
+from auv_mujoco.validation import one_line as _one_line
+from auv_mujoco.validation import toml_string as _toml_str
 from auv_mujoco.scenario import (
     AGENT_MODES,
     CHECK_KEYS,
@@ -231,56 +241,6 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- errors
-class _Issue(Exception):
-    """A problem at a key path, turned into the one-line ConfigError by parse_scenario."""
-
-    def __init__(self, path: str, what: str) -> None:
-        super().__init__(f"{path}: {what}")
-        self.path = path
-        self.what = what
-
-
-def _one_line(msg: str) -> str:
-    return " ".join(msg.split())
-
-
-def _key(k: object) -> str:
-    k = str(k)
-    return k if re.fullmatch(r"[A-Za-z0-9_\-]+", k) else _toml_str(k)
-
-
-def _join(path: str, key: object) -> str:
-    return _key(key) if not path else f"{path}.{_key(key)}"
-
-
-def _what(v: Any) -> str:
-    """How a user value is named in a message ("a string 'abc'", "a table", ...)."""
-    if isinstance(v, (bool, np.bool_)):
-        return f"a boolean ({'true' if v else 'false'})"
-    if isinstance(v, str):
-        r = repr(v)
-        return f"a string {r if len(r) <= 40 else r[:37] + '...'}"
-    if isinstance(v, Mapping):
-        return "a table"
-    if isinstance(v, (list, tuple)):
-        return f"an array of {len(v)} item{'' if len(v) == 1 else 's'}"
-    if isinstance(v, numbers.Integral):
-        return f"the integer {int(v)}"
-    if isinstance(v, numbers.Real):
-        return repr(float(v))
-    if v is None:
-        return "nothing (None)"
-    return f"a {type(v).__name__}"
-
-
-def _unknown_keys(table: Mapping[str, Any], allowed: typing.Sequence[str], path: str) -> None:
-    for k in table:
-        if k not in allowed:
-            close = difflib.get_close_matches(str(k), list(allowed), n=1, cutoff=0.6)
-            hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(allowed)}"
-            raise _Issue(_join(path, k), f"unknown key ({hint})")
-
-
 def _choice(value: Any, known: typing.Sequence[str], path: str, what: str) -> str:
     if not isinstance(value, str):
         raise _Issue(path, f"expected a string (one of {', '.join(known)}), got {_what(value)}")
@@ -397,10 +357,6 @@ def _fields(cls: type) -> dict[str, _Field]:
     return out
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-
-
 def _float(v: Any, path: str) -> float:
     if not _is_num(v):
         raise _Issue(path, f"expected a number, got {_what(v)}")
@@ -414,12 +370,6 @@ def _int(v: Any, path: str) -> int:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
         raise _Issue(path, f"expected an integer, got {_what(v)}")
     return int(v)
-
-
-def _str(v: Any, path: str) -> str:
-    if not isinstance(v, str):
-        raise _Issue(path, f"expected a string, got {_what(v)}")
-    return v
 
 
 def _vec(v: Any, path: str, n: int, labels: str) -> tuple[float, ...]:
@@ -450,14 +400,6 @@ def _coerce(v: Any, f: _Field, path: str) -> Any:
         if f.kind == "points":
             return tuple(_vec(p, f"{path}[{i}]", 2, "[x, y]") for i, p in enumerate(v))
         return tuple(_float(x, f"{path}[{i}]") for i, x in enumerate(v))
-    return v
-
-
-def _table(v: Any, path: str) -> Mapping[str, Any]:
-    if v is None:
-        return {}
-    if not isinstance(v, Mapping):
-        raise _Issue(path, f"expected a table, got {_what(v)}")
     return v
 
 
@@ -835,19 +777,6 @@ def _path_table(traj: Trajectory, leader: str) -> dict[str, Any]:
         f"leader {leader!r}: a {type(traj).__name__} trajectory has no scenario-file form "
         f"(writable: {', '.join(sorted(TRAJECTORY_KINDS))}, or an Offset of one of them)"
     )
-
-
-def _toml_str(s: str) -> str:
-    escapes = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b", "\f": "\\f"}
-    out = []
-    for ch in s:
-        if ch in escapes:
-            out.append(escapes[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
 
 
 def toml_value(v: Any) -> str:

@@ -56,6 +56,13 @@ from typing import Any
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.resources import find_shipped, scenarios_dir, shipped
+from auv_mujoco.validation import Issue as _Issue
+from auv_mujoco.validation import as_string as _str
+from auv_mujoco.validation import as_table as _table
+from auv_mujoco.validation import check_unknown_keys as _unknown
+from auv_mujoco.validation import describe as _what
+from auv_mujoco.validation import is_number as _is_num
+from auv_mujoco.validation import one_line as _one_line
 
 __all__ = [
     "BACKENDS",
@@ -289,10 +296,6 @@ def format_value(v: Any) -> str:
     return str(v)
 
 
-def _one_line(msg: str) -> str:
-    return " ".join(str(msg).split())
-
-
 class KeyPathError(ValueError):
     """A key path that cannot be followed in a scenario dict."""
 
@@ -416,56 +419,8 @@ def _multiply(base: Any, factor: Any) -> Any:
     return float(base) * float(factor)
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool)
-
-
 def _num_array(v: Any) -> bool:
     return _is_num(v) or (isinstance(v, list) and bool(v) and all(_num_array(x) for x in v))
-
-
-def _what(v: Any) -> str:
-    if isinstance(v, bool):
-        return f"a boolean ({'true' if v else 'false'})"
-    if isinstance(v, str):
-        return f"a string {v!r}"
-    if isinstance(v, Mapping):
-        return "a table"
-    if isinstance(v, list):
-        return f"an array of {len(v)} items"
-    if isinstance(v, numbers.Integral):
-        return f"the integer {v}"
-    if isinstance(v, numbers.Real):
-        return repr(float(v))
-    return f"a {type(v).__name__}"
-
-
-class _Issue(Exception):
-    def __init__(self, path: str, what: str) -> None:
-        super().__init__(f"{path}: {what}")
-        self.path, self.what = path, what
-
-
-def _unknown(table: Mapping[str, Any], allowed: tuple[str, ...], path: str) -> None:
-    for k in table:
-        if k not in allowed:
-            close = difflib.get_close_matches(str(k), list(allowed), n=1, cutoff=0.6)
-            hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(allowed)}"
-            raise _Issue(f"{path}.{k}" if path else str(k), f"unknown key ({hint})")
-
-
-def _table(v: Any, path: str) -> Mapping[str, Any]:
-    if v is None:
-        return {}
-    if not isinstance(v, Mapping):
-        raise _Issue(path, f"expected a table, got {_what(v)}")
-    return v
-
-
-def _str(v: Any, path: str) -> str:
-    if not isinstance(v, str):
-        raise _Issue(path, f"expected a string, got {_what(v)}")
-    return v
 
 
 def _names(v: Any, path: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:

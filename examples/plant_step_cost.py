@@ -8,7 +8,6 @@ bare mj_step of the same scene. Compare the two force callbacks:
 """
 
 import time, numpy as np, mujoco
-import auv_mujoco
 from auv_mujoco.scene import build_scene
 from auv_mujoco.plant import Plant
 from auv_mujoco.params import VehicleParams
