@@ -222,6 +222,22 @@ def test_every_run_is_a_row_and_the_impossible_combination_is_a_failed_row(refer
     assert set(METRIC_KEYS) <= set(ok_row["metrics"])
 
 
+def test_metric_keys_are_exactly_the_numeric_summary_keys():
+    """METRIC_KEYS is kept beside the sweep parser (it must not import the simulation); this keeps it in step
+    with compute_summary, so a new metric cannot be missing from sweeps."""
+    from dataclasses import replace
+
+    from auv_mujoco.scenario_io import load_scenario
+    from auv_mujoco.simulation import simulate
+    from auv_mujoco.summary import compute_summary
+
+    sc = load_scenario("paper")
+    summary = compute_summary(simulate(replace(sc, simulation=replace(sc.simulation, duration_s=0.2))))
+    numeric = {k for k, v in summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    numeric |= {k for k, v in summary.items() if v is None}  # undefined on so short a run (never settled)
+    assert numeric - {"seed", "wall_time_s", "error"} == set(METRIC_KEYS)  # error: text, None when ok
+
+
 def test_summary_table_and_box_plots(reference):
     out, outcome = reference
     assert "median [q25, q75]" in outcome.summary
