@@ -164,7 +164,6 @@ def _junit(path: Path, scenario, results, summary: dict[str, Any]) -> None:
             fail.text = r.line()
         out = ET.SubElement(case, "system-out")
         out.text = r.line()
-    ET.ElementTree(ET.Element("testsuites")).getroot().append(suite)
     path.parent.mkdir(parents=True, exist_ok=True)
     ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
 
