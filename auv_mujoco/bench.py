@@ -15,8 +15,8 @@ fresh process (import to the end of the first control step).
 The split comes from timers in the loop (C ``clock_gettime`` in the native loop, ``perf_counter`` in Python);
 the force callback is timed only in bench runs (``ClosedLoop.profile``), which costs about 2 x 4 clock reads
 per step; with ``--rerun`` the sink's update() calls are timed as "observers". What the timers do not cover
-(the Python driver between native blocks) is printed as "unaccounted"; the measured parts add up to the total
-within a few per cent.
+(the Python driver between native blocks) is printed as "unaccounted": 2-5 % of the total on an idle machine,
+more on a loaded one.
 """
 
 from __future__ import annotations

@@ -7,7 +7,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -239,19 +238,26 @@ def test_diverging_run_exits_3_and_keeps_what_it_recorded(tmp_path):
 def test_sigint_leaves_a_readable_run_directory(tmp_path):
     out = tmp_path / "i"
     env = {**os.environ, "MUJOCO_GL": "disable"}
-    # long enough (600 s simulated, kept at 10 Hz) that the run cannot end before the signal
-    proc = subprocess.Popen([*_exe(), "run", "paper", "--duration", "600", "--every", "100", "--no-rrd",
-                             "--out", str(out), "--quiet"],
+    # long enough (3600 s simulated, about a minute of wall time, kept at 10 Hz) that the run cannot end before
+    # the signal, which is sent once the first progress line shows the loop is stepping (not after a fixed
+    # sleep: on a loaded host start-up alone can take seconds)
+    proc = subprocess.Popen([*_exe(), "run", "paper", "--duration", "3600", "--every", "100", "--no-rrd",
+                             "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    time.sleep(4.0)
+    head = []
+    for line in proc.stderr:
+        head.append(line)
+        if " s sim " in line:
+            break
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
+    err = "".join(head) + err
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     metrics = json.loads((out / "metrics.json").read_text())
     z = np.load(out / "trajectory.npz")
     assert metrics["status"] == "interrupted"
-    assert 0 < metrics["steps"] < 600_000 and len(z["t_s"]) == -(-metrics["steps"] // 100)
+    assert 0 < metrics["steps"] < 3_600_000 and len(z["t_s"]) == -(-metrics["steps"] // 100)
     assert np.isfinite(z["eta"]).all()
 
 
