@@ -314,13 +314,16 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", metavar="DIR", help="run directory (default: runs/<scenario>-<what>)")
         sp.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
+    def rrd_options(sp):
+        sp.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
+        sp.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+
     r = sub.add_parser("run", help="run a scenario headless and write its run directory",
                        description="Run a scenario headless: writes trajectory.npz, metrics.json, scenario.toml "
                                    "and recording.rrd into the run directory and prints a summary table.")
     scenario_arg(r, "paper")
     common(r)
-    r.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
-    r.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+    rrd_options(r)
     r.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
     r.set_defaults(func=cmd_run)
 
@@ -330,8 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_arg(c)
     common(c)
     c.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report")
-    c.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
-    c.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
+    rrd_options(c)
     c.set_defaults(func=cmd_check)
 
     m = sub.add_parser("compare", help="the same scenario and seed under PNDSC and NDSC, side by side",
