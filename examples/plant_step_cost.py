@@ -8,9 +8,9 @@ bare mj_step of the same scene. Compare the two force callbacks:
 """
 
 import time, numpy as np, mujoco
-from auv_mujoco.scene import build_scene
-from auv_mujoco.plant import Plant
-from auv_mujoco.params import VehicleParams
+from auv_mujoco.plant.scene import build_scene
+from auv_mujoco.plant.fleet import Plant
+from auv_mujoco.plant.params import VehicleParams
 s = build_scene([f"F{i}" for i in range(1, 6)], ["L1", "L2", "L3"])
 p = Plant(s, [VehicleParams()] * 5)
 p.reset(np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((3, 3)))

@@ -1,6 +1,6 @@
 """Roll out a zero-action and a random policy in the learning environment and compare them with PNDSC.
 
-Each policy runs one episode of ``auv_mujoco.env.ContainmentEnv`` on the scenario; PNDSC is ``run`` of the
+Each policy runs one episode of ``auv_mujoco.envs.containment.ContainmentEnv`` on the scenario; PNDSC is ``run`` of the
 same scenario and seed (``ClosedLoop.run``). The metrics are ``compute_summary`` of each recording, so they
 are the numbers ``auv-mujoco run`` writes to metrics.json (``n/a``: undefined, e.g. never settled), plus the
 episode's return (PNDSC's: that of a zero residual, which reproduces ``run``) and the mean distance to the
@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
-from auv_mujoco.env import make_env
+from auv_mujoco.envs.containment import make_env
 from auv_mujoco.errors import AuvMujocoError
-from auv_mujoco.scenario_io import load_scenario
-from auv_mujoco.simulation import ClosedLoop, RunResult
-from auv_mujoco.summary import compute_summary
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
+from auv_mujoco.analysis.summary import compute_summary
 
 COLUMNS = (
     ("status", "status", "{}"),

@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_mujoco import bench
-from auv_mujoco.network import build_graph
-from auv_mujoco.scenario_io import load_scenario
-from auv_mujoco.simulation import ClosedLoop
+from auv_mujoco.apps import bench
+from auv_mujoco.world.graph import build_graph
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.loop.closed_loop import ClosedLoop
 
 
 def _bench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "auv_mujoco.cli", "bench", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "auv_mujoco.apps.cli", "bench", *args], capture_output=True,
                           text=True, timeout=600, check=False, env={**os.environ, "MUJOCO_GL": "disable", **(env or {})})
 
 
@@ -114,7 +114,7 @@ def test_fleet_scenarios_are_valid_and_run(n):
 
 
 def test_module_is_registered_by_the_cli():
-    from auv_mujoco.cli import build_parser
+    from auv_mujoco.apps.cli import build_parser
 
     args = build_parser().parse_args(["bench", "--duration", "1"])
     assert args.func is bench.cmd_bench and args.duration == 1.0

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_mujoco.cli import main
+from auv_mujoco.apps.cli import main
 from auv_mujoco.resources import scenarios_dir
 
 PAPER = (scenarios_dir() / "paper.toml").read_text()
@@ -21,7 +21,7 @@ PAPER = (scenarios_dir() / "paper.toml").read_text()
 
 def _exe() -> list[str]:
     script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
 
 
 def cli(*args, cwd=None, timeout=300):

@@ -3,7 +3,7 @@
 import re
 from pathlib import Path
 
-from auv_mujoco.scenario_io import reference_table
+from auv_mujoco.scenario.io import reference_table
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,20 +15,20 @@ from absl.testing import absltest
 from dm_control.rl import control
 from dm_env import test_utils
 
-from auv_mujoco import metrics
-from auv_mujoco.env import REWARD_TERMS, ActionError, ContainmentEnv, FleetPhysics, make_env
+from auv_mujoco.analysis import metrics
+from auv_mujoco.envs.containment import REWARD_TERMS, ActionError, ContainmentEnv, FleetPhysics, make_env
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.resources import scenarios_dir
-from auv_mujoco.scenario import AgentSpec, RewardSpec
-from auv_mujoco.scenario_io import (
+from auv_mujoco.scenario.model import AgentSpec, RewardSpec
+from auv_mujoco.scenario.io import (
     dump_scenario,
     load_scenario,
     loads_scenario,
     reference_table,
     shipped_scenarios,
 )
-from auv_mujoco.simulation import ClosedLoop
-from auv_mujoco.summary import compute_summary
+from auv_mujoco.loop.closed_loop import ClosedLoop
+from auv_mujoco.analysis.summary import compute_summary
 
 PAPER_TEXT = (scenarios_dir() / "paper.toml").read_text()
 
@@ -129,7 +129,7 @@ def test_gymnasium_check_env() -> None:
     gymnasium = pytest.importorskip("gymnasium")
     from gymnasium.utils.env_checker import check_env
 
-    from auv_mujoco.gym_env import ENV_ID, GymContainmentEnv
+    from auv_mujoco.envs.gymnasium_adapter import ENV_ID, GymContainmentEnv
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -158,7 +158,7 @@ def test_gymnasium_check_env() -> None:
 
 def test_gymnasium_seed_is_the_scenario_seed_and_episode_ends() -> None:
     pytest.importorskip("gymnasium")
-    from auv_mujoco.gym_env import GymContainmentEnv
+    from auv_mujoco.envs.gymnasium_adapter import GymContainmentEnv
 
     env = GymContainmentEnv(scenario(TWO_AGENTS, duration_s=0.05), action_period_s=None)
     _, info = env.reset()
@@ -234,7 +234,7 @@ def test_reward_averaged_over_the_whole_fleet() -> None:
 
 
 def test_fast_hull_distance_matches_metrics() -> None:
-    from auv_mujoco.env import _hull_distance_now
+    from auv_mujoco.envs.containment import _hull_distance_now
 
     rng = np.random.default_rng(0)
     for n_v in (1, 2, 3, 4, 6):

@@ -9,7 +9,7 @@ from matplotlib.path import Path
 from scipy.spatial import ConvexHull, QhullError
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.metrics import (
+from auv_mujoco.analysis.metrics import (
     heading_error,
     hull_distance,
     is_inside_hull,
@@ -197,7 +197,7 @@ def test_rms_target_and_heading_error() -> None:
 
 
 def test_hull_polygon_is_the_closed_convex_hull() -> None:
-    from auv_mujoco.metrics import hull_polygon
+    from auv_mujoco.analysis.metrics import hull_polygon
 
     square = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 2.0]])  # (1, 1) is interior
     ring = hull_polygon(square)
@@ -211,7 +211,7 @@ def test_hull_polygon_is_the_closed_convex_hull() -> None:
 
 
 def test_hull_polygons_match_hull_polygon_per_sample() -> None:
-    from auv_mujoco.metrics import hull_polygon, hull_polygons
+    from auv_mujoco.analysis.metrics import hull_polygon, hull_polygons
 
     rng = np.random.default_rng(3)
     for n_leaders in (3, 4, 6):

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.params import VehicleParams
-from auv_mujoco.plant import Plant
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.resources import model_path, models_dir
-from auv_mujoco.scene import build_scene
+from auv_mujoco.plant.scene import build_scene
 
 
 @pytest.mark.parametrize("path", sorted(models_dir().glob("*/*.xml")), ids=lambda p: p.stem)

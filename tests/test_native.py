@@ -1,4 +1,4 @@
-"""The native (C) hot path against the Python/numpy reference it transcribes (auv_mujoco/native.py).
+"""The native (C) hot path against the Python/numpy reference it transcribes (auv_mujoco/native/__init__.py).
 
 Tolerances: when numpy's own float64 loops back the C code's sin/cos/tanh/exp (checked at load time,
 ``NativeLibrary.bitwise``) every comparison is exact, bit for bit. With libm instead, tanh/exp differ from
@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from auv_mujoco import native
-from auv_mujoco.disturbances import GaussMarkov, GaussMarkovParams
+from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from auv_mujoco.errors import DivergenceError
-from auv_mujoco.params import VehicleParams
-from auv_mujoco.plant import Plant, _ForceInjection
-from auv_mujoco.scenario_io import load_scenario
-from auv_mujoco.scene import build_scene
-from auv_mujoco.simulation import ClosedLoop, _advance_many
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.plant.fleet import Plant, _ForceInjection
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.plant.scene import build_scene
+from auv_mujoco.loop.closed_loop import ClosedLoop, _advance_many
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
 LIB = native.library() if native.native_mode() != "off" else None

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.metrics import hull_distance
-from auv_mujoco.network import Graph, build_graph, random_graph, ring_graph, sparse_graph
+from auv_mujoco.analysis.metrics import hull_distance
+from auv_mujoco.world.graph import Graph, build_graph, random_graph, ring_graph, sparse_graph
 
 FOLLOWERS = ("F1", "F2", "F3", "F4", "F5")
 LEADERS = ("L1", "L2", "L3")

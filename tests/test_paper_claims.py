@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_mujoco import metrics
+from auv_mujoco.analysis import metrics
 
 pytestmark = pytest.mark.slow
 
@@ -25,7 +25,7 @@ STATED_SETTLE_TIME_S = 10.0
 def compare_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("compare") / "paper"
     script = Path(sys.executable).parent / "auv-mujoco"
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.cli"]
+    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
     proc = subprocess.run([*exe, "compare", "paper", "--no-rrd", "--out", str(out)], capture_output=True,
                           text=True, env={**os.environ, "MUJOCO_GL": "disable"}, timeout=1800)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -7,10 +7,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.hydrodynamics import coriolis_matrix, damping_matrix
-from auv_mujoco.params import VehicleParams
-from auv_mujoco.plant import Plant
-from auv_mujoco.scene import build_scene
+from auv_mujoco.plant.hydrodynamics import coriolis_matrix, damping_matrix
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.plant.fleet import Plant
+from auv_mujoco.plant.scene import build_scene
 
 
 # --- independent reference: eq. (3) with Table 1, written out by hand (shares no code with the plant) -------

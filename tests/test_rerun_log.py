@@ -15,9 +15,9 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from auv_mujoco import metrics
+from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.scenario import (
+from auv_mujoco.scenario.model import (
     ControllerSpec,
     FollowerSpec,
     LeaderSpec,
@@ -25,10 +25,10 @@ from auv_mujoco.scenario import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.simulation import simulate
-from auv_mujoco.trajectories import Offset, make_trajectory
+from auv_mujoco.loop.closed_loop import simulate
+from auv_mujoco.world.leaders import Offset, make_trajectory
 
-rerun_log = pytest.importorskip("auv_mujoco.rerun_log")
+rerun_log = pytest.importorskip("auv_mujoco.sinks.rerun_sink")
 from rerun.chunk import RrdReader
 
 DURATION_S = 5.0

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from controllers.gains import Gains, NeuralConfig
 
-from auv_mujoco.currents import CurrentParams
-from auv_mujoco.disturbances import GaussMarkovParams
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.params import VehicleParams
-from auv_mujoco.scenario import (
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.scenario.model import (
     CHECK_KEYS,
     ControllerSpec,
     FollowerSpec,
@@ -25,7 +25,7 @@ from auv_mujoco.scenario import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.scenario_io import (
+from auv_mujoco.scenario.io import (
     dump_scenario,
     load_scenario,
     loads_scenario,
@@ -34,7 +34,7 @@ from auv_mujoco.scenario_io import (
     shipped_scenarios,
     toml_dumps,
 )
-from auv_mujoco.trajectories import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
+from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
 
 BASE = """\
 name = "t"

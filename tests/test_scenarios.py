@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from auv_mujoco.resources import scenarios_dir
-from auv_mujoco.scenario_io import load_scenario, shipped_scenarios
-from auv_mujoco.simulation import simulate
+from auv_mujoco.scenario.io import load_scenario, shipped_scenarios
+from auv_mujoco.loop.closed_loop import simulate
 
 SHIPPED = shipped_scenarios()
 
@@ -24,7 +24,7 @@ def test_the_issue_scenarios_are_shipped():
     assert {"paper", "current", "turning", "large"} <= set(SHIPPED)
     large = load_scenario("large")
     assert len(large.followers) >= 20 and len(large.leaders) >= 4
-    from auv_mujoco.network import build_graph
+    from auv_mujoco.world.graph import build_graph
 
     g = build_graph(large.follower_names, large.leader_names, large.edges)
     assert g.in_degree.max() <= 2  # sparse
@@ -50,7 +50,7 @@ def test_shipped_scenario_passes_its_checks_at_full_length(name, tmp_path):
     sc = load_scenario(name)
     assert sc.checks, f"{name} has no [checks]"
     script = Path(sys.executable).parent / "auv-mujoco"
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.cli"]
+    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
     target = str(scenarios_dir() / f"{name}.toml") if name == "paper" else name
     junit = tmp_path / "junit.xml"
     proc = subprocess.run([*exe, "check", target, "--no-rrd", "--out", str(tmp_path / "run"), "--junit", str(junit)],

@@ -20,11 +20,11 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from auv_mujoco import cli
-from auv_mujoco.sweep import run_sweep
-from auv_mujoco.sweep_results import RowLog
-from auv_mujoco.sweep_run import RAY_MISSING
-from auv_mujoco.sweep_spec import (
+from auv_mujoco.apps import cli
+from auv_mujoco.sweeps.campaign import run_sweep
+from auv_mujoco.sweeps.results import RowLog
+from auv_mujoco.sweeps.workers import RAY_MISSING
+from auv_mujoco.sweeps.spec import (
     METRIC_KEYS,
     load_sweep,
     loads_sweep,
@@ -227,9 +227,9 @@ def test_metric_keys_are_exactly_the_numeric_summary_keys():
     with compute_summary, so a new metric cannot be missing from sweeps."""
     from dataclasses import replace
 
-    from auv_mujoco.scenario_io import load_scenario
-    from auv_mujoco.simulation import simulate
-    from auv_mujoco.summary import compute_summary
+    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.loop.closed_loop import simulate
+    from auv_mujoco.analysis.summary import compute_summary
 
     sc = load_scenario("paper")
     summary = compute_summary(simulate(replace(sc, simulation=replace(sc.simulation, duration_s=0.2))))
@@ -281,7 +281,7 @@ def _cli_sweep(sweep_file: Path, out: Path, *extra: str) -> subprocess.Popen:
     cmd = [
         sys.executable,
         "-m",
-        "auv_mujoco.cli",
+        "auv_mujoco.apps.cli",
         "sweep",
         str(sweep_file),
         "--out",

@@ -7,7 +7,7 @@ import pytest
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
-from auv_mujoco.trajectories import (
+from auv_mujoco.world.leaders import (
     TRAJECTORY_KINDS,
     Circle,
     Offset,

@@ -30,9 +30,9 @@ import numpy as np
 from auv_mujoco import native
 from auv_mujoco.errors import DivergenceError
 from auv_mujoco.frames import body_to_world, wrap_angle, world_to_body
-from auv_mujoco.hydrodynamics import nu_dot
-from auv_mujoco.params import FleetParams, VehicleParams
-from auv_mujoco.scene import Scene
+from auv_mujoco.plant.hydrodynamics import nu_dot
+from auv_mujoco.plant.params import FleetParams, VehicleParams
+from auv_mujoco.plant.scene import Scene
 
 _BAD_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,

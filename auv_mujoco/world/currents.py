@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auv_mujoco.disturbances import stream
+from auv_mujoco.world.disturbances import stream
 from auv_mujoco.errors import ConfigError
 
 

@@ -1,7 +1,7 @@
 """Publication-style figures of runs (matplotlib, Agg backend); the only module of the project importing it.
 
 Each figure is titled with the paper figure it corresponds to (Peng et al. 2015) and drawn from the recorded
-arrays with the same metric functions as ``check`` and ``compare`` (:mod:`auv_mujoco.metrics`):
+arrays with the same metric functions as ``check`` and ``compare`` (:mod:`auv_mujoco.analysis.metrics`):
 
 | function | file (``compare_figures`` / ``example1_figures``) | paper |
 |---|---|---|
@@ -31,11 +31,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 
-from auv_mujoco import metrics
+from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
 
 if TYPE_CHECKING:
-    from auv_mujoco.simulation import RunResult
+    from auv_mujoco.loop.closed_loop import RunResult
     from controllers.example1 import Example1Result
 
 __all__ = [

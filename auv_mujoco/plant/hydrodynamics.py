@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from auv_mujoco.params import FleetParams
+from auv_mujoco.plant.params import FleetParams
 
 
 def coriolis_matrix(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:

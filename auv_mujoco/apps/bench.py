@@ -39,7 +39,7 @@ from auv_mujoco.errors import ConfigError
 # The CLI imports this module to build its parser for every command: numpy, MuJoCo and the simulation stack are
 # imported only when bench runs.
 if TYPE_CHECKING:
-    from auv_mujoco.scenario import Scenario
+    from auv_mujoco.scenario.model import Scenario
 
 PARTS = ("forces", "controller", "mujoco", "recording", "disturbances", "observers")
 """The measured parts of a control step, in print order."""
@@ -73,9 +73,9 @@ def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenar
     """
     import numpy as np
 
-    from auv_mujoco.network import sparse_graph
-    from auv_mujoco.scenario import FollowerSpec, LeaderSpec, Scenario
-    from auv_mujoco.trajectories import Offset, Sine
+    from auv_mujoco.world.graph import sparse_graph
+    from auv_mujoco.scenario.model import FollowerSpec, LeaderSpec, Scenario
+    from auv_mujoco.world.leaders import Offset, Sine
 
     if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
         raise ConfigError(f"bench: --followers must be integers >= 1, got {n_followers!r}")
@@ -151,7 +151,7 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
     """Run `scenario` once with the loop implementation `mode` ("all", "forces", "off"; default: what
     AUV_MUJOCO_NATIVE selects) and return the per-step numbers (us)."""
     from auv_mujoco import native
-    from auv_mujoco.simulation import ClosedLoop
+    from auv_mujoco.loop.closed_loop import ClosedLoop
 
     mode = native.native_mode() if mode is None else mode
     observers = []
@@ -160,7 +160,7 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
         loop = ClosedLoop(scenario)
         loop.profile = True
         if rerun:
-            from auv_mujoco.rerun_log import RerunSink
+            from auv_mujoco.sinks.rerun_sink import RerunSink
 
             tmp = tempfile.TemporaryDirectory(prefix="auv-bench-")
             observers.append(_Timed(RerunSink(scenario, loop.graph, rrd_path=Path(tmp.name) / "bench.rrd",
@@ -209,8 +209,8 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
 _STARTUP = r"""
 import time
 t0 = time.perf_counter()
-from auv_mujoco.scenario_io import load_scenario
-from auv_mujoco.simulation import ClosedLoop
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.loop.closed_loop import ClosedLoop
 loop = ClosedLoop(load_scenario({scenario!r}))
 loop.start()
 loop.step()
@@ -315,7 +315,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from auv_mujoco import native
-    from auv_mujoco.scenario_io import load_scenario
+    from auv_mujoco.scenario.io import load_scenario
 
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError(f"bench: --duration must be a number > 0, got {args.duration}")
@@ -331,7 +331,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     out["main"] = measure(base, rerun=False)
     if args.rerun:
         if not _has_rerun_sink():
-            raise ConfigError("bench: --rerun needs auv_mujoco.rerun_log.RerunSink, which is not available")
+            raise ConfigError("bench: --rerun needs auv_mujoco.sinks.rerun_sink.RerunSink, which is not available")
         out["rerun"] = measure(base, rerun=True)
     if args.paths:
         short = base.with_overrides(duration_s=min(base.simulation.duration_s, REFERENCE_PATH_MAX_S))
@@ -381,7 +381,7 @@ def format_report(out: dict[str, Any]) -> str:
 
 def _has_rerun_sink() -> bool:
     try:
-        from auv_mujoco.rerun_log import RerunSink  # noqa: F401
+        from auv_mujoco.sinks.rerun_sink import RerunSink  # noqa: F401
     except ImportError:
         return False
     return True

@@ -1,4 +1,4 @@
-"""Scenario files: TOML text <-> a validated :class:`auv_mujoco.scenario.Scenario`.
+"""Scenario files: TOML text <-> a validated :class:`auv_mujoco.scenario.model.Scenario`.
 
 Reading uses the standard library's ``tomllib``; writing uses the small TOML writer at the end of this module
 (only the types a scenario needs: strings, booleans, integers, finite floats, arrays, tables and arrays of
@@ -22,7 +22,7 @@ Shape of a file (see :func:`reference_table` for every key)::
     [network]      edges = ["F1 <- L1", ["F2", "F1", 0.5], ...]
     [controller]   kind, nominal_mass_scale, [controller.gains], [controller.neural]
     [agent]        followers, mode, action_limit, ... and [agent.reward] (only the learning environment,
-                   auv_mujoco.env, reads them)
+                   auv_mujoco.envs.containment, reads them)
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ from typing import Any
 import numpy as np
 from controllers.gains import ACTIVATIONS, GainError, Gains, NeuralConfig
 
-from auv_mujoco.currents import CurrentParams
-from auv_mujoco.disturbances import GaussMarkovParams
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.network import build_graph
-from auv_mujoco.params import VehicleParams
+from auv_mujoco.world.graph import build_graph
+from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.resources import find_shipped, shipped
 from auv_mujoco.validation import Issue as _Issue
 from auv_mujoco.validation import as_string as _str
@@ -60,7 +60,7 @@ from auv_mujoco.validation import join_key as _join
 from auv_mujoco.validation import key_part as _key
 from auv_mujoco.validation import one_line as _one_line
 from auv_mujoco.validation import toml_string as _toml_str
-from auv_mujoco.scenario import (
+from auv_mujoco.scenario.model import (
     AGENT_MODES,
     CHECK_KEYS,
     OUT_OF_BOUNDS_POLICIES,
@@ -75,8 +75,8 @@ from auv_mujoco.scenario import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.scene import INTEGRATORS, check_name
-from auv_mujoco.trajectories import TRAJECTORY_KINDS, Offset, Trajectory
+from auv_mujoco.plant.scene import INTEGRATORS, check_name
+from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
 
 __all__ = [
     "dump_scenario",
@@ -1138,7 +1138,7 @@ def reference_table() -> str:
             arows.append(_row(name, _type_text(f, name), _default_text(f), _DOC["agent"][name]))
     section(
         "`[agent]`",
-        "The learning environment (`auv_mujoco.env`): which followers an agent drives and how. `run` "
+        "The learning environment (`auv_mujoco.envs.containment`): which followers an agent drives and how. `run` "
         "ignores this table.",
         arows,
     )

@@ -2,15 +2,15 @@
  * containment law (eqs. 58-65) and a loop that runs many control steps per call from Python.
  *
  * Every function here is a transcription of a numpy reference, operation for operation and in the same order:
- *   auv_forces      <- auv_mujoco.plant._ForceInjection.__call__ (and auv_mujoco.hydrodynamics.nu_dot)
+ *   auv_forces      <- auv_mujoco.plant.fleet._ForceInjection.__call__ (and auv_mujoco.plant.hydrodynamics.nu_dot)
  *   auv_ctrl_step   <- controllers.dsc.NeuralDSC.step with controllers.pndsc / controllers.ndsc._adapt
- *   auv_loop_*      <- auv_mujoco.simulation.ClosedLoop.step (leaders, measurement, law, record, plant step)
+ *   auv_loop_*      <- auv_mujoco.loop.closed_loop.ClosedLoop.step (leaders, measurement, law, record, plant step)
  * Sums run in numpy's order (sequential over neighbours, inputs and features; numpy's pairwise sum for the
  * contiguous reductions), the build disables floating-point contraction (-ffp-contract=off), and the
  * transcendental functions are numpy's own float64 inner loops when auv_mujoco.native could validate them
  * (libm otherwise). The result is the reference's, bit for bit, when those loops are used.
  *
- * The Python side (auv_mujoco/native.py) owns every buffer; the structs below only point into numpy arrays.
+ * The Python side (auv_mujoco/native/__init__.py) owns every buffer; the structs below only point into numpy arrays.
  * Their layout is mirrored by ctypes structures there and checked at load time through auv_sizeof().
  */
 
@@ -94,7 +94,7 @@ typedef struct {
   double *scratch;        /* see auv_ctrl_scratch_len() */
 } auv_ctrl;
 
-/* The closed loop around one plant and one law (auv_mujoco/simulation.py). */
+/* The closed loop around one plant and one law (auv_mujoco/loop/closed_loop.py). */
 typedef struct {
   const mjModel *m;
   mjData *d;

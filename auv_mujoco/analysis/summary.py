@@ -1,6 +1,6 @@
 """Summary metrics of a run (metrics.json) and the evaluation of a scenario's [checks] bounds.
 
-All numbers are pure functions of the recorded arrays (auv_mujoco.metrics), so `run`, `check`, `compare`,
+All numbers are pure functions of the recorded arrays (auv_mujoco.analysis.metrics), so `run`, `check`, `compare`,
 the figures and the tests compute them the same way.
 """
 
@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from auv_mujoco import metrics
-from auv_mujoco.scenario import CHECK_KEYS
-from auv_mujoco.simulation import RunResult
+from auv_mujoco.analysis import metrics
+from auv_mujoco.scenario.model import CHECK_KEYS
+from auv_mujoco.loop.closed_loop import RunResult
 
 PACKAGES = ("auv-mujoco", "mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from auv_mujoco import metrics
-from auv_mujoco.network import Graph
+from auv_mujoco.analysis import metrics
+from auv_mujoco.world.graph import Graph
 
 PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d", "nu_hat")
 """Recorded (K, M, 3) signals."""

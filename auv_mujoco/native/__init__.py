@@ -54,7 +54,7 @@ import numpy as np
 ABI = 1
 """Must equal AUV_ABI of the C source."""
 
-SOURCE = Path(__file__).with_name("_native") / "auv_native.c"
+SOURCE = Path(__file__).with_name("auv_native.c")
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math")
 ENV = "AUV_MUJOCO_NATIVE"
 MODES = ("all", "forces", "off")

@@ -25,7 +25,7 @@ class UsageError(Exception):
 
 # ----------------------------------------------------------------------------------------------- helpers
 def _load(args: argparse.Namespace):
-    from auv_mujoco.scenario_io import load_scenario
+    from auv_mujoco.scenario.io import load_scenario
 
     scenario = load_scenario(args.scenario)
     return scenario.with_overrides(
@@ -48,7 +48,7 @@ def _say(args: argparse.Namespace, text: str = "") -> None:
 def _progress(args: argparse.Namespace, scenario, label: str):
     if getattr(args, "quiet", False):
         return None
-    from auv_mujoco.progress import ProgressLine
+    from auv_mujoco.sinks.progress import ProgressLine
 
     return ProgressLine(label, scenario.simulation.control_period_s)
 
@@ -91,17 +91,17 @@ def summary_table(summaries: dict[str, dict[str, Any]]) -> str:
 def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rrd: Path | None, spawn: bool,
                         label: str):
     """Run one scenario, write its run directory (and recording); returns (result, summary, sink)."""
-    from auv_mujoco.outputs import write_run_dir
-    from auv_mujoco.scenario_io import dump_scenario
-    from auv_mujoco.simulation import ClosedLoop
-    from auv_mujoco.summary import compute_summary
+    from auv_mujoco.sinks.run_dir import write_run_dir
+    from auv_mujoco.scenario.io import dump_scenario
+    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.analysis.summary import compute_summary
 
     loop = ClosedLoop(scenario)
     toml_text = dump_scenario(scenario)
     observers = []
     sink = None
     if spawn:  # a live viewer: the sink streams while the run goes on
-        from auv_mujoco.rerun_log import RerunSink
+        from auv_mujoco.sinks.rerun_sink import RerunSink
 
         sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=True, scenario_text=toml_text)
         if sink.viewer_message and not getattr(args, "quiet", False):
@@ -111,7 +111,7 @@ def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rr
     if rrd is not None and sink is None:
         # a file-only recording is written in one batch after the run (cheaper than streaming it), also
         # after a divergence or Ctrl-C
-        from auv_mujoco.rerun_log import RerunSink
+        from auv_mujoco.sinks.rerun_sink import RerunSink
 
         sink = RerunSink(scenario, loop.graph, rrd_path=rrd, scenario_text=toml_text)
         sink.finish(result)
@@ -169,7 +169,7 @@ def _junit(path: Path, scenario, results, summary: dict[str, Any]) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from auv_mujoco.summary import evaluate_checks
+    from auv_mujoco.analysis.summary import evaluate_checks
 
     scenario = _load(args)
     if not scenario.checks:
@@ -197,7 +197,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from auv_mujoco.outputs import write_json
+    from auv_mujoco.sinks.run_dir import write_json
 
     base = _load(args)
     out_dir = Path(args.out) if args.out else _default_out(base, "compare")
@@ -220,7 +220,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                                             "ratio_pndsc_over_ndsc": ratios})
     figs = []
     if not args.no_figures and all(r.arrays["t_s"].size > 1 for r in results.values()):
-        from auv_mujoco.figures import compare_figures
+        from auv_mujoco.sinks.figures import compare_figures
 
         figs = compare_figures(results, out_dir)
     _say(args, summary_table(summaries))
@@ -232,7 +232,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_example1(args: argparse.Namespace) -> int:
     from controllers.example1 import Example1Params, run_example1
 
-    from auv_mujoco.outputs import write_json
+    from auv_mujoco.sinks.run_dir import write_json
 
     out_dir = Path(args.out) if args.out else Path("runs") / "example1"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -254,7 +254,7 @@ def cmd_example1(args: argparse.Namespace) -> int:
     write_json(out_dir / "metrics.json", summary)
     figs = []
     if not args.no_figures:
-        from auv_mujoco.figures import example1_figures
+        from auv_mujoco.sinks.figures import example1_figures
 
         figs = example1_figures(res["pndsc"], res["ndsc"], out_dir)
     for kind, s in summary.items():
@@ -268,17 +268,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.is_file():
         raise UsageError(f"{path}: no such recording")
-    from auv_mujoco.rerun_log import replay
+    from auv_mujoco.sinks.rerun_sink import replay
 
     print(replay(path))
     return EXIT_OK
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from auv_mujoco.scenario_io import load_scenario, shipped_scenarios
+    from auv_mujoco.scenario.io import load_scenario, shipped_scenarios
 
     if args.reference:
-        from auv_mujoco.scenario_io import reference_table
+        from auv_mujoco.scenario.io import reference_table
 
         print(reference_table())
         return EXIT_OK
@@ -366,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
     s.set_defaults(func=cmd_scenarios)
 
-    for module in ("auv_mujoco.bench", "auv_mujoco.sweep"):  # each adds its own subcommand
+    for module in ("auv_mujoco.apps.bench", "auv_mujoco.sweeps.campaign"):  # each adds its own subcommand
         importlib.import_module(module).register(sub)
     return p
 

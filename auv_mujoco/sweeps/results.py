@@ -28,7 +28,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from auv_mujoco.sweep_spec import RunSpec, Sweep
+from auv_mujoco.sweeps.spec import RunSpec, Sweep
 
 __all__ = ["RowLog", "results_table", "summarise", "write_summary", "write_table"]
 

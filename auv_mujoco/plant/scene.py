@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.params import VehicleParams
+from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.resources import model_path
 
 NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")

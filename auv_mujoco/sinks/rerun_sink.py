@@ -1,7 +1,7 @@
 """Rerun recordings (.rrd) of runs: the only module of the project that imports ``rerun``.
 
 The simulation loop never calls Rerun. :class:`RerunSink` is an observer of
-:func:`auv_mujoco.simulation.simulate`: every ``interval_s`` of wall time it takes the samples recorded since
+:func:`auv_mujoco.loop.closed_loop.simulate`: every ``interval_s`` of wall time it takes the samples recorded since
 its last call, keeps those on a ``rate_hz`` grid of simulated time (default
 ``scenario.logging.rerun_rate_hz``, 50 Hz) and sends them as columns (``send_columns``, one chunk per entity
 and call, never one call per sample), so a live viewer follows the run and the file grows as it goes.
@@ -62,13 +62,13 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from auv_mujoco import metrics
+from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
 
 if TYPE_CHECKING:
-    from auv_mujoco.network import Graph
-    from auv_mujoco.scenario import Scenario
-    from auv_mujoco.simulation import RunResult
+    from auv_mujoco.world.graph import Graph
+    from auv_mujoco.scenario.model import Scenario
+    from auv_mujoco.loop.closed_loop import RunResult
 
 __all__ = [
     "APPLICATION_ID",
@@ -233,7 +233,7 @@ def _scenario_document(scenario: Scenario, scenario_text: str) -> str:
 
 
 class RerunSink:
-    """Observer of :func:`auv_mujoco.simulation.simulate` that records the run to Rerun (file and/or viewer).
+    """Observer of :func:`auv_mujoco.loop.closed_loop.simulate` that records the run to Rerun (file and/or viewer).
 
     Args:
         scenario: the scenario being run (names, rates, settle fraction).
@@ -279,7 +279,7 @@ class RerunSink:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"RerunSink: {name} must be a finite number > 0, got {v!r}")
         if graph is None:
-            from auv_mujoco.network import build_graph
+            from auv_mujoco.world.graph import build_graph
 
             graph = build_graph(scenario.follower_names, scenario.leader_names, scenario.edges)
         self.scenario, self.graph = scenario, graph

@@ -3,7 +3,7 @@
     trajectory.npz   recorded arrays (SI, float64) + follower_names, leader_names, adjacency
     metrics.json     compute_summary(result)
     scenario.toml    the fully resolved scenario that reproduces the run
-    recording.rrd    the Rerun recording (written by auv_mujoco.rerun_log)
+    recording.rrd    the Rerun recording (written by auv_mujoco.sinks.rerun_sink)
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from auv_mujoco.simulation import RunResult
+from auv_mujoco.loop.closed_loop import RunResult
 
 TRAJECTORY_KEYS = (
     "t_s", "eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "w_hat_dot_norm", "leaders_eta",

@@ -1,12 +1,12 @@
 """Monte Carlo campaigns: ``auv-mujoco sweep SWEEP --out DIR``.
 
-The sweep file format is in :mod:`auv_mujoco.sweep_spec`, the output folder in
-:mod:`auv_mujoco.sweep_results`, the backends (and their measured throughput) in :mod:`auv_mujoco.sweep_run`.
+The sweep file format is in :mod:`auv_mujoco.sweeps.spec`, the output folder in
+:mod:`auv_mujoco.sweeps.results`, the backends (and their measured throughput) in :mod:`auv_mujoco.sweeps.workers`.
 
 Library use::
 
-    from auv_mujoco.sweep import run_sweep
-    from auv_mujoco.sweep_spec import load_sweep
+    from auv_mujoco.sweeps.campaign import run_sweep
+    from auv_mujoco.sweeps.spec import load_sweep
 
     outcome = run_sweep(load_sweep("paper_robustness"), "runs/robustness", backend="local")
     outcome.records  # one dict per run, the results table's rows
@@ -27,16 +27,16 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.sweep_results import RowLog, results_table, write_summary, write_table
-from auv_mujoco.sweep_run import FINAL_STATUSES, default_workers, run_local, run_ray
-from auv_mujoco.sweep_spec import BACKENDS, RunSpec, Sweep, check_backend, load_sweep
+from auv_mujoco.sweeps.results import RowLog, results_table, write_summary, write_table
+from auv_mujoco.sweeps.workers import FINAL_STATUSES, default_workers, run_local, run_ray
+from auv_mujoco.sweeps.spec import BACKENDS, RunSpec, Sweep, check_backend, load_sweep
 
 __all__ = ["SweepOutcome", "SweepProgress", "register", "run_sweep"]
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
 SWEEP_FILE_EXAMPLE = """\
-a sweep file (every key: auv_mujoco/sweep_spec.py):
+a sweep file (every key: auv_mujoco/sweeps/spec.py):
   [sweep]
   base = "paper"                     # a scenario file beside the sweep file, or a shipped name
   metrics = ["tau_l2", "max_target_error_m"]     # compute_summary keys (default: a standard set)
@@ -210,7 +210,7 @@ def run_sweep(
         raise ConfigError("--address: only with --backend ray")
     runs = sweep.runs(duration_s=duration_s)
     if backend == "ray":
-        from auv_mujoco.sweep_run import _import_ray
+        from auv_mujoco.sweeps.workers import _import_ray
 
         _import_ray()  # fail before anything is written
     out = Path(out_dir)
@@ -291,7 +291,7 @@ def run_sweep(
 # ---------------------------------------------------------------------------------------------- CLI
 def cmd_sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand; exit 0 when every run has a row, 2 bad input, 130 interrupted."""
-    from auv_mujoco.sweep_spec import find_sweep
+    from auv_mujoco.sweeps.spec import find_sweep
 
     sweep = load_sweep(args.sweep)
     backend = args.backend or sweep.backend or "local"
@@ -343,7 +343,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``sweep`` subcommand to the CLI's subparsers."""
-    from auv_mujoco.sweep_spec import shipped_sweeps
+    from auv_mujoco.sweeps.spec import shipped_sweeps
 
     shipped = ", ".join(shipped_sweeps()) or "none"
     description = textwrap.fill(

@@ -27,16 +27,16 @@ from controllers.gains import GainError
 from controllers.messages import Messages
 
 from auv_mujoco import native
-from auv_mujoco.currents import Current
-from auv_mujoco.disturbances import GaussMarkov
+from auv_mujoco.world.currents import Current
+from auv_mujoco.world.disturbances import GaussMarkov
 from auv_mujoco.errors import ConfigError, DivergenceError
-from auv_mujoco.hydrodynamics import unknown_dynamics
-from auv_mujoco.network import Graph, build_graph
-from auv_mujoco.plant import Plant
-from auv_mujoco.recording import Recorder, derived_signals
-from auv_mujoco.scenario import Scenario
-from auv_mujoco.scene import build_scene
-from auv_mujoco.trajectories import evaluate_all
+from auv_mujoco.plant.hydrodynamics import unknown_dynamics
+from auv_mujoco.world.graph import Graph, build_graph
+from auv_mujoco.plant.fleet import Plant
+from auv_mujoco.loop.recorder import Recorder, derived_signals
+from auv_mujoco.scenario.model import Scenario
+from auv_mujoco.plant.scene import build_scene
+from auv_mujoco.world.leaders import evaluate_all
 
 TIMING_KEYS = ("controller", "recording", "plant", "forces", "disturbances", "loop")
 """RunResult.timings_s: wall time (s) spent in the leaders + measurement + law ("controller"), the recorder

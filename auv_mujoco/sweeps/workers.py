@@ -85,10 +85,10 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         s) and metrics (every numeric key of compute_summary, None where undefined).
     """
     from auv_mujoco.errors import ConfigError
-    from auv_mujoco.outputs import write_run_dir
-    from auv_mujoco.scenario_io import dump_scenario, parse_scenario
-    from auv_mujoco.simulation import ClosedLoop
-    from auv_mujoco.summary import compute_summary
+    from auv_mujoco.sinks.run_dir import write_run_dir
+    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
+    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.analysis.summary import compute_summary
 
     t0 = time.perf_counter()  # after the imports: the first run of a worker is timed like the others
     row: dict[str, Any] = {
@@ -153,10 +153,10 @@ def _init_worker(parent_pid: int) -> None:
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "disable")
-    import auv_mujoco.outputs
-    import auv_mujoco.scenario_io
-    import auv_mujoco.simulation
-    import auv_mujoco.summary  # noqa: F401  (the heavy imports once, as the worker starts)
+    import auv_mujoco.sinks.run_dir
+    import auv_mujoco.scenario.io
+    import auv_mujoco.loop.closed_loop
+    import auv_mujoco.analysis.summary  # noqa: F401  (the heavy imports once, as the worker starts)
 
 
 # ---------------------------------------------------------------------------------------------- local

@@ -1,6 +1,6 @@
 """The resolved description of one experiment (what a scenario file becomes once loaded and validated).
 
-Everything is a frozen dataclass with defaults filled in; `auv_mujoco.scenario_io` reads and writes TOML.
+Everything is a frozen dataclass with defaults filled in; `auv_mujoco.scenario.io` reads and writes TOML.
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from typing import Any
 
 from controllers.gains import Gains, NeuralConfig
 
-from auv_mujoco.currents import CurrentParams
-from auv_mujoco.disturbances import GaussMarkovParams
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.params import VehicleParams
-from auv_mujoco.trajectories import Trajectory
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.world.leaders import Trajectory
 
 CONTROLLER_KINDS = ("pndsc", "ndsc")
 
@@ -138,7 +138,7 @@ def _weight(value: object, path: str, *, positive: bool = False) -> None:
 
 @dataclass(frozen=True)
 class RewardSpec:
-    """Weights of the learning environment's reward (``auv_mujoco.env``), all finite and >= 0.
+    """Weights of the learning environment's reward (``auv_mujoco.envs.containment``), all finite and >= 0.
 
     reward = -(hull_distance * mean_i d_hull_i + target_error * mean_i e_i + effort * mean_i
     ||tau_i / action_limit||^2) - termination * [the episode was terminated], the means over the rewarded
@@ -170,7 +170,7 @@ class RewardSpec:
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """Who a learning agent drives in ``auv_mujoco.env`` and how (ignored by ``run``).
+    """Who a learning agent drives in ``auv_mujoco.envs.containment`` and how (ignored by ``run``).
 
     Attributes:
         followers: names of the followers the agent drives (None: every follower); the others keep the
@@ -242,7 +242,7 @@ CHECK_KEYS = {
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole experiment (``agent`` matters only to the learning environment, ``auv_mujoco.env``)."""
+    """A whole experiment (``agent`` matters only to the learning environment, ``auv_mujoco.envs.containment``)."""
 
     name: str
     followers: tuple[FollowerSpec, ...]

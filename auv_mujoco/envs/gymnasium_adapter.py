@@ -1,10 +1,10 @@
 """The learning environment as a ``gymnasium.Env`` (optional extra: ``pip install auv-mujoco[gym]``).
 
-:class:`GymContainmentEnv` wraps :class:`auv_mujoco.env.ContainmentEnv`, the dm_env environment, so both
-step the same ClosedLoop; the action, observation and reward tables of :mod:`auv_mujoco.env` apply, with
+:class:`GymContainmentEnv` wraps :class:`auv_mujoco.envs.containment.ContainmentEnv`, the dm_env environment, so both
+step the same ClosedLoop; the action, observation and reward tables of :mod:`auv_mujoco.envs.containment` apply, with
 these differences of form:
 
-    | Gymnasium             | dm_env (auv_mujoco.env)                   | notes                            |
+    | Gymnasium             | dm_env (auv_mujoco.envs.containment)                   | notes                            |
     |-----------------------|-------------------------------------------|----------------------------------|
     | action_space: Box     | action_spec(): BoundedArray (C, 3)        | physical units [N, N, N m];      |
     |                       |                                           | ``RescaleAction`` gives [-1, 1]  |
@@ -23,7 +23,7 @@ seeded uses the scenario file's own seed (the episode ``run`` simulates). After 
 ``step`` raises until ``reset`` is called (no auto-reset).
 
 Registered as ``auv_mujoco/Containment-v0`` (``gymnasium.make(ENV_ID, scenario="paper", duration_s=5.0,
-followers=("F2", "F4"), mode="residual")``: keyword arguments as :func:`auv_mujoco.env.make_env`).
+followers=("F2", "F4"), mode="residual")``: keyword arguments as :func:`auv_mujoco.envs.containment.make_env`).
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ import numpy as np
 from dm_env import specs
 from gymnasium import spaces
 
-from auv_mujoco.env import REWARD_TERMS, ContainmentEnv, make_env
-from auv_mujoco.scenario import Scenario
+from auv_mujoco.envs.containment import REWARD_TERMS, ContainmentEnv, make_env
+from auv_mujoco.scenario.model import Scenario
 
 __all__ = ["ENV_ID", "GymContainmentEnv", "register"]
 
@@ -56,7 +56,7 @@ def _box(spec: specs.Array) -> spaces.Box:
 
 
 class GymContainmentEnv(gymnasium.Env):
-    """Gymnasium view of :class:`auv_mujoco.env.ContainmentEnv` (module docstring).
+    """Gymnasium view of :class:`auv_mujoco.envs.containment.ContainmentEnv` (module docstring).
 
     Args:
         scenario: a Scenario, a scenario file or a shipped scenario's name.
@@ -148,7 +148,7 @@ class GymContainmentEnv(gymnasium.Env):
 def register() -> None:
     """Register :data:`ENV_ID` with Gymnasium (done on import; repeated calls are no-ops)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="auv_mujoco.gym_env:GymContainmentEnv")
+        gymnasium.register(id=ENV_ID, entry_point="auv_mujoco.envs.gymnasium_adapter:GymContainmentEnv")
 
 
 register()

@@ -3,7 +3,7 @@
 The environment is dm_control's own :class:`dm_control.rl.control.Environment`, with
 
 * :class:`FleetPhysics`, a :class:`dm_control.mujoco.Physics` over the very ``MjData`` (and ``MjModel``) that
-  the scenario's :class:`~auv_mujoco.simulation.ClosedLoop` drives, and
+  the scenario's :class:`~auv_mujoco.loop.closed_loop.ClosedLoop` drives, and
 * :class:`ContainmentTask`, a :class:`dm_control.rl.control.Task` that checks the action, hands it to the
   physics (``physics.set_control``), and computes observations, reward and termination from the physics.
 
@@ -40,7 +40,7 @@ The Physics wraps ClosedLoop's own ``MjData`` (``wrapper.MjData(loop.plant.data)
 ``scene.xml`` a second time: both give the same model (``mj_saveModel`` bytes compared equal), but
 wrapping needs no change to ``ClosedLoop`` and cannot drift from the plant it drives.
 
-Who acts (scenario table ``[agent]``, :class:`~auv_mujoco.scenario.AgentSpec`): ``followers`` names the
+Who acts (scenario table ``[agent]``, :class:`~auv_mujoco.scenario.model.AgentSpec`): ``followers`` names the
 C followers the agent drives (default: all M); ``mode = "direct"`` makes the action their body-frame thrust,
 ``mode = "residual"`` adds it to the configured law's command (PNDSC or NDSC). Every follower's law runs
 every control period; for an agent follower its command is replaced (direct) or shifted (residual). The
@@ -82,7 +82,7 @@ network entries of nodes it does not hear set to 0; world frame = north-east-yaw
 This is exactly :class:`controllers.messages.Messages` row by row (what a law receives). The observation
 after a step is the state at its end, t_{k+q}, which the next action acts on.
 
-Reward (``[agent.reward]``, :class:`~auv_mujoco.scenario.RewardSpec`), per agent step, from the state at its
+Reward (``[agent.reward]``, :class:`~auv_mujoco.scenario.model.RewardSpec`), per agent step, from the state at its
 end and the thrust applied during it; R = the agent's followers (``average_over = "agent"``) or all:
 
     reward = hull_distance * (-mean_{i in R} d_hull_i)                  [d_hull: planar distance to the
@@ -101,7 +101,7 @@ before the failed control period, so the last observation is finite) or once a f
 than ``terminate_distance_m`` from the leaders' hull. A terminated episode pays ``-termination`` once:
 every other term is <= 0, so without it ending early would pay; make it larger than what the rest of an
 episode can cost. ``episode_result()`` is the episode's recording as a
-:class:`~auv_mujoco.simulation.RunResult` (``compute_summary`` gives ``run``'s metrics for it).
+:class:`~auv_mujoco.loop.closed_loop.RunResult` (``compute_summary`` gives ``run``'s metrics for it).
 
 Seeds: each ``reset()`` starts the scenario with ``env.seed`` (default: the scenario's
 ``simulation.seed``); set ``env.seed`` to change the disturbance and current streams of later episodes.
@@ -124,10 +124,10 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_env import specs
 
-from auv_mujoco import metrics
+from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import AuvMujocoError, ConfigError, DivergenceError
-from auv_mujoco.scenario import AgentSpec, Scenario
-from auv_mujoco.simulation import ClosedLoop, RunResult
+from auv_mujoco.scenario.model import AgentSpec, Scenario
+from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
 
 __all__ = [
     "REWARD_TERMS",
@@ -151,7 +151,7 @@ class ActionError(AuvMujocoError, ValueError):
 def _hull_distance_now(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """``metrics.hull_distance`` of one sample, (R, 2) points and (L, 2) vertices -> (R,) m, in scalar floats.
 
-    The same arithmetic as :func:`auv_mujoco.metrics.hull_distance` (the fan-triangle inside test, then the
+    The same arithmetic as :func:`auv_mujoco.analysis.metrics.hull_distance` (the fan-triangle inside test, then the
     nearest of the vertex-pair segments), so the same bits for finite input (tests/test_env.py compares them
     and the reward with the recorded ``hull_distance_m``), without its numpy overhead on a handful of points
     (80 us -> about 10 us for the paper's 5 followers and 3 leaders).
@@ -524,7 +524,7 @@ class ContainmentEnv(control.Environment):
         duration_s: float | None = None,
     ) -> None:
         if not isinstance(scenario, Scenario):
-            from auv_mujoco.scenario_io import load_scenario
+            from auv_mujoco.scenario.io import load_scenario
 
             scenario = load_scenario(scenario)
         sc = scenario.with_overrides(duration_s=duration_s, seed=seed)
@@ -608,7 +608,7 @@ def make_env(
     ``reward`` takes a RewardSpec or a dict of its fields.
     """
     if not isinstance(scenario, Scenario):
-        from auv_mujoco.scenario_io import load_scenario
+        from auv_mujoco.scenario.io import load_scenario
 
         scenario = load_scenario(scenario)
     spec = scenario.agent

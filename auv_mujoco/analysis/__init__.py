@@ -1,0 +1,1 @@
+"""Analysis: metrics and run summaries, pure functions of recorded arrays."""

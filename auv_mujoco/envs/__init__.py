@@ -1,0 +1,1 @@
+"""Learning environments: dm_env on dm_control, and a Gymnasium adapter."""

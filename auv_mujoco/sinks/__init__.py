@@ -1,0 +1,1 @@
+"""Sinks outside the loop: the run directory, the Rerun recording, figures, progress lines."""

@@ -1,0 +1,1 @@
+"""Monte Carlo sweeps: campaign files, local or Ray workers, results tables and summaries."""

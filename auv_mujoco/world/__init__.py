@@ -1,0 +1,1 @@
+"""The world around the fleet: leaders' paths, ocean disturbances, currents, the communication graph."""
