@@ -17,6 +17,7 @@ import pytest
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop.closed_loop import simulate
 from auv_mujoco.scenario.model import (
     ControllerSpec,
     FollowerSpec,
@@ -25,11 +26,13 @@ from auv_mujoco.scenario.model import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.loop.closed_loop import simulate
 from auv_mujoco.world.leaders import Offset, make_trajectory
 
 rerun_log = pytest.importorskip("auv_mujoco.sinks.rerun_sink")
+import rerun as rr
 from rerun.chunk import RrdReader
+
+from auv_mujoco.sinks import rerun_viewer
 
 DURATION_S = 5.0
 RATE_HZ = 50.0
@@ -306,3 +309,42 @@ def test_plan_convention_and_blueprint():
     assert rerun_log.default_blueprint() is not None
     with pytest.raises(ConfigError, match="rate_hz"):
         rerun_log.RerunSink(paper_like(), None, rrd_path=None, rate_hz=0.0)
+
+
+def test_sinks_and_the_run_path_do_not_import_rerun():
+    code = ("import sys, auv_mujoco.sinks, auv_mujoco.sinks.run_dir, auv_mujoco.apps.cli, "
+            "auv_mujoco.loop.closed_loop; print(sorted(m for m in sys.modules if m.split('.')[0] == 'rerun'))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "[]"
+
+
+def test_send_rrd_copies_the_recording(run, tmp_path):
+    """What replay streams to a viewer: every chunk of the file, read back equal (to a file sink here)."""
+    rec = rr.RecordingStream("auv_mujoco", recording_id="copy")
+    rec.set_sinks(rr.FileSink(str(tmp_path / "copy.rrd")))
+    rerun_viewer.send_rrd(run["oneshot"], rec)
+    rec.disconnect()
+    copy, original = read_rrd(tmp_path / "copy.rrd"), run["oneshot_data"]
+    assert set(copy) == set(original)
+    for e, d in original.items():
+        np.testing.assert_array_equal(copy[e]["t"], d["t"])
+        assert copy[e]["columns"] == d["columns"] and copy[e]["static"] == d["static"], e
+
+
+def test_viewer_that_cannot_start_is_one_line(monkeypatch):
+    """With a display, rr.spawn failing (no executable) or a viewer that never listens: a message, no URL."""
+    monkeypatch.setenv("DISPLAY", ":99")
+    rec = rr.RecordingStream("auv_mujoco", recording_id="nothing")
+
+    def missing(**kw):
+        raise RuntimeError("Failed to find Rerun Viewer executable in PATH.\n\n    You can install ...")
+
+    monkeypatch.setattr(rerun_viewer.rr, "spawn", missing)
+    url, msg = rerun_viewer.start_viewer(rec, port=1)
+    assert url is None and msg == ("the Rerun viewer could not be started: "
+                                   "Failed to find Rerun Viewer executable in PATH.")
+    calls = []
+    monkeypatch.setattr(rerun_viewer.rr, "spawn", lambda **kw: calls.append(kw))  # "started", never listens
+    url, msg = rerun_viewer.start_viewer(rec, port=1)  # port 1: nothing listens there
+    assert url is None and "did not open port 1" in msg
+    assert calls[0]["connect"] is False and calls[0]["port"] == 1 and calls[0]["recording"] is rec

@@ -1,4 +1,4 @@
-"""Rerun recordings (.rrd) of runs: the only module of the project that imports ``rerun``.
+"""Recording a run to Rerun (.rrd file and/or live viewer): the loop observer and the one-shot writer.
 
 The simulation loop never calls Rerun. :class:`RerunSink` is an observer of
 :func:`auv_mujoco.loop.closed_loop.simulate`: every ``interval_s`` of wall time it takes the samples recorded since
@@ -9,29 +9,11 @@ and call, never one call per sample), so a live viewer follows the run and the f
 :func:`write_recording` does the same in one go after the fact, through the same code, so both produce the
 same samples.
 
-Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI units):
-
-| entity | archetype | content (SI units) |
-|---|---|---|
-| `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
-| `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
-| `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
-| `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
-| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out |
-| `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz) |
-| `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
-| `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
-| `/metrics/hull_distance/<name>` | Scalars | planar distance to the leaders' hull, m (0 inside) |
-| `/metrics/inside_hull/<name>` | Scalars | 1 if hull_distance <= `HULL_TOL_M` = 1e-6 m, else 0 |
-| `/learning/<name>/{u,v,r}` | Scalars, 2 series | `f` (true unknown dynamics), `f_hat` (network); N or N m |
-| `/events` | TextLog | run start, settle time, all inside the hull, divergence, run end, checks |
-
-Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static.
-
-Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coordinates (y points *down*,
-rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
-``(east, -north) = (y, -x)``; a heading psi (from north, clockwise towards east) is the arrow
-``(sin psi, -cos psi)``. Read on screen, right is east and up is north.
+The recording's layout (entity paths, archetypes, units, the plan-view convention, the blueprint) is
+in :mod:`auv_mujoco.sinks.rerun_layout`, the derived events in :mod:`auv_mujoco.sinks.rerun_events`;
+the viewer (Rerun's own ``rr.spawn``) and replay in :mod:`auv_mujoco.sinks.rerun_viewer`, reading a
+file back in :mod:`auv_mujoco.sinks.rrd_read`. This module and those are the only ones that import
+``rerun``; nothing on the path of a run without a recording imports them.
 
 Closing and late events (check results): ``finish(result)`` (called by ``simulate``) logs the remaining
 samples and the derived events and flushes, but keeps the stream open, so that the caller can add check
@@ -45,32 +27,40 @@ the file valid.
 from __future__ import annotations
 
 import math
-import os
-import pprint
-import shutil
-import socket
-import subprocess
-import sys
-import tempfile
-import time
 import uuid
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.sinks.rerun_events import derived_events
+from auv_mujoco.sinks.rerun_layout import (
+    APPLICATION_ID,
+    AXES,
+    GREEN,
+    HULL_TOL_M,
+    RED,
+    TIMELINE,
+    default_blueprint,
+    event_level,
+    heading_vectors,
+    log_static,
+    plan_xy,
+    time_index,
+)
+from auv_mujoco.sinks.rerun_viewer import replay, start_viewer, viewer_available
+from auv_mujoco.sinks.rrd_read import summarize_rrd
 
 if TYPE_CHECKING:
-    from auv_mujoco.world.graph import Graph
-    from auv_mujoco.scenario.model import Scenario
     from auv_mujoco.loop.closed_loop import RunResult
+    from auv_mujoco.scenario.model import Scenario
+    from auv_mujoco.world.graph import Graph
 
-__all__ = [
+__all__ = [  # the layout, viewer and reading names are re-exported for callers of this module
     "APPLICATION_ID",
     "HULL_TOL_M",
     "TIMELINE",
@@ -82,154 +72,6 @@ __all__ = [
     "viewer_available",
     "write_recording",
 ]
-
-APPLICATION_ID = "auv_mujoco"
-TIMELINE = "sim_time"
-HULL_TOL_M = 1e-6
-"""A follower counts as inside the leaders' hull when its hull distance is at most this, m."""
-
-AXES = ("u", "v", "r")
-_LEVELS = {n: getattr(rr.TextLogLevel, n) for n in ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")}
-_LEVELS["WARNING"] = rr.TextLogLevel.WARN
-
-_GREEN = (30, 170, 60, 255)
-_RED = (220, 40, 40, 255)
-_LEADER = (40, 90, 220, 255)
-_TARGET = (250, 160, 20, 255)
-_HULL = (90, 130, 255, 255)
-_F_COLOR = (30, 30, 30)
-_FHAT_COLOR = (230, 110, 0)
-_PALETTE = (  # matplotlib tab10, so that the figures and the viewer agree
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
-)
-_ARROW_M = 1.0
-_PER_FOLLOWER_PARENTS = ("followers", "hull_distance", "inside_hull", "learning")
-_VIEWER_PORT = 9876
-
-
-def plan_xy(xy_north_east: np.ndarray) -> np.ndarray:
-    """North-east positions [..., (x north, y east)] to Rerun 2-D coordinates (east, -north), m."""
-    p = np.asarray(xy_north_east, dtype=float)
-    return np.stack([p[..., 1], -p[..., 0]], axis=-1)
-
-
-def _heading_vectors(psi: np.ndarray, length_m: float = _ARROW_M) -> np.ndarray:
-    """Heading psi (rad, from north towards east) as a 2-D arrow in the plan coordinates of ``plan_xy``."""
-    psi = np.asarray(psi, dtype=float)
-    return length_m * np.stack([np.sin(psi), -np.cos(psi)], axis=-1)
-
-
-def _time_index(t_s: np.ndarray) -> list[Any]:
-    """The ``sim_time`` index column; seconds rounded to whole nanoseconds (Rerun would truncate 4.1 s to
-    4.099999999 s)."""
-    ns = np.rint(np.asarray(t_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
-    return [rr.TimeColumn(TIMELINE, duration=ns)]
-
-
-def _level(level: str) -> Any:
-    try:
-        return _LEVELS[str(level).upper()]
-    except KeyError:
-        raise ConfigError(f"rerun event level: must be one of {', '.join(_LEVELS)}, got {level!r}") from None
-
-
-def viewer_available() -> tuple[str | None, str]:
-    """Whether a Rerun viewer window can be opened here.
-
-    Returns:
-        (path of the ``rerun`` executable or None, a one-line explanation). None when neither DISPLAY nor
-        WAYLAND_DISPLAY is set (headless) or no ``rerun`` executable is found (on PATH or next to the Python
-        interpreter).
-    """
-    exe = shutil.which("rerun") or shutil.which("rerun", path=str(Path(sys.executable).parent))
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return None, "no display (DISPLAY and WAYLAND_DISPLAY unset): the Rerun viewer cannot open a window"
-    if exe is None:
-        return None, "the Rerun viewer executable `rerun` was not found (rerun-sdk installs it in bin/)"
-    return exe, f"Rerun viewer: {exe}"
-
-
-def _port_open(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-            return True
-    except OSError:
-        return False
-
-
-def _launch_viewer(exe: str, port: int, *, timeout_s: float = 8.0, settle_s: float = 1.5) -> tuple[bool, str]:
-    """Start the Rerun viewer listening on ``port`` (or use one that already listens there).
-
-    The viewer opens its gRPC port before its window, so it counts as started once the port is open and
-    the process is still alive ``settle_s`` later. Never blocks longer than ``timeout_s + settle_s``.
-
-    Returns:
-        (whether a viewer is listening, a one-line message).
-    """
-    if _port_open(port):
-        return True, f"streaming to the Rerun viewer already listening on port {port}"
-    with tempfile.TemporaryFile() as err:  # a file, not a pipe: a long-lived viewer must never block on it
-        proc = subprocess.Popen([exe, "--port", str(port), "--hide-welcome-screen", "--expect-data-soon"],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-                                start_new_session=True, env={**os.environ, "RERUN_APP_ONLY": "true"})
-        deadline, opened = time.monotonic() + timeout_s, None
-        while proc.poll() is None:
-            now = time.monotonic()
-            if opened is None and _port_open(port):
-                opened = now
-            if (opened is not None and now - opened >= settle_s) or (opened is None and now > deadline):
-                break
-            time.sleep(0.1)
-        if proc.poll() is not None:
-            err.seek(0)
-            text = err.read().decode(errors="replace").strip().splitlines()
-            tail = next((ln for ln in reversed(text) if "rror" in ln), text[-1] if text else "")
-            return False, f"the Rerun viewer exited with code {proc.returncode}: {tail.strip()}"
-    if opened is None:
-        return False, f"the Rerun viewer (pid {proc.pid}) did not open port {port} within {timeout_s:g} s"
-    return True, f"streaming to the Rerun viewer (pid {proc.pid}) on port {port}"
-
-
-def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
-    """Plan view on the left, time series (metrics, learning per follower) and the event log on the right.
-
-    Args:
-        follower_names: one learning tab per follower when given; otherwise a single view of ``/learning``.
-    """
-    if follower_names:
-        learning: rrb.Container | rrb.View = rrb.Tabs(
-            *[rrb.TimeSeriesView(name=f"f vs f_hat: {n}", origin=f"/learning/{n}") for n in follower_names]
-        )
-    else:
-        learning = rrb.TimeSeriesView(name="f vs f_hat", origin="/learning")
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial2DView(name="Plan view (north up, east right; m)", origin="/world"),
-            rrb.Vertical(
-                rrb.Tabs(
-                    rrb.TimeSeriesView(name="||z1||", origin="/metrics/z1_norm"),
-                    rrb.TimeSeriesView(name="||tau||", origin="/metrics/tau_norm"),
-                    rrb.TimeSeriesView(name="Hull distance (m)", origin="/metrics/hull_distance"),
-                    rrb.TimeSeriesView(name="Inside hull (0/1)", origin="/metrics/inside_hull"),
-                ),
-                learning,
-                rrb.Tabs(
-                    rrb.TextLogView(name="Events", origin="/events"),
-                    rrb.TextDocumentView(name="Scenario", origin="/scenario"),
-                ),
-                row_shares=[2, 2, 1],
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
-
-
-def _scenario_document(scenario: Scenario, scenario_text: str) -> str:
-    if scenario_text:
-        return f"# Scenario `{scenario.name}`\n\n```toml\n{scenario_text.rstrip()}\n```\n"
-    return f"# Scenario `{scenario.name}`\n\n```\n{pprint.pformat(scenario, width=100)}\n```\n"
 
 
 class RerunSink:
@@ -322,7 +164,7 @@ class RerunSink:
             return
         self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(self.names))
         self.rec.send_recording_name(f"{scenario.name} ({scenario.controller.kind})")
-        self._log_static(scenario_text)
+        log_static(self.rec, scenario, scenario_text)
         self.event(
             0.0,
             f"run start: scenario {scenario.name!r}, controller {scenario.controller.kind}, "
@@ -332,38 +174,11 @@ class RerunSink:
 
     # -- set-up -------------------------------------------------------------------------------------------
     def _spawn_viewer(self) -> str | None:
-        exe, why = viewer_available()
-        if exe is None:
-            self.viewer_message = why + "; not spawning it" + (
+        url, self.viewer_message = start_viewer(self.rec)
+        if url is None and not viewer_available()[0]:
+            self.viewer_message += "; not spawning it" + (
                 f" (open {self.rrd_path} later with `rerun {self.rrd_path}`)" if self.rrd_path else "")
-            return None
-        ok, self.viewer_message = _launch_viewer(exe, _VIEWER_PORT)
-        return f"rerun+http://127.0.0.1:{_VIEWER_PORT}/proxy" if ok else None
-
-    def _log_static(self, scenario_text: str) -> None:
-        rec = self.rec
-        rec.log("/scenario", rr.TextDocument(_scenario_document(self.scenario, scenario_text),
-                                             media_type=rr.MediaType.MARKDOWN), static=True)
-        nl = len(self.leader_names)
-        rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(self.leader_names), radii=[0.35],
-                                                          colors=[_LEADER], show_labels=True), static=True)
-        rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
-        rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04],
-                                                           labels=["leaders' hull"]), static=True)
-        rec.log("/world/targets", rr.Points2D.from_fields(radii=[0.15], colors=[_TARGET]), static=True)
-        for i, n in enumerate(self.names):
-            col = _PALETTE[i % len(_PALETTE)]
-            rec.log(f"/world/followers/{n}",
-                    rr.Points2D.from_fields(labels=[n], radii=[0.3], show_labels=True), static=True)
-            rec.log(f"/world/followers/{n}/trail", rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]),
-                    static=True)
-            rec.log(f"/metrics/hull_distance/{n}", rr.SeriesLines(names=n, colors=col), static=True)
-            rec.log(f"/metrics/inside_hull/{n}", rr.SeriesLines(names=f"{n} inside", colors=col), static=True)
-            for ax in AXES:
-                rec.log(f"/learning/{n}/{ax}", rr.SeriesLines(names=[f"f_{ax}", f"f_hat_{ax}"],
-                                                              colors=[_F_COLOR, _FHAT_COLOR]), static=True)
-        rec.log("/metrics/z1_norm", rr.SeriesLines(names="||z1||", colors=(31, 119, 180)), static=True)
-        rec.log("/metrics/tau_norm", rr.SeriesLines(names="||tau||", colors=(214, 39, 40)), static=True)
+        return url
 
     # -- observer interface -------------------------------------------------------------------------------
     def update(self, arrays: dict[str, np.ndarray], n_recorded: int) -> None:
@@ -393,7 +208,7 @@ class RerunSink:
             self._send(a, np.array([n - 1]), target, hull)  # off the grid: show where the run stopped
         if self._last_sent is not None and self._trail_idx_last != self._last_sent:
             self._send_trail(a, np.array([self._last_sent]), force=True)  # the trail ends at the last point
-        for t, text, level in self._derived_events(result):
+        for t, text, level in derived_events(result, self.scenario):
             self.event(t, text, level)
         for ev in events:
             self.event(*ev)
@@ -410,7 +225,7 @@ class RerunSink:
             RuntimeError: if the file is already closed.
             ConfigError: for an unknown level.
         """
-        lvl = _level(level)
+        lvl = event_level(level)
         if self._closed:
             if not self._enabled:
                 return
@@ -418,7 +233,7 @@ class RerunSink:
                 "RerunSink.event: the recording is already closed; log events before close() "
                 "(or pass them as finish(result, events=...))")
         t = float(t_s) if math.isfinite(float(t_s)) else 0.0
-        self.rec.send_columns("/events", indexes=_time_index(np.array([t])),
+        self.rec.send_columns("/events", indexes=time_index(np.array([t])),
                               columns=rr.TextLog.columns(text=[str(text)], level=[lvl]))
 
     def close(self) -> None:
@@ -460,7 +275,7 @@ class RerunSink:
         rec, k = self.rec, len(idx)
         m, nl = len(self.names), len(self.leader_names)
         t = a["t_s"][idx]
-        times = _time_index(t)
+        times = time_index(t)
         eta = a["eta"][idx]  # (k, M, 3)
         leaders = a["leaders_eta"][idx]  # (k, L, 3)
         target = target_eta[idx] if target_eta is not None else self.graph.targets(leaders)
@@ -470,7 +285,7 @@ class RerunSink:
         lxy = plan_xy(leaders[..., :2]).reshape(-1, 2)
         rec.send_columns("/world/leaders", indexes=times, columns=[
             *rr.Points2D.columns(positions=lxy).partition([nl] * k),
-            *rr.Arrows2D.columns(origins=lxy, vectors=_heading_vectors(leaders[..., 2]).reshape(-1, 2)
+            *rr.Arrows2D.columns(origins=lxy, vectors=heading_vectors(leaders[..., 2]).reshape(-1, 2)
                                  ).partition([nl] * k),
         ])
         strips = plan_xy(metrics.hull_polygons(leaders[..., :2]))  # (k, L + 1, 2): Rerun's numpy fast path
@@ -480,8 +295,8 @@ class RerunSink:
                          columns=rr.Points2D.columns(positions=plan_xy(target[..., :2]).reshape(-1, 2)
                                                      ).partition([m] * k))
         fxy = plan_xy(eta[..., :2])  # (k, M, 2)
-        heading = _heading_vectors(eta[..., 2])
-        colors = np.where(inside[..., None], np.array(_GREEN, np.uint8), np.array(_RED, np.uint8))
+        heading = heading_vectors(eta[..., 2])
+        colors = np.where(inside[..., None], np.array(GREEN, np.uint8), np.array(RED, np.uint8))
         ones = [1] * k
         f, f_hat = a["f"][idx], a["f_hat"][idx]
         for i, n in enumerate(self.names):
@@ -527,51 +342,13 @@ class RerunSink:
         ends = np.arange(self._trail_n, need) + 1
         self._trail_n = need
         self._trail_idx_last = int(idx[rows[-1]])
-        times = _time_index(t[rows])
+        times = time_index(t[rows])
         # row r is the trail up to point ends[r], padded with its last point to one length (one numpy array)
         pick = np.minimum(np.arange(need)[None, :], (ends - 1)[:, None])  # (rows, need)
         for i, n in enumerate(self.names):
             strips = self._trail[pick, i]  # (rows, need, 2)
             self.rec.send_columns(f"/world/followers/{n}/trail", indexes=times,
                                   columns=rr.LineStrips2D.columns(strips=strips).partition([1] * len(rows)))
-
-    def _derived_events(self, result: RunResult) -> list[tuple[float, str, str]]:
-        a, sc = result.arrays, self.scenario
-        t = np.asarray(a["t_s"], dtype=float)
-        out: list[tuple[float, str, str]] = []
-        t_end = float(t[-1]) if len(t) else 0.0
-        if len(t):
-            z1n = metrics.norm_per_sample(a["z1"])
-            frac = sc.metrics.settle_fraction
-            ts = metrics.settle_time(z1n, t, frac * z1n[0])
-            if math.isfinite(ts):
-                text = (f"settled: ||z1|| < {frac:g} ||z1(0)|| = {frac * z1n[0]:.4g} from t = {ts:.3f} s "
-                        "to the end")
-                out.append((ts, text, "INFO"))
-            else:
-                text = (f"not settled: ||z1|| did not stay below {frac:g} ||z1(0)|| = {frac * z1n[0]:.4g} "
-                        f"(final ||z1|| = {z1n[-1]:.4g})")
-                out.append((t_end, text, "WARN"))
-            hull = a.get("hull_distance_m")
-            if hull is not None and hull.size:
-                worst = np.max(np.where(np.isfinite(hull), hull, np.inf), axis=1)
-                th = metrics.settle_time(worst, t, float(np.nextafter(HULL_TOL_M, np.inf)))  # <= HULL_TOL_M
-                if math.isfinite(th):
-                    text = (f"all followers inside the leaders' hull from t = {th:.3f} s to the end "
-                            f"(distance <= {HULL_TOL_M:g} m)")
-                    out.append((th, text, "INFO"))
-                else:
-                    text = (f"not all followers inside the leaders' hull at the end (max distance "
-                            f"{worst[-1]:.4g} m)")
-                    out.append((t_end, text, "WARN"))
-        if result.status == "diverged":
-            out.append((t_end, f"diverged: {result.error}", "ERROR"))
-        elif result.status == "interrupted":
-            out.append((t_end, f"interrupted: {result.error}", "WARN"))
-        text = (f"run end: status {result.status}, {result.steps} control steps, "
-                f"wall time {result.wall_time_s:.2f} s")
-        out.append((t_end, text, "INFO"))
-        return sorted(out, key=lambda e: e[0])
 
 
 def write_recording(
@@ -600,105 +377,3 @@ def write_recording(
                      scenario_text=scenario_text, recording_id=recording_id, close_on_finish=True)
     sink.finish(result, events=events)
     return Path(path)
-
-
-def summarize_rrd(path: Path | str) -> str:
-    """One screen about an .rrd file: application and recording ids, time range, rows per entity.
-
-    Raises:
-        ConfigError: if the file does not exist or cannot be read as an .rrd.
-    """
-    import pyarrow as pa  # comes with rerun-sdk
-    from rerun.chunk import RrdReader
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"summarize_rrd: no such file {p}")
-    try:
-        reader = RrdReader(p)
-        recs = [(r.application_id, r.recording_id) for r in reader.recordings()]
-        n_blueprints = len(reader.blueprints())
-        entities: dict[str, dict[str, Any]] = {}
-        t_min, t_max = math.inf, -math.inf
-        for ch in reader.stream():
-            e = entities.setdefault(ch.entity_path, {"rows": 0, "static": False, "archetypes": set()})
-            rb = ch.to_record_batch()
-            e["archetypes"].update(name.split(":")[0] for name in rb.schema.names if ":" in name)
-            if ch.is_static:
-                e["static"] = True
-                continue
-            e["rows"] += ch.num_rows
-            if TIMELINE in rb.schema.names and ch.num_rows:
-                ns = np.asarray(rb.column(TIMELINE).cast(pa.int64()).drop_null())
-                if ns.size:
-                    t_min, t_max = min(t_min, ns.min() * 1e-9), max(t_max, ns.max() * 1e-9)
-    except ConfigError:
-        raise
-    except Exception as e:
-        raise ConfigError(f"summarize_rrd: cannot read {p} as a Rerun recording: {e}") from e
-    lines = [f"{p} ({p.stat().st_size / 1e6:.2f} MB)"]
-    lines += [f"application {app!r}, recording {rid!r}" for app, rid in recs] or ["no recording"]
-    lines.append(f"blueprints: {n_blueprints}")
-    if math.isfinite(t_min):
-        lines.append(f"{TIMELINE}: {t_min:.3f} s .. {t_max:.3f} s")
-    groups: dict[str, dict[str, Any]] = {}
-    for k in sorted(entities):
-        if k.startswith("/__"):
-            continue
-        parts = k.split("/")
-        name = None
-        for i in range(1, len(parts) - 1):
-            if parts[i] in _PER_FOLLOWER_PARENTS:
-                name, parts[i + 1] = parts[i + 1], "<name>"
-                break
-        g = groups.setdefault("/".join(parts),
-                              {"rows": set(), "static": False, "archetypes": set(), "names": []})
-        g["rows"].add(entities[k]["rows"])
-        g["static"] |= entities[k]["static"]
-        g["archetypes"] |= entities[k]["archetypes"]
-        if name is not None:
-            g["names"].append(name)
-    width = max((len(k) for k in groups), default=10)
-    lines.append(f"{'entity':<{width}}  {'samples':>9}  {'static':>6}  archetypes")
-    for k, g in groups.items():
-        lo, hi = min(g["rows"]), max(g["rows"])
-        rows = "-" if hi == 0 else f"{lo}" if lo == hi else f"{lo}..{hi}"
-        names = f"  <name> in {', '.join(g['names'])}" if g["names"] else ""
-        lines.append(f"{k:<{width}}  {rows:>9}  {'yes' if g['static'] else '':>6}  "
-                     f"{', '.join(sorted(g['archetypes']))}{names}")
-    return "\n".join(lines)
-
-
-def replay(path: Path | str, *, spawn_viewer: bool | None = None, wait_s: float = 3.0) -> str:
-    """Open an .rrd in the Rerun viewer when possible, else describe it.
-
-    Args:
-        path: the .rrd file.
-        spawn_viewer: True to try the viewer, False never; None (default) tries only if a display and the
-            ``rerun`` executable are available (see :func:`viewer_available`).
-        wait_s: how long to watch the viewer for an immediate failure before returning, s.
-
-    Returns:
-        A message: the viewer's pid, or why it did not open followed by :func:`summarize_rrd`. Never blocks
-        longer than ``wait_s`` and never raises for a missing display.
-    """
-    summary = summarize_rrd(path)
-    exe, why = viewer_available()
-    if spawn_viewer is None:
-        spawn_viewer = exe is not None
-    if not spawn_viewer:
-        return summary
-    if exe is None:
-        return f"{why}; showing a summary instead.\n{summary}"
-    with tempfile.TemporaryFile() as err:  # a file, not a pipe: a long-lived viewer must never block on it
-        proc = subprocess.Popen([exe, str(path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=err, start_new_session=True)
-        deadline = time.monotonic() + wait_s
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                err.seek(0)
-                text = err.read().decode(errors="replace").strip().splitlines()
-                tail = next((ln for ln in reversed(text) if "rror" in ln), text[-1] if text else "")
-                return f"the Rerun viewer exited with code {proc.returncode}: {tail.strip()}\n{summary}"
-            time.sleep(0.1)
-    return f"opened {path} in the Rerun viewer (pid {proc.pid})"

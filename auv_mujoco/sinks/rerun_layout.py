@@ -1,0 +1,184 @@
+"""The layout of a run's Rerun recording: entity paths, plan-view convention, styles, blueprint.
+
+Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI units):
+
+| entity | archetype | content (SI units) |
+|---|---|---|
+| `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
+| `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
+| `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
+| `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
+| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out |
+| `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz) |
+| `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
+| `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
+| `/metrics/hull_distance/<name>` | Scalars | planar distance to the leaders' hull, m (0 inside) |
+| `/metrics/inside_hull/<name>` | Scalars | 1 if hull_distance <= `HULL_TOL_M` = 1e-6 m, else 0 |
+| `/learning/<name>/{u,v,r}` | Scalars, 2 series | `f` (true unknown dynamics), `f_hat` (network); N or N m |
+| `/events` | TextLog | run start, settle time, all inside the hull, divergence, run end, checks |
+
+Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
+(:func:`log_static`).
+
+Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coordinates (y points *down*,
+rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
+``(east, -north) = (y, -x)``; a heading psi (from north, clockwise towards east) is the arrow
+``(sin psi, -cos psi)``. Read on screen, right is east and up is north.
+"""
+
+from __future__ import annotations
+
+import pprint
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from auv_mujoco.errors import ConfigError
+
+if TYPE_CHECKING:
+    from auv_mujoco.scenario.model import Scenario
+
+__all__ = [
+    "APPLICATION_ID",
+    "AXES",
+    "HULL_TOL_M",
+    "PER_FOLLOWER_PARENTS",
+    "TIMELINE",
+    "default_blueprint",
+    "event_level",
+    "heading_vectors",
+    "log_static",
+    "plan_xy",
+    "scenario_document",
+    "time_index",
+]
+
+APPLICATION_ID = "auv_mujoco"
+TIMELINE = "sim_time"
+HULL_TOL_M = 1e-6
+"""A follower counts as inside the leaders' hull when its hull distance is at most this, m."""
+
+AXES = ("u", "v", "r")
+PER_FOLLOWER_PARENTS = ("followers", "hull_distance", "inside_hull", "learning")
+"""Entity path segments followed by a follower's name (``/world/followers/<name>``, ...)."""
+
+_LEVELS = {n: getattr(rr.TextLogLevel, n) for n in ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")}
+_LEVELS["WARNING"] = rr.TextLogLevel.WARN
+
+GREEN = (30, 170, 60, 255)
+"""Colour of a follower inside the leaders' hull (RGBA)."""
+RED = (220, 40, 40, 255)
+"""Colour of a follower outside the leaders' hull (RGBA)."""
+_LEADER = (40, 90, 220, 255)
+_TARGET = (250, 160, 20, 255)
+_HULL = (90, 130, 255, 255)
+_F_COLOR = (30, 30, 30)
+_FHAT_COLOR = (230, 110, 0)
+_PALETTE = (  # matplotlib tab10, so that the figures and the viewer agree
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+)
+_ARROW_M = 1.0
+
+
+def plan_xy(xy_north_east: np.ndarray) -> np.ndarray:
+    """North-east positions [..., (x north, y east)] to Rerun 2-D coordinates (east, -north), m."""
+    p = np.asarray(xy_north_east, dtype=float)
+    return np.stack([p[..., 1], -p[..., 0]], axis=-1)
+
+
+def heading_vectors(psi: np.ndarray, length_m: float = _ARROW_M) -> np.ndarray:
+    """Heading psi (rad, from north towards east) as a 2-D arrow in the plan coordinates of ``plan_xy``."""
+    psi = np.asarray(psi, dtype=float)
+    return length_m * np.stack([np.sin(psi), -np.cos(psi)], axis=-1)
+
+
+def time_index(t_s: np.ndarray) -> list[Any]:
+    """The ``sim_time`` index column; seconds rounded to whole nanoseconds (Rerun would truncate 4.1 s to
+    4.099999999 s)."""
+    ns = np.rint(np.asarray(t_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+    return [rr.TimeColumn(TIMELINE, duration=ns)]
+
+
+def event_level(level: str) -> Any:
+    """The Rerun text-log level of a name (TRACE, DEBUG, INFO, WARN or WARNING, ERROR, CRITICAL; any case).
+
+    Raises:
+        ConfigError: for an unknown level.
+    """
+    try:
+        return _LEVELS[str(level).upper()]
+    except KeyError:
+        raise ConfigError(f"rerun event level: must be one of {', '.join(_LEVELS)}, got {level!r}") from None
+
+
+def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
+    """Plan view on the left, time series (metrics, learning per follower) and the event log on the right.
+
+    Args:
+        follower_names: one learning tab per follower when given; otherwise a single view of ``/learning``.
+    """
+    if follower_names:
+        learning: rrb.Container | rrb.View = rrb.Tabs(
+            *[rrb.TimeSeriesView(name=f"f vs f_hat: {n}", origin=f"/learning/{n}") for n in follower_names]
+        )
+    else:
+        learning = rrb.TimeSeriesView(name="f vs f_hat", origin="/learning")
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name="Plan view (north up, east right; m)", origin="/world"),
+            rrb.Vertical(
+                rrb.Tabs(
+                    rrb.TimeSeriesView(name="||z1||", origin="/metrics/z1_norm"),
+                    rrb.TimeSeriesView(name="||tau||", origin="/metrics/tau_norm"),
+                    rrb.TimeSeriesView(name="Hull distance (m)", origin="/metrics/hull_distance"),
+                    rrb.TimeSeriesView(name="Inside hull (0/1)", origin="/metrics/inside_hull"),
+                ),
+                learning,
+                rrb.Tabs(
+                    rrb.TextLogView(name="Events", origin="/events"),
+                    rrb.TextDocumentView(name="Scenario", origin="/scenario"),
+                ),
+                row_shares=[2, 2, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def scenario_document(scenario: Scenario, scenario_text: str) -> str:
+    """The Markdown of ``/scenario``: the resolved TOML when given, else the scenario's repr."""
+    if scenario_text:
+        return f"# Scenario `{scenario.name}`\n\n```toml\n{scenario_text.rstrip()}\n```\n"
+    return f"# Scenario `{scenario.name}`\n\n```\n{pprint.pformat(scenario, width=100)}\n```\n"
+
+
+def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str) -> None:
+    """Log what never changes: the scenario document, labels, radii, colours and series styles."""
+    names, leader_names = tuple(scenario.follower_names), tuple(scenario.leader_names)
+    rec.log("/scenario", rr.TextDocument(scenario_document(scenario, scenario_text),
+                                         media_type=rr.MediaType.MARKDOWN), static=True)
+    nl = len(leader_names)
+    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.35],
+                                                      colors=[_LEADER], show_labels=True), static=True)
+    rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
+    rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04],
+                                                       labels=["leaders' hull"]), static=True)
+    rec.log("/world/targets", rr.Points2D.from_fields(radii=[0.15], colors=[_TARGET]), static=True)
+    for i, n in enumerate(names):
+        col = _PALETTE[i % len(_PALETTE)]
+        rec.log(f"/world/followers/{n}",
+                rr.Points2D.from_fields(labels=[n], radii=[0.3], show_labels=True), static=True)
+        rec.log(f"/world/followers/{n}/trail", rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]),
+                static=True)
+        rec.log(f"/metrics/hull_distance/{n}", rr.SeriesLines(names=n, colors=col), static=True)
+        rec.log(f"/metrics/inside_hull/{n}", rr.SeriesLines(names=f"{n} inside", colors=col), static=True)
+        for ax in AXES:
+            rec.log(f"/learning/{n}/{ax}", rr.SeriesLines(names=[f"f_{ax}", f"f_hat_{ax}"],
+                                                          colors=[_F_COLOR, _FHAT_COLOR]), static=True)
+    rec.log("/metrics/z1_norm", rr.SeriesLines(names="||z1||", colors=(31, 119, 180)), static=True)
+    rec.log("/metrics/tau_norm", rr.SeriesLines(names="||tau||", colors=(214, 39, 40)), static=True)
