@@ -23,7 +23,6 @@ import pytest
 from auv_mujoco.apps import cli
 from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.sweeps.results import RowLog
-from auv_mujoco.sweeps.workers import RAY_MISSING
 from auv_mujoco.sweeps.spec import (
     METRIC_KEYS,
     load_sweep,
@@ -33,6 +32,7 @@ from auv_mujoco.sweeps.spec import (
     set_path,
     shipped_sweeps,
 )
+from auv_mujoco.sweeps.workers import RAY_MISSING
 
 GAMMA_ERROR = "paper.toml: controller.gains.Gamma: must be > 0, got -1"
 
@@ -227,9 +227,9 @@ def test_metric_keys_are_exactly_the_numeric_summary_keys():
     with compute_summary, so a new metric cannot be missing from sweeps."""
     from dataclasses import replace
 
-    from auv_mujoco.scenario.io import load_scenario
-    from auv_mujoco.loop.closed_loop import simulate
     from auv_mujoco.analysis.summary import compute_summary
+    from auv_mujoco.loop.closed_loop import simulate
+    from auv_mujoco.scenario.io import load_scenario
 
     sc = load_scenario("paper")
     summary = compute_summary(simulate(replace(sc, simulation=replace(sc.simulation, duration_s=0.2))))

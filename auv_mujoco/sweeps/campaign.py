@@ -28,8 +28,8 @@ from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.sweeps.results import RowLog, results_table, write_summary, write_table
-from auv_mujoco.sweeps.workers import FINAL_STATUSES, default_workers, run_local, run_ray
 from auv_mujoco.sweeps.spec import BACKENDS, RunSpec, Sweep, check_backend, load_sweep
+from auv_mujoco.sweeps.workers import FINAL_STATUSES, default_workers, run_local, run_ray
 
 __all__ = ["SweepOutcome", "SweepProgress", "register", "run_sweep"]
 

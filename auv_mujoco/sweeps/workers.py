@@ -84,11 +84,11 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         unexpected exception, "interrupted"), error (one line or None), seed, wall_time_s (the whole task,
         s) and metrics (every numeric key of compute_summary, None where undefined).
     """
-    from auv_mujoco.errors import ConfigError
-    from auv_mujoco.sinks.run_dir import write_run_dir
-    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
-    from auv_mujoco.loop.closed_loop import ClosedLoop
     from auv_mujoco.analysis.summary import compute_summary
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
+    from auv_mujoco.sinks.run_dir import write_run_dir
 
     t0 = time.perf_counter()  # after the imports: the first run of a worker is timed like the others
     row: dict[str, Any] = {
@@ -153,10 +153,6 @@ def _init_worker(parent_pid: int) -> None:
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "disable")
-    import auv_mujoco.sinks.run_dir
-    import auv_mujoco.scenario.io
-    import auv_mujoco.loop.closed_loop
-    import auv_mujoco.analysis.summary  # noqa: F401  (the heavy imports once, as the worker starts)
 
 
 # ---------------------------------------------------------------------------------------------- local
