@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
+from auv_mujoco.analysis.summary import compute_summary
 from auv_mujoco.envs.containment import make_env
 from auv_mujoco.errors import AuvMujocoError
-from auv_mujoco.scenario.io import load_scenario
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
-from auv_mujoco.analysis.summary import compute_summary
+from auv_mujoco.scenario.io import load_scenario
 
 COLUMNS = (
     ("status", "status", "{}"),

@@ -16,10 +16,11 @@ from dm_control.rl import control
 from dm_env import test_utils
 
 from auv_mujoco.analysis import metrics
+from auv_mujoco.analysis.summary import compute_summary
 from auv_mujoco.envs.containment import REWARD_TERMS, ActionError, ContainmentEnv, FleetPhysics, make_env
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.resources import scenarios_dir
-from auv_mujoco.scenario.model import AgentSpec, RewardSpec
 from auv_mujoco.scenario.io import (
     dump_scenario,
     load_scenario,
@@ -27,8 +28,7 @@ from auv_mujoco.scenario.io import (
     reference_table,
     shipped_scenarios,
 )
-from auv_mujoco.loop.closed_loop import ClosedLoop
-from auv_mujoco.analysis.summary import compute_summary
+from auv_mujoco.scenario.model import AgentSpec, RewardSpec
 
 PAPER_TEXT = (scenarios_dir() / "paper.toml").read_text()
 
@@ -231,19 +231,6 @@ def test_reward_averaged_over_the_whole_fleet() -> None:
     for k, ts in enumerate(steps[1:-1], start=1):
         assert ts.observation["reward_terms"][0] == -np.mean(hull[k])  # all five followers
         assert ts.observation["reward_terms"][2] == 0.0 and ts.reward == ts.observation["reward_terms"][0]
-
-
-def test_fast_hull_distance_matches_metrics() -> None:
-    from auv_mujoco.envs.containment import _hull_distance_now
-
-    rng = np.random.default_rng(0)
-    for n_v in (1, 2, 3, 4, 6):
-        for _ in range(50):
-            v = rng.normal(size=(n_v, 2)) * 3
-            p = rng.normal(size=(5, 2)) * 4
-            if n_v > 1 and rng.random() < 0.2:
-                p[0] = v[0]  # on a vertex
-            assert _hull_distance_now(p, v).tobytes() == metrics.hull_distance(p, v).tobytes()
 
 
 # ---------------------------------------------------------------------------- zero residual == run

@@ -2,9 +2,9 @@
 
 The environment is dm_control's own :class:`dm_control.rl.control.Environment`, with
 
-* :class:`FleetPhysics`, a :class:`dm_control.mujoco.Physics` over the very ``MjData`` (and ``MjModel``) that
+* :class:`~auv_mujoco.envs.fleet_physics.FleetPhysics`, a :class:`dm_control.mujoco.Physics` over the very ``MjData`` (and ``MjModel``) that
   the scenario's :class:`~auv_mujoco.loop.closed_loop.ClosedLoop` drives, and
-* :class:`ContainmentTask`, a :class:`dm_control.rl.control.Task` that checks the action, hands it to the
+* :class:`~auv_mujoco.envs.task.ContainmentTask`, a :class:`dm_control.rl.control.Task` that checks the action, hands it to the
   physics (``physics.set_control``), and computes observations, reward and termination from the physics.
 
 So ``reset()`` is ``ClosedLoop.start()`` and one agent step is one or more ``ClosedLoop.step()`` calls: the
@@ -29,12 +29,15 @@ period and per agent step:
     | ClosedLoop body   | ``loop.step`` | ``FleetPhysics.step`` | ``env.step``, one   | ``env.step``, ten    |
     |                   | (one period)  | (one period)          | period per action   | periods per action   |
     |-------------------|---------------|-----------------------|---------------------|----------------------|
-    | native (default)  | 23 us         | 33 us                 | 92 us               | 377 us (10 x 23.6)   |
-    | Python reference  | 283 us        | 304 us                | 367 us              | 3.30 ms (10 x 291)   |
+    | native (default)  | 23 us         | 33 us                 | 152 us              | 391 us               |
+    | Python reference  | 283 us        | 304 us                | 436 us              | 4.44 ms              |
 
+(The ``env.step`` columns were measured again after the environment's own scalar copy of the hull distance
+was replaced by :func:`auv_mujoco.analysis.metrics.hull_distance`, which costs about 62 us instead of 10 us
+on 5 points and 3 vertices; the same commit measured 85 us / 312 us before that change, on the same load.)
 Per control period the environment adds about 8 us (ClosedLoop's ``tau_fn`` hook, the action and the effort
-bookkeeping, a state snapshot to rewind a divergence), per agent step about 60 us (action check,
-observation, reward, dm_control's TimeStep).
+bookkeeping, a state snapshot to rewind a divergence), per agent step about 120 us (action check,
+observation, reward with its hull distance, dm_control's TimeStep).
 
 The Physics wraps ClosedLoop's own ``MjData`` (``wrapper.MjData(loop.plant.data)``) rather than compiling
 ``scene.xml`` a second time: both give the same model (``mj_saveModel`` bytes compared equal), but
@@ -109,27 +112,23 @@ Seeds: each ``reset()`` starts the scenario with ``env.seed`` (default: the scen
 
 from __future__ import annotations
 
-import collections
 import dataclasses
-import itertools
-import math
 from pathlib import Path
 from typing import Any
 
 import dm_env
-import mujoco
 import numpy as np
-from dm_control.mujoco import Physics as MjPhysics
-from dm_control.mujoco import wrapper
 from dm_control.rl import control
-from dm_env import specs
 
-from auv_mujoco.analysis import metrics
-from auv_mujoco.errors import AuvMujocoError, ConfigError, DivergenceError
-from auv_mujoco.scenario.model import AgentSpec, Scenario
+from auv_mujoco.envs.actions import ActionError
+from auv_mujoco.envs.fleet_physics import FleetPhysics
+from auv_mujoco.envs.rewards import REWARD_TERMS
+from auv_mujoco.envs.task import ContainmentTask
+from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
+from auv_mujoco.scenario.model import AgentSpec, Scenario
 
-__all__ = [
+__all__ = [  # ActionError, ContainmentTask, FleetPhysics and REWARD_TERMS are re-exported from their modules
     "REWARD_TERMS",
     "ActionError",
     "ContainmentEnv",
@@ -137,60 +136,6 @@ __all__ = [
     "FleetPhysics",
     "make_env",
 ]
-
-REWARD_TERMS = ("hull_distance", "target_error", "effort", "termination")
-"""Order of ``observation["reward_terms"]``."""
-
-_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step reads: enough to rewind a step
-
-
-class ActionError(AuvMujocoError, ValueError):
-    """An action the environment refuses: wrong shape, not finite, or beyond the limits (``"error"``)."""
-
-
-def _hull_distance_now(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """``metrics.hull_distance`` of one sample, (R, 2) points and (L, 2) vertices -> (R,) m, in scalar floats.
-
-    The same arithmetic as :func:`auv_mujoco.analysis.metrics.hull_distance` (the fan-triangle inside test, then the
-    nearest of the vertex-pair segments), so the same bits for finite input (tests/test_env.py compares them
-    and the reward with the recorded ``hull_distance_m``), without its numpy overhead on a handful of points
-    (80 us -> about 10 us for the paper's 5 followers and 3 leaders).
-    """
-    n_v, n_p = len(vertices), len(points)
-    if n_p * n_v * n_v > 400:  # large fleets: the vectorised version is faster
-        return metrics.hull_distance(points, vertices)
-    vx, vy = vertices[:, 0].tolist(), vertices[:, 1].tolist()
-    pairs = [(0, 0)] if n_v == 1 else list(itertools.combinations(range(n_v), 2))
-    fan = list(itertools.combinations(range(1, n_v), 2)) if n_v > 1 else []
-    out = np.zeros(n_p)
-    ax, ay = vx[0], vy[0]
-    for p, (px, py) in enumerate(points.tolist()):
-        inside = False
-        for j, k in fan:
-            bx, by, kx, ky = vx[j], vy[j], vx[k], vy[k]
-            c0 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
-            c1 = (kx - bx) * (py - by) - (ky - by) * (px - bx)
-            c2 = (ax - kx) * (py - ky) - (ay - ky) * (px - kx)
-            same_side = (c0 >= 0.0 and c1 >= 0.0 and c2 >= 0.0) or (c0 <= 0.0 and c1 <= 0.0 and c2 <= 0.0)
-            if same_side and (bx - ax) * (ky - ay) - (by - ay) * (kx - ax) != 0.0:  # non-zero area
-                inside = True
-                break
-        if inside:
-            continue  # 0
-        d2 = math.inf
-        for i, j in pairs:
-            ex, ey = vx[j] - vx[i], vy[j] - vy[i]
-            qx, qy = px - vx[i], py - vy[i]
-            len2 = ex * ex + ey * ey
-            s = (qx * ex + qy * ey) / len2 if len2 > 0.0 else 0.0
-            if s < 0.0:
-                s = 0.0
-            elif s > 1.0:
-                s = 1.0
-            rx, ry = qx - s * ex, qy - s * ey
-            d2 = min(d2, rx * rx + ry * ry)
-        out[p] = math.sqrt(d2)
-    return out
 
 
 def _steps_per(period_s: float, base_s: float, what: str) -> int:
@@ -200,305 +145,6 @@ def _steps_per(period_s: float, base_s: float, what: str) -> int:
         raise ConfigError(f"{what}: must be a whole multiple of {base_s} s, got {period_s}")
     return q
 
-
-class FleetPhysics(MjPhysics):
-    """A dm_control Physics over a ClosedLoop's own MjData whose ``step`` runs whole control periods.
-
-    Args:
-        loop: the instantiated scenario (its plant's MjData becomes this Physics' data).
-        agent_rows: (C,) indices of the followers the agent drives.
-        mode: "direct" (the action replaces the law's command) or "residual" (it is added).
-        effort_scale: (3,) thrust per axis [N, N, N m]; the effort is ||tau / effort_scale||^2 (None: the
-            effort is not needed and not accumulated).
-
-    ``set_control(tau)`` takes the agent's (C, 3) body-frame thrust, already checked by the task.
-    ``step(nstep)`` advances nstep physics timesteps, which must be whole control periods.
-    """
-
-    def __init__(
-        self, loop: ClosedLoop, agent_rows: np.ndarray, mode: str, effort_scale: np.ndarray | None
-    ) -> None:
-        self._loop = loop
-        self._rows = np.asarray(agent_rows, dtype=int)
-        r = self._rows
-        contiguous = len(r) > 0 and np.array_equal(r, np.arange(r[0], r[0] + len(r)))
-        self._sel = slice(int(r[0]), int(r[0]) + len(r)) if contiguous else r  # a view is cheaper
-        self._residual = mode == "residual"
-        self._action = np.zeros((len(self._rows), 3))
-        self._inv_scale = None if effort_scale is None else 1.0 / np.asarray(effort_scale, dtype=float)
-        m = len(loop.scenario.followers)
-        self._effort_sq = np.zeros((m, 3))  # sum over the completed control periods of (tau / scale)^2
-        self._pending = np.zeros((m, 3))  # tau / scale of the control period under way
-        self._has_pending = False
-        self._n_ctrl = 0
-        self.divergence: DivergenceError | None = None
-        super().__init__(wrapper.MjData(loop.plant.data))
-        self._saved = np.empty(mujoco.mj_stateSize(self.model.ptr, _STATE_SPEC))
-
-    @property
-    def loop(self) -> ClosedLoop:
-        return self._loop
-
-    # dm_control's Physics API ------------------------------------------------------------------------
-    def set_control(self, control: np.ndarray) -> None:
-        self._action[:] = control
-
-    def reset(self, keyframe_id: int | None = None) -> None:
-        """Start the scenario again at t = 0 (``ClosedLoop.start``); keyframes do not apply."""
-        if keyframe_id is not None:
-            raise ValueError(
-                "FleetPhysics.reset: keyframes are not used; the scenario sets the initial state"
-            )
-        self._loop.start()
-        self._action[:] = 0.0
-        self._effort_sq[:] = 0.0
-        self._n_ctrl = 0
-        self.divergence = None
-
-    def after_reset(self) -> None:
-        """Nothing: ``ClosedLoop.start`` already ran ``mj_forward`` on the initial state."""
-
-    def step(self, nstep: int = 1) -> None:
-        """Advance nstep physics timesteps = nstep / substeps control periods of ``ClosedLoop.step``.
-
-        A DivergenceError does not propagate: the data is rewound to the state before the failed control
-        period and kept in ``self.divergence`` (the task then terminates the episode).
-        """
-        loop = self._loop
-        sub = loop.scenario.simulation.substeps
-        if nstep % sub:
-            raise ValueError(f"FleetPhysics.step: {nstep} timesteps are not whole control periods of {sub}")
-        self._effort_sq[:] = 0.0
-        self._n_ctrl = 0
-        m, d = self.model.ptr, self.data.ptr
-        sq, pending = self._effort_sq, self._pending
-        with np.errstate(over="ignore"):  # (tau / scale)^2 may overflow only on the way to a divergence
-            for _ in range(nstep // sub):
-                if loop.done or self.divergence is not None:
-                    break
-                mujoco.mj_getState(m, d, self._saved, _STATE_SPEC)
-                self._has_pending = False
-                try:
-                    loop.step(self._apply)
-                except DivergenceError as e:
-                    mujoco.mj_setState(m, d, self._saved, _STATE_SPEC)
-                    mujoco.mj_forward(m, d)
-                    self.divergence = e
-                    break
-                # the effort of the control periods that completed (a diverging one pays the termination)
-                if self._has_pending:
-                    np.multiply(pending, pending, out=pending)
-                    np.add(sq, pending, out=sq)
-                    self._n_ctrl += 1
-
-    def _apply(self, tau_law: np.ndarray, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        tau = np.array(tau_law, dtype=float)
-        if self._residual:
-            tau[self._sel] += self._action
-        else:
-            tau[self._sel] = self._action
-        if self._inv_scale is not None:
-            np.multiply(tau, self._inv_scale, out=self._pending)
-            self._has_pending = True
-        return tau
-
-    def copy(self, share_model: bool = False) -> MjPhysics:
-        raise NotImplementedError(
-            "FleetPhysics shares its MjData with a ClosedLoop and cannot be copied; build another environment"
-        )
-
-    # what the task reads --------------------------------------------------------------------------------
-    def mean_effort(self) -> np.ndarray:
-        """(M,) mean of ||tau_i / effort_scale||^2 (tau applied) over the last step's completed periods."""
-        return self._effort_sq.sum(axis=1) / max(self._n_ctrl, 1)
-
-    def leaders_now(self) -> tuple[np.ndarray, np.ndarray]:
-        """Leaders' poses and pose rates (L, 3) at the present control step (also after the last one)."""
-        loop = self._loop
-        if loop.k < loop.n_steps:
-            return loop.phi_all[loop.k], loop.phi_dot_all[loop.k]
-        phi, phi_dot = loop.leaders_at(np.array([loop.k * loop.dt_s]))
-        return phi[0], phi_dot[0]
-
-
-class ContainmentTask(control.Task):
-    """Checks actions, builds observations, reward and termination (module docstring) from the physics.
-
-    Args:
-        scenario: the scenario, with its ``agent`` table.
-        agent_rows: (C,) indices of the agent's followers.
-        adjacency: (M, M+L) the network's weights a_ij (followers first, then leaders).
-        targets: ``Graph.targets`` (leaders' poses (L, 3) -> targets (M, 3)).
-    """
-
-    def __init__(
-        self, scenario: Scenario, agent_rows: np.ndarray, adjacency: np.ndarray, targets: Any
-    ) -> None:
-        self._agent: AgentSpec = scenario.agent
-        self._rows = np.asarray(agent_rows, dtype=int)
-        self._names = tuple(scenario.follower_names[i] for i in self._rows)
-        m = len(scenario.followers)
-        self._reward_rows = self._rows if self._agent.reward.average_over == "agent" else np.arange(m)
-        a = np.asarray(adjacency, dtype=float)[self._rows]
-        self._fw, self._lw = a[:, :m].copy(), a[:, m:].copy()
-        self._fmask, self._lmask = (self._fw != 0.0)[..., None], (self._lw != 0.0)[..., None]
-        self._targets = targets
-        self._limit = np.array(self._agent.action_limit)
-        self._n_leaders = a.shape[1] - m
-        self._duration_s = scenario.simulation.n_control_steps * scenario.simulation.control_period_s
-        self._terms = np.zeros(len(REWARD_TERMS))
-        self._reason: str | None = None
-        self._state: tuple[int, np.ndarray, np.ndarray] | None = None
-
-    @property
-    def agent_followers(self) -> tuple[str, ...]:
-        return self._names
-
-    @property
-    def end_reason(self) -> str | None:
-        """Why the episode was terminated early (None while it runs or when it reached its duration)."""
-        return self._reason
-
-    # dm_control's Task API --------------------------------------------------------------------------------
-    def initialize_episode(self, physics: FleetPhysics) -> None:
-        # the physics was reset (ClosedLoop.start) by control.Environment's reset_context
-        self._terms = np.zeros(len(REWARD_TERMS))
-        self._reason = None
-        self._state = None
-
-    def action_spec(self, physics: FleetPhysics) -> specs.BoundedArray:
-        lim = np.broadcast_to(self._limit, (len(self._rows), 3))
-        return specs.BoundedArray((len(self._rows), 3), np.float64, -lim, lim, name="tau")
-
-    def before_step(self, action: Any, physics: FleetPhysics) -> None:
-        physics.set_control(self.check_action(action))
-
-    def check_action(self, action: Any) -> np.ndarray:
-        """The action as a (C, 3) float64 array, clipped if the scenario says so.
-
-        Raises:
-            ActionError: wrong shape, a non-finite entry, or beyond the limits with ``out_of_bounds =
-                "error"``; the message names the follower, the axis and the limit.
-        """
-        shape = (len(self._rows), 3)
-        try:
-            a = np.array(action, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise ActionError(
-                f"action: expected a numeric array of shape {shape}, got {type(action).__name__} ({e})"
-            ) from None
-        if a.shape != shape:
-            raise ActionError(
-                f"action: expected shape {shape} (one row [tau_u N, tau_v N, tau_r N m] per agent follower "
-                f"{', '.join(self._names)}), got {a.shape}"
-            )
-        axes = ("surge tau_u", "sway tau_v", "yaw tau_r")
-        units = ("N", "N", "N m")
-        bad = ~np.isfinite(a)
-        if bad.any():
-            c, j = np.argwhere(bad)[0]
-            raise ActionError(
-                f"action for {self._names[c]}: {axes[j]} is {float(a[c, j])!r}, not a finite number"
-            )
-        over = np.abs(a) > self._limit
-        if over.any():
-            if self._agent.out_of_bounds == "clip":
-                return np.clip(a, -self._limit, self._limit)
-            c, j = np.argwhere(over)[0]
-            raise ActionError(
-                f"action for {self._names[c]}: {axes[j]} = {a[c, j]:.6g} {units[j]} is beyond the limit "
-                f'+-{self._limit[j]:.6g} {units[j]} (agent.action_limit; agent.out_of_bounds = "clip" clips)'
-            )
-        return a
-
-    def after_step(self, physics: FleetPhysics) -> None:
-        loop, agent = physics.loop, self._agent
-        w = agent.reward
-        eta, nu = loop.plant.state()
-        self._state = (loop.k, eta, nu)  # get_observation, called next, reads the same state
-        phi, _ = physics.leaders_now()
-        rr = self._reward_rows
-        # unused terms are not computed (they are exactly 0)
-        need_hull = w.hull_distance != 0.0 or agent.terminate_distance_m is not None
-        hull = _hull_distance_now(eta[rr, :2], phi[:, :2]) if need_hull else None
-        reason = None
-        t = loop.k * loop.dt_s
-        if physics.divergence is not None:
-            reason = str(physics.divergence)
-        elif agent.terminate_distance_m is not None and np.any(hull > agent.terminate_distance_m):
-            i = int(np.argmax(hull))
-            who = loop.scenario.follower_names[rr[i]]
-            reason = (
-                f"episode terminated at t = {t:.3f} s: {who} is {hull[i]:.3f} m from the leaders' hull "
-                f"(agent.terminate_distance_m = {agent.terminate_distance_m})"
-            )
-        self._reason = reason
-        terms = np.zeros(len(REWARD_TERMS))
-        n = len(rr)  # x.sum() / n is np.mean(x)
-        if w.hull_distance != 0.0:
-            terms[0] = -w.hull_distance * float(hull.sum() / n)
-        if w.target_error != 0.0:
-            target = metrics.target_error(eta[rr], self._targets(phi)[rr])
-            terms[1] = -w.target_error * float(target.sum() / n)
-        if w.effort != 0.0:
-            terms[2] = -w.effort * float(physics.mean_effort()[rr].sum() / n)
-        if reason is not None:
-            terms[3] = -w.termination
-        self._terms = terms
-
-    def get_reward(self, physics: FleetPhysics) -> float:
-        return float(self._terms.sum())
-
-    def get_termination(self, physics: FleetPhysics) -> float | None:
-        if self._reason is not None:
-            return 0.0
-        if physics.loop.done:
-            return 1.0
-        return None
-
-    def get_observation(self, physics: FleetPhysics) -> collections.OrderedDict[str, np.ndarray]:
-        loop, rows = physics.loop, self._rows
-        cached, self._state = self._state, None
-        eta, nu = cached[1:] if cached is not None and cached[0] == loop.k else loop.plant.state()
-        phi, phi_dot = physics.leaders_now()
-        obs: collections.OrderedDict[str, np.ndarray] = collections.OrderedDict()
-        obs["eta"] = eta[rows]
-        obs["nu"] = nu[rows]
-        obs["follower_weight"] = self._fw.copy()
-        obs["follower_eta"] = np.where(self._fmask, eta[None], 0.0)
-        obs["follower_nu"] = np.where(self._fmask, nu[None], 0.0)
-        obs["leader_weight"] = self._lw.copy()
-        obs["leader_phi"] = np.where(self._lmask, phi[None], 0.0)
-        obs["leader_phi_dot"] = np.where(self._lmask, phi_dot[None], 0.0)
-        obs["t_s"] = np.array([loop.k * loop.dt_s])
-        if self._agent.observe_target:
-            obs["target_eta"] = self._targets(phi)[rows]
-        obs["reward_terms"] = self._terms.copy()
-        return obs
-
-    def observation_spec(self, physics: FleetPhysics) -> collections.OrderedDict[str, specs.Array]:
-        c, m, n_l = len(self._rows), self._fw.shape[1], self._n_leaders
-        inf, pi = np.inf, np.pi
-
-        def bounded(name: str, shape: tuple[int, ...], lo: Any, hi: Any) -> specs.BoundedArray:
-            return specs.BoundedArray(
-                shape, np.float64, np.broadcast_to(lo, shape), np.broadcast_to(hi, shape), name=name
-            )
-
-        out: collections.OrderedDict[str, specs.Array] = collections.OrderedDict()
-        out["eta"] = bounded("eta", (c, 3), [-inf, -inf, -pi], [inf, inf, pi])
-        out["nu"] = specs.Array((c, 3), np.float64, name="nu")
-        out["follower_weight"] = bounded("follower_weight", (c, m), 0.0, inf)
-        out["follower_eta"] = specs.Array((c, m, 3), np.float64, name="follower_eta")
-        out["follower_nu"] = specs.Array((c, m, 3), np.float64, name="follower_nu")
-        out["leader_weight"] = bounded("leader_weight", (c, n_l), 0.0, inf)
-        out["leader_phi"] = specs.Array((c, n_l, 3), np.float64, name="leader_phi")
-        out["leader_phi_dot"] = specs.Array((c, n_l, 3), np.float64, name="leader_phi_dot")
-        out["t_s"] = bounded("t_s", (1,), 0.0, self._duration_s * (1 + 1e-9))
-        if self._agent.observe_target:
-            out["target_eta"] = bounded("target_eta", (c, 3), [-inf, -inf, -pi], [inf, inf, pi])
-        out["reward_terms"] = bounded("reward_terms", (len(REWARD_TERMS),), -inf, 0.0)
-        return out
 
 
 class ContainmentEnv(control.Environment):
