@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import operator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["GainError", "Gains", "NeuralConfig", "ACTIVATIONS"]
@@ -128,16 +128,43 @@ class Gains:
         gamma_s: time constant of the first-order command filter of eq. (61) [s].
     """
 
-    k1: tuple[float, float, float] = (5.0, 5.0, 5.0)
-    k2: tuple[float, float, float] = (1000.0, 1250.0, 160.0)
-    kappa: tuple[float, float, float] = (2000.0, 2500.0, 800.0)
-    Gamma: float = 10000.0
-    k_W: float = 1e-4
-    gamma_s: float = 0.02
+    k1: tuple[float, float, float] = field(
+        default=(5.0, 5.0, 5.0),
+        metadata={"doc": "Kinematic gain of eq. (60') [u, v, r], > 0.", "unit": "1/s"},
+    )
+    k2: tuple[float, float, float] = field(
+        default=(1000.0, 1250.0, 160.0),
+        metadata={
+            "doc": "Velocity-error gain of eq. (63) [u, v, r], > 0.",
+            "unit": "N s/m, N s/m, N m s/rad",
+        },
+    )
+    kappa: tuple[float, float, float] = field(
+        default=(2000.0, 2500.0, 800.0),
+        metadata={
+            "doc": "Extra predictor damping of eq. (64) [u, v, r], > 0 (Remark 6: about 2 sqrt(Gamma) - k2 "
+            "in the normalised case).",
+            "unit": "N s/m, N s/m, N m s/rad",
+        },
+    )
+    Gamma: float = field(
+        default=10000.0, metadata={"doc": "Adaptation gain of the weight update (eq. 65), > 0."}
+    )
+    k_W: float = field(
+        default=1e-4,
+        metadata={
+            "doc": "Leakage (sigma-modification) of the weight update, >= 0 (0: no leakage); Gamma * k_W is "
+            "the weight decay rate in 1/s.",
+        },
+    )
+    gamma_s: float = field(
+        default=0.02,
+        metadata={"doc": "Time constant of the first-order command filter of eq. (61), > 0.", "unit": "s"},
+    )
 
     def __post_init__(self) -> None:
-        for field in ("k1", "k2", "kappa"):
-            object.__setattr__(self, field, check_axes(f"gains.{field}", getattr(self, field)))
+        for name in ("k1", "k2", "kappa"):
+            object.__setattr__(self, name, check_axes(f"gains.{name}", getattr(self, name)))
         object.__setattr__(self, "Gamma", check_scalar("gains.Gamma", self.Gamma))
         object.__setattr__(self, "k_W", check_scalar("gains.k_W", self.k_W, strict=False))
         object.__setattr__(self, "gamma_s", check_scalar("gains.gamma_s", self.gamma_s))
@@ -173,16 +200,42 @@ class NeuralConfig:
         seed: seed of ``np.random.default_rng`` drawing the fixed hidden layer (weights or centres).
     """
 
-    n_hidden: int = 24
-    activation: str = "sigmoid"
-    sigmoid_a: float = 2.0
-    bias: float = 1.0
-    t_d_s: float = 0.05
-    nu_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    tau_scale: tuple[float, float, float] = (1000.0, 1000.0, 200.0)
-    weight_scale: float = 1.0
-    rbf_width: float = 1.0
-    seed: int = 0
+    n_hidden: int = field(default=24, metadata={"doc": "Number s of hidden neurons, >= 1."})
+    activation: str = field(
+        default="sigmoid",
+        metadata={
+            "doc": "Hidden-layer kind: sigmoid 1/(1 + exp(-a x)), tanh, or rbf (Gaussian exp(-|xi' - c|^2 / "
+            "(2 w^2)) on the 9 scaled nu/tau inputs xi').",
+        },
+    )
+    sigmoid_a: float = field(
+        default=2.0, metadata={"doc": "Slope a of the sigmoid 1/(1 + exp(-a x)) (unused by tanh and rbf)."}
+    )
+    bias: float = field(default=1.0, metadata={"doc": "Constant b, first entry of phi."})
+    t_d_s: float = field(
+        default=0.05,
+        metadata={
+            "doc": "Delay of the nu(t - t_d) input, >= 0 (rounded to whole control periods).",
+            "unit": "s",
+        },
+    )
+    nu_scale: tuple[float, float, float] = field(
+        default=(1.0, 1.0, 1.0),
+        metadata={"doc": "Divisors of (u, v, r) in the network input.", "unit": "m/s, m/s, rad/s"},
+    )
+    tau_scale: tuple[float, float, float] = field(
+        default=(1000.0, 1000.0, 200.0),
+        metadata={"doc": "Divisors of (tau_u, tau_v, tau_r) in the network input.", "unit": "N, N, N m"},
+    )
+    weight_scale: float = field(
+        default=1.0, metadata={"doc": "Standard deviation of the fixed random hidden-layer input weights."}
+    )
+    rbf_width: float = field(
+        default=1.0, metadata={"doc": "Width w of the Gaussian units (rbf), in scaled input units."}
+    )
+    seed: int = field(
+        default=0, metadata={"doc": "Seed of the fixed random hidden layer (weights or centres)."}
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_hidden", _check_int("neural.n_hidden", self.n_hidden, minimum=1))

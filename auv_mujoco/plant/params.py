@@ -34,15 +34,36 @@ class VehicleParams:
     masses are (20, 70, 20). It must satisfy 0 < rigid <= the matching diagonal of M.
     """
 
-    m11_kg: float = 200.0
-    m22_kg: float = 250.0
-    m33_kgm2: float = 80.0
-    d_lin: tuple[float, float, float] = (70.0, 100.0, 50.0)
-    """Linear damping [N s/m, N s/m, N m s/rad]."""
-    d_quad: tuple[float, float, float] = (100.0, 200.0, 100.0)
-    """Quadratic damping [N s^2/m^2, N s^2/m^2, N m s^2/rad^2]."""
-    rigid_mass_kg: float = 180.0
-    rigid_inertia_kgm2: float = 60.0
+    m11_kg: float = field(
+        default=200.0, metadata={"doc": "Surge mass m11 of M = diag(m11, m22, m33).", "unit": "kg"}
+    )
+    m22_kg: float = field(default=250.0, metadata={"doc": "Sway mass m22.", "unit": "kg"})
+    m33_kgm2: float = field(default=80.0, metadata={"doc": "Yaw inertia m33.", "unit": "kg m^2"})
+    d_lin: tuple[float, float, float] = field(
+        default=(70.0, 100.0, 50.0),
+        metadata={
+            "doc": "Linear damping [surge, sway, yaw], >= 0; D(nu) = diag(d_lin + d_quad |nu|).",
+            "unit": "N s/m, N s/m, N m s/rad",
+        },
+    )
+    d_quad: tuple[float, float, float] = field(
+        default=(100.0, 200.0, 100.0),
+        metadata={
+            "doc": "Quadratic damping [surge, sway, yaw], >= 0.",
+            "unit": "N s^2/m^2, N s^2/m^2, N m s^2/rad^2",
+        },
+    )
+    rigid_mass_kg: float = field(
+        default=180.0,
+        metadata={
+            "doc": "Rigid-body mass (the rest of m11, m22 is added mass; matters only with a current), <= "
+            "m11_kg and m22_kg.",
+            "unit": "kg",
+        },
+    )
+    rigid_inertia_kgm2: float = field(
+        default=60.0, metadata={"doc": "Rigid-body yaw inertia, <= m33_kgm2.", "unit": "kg m^2"}
+    )
 
     def __post_init__(self) -> None:
         for name in ("m11_kg", "m22_kg", "m33_kgm2", "rigid_mass_kg", "rigid_inertia_kgm2"):

@@ -1,6 +1,8 @@
 """The resolved description of one experiment (what a scenario file becomes once loaded and validated).
 
-Everything is a frozen dataclass with defaults filled in; `auv_mujoco.scenario.io` reads and writes TOML.
+Everything is a frozen dataclass with defaults filled in. The meaning (and unit) of every scenario-file key is
+the ``metadata`` of its field (``{"doc": ..., "unit": ...}``), from which ``auv_mujoco.scenario.reference``
+generates docs/scenario-reference.md; ``auv_mujoco.scenario.load`` reads TOML, ``.write`` writes it.
 """
 
 from __future__ import annotations
@@ -9,13 +11,12 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from controllers.gains import Gains, NeuralConfig
-
-from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import Trajectory
+from controllers.gains import Gains, NeuralConfig
 
 CONTROLLER_KINDS = ("pndsc", "ndsc")
 
@@ -24,20 +25,49 @@ CONTROLLER_KINDS = ("pndsc", "ndsc")
 class FollowerSpec:
     """One follower AUV: its name, initial state and true parameters (Table 1 unless overridden)."""
 
-    name: str
-    eta0: tuple[float, float, float]
-    nu0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    disturbance: GaussMarkovParams = field(default_factory=GaussMarkovParams)
+    name: str = field(
+        metadata={
+            "doc": "Follower name (a letter, then letters, digits, '_' or '-'); unique among all vehicles.",
+        },
+    )
+    eta0: tuple[float, float, float] = field(
+        metadata={"doc": "Initial pose [x north, y east, psi] (eq. 1).", "unit": "m, m, rad"}
+    )
+    nu0: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0),
+        metadata={"doc": "Initial body velocity [u surge, v sway, r yaw rate].", "unit": "m/s, m/s, rad/s"},
+    )
+    vehicle: VehicleParams = field(
+        default_factory=VehicleParams,
+        metadata={"doc": "Inline table overriding keys of [vehicle] for this follower."},
+    )
+    disturbance: GaussMarkovParams = field(
+        default_factory=GaussMarkovParams,
+        metadata={"doc": "Inline table overriding keys of [disturbance] for this follower."},
+    )
 
 
 @dataclass(frozen=True)
 class LeaderSpec:
     """One leader: a name and an analytic trajectory (its TOML table is kept to write the scenario back)."""
 
-    name: str
-    trajectory: Trajectory
-    table: dict[str, Any] = field(default_factory=dict, compare=False)
+    name: str = field(metadata={"doc": "Leader name (like a follower name); unique among all vehicles."})
+    trajectory: Trajectory = field(
+        metadata={
+            "doc": "The leader's path phi(t): its own (`kind`) or an offset from a shared one (`path`).",
+        },
+    )
+    table: dict[str, Any] = field(
+        default_factory=dict, compare=False, metadata={"doc": "The resolved TOML table (not a file key)."}
+    )
+
+
+LEADER_PATH_KEYS: dict[str, str] = {
+    "kind": "The leader's own path: line, circle, sine or spline, with that kind's keys in the same table.",
+    "path": "Instead of `kind`: the name of a shared [paths.<name>] table.",
+}
+"""The two ways a [[leaders]] table gives its trajectory (the rest are the keys of the path kind, or of
+:class:`auv_mujoco.world.leaders.Offset` with ``path``), with their meanings."""
 
 
 @dataclass(frozen=True)
@@ -50,21 +80,48 @@ class ControllerSpec:
         nominal_mass_scale: Mbar = scale * diag(M) of each follower (1 = exact knowledge, the default).
     """
 
-    kind: str = "pndsc"
-    gains: Gains = field(default_factory=Gains)
-    neural: NeuralConfig = field(default_factory=NeuralConfig)
-    nominal_mass_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    kind: str = field(
+        default="pndsc",
+        metadata={
+            "doc": "Containment law: pndsc (predictor-based neural DSC, eqs. 58-65) or ndsc (the baseline).",
+        },
+    )
+    gains: Gains = field(
+        default_factory=Gains, metadata={"doc": "Gains of eqs. (58)-(65) (paper Section 5 values)."}
+    )
+    neural: NeuralConfig = field(
+        default_factory=NeuralConfig,
+        metadata={"doc": "The single-hidden-layer network (reconstructed defaults: the paper gives none)."},
+    )
+    nominal_mass_scale: tuple[float, float, float] = field(
+        default=(1.0, 1.0, 1.0),
+        metadata={
+            "doc": "The controller's nominal mass is scale * diag(M) of each follower (1: exact), > 0.",
+        },
+    )
 
 
 @dataclass(frozen=True)
 class SimulationSpec:
     """Time settings. The control period must be a whole multiple of the physics timestep."""
 
-    duration_s: float = 80.0
-    timestep_s: float = 0.001
-    control_period_s: float = 0.001
-    integrator: str = "RK4"
-    seed: int = 0
+    duration_s: float = field(default=80.0, metadata={"doc": "Simulated duration.", "unit": "s"})
+    timestep_s: float = field(default=0.001, metadata={"doc": "MuJoCo physics timestep.", "unit": "s"})
+    control_period_s: float = field(
+        default=0.001,
+        metadata={
+            "doc": "Control period; a whole multiple of `timestep_s` (thrust and disturbances are held over "
+            "it).",
+            "unit": "s",
+        },
+    )
+    integrator: str = field(
+        default="RK4",
+        metadata={"doc": "MuJoCo integrator (RK4 is fourth order with the force evaluated at every stage)."},
+    )
+    seed: int = field(
+        default=0, metadata={"doc": "Seed of every random stream (disturbances, current), integer >= 0."}
+    )
 
     @property
     def substeps(self) -> int:
@@ -96,8 +153,16 @@ class LoggingSpec:
     """What is recorded. every: keep one control step in `every` in trajectory.npz (1 = all, so the run can
     be re-simulated from the file). rerun_rate_hz: rate of the Rerun recording in simulated time."""
 
-    every: int = 1
-    rerun_rate_hz: float = 50.0
+    every: int = field(
+        default=1,
+        metadata={
+            "doc": "Keep one control step in `every` in trajectory.npz (1: all, so the run can be "
+            "re-simulated).",
+        },
+    )
+    rerun_rate_hz: float = field(
+        default=50.0, metadata={"doc": "Rate of the Rerun recording, in simulated time.", "unit": "Hz"}
+    )
 
     def __post_init__(self) -> None:
         if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
@@ -116,8 +181,17 @@ class MetricsSpec:
     transient_s: the window [0, transient_s] over which transient learning is measured.
     """
 
-    settle_fraction: float = 0.01
-    transient_s: float = 10.0
+    settle_fraction: float = field(
+        default=0.01,
+        metadata={
+            "doc": "Settled once ||z1|| (all followers stacked) stays below settle_fraction * ||z1(0)|| for "
+            "the rest of the run; in (0, 1).",
+        },
+    )
+    transient_s: float = field(
+        default=10.0,
+        metadata={"doc": "Window [0, transient_s] over which transient learning is measured.", "unit": "s"},
+    )
 
     def __post_init__(self) -> None:
         if not (0 < self.settle_fraction < 1):
@@ -153,11 +227,34 @@ class RewardSpec:
         average_over: "agent" (the agent's followers) or "all" (the whole fleet) enter the means.
     """
 
-    hull_distance: float = 1.0
-    target_error: float = 0.0
-    effort: float = 0.01
-    termination: float = 100.0
-    average_over: str = "agent"
+    hull_distance: float = field(
+        default=1.0,
+        metadata={"doc": "Weight of the mean planar distance to the leaders' convex hull.", "unit": "1/m"},
+    )
+    target_error: float = field(
+        default=0.0,
+        metadata={
+            "doc": "Weight of the mean planar distance to the containment target phi_d (eq. 8).",
+            "unit": "1/m",
+        },
+    )
+    effort: float = field(
+        default=0.01,
+        metadata={
+            "doc": "Weight of the mean squared applied thrust ||tau / action_limit||^2 (dimensionless).",
+        },
+    )
+    termination: float = field(
+        default=100.0,
+        metadata={
+            "doc": "Penalty added once when the episode is terminated (divergence or "
+            "`terminate_distance_m`), so that ending an episode early never pays.",
+        },
+    )
+    average_over: str = field(
+        default="agent",
+        metadata={"doc": "Whose errors enter the means: agent (the agent's followers) or all (the fleet)."},
+    )
 
     def __post_init__(self) -> None:
         for name in ("hull_distance", "target_error", "effort", "termination"):
@@ -186,14 +283,62 @@ class AgentSpec:
         reward: the reward weights.
     """
 
-    followers: tuple[str, ...] | None = None
-    mode: str = "direct"
-    action_limit: tuple[float, float, float] = (2000.0, 2000.0, 500.0)
-    out_of_bounds: str = "error"
-    observe_target: bool = False
-    action_period_s: float | None = None
-    terminate_distance_m: float | None = None
-    reward: RewardSpec = field(default_factory=RewardSpec)
+    followers: tuple[str, ...] | None = field(
+        default=None,
+        metadata={
+            "doc": "Names of the followers a learning agent drives; absent: every follower. The others keep "
+            "the [controller] law.",
+        },
+    )
+    mode: str = field(
+        default="direct",
+        metadata={
+            "doc": "direct: the action is the follower's body-frame thrust; residual: it is added to the "
+            "law's command.",
+        },
+    )
+    action_limit: tuple[float, float, float] = field(
+        default=(2000.0, 2000.0, 500.0),
+        metadata={
+            "doc": "Action bound |a| <= limit per body axis [surge, sway, yaw], > 0.",
+            "unit": "N, N, N m",
+        },
+    )
+    out_of_bounds: str = field(
+        default="error",
+        metadata={
+            "doc": "An action beyond the limits: error (refused with a message) or clip (clipped); a "
+            "non-finite action is always refused.",
+        },
+    )
+    observe_target: bool = field(
+        default=False,
+        metadata={"doc": "true: each agent follower also observes its containment target phi_d (eq. 8)."},
+    )
+    action_period_s: float | None = field(
+        default=None,
+        metadata={
+            "doc": "How long an action is held; a whole multiple of `control_period_s` that divides "
+            "`duration_s`; absent: one control period (the law still runs every control period).",
+            "unit": "s",
+        },
+    )
+    terminate_distance_m: float | None = field(
+        default=None,
+        metadata={
+            "doc": "End the episode (discount 0) once a rewarded follower is farther than this from the "
+            "leaders' hull; absent: never.",
+            "unit": "m",
+        },
+    )
+    reward: RewardSpec = field(
+        default_factory=RewardSpec,
+        metadata={
+            "doc": "The reward weights: reward = -(hull_distance * mean d_hull + target_error * mean "
+            "e_target + effort * mean ||tau / action_limit||^2) - termination * [terminated]; every weight "
+            "finite and >= 0.",
+        },
+    )
 
     def __post_init__(self) -> None:
         if self.followers is not None:
@@ -240,23 +385,71 @@ CHECK_KEYS = {
 }
 
 
+TOP_TABLES: dict[str, str] = {
+    "vehicle": "True plant parameters (Table 1) of every follower; a follower's `vehicle = { ... }` "
+    "overrides single keys. The table must be valid on its own.",
+    "disturbance": "Gauss-Markov disturbance of every follower; a follower's `disturbance = { ... }` "
+    "overrides single keys. The table must be valid on its own.",
+    "paths": "Shared leader paths, one `[paths.<name>]` table each (a path kind and its keys); leaders on "
+    "one follow it at a body-frame offset.",
+    "network": "The communication graph.",
+}
+"""Meanings of the top-level tables that are not a :class:`Scenario` field: [vehicle] and [disturbance] are
+the defaults of every follower's parameters, [paths] the shared leader paths, [network] holds ``edges``."""
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A whole experiment (``agent`` matters only to the learning environment, ``auv_mujoco.envs.containment``)."""
+    """A whole experiment (``agent`` matters only to the learning environment,
+    ``auv_mujoco.envs.containment``)."""
 
-    name: str
-    followers: tuple[FollowerSpec, ...]
-    leaders: tuple[LeaderSpec, ...]
-    edges: tuple[tuple[str, str, float], ...]
-    description: str = ""
-    current: CurrentParams = field(default_factory=CurrentParams)
-    controller: ControllerSpec = field(default_factory=ControllerSpec)
-    simulation: SimulationSpec = field(default_factory=SimulationSpec)
-    logging: LoggingSpec = field(default_factory=LoggingSpec)
-    metrics: MetricsSpec = field(default_factory=MetricsSpec)
-    checks: dict[str, float] = field(default_factory=dict)
-    source: str | None = field(default=None, compare=False)
-    agent: AgentSpec = field(default_factory=AgentSpec)
+    name: str = field(metadata={"doc": "Name of the scenario (used for the run folder and in reports)."})
+    followers: tuple[FollowerSpec, ...] = field(
+        metadata={"doc": "One table per follower AUV (at least one)."}
+    )
+    leaders: tuple[LeaderSpec, ...] = field(
+        metadata={
+            "doc": "One table per leader (at least one): EITHER its own path (`kind` plus that kind's keys) "
+            "OR a shared path `path = \"<name>\"` of `[paths.<name>]` with a body-frame `offset` (the keys "
+            "below `path`).",
+        },
+    )
+    edges: tuple[tuple[str, str, float], ...] = field(
+        metadata={
+            "doc": "Communication edges \"receiver <- sender\" (weight 1), or [receiver, sender, weight] "
+            "with a weight > 0. Every follower needs a directed path from a leader (Assumption 1); leaders "
+            "receive from nobody.",
+        },
+    )
+    description: str = field(default="", metadata={"doc": "Free text."})
+    current: CurrentParams = field(
+        default_factory=CurrentParams, metadata={"doc": "Ocean current acting on every follower."}
+    )
+    controller: ControllerSpec = field(
+        default_factory=ControllerSpec, metadata={"doc": "The containment law every follower runs."}
+    )
+    simulation: SimulationSpec = field(default_factory=SimulationSpec, metadata={"doc": "Time settings."})
+    logging: LoggingSpec = field(default_factory=LoggingSpec, metadata={"doc": "What is recorded."})
+    metrics: MetricsSpec = field(
+        default_factory=MetricsSpec, metadata={"doc": "How the summary metrics are defined."}
+    )
+    checks: dict[str, float] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "Pass/fail bounds on the run's metrics; each key is optional (absent: not checked), a "
+            "finite number >= 0.",
+        },
+    )
+    source: str | None = field(
+        default=None, compare=False, metadata={"doc": "Where the scenario was read from (not a file key)."}
+    )
+    agent: AgentSpec = field(
+        default_factory=AgentSpec,
+        metadata={
+            "doc": "The learning environment (`auv_mujoco.envs.containment`): which followers an agent "
+            "drives and how. `run` ignores this table.",
+        },
+    )
 
     @property
     def follower_names(self) -> tuple[str, ...]:

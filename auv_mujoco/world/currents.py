@@ -9,7 +9,7 @@ is the zero-order-hold model of a slowly varying current.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,12 +39,34 @@ class CurrentParams:
         gamma_speed, gamma_direction: inverse correlation times [1/s].
     """
 
-    speed_mps: float = 0.0
-    direction_rad: float = 0.0
-    speed_sigma_mps: float = 0.0
-    direction_sigma_rad: float = 0.0
-    gamma_speed: float = 0.05
-    gamma_direction: float = 0.05
+    speed_mps: float = field(
+        default=0.0,
+        metadata={
+            "doc": "Mean speed of the uniform world-frame current, >= 0 (0: no current).",
+            "unit": "m/s",
+        },
+    )
+    direction_rad: float = field(
+        default=0.0,
+        metadata={"doc": "Mean direction the water flows towards, from north towards east.", "unit": "rad"},
+    )
+    speed_sigma_mps: float = field(
+        default=0.0,
+        metadata={
+            "doc": "Stationary standard deviation of the speed (Gauss-Markov); 0: constant.",
+            "unit": "m/s",
+        },
+    )
+    direction_sigma_rad: float = field(
+        default=0.0,
+        metadata={"doc": "Stationary standard deviation of the direction; 0: constant.", "unit": "rad"},
+    )
+    gamma_speed: float = field(
+        default=0.05, metadata={"doc": "Inverse correlation time of the speed, > 0.", "unit": "1/s"}
+    )
+    gamma_direction: float = field(
+        default=0.05, metadata={"doc": "Inverse correlation time of the direction, > 0.", "unit": "1/s"}
+    )
 
     def __post_init__(self) -> None:
         _finite("current.speed_mps", self.speed_mps, nonnegative=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import lfilter
@@ -58,10 +58,24 @@ class GaussMarkovParams:
         gamma_w: inverse correlation time [1/s] (> 0).
     """
 
-    mean: tuple[float, float, float] = (20.0, 10.0, 5.0)
-    sigma: tuple[float, float, float] = (20.0, 20.0, 5.0)
-    gamma_w: tuple[float, float, float] = (0.5, 0.5, 0.5)
-    enabled: bool = True
+    mean: tuple[float, float, float] = field(
+        default=(20.0, 10.0, 5.0),
+        metadata={
+            "doc": "Stationary mean of the Gauss-Markov disturbance tau_w [u, v, r].",
+            "unit": "N, N, N m",
+        },
+    )
+    sigma: tuple[float, float, float] = field(
+        default=(20.0, 20.0, 5.0),
+        metadata={
+            "doc": "Stationary standard deviation [u, v, r], >= 0 (0 switches an axis off).",
+            "unit": "N, N, N m",
+        },
+    )
+    gamma_w: tuple[float, float, float] = field(
+        default=(0.5, 0.5, 0.5), metadata={"doc": "Inverse correlation time [u, v, r], > 0.", "unit": "1/s"}
+    )
+    enabled: bool = field(default=True, metadata={"doc": "false: no disturbance (tau_w = 0)."})
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mean", _triple("disturbance.mean", self.mean))

@@ -160,9 +160,13 @@ class StraightLine(_PlanarPath):
         heading: fixed yaw in rad, or None for the path heading atan2(vy, vx).
     """
 
-    start: tuple[float, float]
-    velocity: tuple[float, float]
-    heading: float | None = None
+    start: tuple[float, float] = field(metadata={"doc": "Position [x, y] at t = 0.", "unit": "m"})
+    velocity: tuple[float, float] = field(
+        metadata={"doc": "Constant velocity [vx, vy]; non-zero unless `heading` is given.", "unit": "m/s"}
+    )
+    heading: float | None = field(
+        default=None, metadata={"doc": "Fixed yaw; absent: the path heading.", "unit": "rad"}
+    )
 
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the one at fault."""
@@ -194,11 +198,20 @@ class Circle(_PlanarPath):
         heading: fixed yaw in rad, or None for the path heading.
     """
 
-    center: tuple[float, float]
-    radius_m: float
-    angular_rate_rad_s: float
-    phase_rad: float = 0.0
-    heading: float | None = None
+    center: tuple[float, float] = field(metadata={"doc": "Centre [x, y].", "unit": "m"})
+    radius_m: float = field(metadata={"doc": "Radius, > 0.", "unit": "m"})
+    angular_rate_rad_s: float = field(
+        metadata={
+            "doc": "Angular rate w (> 0 turns from north towards east); non-zero unless `heading` is given.",
+            "unit": "rad/s",
+        },
+    )
+    phase_rad: float = field(
+        default=0.0, metadata={"doc": "Polar angle of the position at t = 0.", "unit": "rad"}
+    )
+    heading: float | None = field(
+        default=None, metadata={"doc": "Fixed yaw; absent: the path heading.", "unit": "rad"}
+    )
 
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the one at fault."""
@@ -232,11 +245,18 @@ class Sine(_PlanarPath):
     is constant and the lateral motion is orthogonal to it.
     """
 
-    start: tuple[float, float]
-    velocity: tuple[float, float]
-    amplitude_m: float
-    period_s: float
-    heading: float | None = None
+    start: tuple[float, float] = field(metadata={"doc": "Position [x, y] at t = 0.", "unit": "m"})
+    velocity: tuple[float, float] = field(
+        metadata={
+            "doc": "Along-track velocity [vx, vy], non-zero (it sets the track direction).",
+            "unit": "m/s",
+        },
+    )
+    amplitude_m: float = field(metadata={"doc": "Lateral amplitude (negative flips the side).", "unit": "m"})
+    period_s: float = field(metadata={"doc": "Period of the lateral oscillation, > 0.", "unit": "s"})
+    heading: float | None = field(
+        default=None, metadata={"doc": "Fixed yaw; absent: the path heading.", "unit": "rad"}
+    )
 
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the one at fault."""
@@ -278,9 +298,27 @@ class WaypointSpline(_PlanarPath):
             above ``MIN_SPEED_M_S`` over [times_s[0], times_s[-1]] (checked on a dense grid).
     """
 
-    waypoints: np.ndarray
-    times_s: np.ndarray
-    heading: float | None = None
+    waypoints: np.ndarray = field(
+        metadata={
+            "doc": "Positions [[x, y], ...] passed in turn (at least 2); a natural C2 cubic spline, "
+            "continued as a straight line outside its time span.",
+            "unit": "m",
+        },
+    )
+    times_s: np.ndarray = field(
+        metadata={
+            "doc": "Strictly increasing times at which the waypoints are passed (one per waypoint).",
+            "unit": "s",
+        },
+    )
+    heading: float | None = field(
+        default=None,
+        metadata={
+            "doc": "Fixed yaw; absent: the path heading (then the spline's speed must stay above "
+            "MIN_SPEED_M_S = 1e-3 m/s).",
+            "unit": "rad",
+        },
+    )
     _spline: CubicSpline = field(init=False, repr=False)
 
     MIN_SPEED_M_S = 1e-3
@@ -380,12 +418,28 @@ class Offset(Trajectory):
         heading: fixed yaw in rad, or None for the base's yaw.
     """
 
-    base: Trajectory
-    offset_body: tuple[float, float]
-    offset_end_body: tuple[float, float] | None = None
-    morph_start_s: float = 0.0
-    morph_duration_s: float = 0.0
-    heading: float | None = None
+    base: Trajectory = field(metadata={"doc": "The trajectory whose body frame carries the offset."})
+    offset_body: tuple[float, float] = field(
+        metadata={
+            "doc": "Body-frame offset [dx forward, dy starboard] from the shared path; the formation turns "
+            "with the path.",
+            "unit": "m",
+        },
+    )
+    offset_end_body: tuple[float, float] | None = field(
+        default=None,
+        metadata={
+            "doc": "Morph the offset smoothly (quintic smoothstep, C2) to this one; absent: constant.",
+            "unit": "m",
+        },
+    )
+    morph_start_s: float = field(default=0.0, metadata={"doc": "When the morph starts.", "unit": "s"})
+    morph_duration_s: float = field(
+        default=0.0, metadata={"doc": "How long the morph lasts (> 0 with `offset_end`).", "unit": "s"}
+    )
+    heading: float | None = field(
+        default=None, metadata={"doc": "Fixed yaw; absent: the shared path's yaw.", "unit": "rad"}
+    )
 
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the one at fault."""
