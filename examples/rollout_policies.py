@@ -22,7 +22,7 @@ import numpy as np
 
 from auv_mujoco.envs.containment import make_env
 from auv_mujoco.errors import AuvMujocoError
-from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
 from auv_mujoco.analysis.summary import compute_summary
 

@@ -14,7 +14,7 @@ import pytest
 
 from auv_mujoco.apps import bench
 from auv_mujoco.world.graph import build_graph
-from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.loop.closed_loop import ClosedLoop
 
 

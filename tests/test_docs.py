@@ -1,9 +1,31 @@
 """The documentation matches the code it describes."""
 
+import dataclasses
 import re
 from pathlib import Path
 
-from auv_mujoco.scenario.io import reference_table
+import pytest
+
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.scenario import load
+from auv_mujoco.scenario.fields import field_specs
+from auv_mujoco.scenario.model import (
+    CHECK_KEYS,
+    AgentSpec,
+    ControllerSpec,
+    FollowerSpec,
+    LeaderSpec,
+    LoggingSpec,
+    MetricsSpec,
+    RewardSpec,
+    Scenario,
+    SimulationSpec,
+)
+from auv_mujoco.scenario.reference import reference_table, sections
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
+from controllers.gains import Gains, NeuralConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -14,6 +36,103 @@ def test_scenario_reference_page_is_generated_from_the_code():
         "docs/scenario-reference.md is stale: regenerate it with `auv-mujoco scenarios --reference > "
         "docs/scenario-reference.md`"
     )
+
+
+def test_scenario_reference_page_is_exactly_the_generator_output():
+    """Byte for byte (the command prints the table and one newline), not only up to surrounding blanks."""
+    page = (ROOT / "docs" / "scenario-reference.md").read_text()
+    assert page == reference_table() + "\n"
+
+
+SECTION_TABLES = {
+    "simulation": SimulationSpec,
+    "vehicle": VehicleParams,
+    "disturbance": GaussMarkovParams,
+    "current": CurrentParams,
+    "controller.gains": Gains,
+    "controller.neural": NeuralConfig,
+    "agent": AgentSpec,
+    "agent.reward": RewardSpec,
+    "logging": LoggingSpec,
+    "metrics": MetricsSpec,
+}
+"""The tables the loader reads with the unknown-key check of one dataclass's fields (load._section)."""
+
+
+def _accepted_keys() -> dict[str, set[str]]:
+    """Every key the loader accepts, per table, from the very lists its unknown-key checks use."""
+    sub_tables = {"controller": {"gains", "neural"}, "agent": {"reward"}}
+    accepted = {table: set(field_specs(cls)) - sub_tables.get(table, set()) for table, cls in SECTION_TABLES.items()}
+    accepted[""] = {"name", "description"}  # the other top-level keys are tables, checked below
+    accepted["followers"] = set(load.FOLLOWER_KEYS)
+    own_path = {k for cls in TRAJECTORY_KINDS.values() for k in field_specs(cls)}
+    accepted["leaders"] = set(load.SHARED_LEADER_KEYS) | {"kind"} | own_path
+    accepted["paths.<name>"] = {"kind"}
+    for kind, cls in TRAJECTORY_KINDS.items():
+        accepted[f"paths.<name>:{kind}"] = set(field_specs(cls))
+    accepted["network"] = set(load.NETWORK_KEYS)
+    accepted["controller"] = set(load.CONTROLLER_KEYS) - sub_tables["controller"]
+    accepted["checks"] = set(CHECK_KEYS)
+    return accepted
+
+
+def _documented() -> tuple[dict[str, dict[str, str]], dict[str, str]]:
+    """(meaning of every documented key, per table; intro of every documented table)."""
+    keys: dict[str, dict[str, str]] = {}
+    intros: dict[str, str] = {}
+    for s in sections():
+        table = f"{s.table}:{s.kind}" if s.kind else s.table
+        intros[s.table] = intros.get(s.table) or s.intro
+        for r in s.rows:
+            keys.setdefault(table, {})[r.key] = r.meaning
+    # a leader's own path takes the keys of its kind (documented in the path-kind sections)
+    for kind in TRAJECTORY_KINDS:
+        for k, meaning in keys[f"paths.<name>:{kind}"].items():
+            keys["leaders"].setdefault(k, meaning)
+    return keys, intros
+
+
+def test_every_key_the_loader_accepts_has_a_meaning_and_no_other_key_is_documented():
+    keys, intros = _documented()
+    accepted = _accepted_keys()
+    assert set(keys) == set(accepted)
+    for table, names in accepted.items():
+        assert set(keys[table]) == names, table
+        for k in names:
+            assert keys[table][k].strip(), f"{table}.{k} has no meaning"
+    for table in load.TOP_KEYS:  # every top-level table has a section with an introduction
+        if table in ("name", "description"):
+            continue
+        name = "paths.<name>" if table == "paths" else table
+        assert intros.get(name, "").strip(), f"[{table}] has no section"
+
+
+DOCUMENTED_CLASSES = [
+    Scenario,
+    FollowerSpec,
+    LeaderSpec,
+    ControllerSpec,
+    Offset,
+    *TRAJECTORY_KINDS.values(),
+    *SECTION_TABLES.values(),
+]
+
+
+@pytest.mark.parametrize("cls", DOCUMENTED_CLASSES, ids=lambda c: c.__name__)
+def test_every_scenario_field_carries_its_meaning_beside_it(cls):
+    """The meaning lives in the field's metadata (not in a table elsewhere); a unit, when given, is a string."""
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        assert isinstance(f.metadata.get("doc"), str) and f.metadata["doc"].strip(), f"{cls.__name__}.{f.name}"
+        assert isinstance(f.metadata.get("unit", ""), str), f"{cls.__name__}.{f.name}"
+
+
+def test_units_appear_in_the_reference():
+    text = reference_table()
+    assert "| `duration_s` | number (s) |" in text
+    assert "| `d_lin` | 3 numbers [u, v, r] (N s/m, N s/m, N m s/rad) |" in text
+    assert "| `eta0` | 3 numbers [x, y, psi] (m, m, rad) |" in text
 
 
 def test_ci_runs_exactly_the_readme_test_command():

@@ -20,13 +20,9 @@ from auv_mujoco.envs.containment import REWARD_TERMS, ActionError, ContainmentEn
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.resources import scenarios_dir
 from auv_mujoco.scenario.model import AgentSpec, RewardSpec
-from auv_mujoco.scenario.io import (
-    dump_scenario,
-    load_scenario,
-    loads_scenario,
-    reference_table,
-    shipped_scenarios,
-)
+from auv_mujoco.scenario.load import load_scenario, loads_scenario, shipped_scenarios
+from auv_mujoco.scenario.write import dump_scenario
+from auv_mujoco.scenario.reference import reference_table
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.analysis.summary import compute_summary
 

@@ -22,7 +22,7 @@ from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from auv_mujoco.errors import DivergenceError
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.fleet import Plant, _ForceInjection
-from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.loop.closed_loop import ClosedLoop, _advance_many
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig

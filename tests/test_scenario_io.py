@@ -25,15 +25,9 @@ from auv_mujoco.scenario.model import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.scenario.io import (
-    dump_scenario,
-    load_scenario,
-    loads_scenario,
-    parse_scenario,
-    reference_table,
-    shipped_scenarios,
-    toml_dumps,
-)
+from auv_mujoco.scenario.load import load_scenario, loads_scenario, parse_scenario, shipped_scenarios
+from auv_mujoco.scenario.write import dump_scenario, toml_dumps
+from auv_mujoco.scenario.reference import reference_table
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
 
 BASE = """\

@@ -227,7 +227,7 @@ def test_metric_keys_are_exactly_the_numeric_summary_keys():
     with compute_summary, so a new metric cannot be missing from sweeps."""
     from dataclasses import replace
 
-    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.scenario.load import load_scenario
     from auv_mujoco.loop.closed_loop import simulate
     from auv_mujoco.analysis.summary import compute_summary
 

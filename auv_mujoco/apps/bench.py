@@ -209,7 +209,7 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
 _STARTUP = r"""
 import time
 t0 = time.perf_counter()
-from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.loop.closed_loop import ClosedLoop
 loop = ClosedLoop(load_scenario({scenario!r}))
 loop.start()
@@ -315,7 +315,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from auv_mujoco import native
-    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.scenario.load import load_scenario
 
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError(f"bench: --duration must be a number > 0, got {args.duration}")

@@ -25,7 +25,7 @@ class UsageError(Exception):
 
 # ----------------------------------------------------------------------------------------------- helpers
 def _load(args: argparse.Namespace):
-    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.scenario.load import load_scenario
 
     scenario = load_scenario(args.scenario)
     return scenario.with_overrides(
@@ -92,7 +92,7 @@ def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rr
                         label: str):
     """Run one scenario, write its run directory (and recording); returns (result, summary, sink)."""
     from auv_mujoco.sinks.run_dir import write_run_dir
-    from auv_mujoco.scenario.io import dump_scenario
+    from auv_mujoco.scenario.write import dump_scenario
     from auv_mujoco.loop.closed_loop import ClosedLoop
     from auv_mujoco.analysis.summary import compute_summary
 
@@ -275,10 +275,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from auv_mujoco.scenario.io import load_scenario, shipped_scenarios
+    from auv_mujoco.scenario.load import load_scenario, shipped_scenarios
 
     if args.reference:
-        from auv_mujoco.scenario.io import reference_table
+        from auv_mujoco.scenario.reference import reference_table
 
         print(reference_table())
         return EXIT_OK

@@ -524,7 +524,7 @@ class ContainmentEnv(control.Environment):
         duration_s: float | None = None,
     ) -> None:
         if not isinstance(scenario, Scenario):
-            from auv_mujoco.scenario.io import load_scenario
+            from auv_mujoco.scenario.load import load_scenario
 
             scenario = load_scenario(scenario)
         sc = scenario.with_overrides(duration_s=duration_s, seed=seed)
@@ -608,7 +608,7 @@ def make_env(
     ``reward`` takes a RewardSpec or a dict of its fields.
     """
     if not isinstance(scenario, Scenario):
-        from auv_mujoco.scenario.io import load_scenario
+        from auv_mujoco.scenario.load import load_scenario
 
         scenario = load_scenario(scenario)
     spec = scenario.agent

@@ -488,7 +488,7 @@ def loads_sweep(
 
 def _base(value: Any, folder: Path) -> tuple[dict[str, Any], str]:
     """The base scenario's TOML dict and its label."""
-    from auv_mujoco.scenario.io import shipped_scenarios
+    from auv_mujoco.scenario.load import shipped_scenarios
 
     ref = _str(value, "sweep.base")
     path = Path(ref) if Path(ref).is_absolute() else folder / ref
@@ -514,7 +514,7 @@ def _base(value: Any, folder: Path) -> tuple[dict[str, Any], str]:
 
 def _check_scenario(data: Mapping[str, Any], label: str) -> str | None:
     """The loader's error for this scenario dict (without the file label), or None when valid."""
-    from auv_mujoco.scenario.io import parse_scenario
+    from auv_mujoco.scenario.load import parse_scenario
 
     try:
         parse_scenario(data, source=label)
@@ -535,7 +535,8 @@ def _unknown_key_error(err: str | None, key: str) -> str | None:
 
 
 def _resolved(data: Mapping[str, Any], label: str) -> dict[str, Any]:
-    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
+    from auv_mujoco.scenario.load import parse_scenario
+    from auv_mujoco.scenario.write import dump_scenario
 
     return tomllib.loads(dump_scenario(parse_scenario(data, source=label)))
 

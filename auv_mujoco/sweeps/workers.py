@@ -86,7 +86,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     """
     from auv_mujoco.errors import ConfigError
     from auv_mujoco.sinks.run_dir import write_run_dir
-    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
+    from auv_mujoco.scenario.load import parse_scenario
+    from auv_mujoco.scenario.write import dump_scenario
     from auv_mujoco.loop.closed_loop import ClosedLoop
     from auv_mujoco.analysis.summary import compute_summary
 
@@ -154,7 +155,8 @@ def _init_worker(parent_pid: int) -> None:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "disable")
     import auv_mujoco.sinks.run_dir
-    import auv_mujoco.scenario.io
+    import auv_mujoco.scenario.load
+    import auv_mujoco.scenario.write
     import auv_mujoco.loop.closed_loop
     import auv_mujoco.analysis.summary  # noqa: F401  (the heavy imports once, as the worker starts)
 

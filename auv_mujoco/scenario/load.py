@@ -1,0 +1,590 @@
+"""Scenario files: TOML text (or the dict ``tomllib`` makes of it) -> a validated
+:class:`auv_mujoco.scenario.model.Scenario`.
+
+Every key, type and default comes from the dataclasses themselves (``Scenario``, ``SimulationSpec``,
+``VehicleParams``, ``GaussMarkovParams``, ``CurrentParams``, ``Gains``, ``NeuralConfig``, the trajectory
+classes...) through :mod:`auv_mujoco.scenario.fields`, so the loader, the writer
+(:mod:`auv_mujoco.scenario.write`) and the reference (:mod:`auv_mujoco.scenario.reference`) cannot drift.
+
+Every document, from a file, a string, a dict or a sweep, is validated by one function,
+:func:`validate_document`; every problem is reported as a :class:`ConfigError` with one line
+``"<file>: <key.path>: <what is wrong>"``, e.g. ``paper.toml: controller.gains.k1: must be > 0 on every axis,
+got (5, -1, 5)``; list entries are indexed from 0 (``followers[1].eta0``).
+
+Shape of a file (see docs/scenario-reference.md for every key)::
+
+    name = "paper"
+    [simulation] [vehicle] [disturbance] [current] [logging] [metrics] [checks]
+    [[followers]]  name, eta0, nu0, vehicle = {overrides of [vehicle]}, disturbance = {overrides}
+    [paths.<name>] kind = "line" | "circle" | "sine" | "spline" + that kind's parameters
+    [[leaders]]    name + EITHER kind + parameters (its own path)
+                          OR path = "<name>", offset = [dx, dy]
+                             (+ offset_end, morph_start_s, morph_duration_s, heading)
+    [network]      edges = ["F1 <- L1", ["F2", "F1", 0.5], ...]
+    [controller]   kind, nominal_mass_scale, [controller.gains], [controller.neural]
+    [agent]        followers, mode, action_limit, ... and [agent.reward] (only the learning environment,
+                   auv_mujoco.envs.containment, reads them)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+import re
+import tomllib
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.plant.scene import check_name
+from auv_mujoco.resources import find_shipped, shipped
+from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain
+from auv_mujoco.scenario.model import (
+    CHECK_KEYS,
+    CONTROLLER_KINDS,
+    AgentSpec,
+    ControllerSpec,
+    FollowerSpec,
+    LeaderSpec,
+    LoggingSpec,
+    MetricsSpec,
+    RewardSpec,
+    Scenario,
+    SimulationSpec,
+)
+from auv_mujoco.validation import Issue
+from auv_mujoco.validation import as_string as _str
+from auv_mujoco.validation import as_table as _table
+from auv_mujoco.validation import check_unknown_keys as _unknown_keys
+from auv_mujoco.validation import describe as _what
+from auv_mujoco.validation import is_number as _is_num
+from auv_mujoco.validation import join_key as _join
+from auv_mujoco.validation import key_part as _key
+from auv_mujoco.validation import one_line as _one_line
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.graph import build_graph
+from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
+from controllers.gains import GainError, Gains, NeuralConfig
+
+__all__ = [
+    "load_scenario",
+    "loads_scenario",
+    "parse_scenario",
+    "shipped_scenarios",
+    "validate_document",
+]
+
+TOP_KEYS = (
+    "name",
+    "description",
+    "simulation",
+    "vehicle",
+    "disturbance",
+    "current",
+    "followers",
+    "paths",
+    "leaders",
+    "network",
+    "controller",
+    "logging",
+    "metrics",
+    "checks",
+    "agent",
+)
+FOLLOWER_KEYS = ("name", "eta0", "nu0", "vehicle", "disturbance")
+SHARED_LEADER_KEYS = ("name", "path", "offset", "offset_end", "morph_start_s", "morph_duration_s", "heading")
+"""Keys of a leader on a shared path; they map onto :class:`Offset` (offset -> offset_body, offset_end ->
+offset_end_body, the others by name)."""
+OFFSET_KEYS = {"offset_body": "offset", "offset_end_body": "offset_end"}
+CONTROLLER_KEYS = ("kind", "nominal_mass_scale", "gains", "neural")
+NETWORK_KEYS = ("edges",)
+
+
+# ---------------------------------------------------------------------------------------------- public API
+def shipped_scenarios() -> list[str]:
+    """Names of the shipped scenarios (``scenarios/*.toml``), sorted."""
+    return shipped("scenarios")
+
+
+def load_scenario(source: str | Path) -> Scenario:
+    """Load and validate a scenario.
+
+    Args:
+        source: a path to a ``.toml`` file, or the name of a shipped scenario (``scenarios/<name>.toml``).
+
+    Raises:
+        ConfigError: one line naming the file, the key and the problem; also for a missing file.
+    """
+    path, label = find_shipped(source, "scenarios", "scenario")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(_one_line(f"{label}: cannot read the file: {exc}")) from None
+    return dataclasses.replace(loads_scenario(text, source=label), source=str(path))
+
+
+def loads_scenario(text: str, *, source: str = "<string>") -> Scenario:
+    """Parse TOML text and validate it (``source`` names it in error messages)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
+        if m:
+            where, what = f"line {m[1]}, column {m[2]}", msg[: m.start()]
+        else:
+            m = re.search(r"\s*\(at end of document\)\s*$", msg)
+            where, what = ("end of file", msg[: m.start()]) if m else ("", msg)
+        where = f" {where}:" if where else ""
+        raise ConfigError(_one_line(f"{source}:{where} TOML syntax error: {what}")) from None
+    return parse_scenario(data, source=source)
+
+
+def parse_scenario(data: Mapping[str, Any], *, source: str = "<string>") -> Scenario:
+    """Validate a scenario given as the dict ``tomllib`` returns (``source`` names it in error messages)."""
+    try:
+        return validate_document(data, source=source)
+    except Issue as issue:
+        where = f"{issue.path}: " if issue.path else ""
+        raise ConfigError(_one_line(f"{source}: {where}{issue.what}")) from None
+
+
+# ---------------------------------------------------------------------------------------------- errors
+def _choice(value: Any, known: typing.Sequence[str], path: str, what: str) -> str:
+    if not isinstance(value, str):
+        raise Issue(path, f"expected a string (one of {', '.join(known)}), got {_what(value)}")
+    if value not in known:
+        close = difflib.get_close_matches(value, list(known), n=1, cutoff=0.6)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise Issue(path, f"unknown {what} {value!r} ({hint}known: {', '.join(known)})")
+    return value
+
+
+def _relocate(
+    msg: str,
+    path: str,
+    names: typing.Iterable[str],
+    strip: typing.Sequence[str] = (),
+    rename: Mapping[str, str] | None = None,
+) -> Issue:
+    """Turn a dataclass's own message ("gains.k1: ...", "sine: period_s must ...") into an issue at path."""
+    msg = _one_line(msg)
+    for prefix in strip:
+        if msg.startswith(prefix):
+            msg = msg[len(prefix) :]
+            break
+    m = re.match(r"^([A-Za-z_]\w*)((?:\[[^\]]*\])*)(?::\s*|\s+(?=must\b))(.*)$", msg)
+    if m and m.group(1) in set(names):
+        key = (rename or {}).get(m.group(1), m.group(1))
+        return Issue(_join(path, key) + m.group(2), m.group(3))
+    return Issue(path, msg)
+
+
+def _construct(
+    cls: type,
+    kwargs: dict[str, Any],
+    path: str,
+    strip: typing.Sequence[str] = (),
+    rename: Mapping[str, str] | None = None,
+) -> Any:
+    """cls(**kwargs), its own ConfigError/GainError moved to the key path."""
+    try:
+        return cls(**kwargs)
+    except (ConfigError, GainError) as exc:
+        raise _relocate(str(exc), path, field_specs(cls), strip, rename) from None
+
+
+# ---------------------------------------------------------------------------------------------- coercion
+def _float(v: Any, path: str) -> float:
+    if not _is_num(v):
+        raise Issue(path, f"expected a number, got {_what(v)}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise Issue(path, f"must be a finite number, got {x!r}")
+    return x
+
+
+def _int(v: Any, path: str) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
+        raise Issue(path, f"expected an integer, got {_what(v)}")
+    return int(v)
+
+
+def _vec(v: Any, path: str, n: int, labels: str) -> tuple[float, ...]:
+    if not isinstance(v, (list, tuple)):
+        raise Issue(path, f"expected {n} numbers {labels}, got {_what(v)}")
+    if len(v) != n:
+        raise Issue(path, f"expected {n} numbers {labels}, got {len(v)}")
+    return tuple(_float(x, f"{path}[{i}]") for i, x in enumerate(v))
+
+
+def _coerce(v: Any, f: FieldSpec, path: str) -> Any:
+    if f.kind == "float":
+        return _float(v, path)
+    if f.kind == "int":
+        return _int(v, path)
+    if f.kind == "bool":
+        if not isinstance(v, (bool, np.bool_)):
+            raise Issue(path, f"expected true or false, got {_what(v)}")
+        return bool(v)
+    if f.kind == "str":
+        return _choice(v, f.choices, path, f.name) if f.choices else _str(v, path)
+    if f.kind == "vec":
+        return _vec(v, path, f.n, labels(f.name, f.n))
+    if f.kind in ("points", "floats"):
+        if not isinstance(v, (list, tuple)):
+            what = "[x, y] points" if f.kind == "points" else "numbers"
+            raise Issue(path, f"expected an array of {what}, got {_what(v)}")
+        if f.kind == "points":
+            return tuple(_vec(p, f"{path}[{i}]", 2, "[x, y]") for i, p in enumerate(v))
+        return tuple(_float(x, f"{path}[{i}]") for i, x in enumerate(v))
+    return v
+
+
+def _array_of_tables(data: Mapping[str, Any], key: str) -> list[Mapping[str, Any]]:
+    if key not in data:
+        raise Issue(key, f"required key missing (at least one [[{key}]] table)")
+    v = data[key]
+    if isinstance(v, Mapping):
+        raise Issue(key, f"expected an array of tables ([[{key}]]), got a table")
+    if not isinstance(v, (list, tuple)):
+        raise Issue(key, f"expected an array of tables ([[{key}]]), got {_what(v)}")
+    if not v:
+        raise Issue(key, f"at least one [[{key}]] table is required")
+    for i, t in enumerate(v):
+        if not isinstance(t, Mapping):
+            raise Issue(f"{key}[{i}]", f"expected a table, got {_what(t)}")
+    return list(v)
+
+
+def _coerce_table(cls: type, table: Mapping[str, Any], path: str) -> dict[str, Any]:
+    spec = field_specs(cls)
+    _unknown_keys(table, list(spec), path)
+    return {k: _coerce(v, spec[k], _join(path, k)) for k, v in table.items()}
+
+
+def _section(cls: type, value: Any, path: str, strip: typing.Sequence[str] = ()) -> Any:
+    return _construct(cls, _coerce_table(cls, _table(value, path), path), path, strip)
+
+
+def _refuse_non_finite(v: Any, path: str) -> None:
+    if isinstance(v, Mapping):
+        for k, x in v.items():
+            _refuse_non_finite(x, _join(path, k))
+    elif isinstance(v, (list, tuple)):
+        for i, x in enumerate(v):
+            _refuse_non_finite(x, f"{path}[{i}]")
+    elif _is_num(v) and not math.isfinite(float(v)):
+        raise Issue(path, f"must be a finite number, got {float(v)!r}")
+
+
+def valid_name(name: str) -> bool:
+    """Whether ``name`` may name a vehicle or a shared path (a letter, then letters, digits, '_' or '-')."""
+    try:
+        check_name(name, "x")
+    except ConfigError:
+        return False
+    return True
+
+
+def _name(table: Mapping[str, Any], path: str, seen: dict[str, str]) -> str:
+    if "name" not in table:
+        raise Issue(_join(path, "name"), "required key missing")
+    name = _str(table["name"], _join(path, "name"))
+    if not valid_name(name):
+        raise Issue(
+            _join(path, "name"),
+            f"{name!r} is not a valid name: it must start with a letter and use only letters, digits, "
+            "'_' or '-'",
+        )
+    if name in seen:
+        raise Issue(_join(path, "name"), f"duplicate name {name!r} (already used by {seen[name]})")
+    seen[name] = path
+    return name
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+def validate_document(data: Mapping[str, Any], *, source: str = "<string>") -> Scenario:
+    """The one validation of a scenario document: every file, string, dict and sweep variant passes here.
+
+    Args:
+        data: the document as ``tomllib`` returns it (tuples and numpy numbers are accepted too).
+        source: where it came from (kept as ``Scenario.source``; the caller names it in messages).
+
+    Raises:
+        Issue: the first problem found, at its key path ("" for the whole document);
+            :func:`parse_scenario` turns it into the one-line ConfigError.
+    """
+    if not isinstance(data, Mapping):
+        raise Issue("", f"expected a table at the top level, got {_what(data)}")
+    _refuse_non_finite(data, "")
+    _unknown_keys(data, TOP_KEYS, "")
+    if "name" not in data:
+        raise Issue("name", "required key missing")
+    name = _str(data["name"], "name")
+    if not name.strip():
+        raise Issue("name", "must not be empty")
+    description = _str(data.get("description", ""), "description")
+    simulation = _section(SimulationSpec, data.get("simulation"), "simulation", ("simulation.",))
+
+    vbase = _coerce_table(VehicleParams, _table(data.get("vehicle"), "vehicle"), "vehicle")
+    _construct(VehicleParams, vbase, "vehicle")
+    dbase = _coerce_table(GaussMarkovParams, _table(data.get("disturbance"), "disturbance"), "disturbance")
+    _construct(GaussMarkovParams, dbase, "disturbance", ("disturbance.",))
+    current = _section(CurrentParams, data.get("current"), "current", ("current.",))
+
+    seen: dict[str, str] = {}
+    followers = tuple(
+        _follower(t, f"followers[{i}]", seen, vbase, dbase)
+        for i, t in enumerate(_array_of_tables(data, "followers"))
+    )
+    paths = _paths(data.get("paths"))
+    leaders = tuple(
+        _leader(t, f"leaders[{i}]", seen, paths) for i, t in enumerate(_array_of_tables(data, "leaders"))
+    )
+    edges = _network(data.get("network"), [f.name for f in followers], [ld.name for ld in leaders])
+    controller = _controller(data.get("controller"))
+    logging = _section(LoggingSpec, data.get("logging"), "logging", ("logging.",))
+    metrics = _section(MetricsSpec, data.get("metrics"), "metrics", ("metrics.",))
+    checks = _checks(data.get("checks"))
+    agent = _agent(data.get("agent"), [f.name for f in followers])
+    return Scenario(
+        name=name,
+        followers=followers,
+        leaders=leaders,
+        edges=edges,
+        description=description,
+        current=current,
+        controller=controller,
+        simulation=simulation,
+        logging=logging,
+        metrics=metrics,
+        checks=checks,
+        source=source,
+        agent=agent,
+    )
+
+
+def _follower(
+    t: Mapping[str, Any], path: str, seen: dict[str, str], vbase: dict[str, Any], dbase: dict[str, Any]
+) -> FollowerSpec:
+    _unknown_keys(t, FOLLOWER_KEYS, path)
+    name = _name(t, path, seen)
+    if "eta0" not in t:
+        raise Issue(f"{path}.eta0", "required key missing (the initial pose [x, y, psi])")
+    eta0 = _vec(t["eta0"], f"{path}.eta0", 3, labels("eta0", 3))
+    nu0 = _vec(t.get("nu0", field_specs(FollowerSpec)["nu0"].default), f"{path}.nu0", 3, labels("nu0", 3))
+    vp, dp = f"{path}.vehicle", f"{path}.disturbance"
+    vover = _coerce_table(VehicleParams, _table(t.get("vehicle"), vp), vp)
+    vehicle = _construct(VehicleParams, {**vbase, **vover}, vp)
+    dover = _coerce_table(GaussMarkovParams, _table(t.get("disturbance"), dp), dp)
+    disturbance = _construct(GaussMarkovParams, {**dbase, **dover}, dp, ("disturbance.",))
+    return FollowerSpec(name=name, eta0=eta0, nu0=nu0, vehicle=vehicle, disturbance=disturbance)
+
+
+def _own_path(
+    t: Mapping[str, Any], path: str, extra_keys: tuple[str, ...]
+) -> tuple[Trajectory, dict[str, Any]]:
+    """A path given by kind + parameters; returns the trajectory and its resolved table."""
+    known = tuple(sorted(TRAJECTORY_KINDS))
+    if "kind" not in t:
+        raise Issue(f"{path}.kind", f"required key missing (one of: {', '.join(known)})")
+    kind = _choice(t["kind"], known, f"{path}.kind", "trajectory kind")
+    cls = TRAJECTORY_KINDS[kind]
+    spec = field_specs(cls)
+    _unknown_keys(t, ("kind", *extra_keys, *spec), path)
+    required = [f.name for f in spec.values() if f.required]
+    params: dict[str, Any] = {}
+    for fname, f in spec.items():
+        if fname in t:
+            params[fname] = _coerce(t[fname], f, _join(path, fname))
+        elif f.required:
+            raise Issue(
+                _join(path, fname), f"required key missing (kind {kind!r} needs {', '.join(required)})"
+            )
+    traj = _construct(cls, params, path, (f"{kind}: ",))
+    return traj, {"kind": kind, **{k: plain(v) for k, v in params.items()}}
+
+
+def _paths(value: Any) -> dict[str, tuple[Trajectory, dict[str, Any]]]:
+    out = {}
+    for name, t in _table(value, "paths").items():
+        p = _join("paths", name)
+        if not valid_name(str(name)):
+            raise Issue(p, "a path name must start with a letter and use only letters, digits, '_' or '-'")
+        out[name] = _own_path(_table(t, p), p, ())
+    return out
+
+
+def _leader(
+    t: Mapping[str, Any], path: str, seen: dict[str, str], paths: dict[str, tuple[Trajectory, dict[str, Any]]]
+) -> LeaderSpec:
+    if "kind" in t and "path" in t:
+        raise Issue(
+            path, "give either 'kind' (the leader's own path) or 'path' (a shared [paths.<name>]), not both"
+        )
+    if "kind" not in t and "path" not in t:
+        for k in t:
+            close = difflib.get_close_matches(str(k), ["kind", "path"], n=1, cutoff=0.6)
+            if close:
+                raise Issue(_join(path, k), f"unknown key (did you mean {close[0]!r}?)")
+        raise Issue(
+            f"{path}.kind",
+            "required key missing: give 'kind' (the leader's own path) or 'path' (a shared [paths.<name>])",
+        )
+    if "kind" in t:
+        name = _name(t, path, seen)
+        traj, table = _own_path(t, path, ("name",))
+        return LeaderSpec(name=name, trajectory=traj, table={"name": name, **table})
+    _unknown_keys(t, SHARED_LEADER_KEYS, path)
+    name = _name(t, path, seen)
+    ref = _str(t["path"], f"{path}.path")
+    if ref not in paths:
+        defined = list(paths)
+        close = difflib.get_close_matches(ref, defined, n=1, cutoff=0.6)
+        if close:
+            hint = f"did you mean {close[0]!r}?"
+        elif defined:
+            hint = f"defined paths: {', '.join(defined)}"
+        else:
+            hint = f"no [paths.<name>] table is defined; add [paths.{_key(ref)}]"
+        raise Issue(f"{path}.path", f"unknown path {ref!r} ({hint})")
+    base, base_table = paths[ref]
+    ospec = field_specs(Offset)
+    kwargs: dict[str, Any] = {"base": base}
+    table: dict[str, Any] = {"name": name, "path": ref}
+    for fname, f in ospec.items():
+        if fname == "base":
+            continue
+        key = OFFSET_KEYS.get(fname, fname)
+        kp = f"{path}.{key}"
+        if key in t:
+            value = _vec(t[key], kp, 2, labels(key, 2)) if f.kind == "vec" else _coerce(t[key], f, kp)
+            kwargs[fname] = value
+            table[key] = plain(value)
+        elif f.required:
+            raise Issue(kp, "required key missing (the body-frame offset [dx, dy] from the path, m)")
+    traj = _construct(Offset, kwargs, path, ("offset: ",), rename=OFFSET_KEYS)
+    table["base"] = dict(base_table)
+    return LeaderSpec(name=name, trajectory=traj, table=table)
+
+
+def _network(value: Any, followers: list[str], leaders: list[str]) -> tuple[tuple[str, str, float], ...]:
+    if value is None:
+        raise Issue(
+            "network.edges", 'required key missing (a [network] table with edges = ["F1 <- L1", ...])'
+        )
+    t = _table(value, "network")
+    _unknown_keys(t, NETWORK_KEYS, "network")
+    if "edges" not in t:
+        raise Issue("network.edges", 'required key missing (edges = ["F1 <- L1", ...])')
+    raw = t["edges"]
+    if not isinstance(raw, (list, tuple)):
+        raise Issue("network.edges", f'expected an array of edges like "F2 <- F1", got {_what(raw)}')
+    nodes = followers + leaders
+    out: list[tuple[str, str, float]] = []
+    where: dict[tuple[str, str], int] = {}
+    for k, e in enumerate(raw):
+        q = f"network.edges[{k}]"
+        if isinstance(e, str):
+            parts = e.split("<-")
+            if len(parts) != 2 or not parts[0].strip() or not parts[1].strip():
+                raise Issue(q, f"malformed edge {e!r}: expected 'receiver <- sender', e.g. 'F2 <- F1'")
+            r, s, w = parts[0].strip(), parts[1].strip(), 1.0
+        elif isinstance(e, (list, tuple)) and len(e) in (2, 3):
+            r, s = (_str(x, f"{q}[{j}]") for j, x in enumerate(e[:2]))
+            w = _float(e[2], f"{q}[2]") if len(e) == 3 else 1.0
+            if w <= 0.0:
+                raise Issue(f"{q}[2]", f"an edge weight must be > 0, got {w!r}")
+        else:
+            raise Issue(
+                q,
+                "expected 'receiver <- sender' or [receiver, sender] / [receiver, sender, weight], "
+                f"got {_what(e)}",
+            )
+        label = f"'{r} <- {s}'"
+        for node in (r, s):
+            if node not in nodes:
+                close = difflib.get_close_matches(node, nodes, n=1, cutoff=0.6)
+                hint = f"did you mean {close[0]!r}?" if close else f"nodes: {', '.join(nodes)}"
+                raise Issue(q, f"edge {label} names unknown node {node!r} ({hint})")
+        if r == s:
+            raise Issue(q, f"edge {label} is a self-loop")
+        if r in leaders:
+            raise Issue(q, f"edge {label} goes into leader {r!r}; leaders receive from nobody")
+        if (r, s) in where:
+            raise Issue(q, f"duplicate edge {label} (also network.edges[{where[(r, s)]}])")
+        where[(r, s)] = k
+        out.append((r, s, w))
+    try:
+        build_graph(followers, leaders, out)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise Issue("network.edges", msg[len("graph: ") :] if msg.startswith("graph: ") else msg) from None
+    return tuple(out)
+
+
+def _controller(value: Any) -> ControllerSpec:
+    p = "controller"
+    t = _table(value, p)
+    _unknown_keys(t, CONTROLLER_KEYS, p)
+    spec = field_specs(ControllerSpec)
+    kind = _choice(t.get("kind", spec["kind"].default), CONTROLLER_KINDS, f"{p}.kind", "controller kind")
+    sp = f"{p}.nominal_mass_scale"
+    scale = _vec(t.get("nominal_mass_scale", spec["nominal_mass_scale"].default), sp, 3, "[u, v, r]")
+    if not all(x > 0 for x in scale):
+        raise Issue(sp, f"must be > 0 on every axis, got {list(scale)}")
+    gains = _section(Gains, t.get("gains"), f"{p}.gains", ("gains.",))
+    neural = _section(NeuralConfig, t.get("neural"), f"{p}.neural", ("neural.",))
+    return ControllerSpec(kind=kind, gains=gains, neural=neural, nominal_mass_scale=scale)
+
+
+def _agent(value: Any, followers: list[str]) -> AgentSpec:
+    p = "agent"
+    t = _table(value, p)
+    spec = field_specs(AgentSpec)
+    _unknown_keys(t, list(spec), p)
+    kwargs: dict[str, Any] = {}
+    for k, v in t.items():
+        kp = _join(p, k)
+        if k == "followers":
+            if not isinstance(v, (list, tuple)):
+                raise Issue(kp, f"expected an array of follower names, got {_what(v)}")
+            if not v:
+                raise Issue(kp, "give at least one follower (or leave the key out: every follower)")
+            names: list[str] = []
+            for i, n in enumerate(v):
+                n = _str(n, f"{kp}[{i}]")
+                if n not in followers:
+                    close = difflib.get_close_matches(n, followers, n=1, cutoff=0.6)
+                    hint = f"did you mean {close[0]!r}?" if close else f"followers: {', '.join(followers)}"
+                    raise Issue(f"{kp}[{i}]", f"unknown follower {n!r} ({hint})")
+                if n in names:
+                    raise Issue(f"{kp}[{i}]", f"follower {n!r} is listed twice")
+                names.append(n)
+            kwargs[k] = tuple(names)
+        elif k == "reward":
+            kwargs[k] = _section(RewardSpec, v, f"{p}.reward", ("agent.reward.",))
+        else:
+            kwargs[k] = _coerce(v, spec[k], kp)
+    return _construct(AgentSpec, kwargs, p, ("agent.",))
+
+
+def _checks(value: Any) -> dict[str, float]:
+    t = _table(value, "checks")
+    _unknown_keys(t, list(CHECK_KEYS), "checks")
+    out = {}
+    for k, v in t.items():
+        x = _float(v, f"checks.{k}")
+        if x < 0:
+            raise Issue(f"checks.{k}", f"a bound must be >= 0, got {x!r}")
+        out[k] = x
+    return out

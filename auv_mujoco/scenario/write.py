@@ -1,0 +1,154 @@
+"""A :class:`auv_mujoco.scenario.model.Scenario` -> TOML text that
+:func:`auv_mujoco.scenario.load.loads_scenario` reads back to an equal scenario (every default written out).
+The TOML itself is written by tomli-w."""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from collections.abc import Mapping
+from typing import Any
+
+import tomli_w
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.scenario.fields import dataclass_table, plain
+from auv_mujoco.scenario.load import valid_name
+from auv_mujoco.scenario.model import AgentSpec, Scenario
+from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
+
+__all__ = ["HEADER", "dump_scenario", "toml_dumps"]
+
+HEADER = (
+    "# The fully resolved scenario: every default is written out, so this file alone repeats the run\n"
+    "# (auv-mujoco run <this file>). Every key is described in docs/scenario-reference.md.\n"
+)
+"""The comment that opens every file :func:`dump_scenario` writes."""
+
+
+_SCALAR_ARRAY = re.compile(r"\[\n((?:[ ]+[-+0-9.a-z_]+,\n)+)[ ]*\]")
+"""An array tomli-w spread over lines whose items are all numbers or booleans (no string, table or array:
+those contain quotes, ``=`` or brackets). Strings are written on one line (no multi-line strings), so only
+array bodies can match."""
+
+
+def _join_scalar_array(m: re.Match[str]) -> str:
+    return "[" + ", ".join(item.strip().rstrip(",") for item in m.group(1).splitlines()) + "]"
+
+
+def toml_dumps(doc: Mapping[str, Any]) -> str:
+    """Write a document of plain Python values (str, bool, int, float, list, dict) as TOML (with tomli-w).
+
+    Tables become ``[a.b]`` sections, lists of tables ``[[a]]`` sections (or an inline array of inline tables
+    when short); the text reads back with ``tomllib`` to an equal document. tomli-w puts every array item on
+    its own line; an array of numbers (a pose, a gain per axis, a waypoint) is joined back onto one line,
+    ``eta0 = [-2.86, -0.62, 0.49]``, so that a written scenario stays as short as a hand-written one.
+    """
+    return _SCALAR_ARRAY.sub(_join_scalar_array, tomli_w.dumps(doc, multiline_strings=False))
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The fully resolved scenario (every default written out) as TOML; ``loads_scenario`` reads it back.
+
+    [vehicle] and [disturbance] hold the parameters most followers share; a follower whose parameters differ
+    gets only the differing keys as overrides. Leaders on an :class:`Offset` of a common base path share a
+    [paths.<name>] table (named after the leader table's ``path`` when known, else ``base``, ``base2``...).
+
+    Raises:
+        ConfigError: a leader's trajectory has no scenario-file form (e.g. an Offset of an Offset).
+    """
+    return HEADER + "\n" + toml_dumps(scenario_document(scenario))
+
+
+def scenario_document(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as the plain dict its TOML file holds (what ``tomllib`` would read from it)."""
+    s = scenario
+    doc: dict[str, Any] = {"name": s.name, "description": s.description}
+    doc["simulation"] = dataclass_table(s.simulation)
+    vbase = _most_common([f.vehicle for f in s.followers], VehicleParams())
+    dbase = _most_common([f.disturbance for f in s.followers], GaussMarkovParams())
+    doc["vehicle"] = dataclass_table(vbase)
+    doc["disturbance"] = dataclass_table(dbase)
+    doc["current"] = dataclass_table(s.current)
+    followers = []
+    for f in s.followers:
+        entry: dict[str, Any] = {"name": f.name, "eta0": plain(f.eta0), "nu0": plain(f.nu0)}
+        for key, value, base in (("vehicle", f.vehicle, vbase), ("disturbance", f.disturbance, dbase)):
+            full, ref = dataclass_table(value), dataclass_table(base)
+            diff = {k: v for k, v in full.items() if ref.get(k) != v}
+            if diff:
+                entry[key] = diff
+        followers.append(entry)
+    doc["followers"] = followers
+    paths: list[tuple[str, Trajectory, dict[str, Any]]] = []
+    leaders = []
+    for ld in s.leaders:
+        traj = ld.trajectory
+        if type(traj) is Offset:
+            name = None
+            for pname, base, _ in paths:
+                if base is traj.base or (type(base) is type(traj.base) and base == traj.base):
+                    name = pname
+                    break
+            if name is None:
+                used = {p[0] for p in paths}
+                hint = ld.table.get("path") if isinstance(ld.table, Mapping) else None
+                name = hint if isinstance(hint, str) and valid_name(hint) and hint not in used else None
+                name = name or _fresh_name("base", used)
+                paths.append((name, traj.base, _path_table(traj.base, ld.name)))
+            entry = {"name": ld.name, "path": name, "offset": plain(traj.offset_body)}
+            if traj.offset_end_body is not None:
+                entry["offset_end"] = plain(traj.offset_end_body)
+            entry["morph_start_s"] = float(traj.morph_start_s)
+            entry["morph_duration_s"] = float(traj.morph_duration_s)
+            if traj.heading is not None:
+                entry["heading"] = float(traj.heading)
+        else:
+            entry = {"name": ld.name, **_path_table(traj, ld.name)}
+        leaders.append(entry)
+    if paths:
+        doc["paths"] = {name: table for name, _, table in paths}
+    doc["leaders"] = leaders
+    edges: list[Any] = []
+    for r, snd, w in s.edges:
+        edges.append(f"{r} <- {snd}" if float(w) == 1.0 else [r, snd, float(w)])
+    doc["network"] = {"edges": edges}
+    c = s.controller
+    doc["controller"] = {
+        "kind": c.kind,
+        "nominal_mass_scale": plain(c.nominal_mass_scale),
+        "gains": dataclass_table(c.gains),
+        "neural": dataclass_table(c.neural),
+    }
+    doc["logging"] = dataclass_table(s.logging)
+    doc["metrics"] = dataclass_table(s.metrics)
+    if s.checks:
+        doc["checks"] = {k: float(v) for k, v in s.checks.items()}
+    if s.agent != AgentSpec():  # only the learning environment reads it: written only when set
+        agent = {k: v for k, v in dataclass_table(s.agent).items() if k != "reward"}
+        agent["reward"] = dataclass_table(s.agent.reward)
+        doc["agent"] = agent
+    return doc
+
+
+def _fresh_name(stem: str, used: set[str]) -> str:
+    k = 1
+    while (name := stem if k == 1 else f"{stem}{k}") in used:
+        k += 1
+    return name
+
+
+def _most_common(items: list[Any], fallback: Any) -> Any:
+    return Counter(items).most_common(1)[0][0] if items else fallback
+
+
+def _path_table(traj: Trajectory, leader: str) -> dict[str, Any]:
+    for kind, cls in TRAJECTORY_KINDS.items():
+        if type(traj) is cls:
+            return {"kind": kind, **dataclass_table(traj)}
+    raise ConfigError(
+        f"leader {leader!r}: a {type(traj).__name__} trajectory has no scenario-file form "
+        f"(writable: {', '.join(sorted(TRAJECTORY_KINDS))}, or an Offset of one of them)"
+    )
