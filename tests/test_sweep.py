@@ -229,7 +229,7 @@ def test_metric_keys_are_exactly_the_numeric_summary_keys():
 
     from auv_mujoco.analysis.summary import compute_summary
     from auv_mujoco.loop.closed_loop import simulate
-    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.scenario.load import load_scenario
 
     sc = load_scenario("paper")
     summary = compute_summary(simulate(replace(sc, simulation=replace(sc.simulation, duration_s=0.2))))

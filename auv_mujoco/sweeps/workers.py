@@ -87,7 +87,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     from auv_mujoco.analysis.summary import compute_summary
     from auv_mujoco.errors import ConfigError
     from auv_mujoco.loop.closed_loop import ClosedLoop
-    from auv_mujoco.scenario.io import dump_scenario, parse_scenario
+    from auv_mujoco.scenario.load import parse_scenario
+    from auv_mujoco.scenario.write import dump_scenario
     from auv_mujoco.sinks.run_dir import write_run_dir
 
     t0 = time.perf_counter()  # after the imports: the first run of a worker is timed like the others
@@ -153,6 +154,12 @@ def _init_worker(parent_pid: int) -> None:
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "disable")
+    # the heavy imports once, as the worker starts (so its first run is timed like the others)
+    import auv_mujoco.analysis.summary  # noqa: F401
+    import auv_mujoco.loop.closed_loop  # noqa: F401
+    import auv_mujoco.scenario.load  # noqa: F401
+    import auv_mujoco.scenario.write  # noqa: F401
+    import auv_mujoco.sinks.run_dir  # noqa: F401
 
 
 # ---------------------------------------------------------------------------------------------- local
