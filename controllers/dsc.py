@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,12 +31,14 @@ from controllers.messages import MessageError, Messages
 from controllers.neural import FeatureMap, build_xi
 
 __all__ = [
-    "wrap_angle",
+    "DSCOutputs",
+    "DSCState",
+    "NeuralDSC",
     "body_to_world",
-    "world_to_body",
     "coordinate_error",
     "virtual_control",
-    "NeuralDSC",
+    "world_to_body",
+    "wrap_angle",
 ]
 
 
@@ -140,6 +143,64 @@ def virtual_control(z1: np.ndarray, eta: np.ndarray, messages: Messages, k1: np.
     return (-np.asarray(k1) * z1 + feed) / d[:, None]
 
 
+@dataclass(frozen=True, eq=False)
+class DSCState:
+    """The internal state of a neural DSC law, advanced by forward Euler at every step (M followers).
+
+    The arrays are allocated once by the controller and only ever written in place, by its numpy
+    :meth:`NeuralDSC.step` and :meth:`NeuralDSC.reset` or by an implementation that steps the same law
+    elsewhere (``auv_mujoco.native.ControllerBinding`` points its C law at these very arrays): this object is
+    the hand-over between the two, so whichever takes a step, the other continues from it.
+
+    Attributes:
+        W_hat: (M, s+1, 3) network weights.
+        nu_hist: (n_delay + 1, M, 3) ring buffer of nu over the last n_delay steps.
+        hist_pos: (1,) int64, the slot of nu_hist the next step writes.
+        nu_d: (M, 3) filter state of eq. (61) (the next step's nu_d).
+        nu_hat: (M, 3) predictor state of eq. (64) (NaN for NDSC).
+        tau_prev: (M, 3) the previous step's command (an input of the network).
+    """
+
+    W_hat: np.ndarray
+    nu_hist: np.ndarray
+    hist_pos: np.ndarray
+    nu_d: np.ndarray
+    nu_hat: np.ndarray
+    tau_prev: np.ndarray
+
+    @classmethod
+    def zeros(cls, m: int, n_features: int, n_delay: int) -> DSCState:
+        return cls(W_hat=np.zeros((m, n_features, 3)), nu_hist=np.zeros((n_delay + 1, m, 3)),
+                   hist_pos=np.zeros(1, dtype=np.int64), nu_d=np.zeros((m, 3)), nu_hat=np.full((m, 3), np.nan),
+                   tau_prev=np.zeros((m, 3)))
+
+
+@dataclass(frozen=True, eq=False)
+class DSCOutputs:
+    """This step's values of a neural DSC law, overwritten in place at every step (NaN before the first).
+
+    Attributes (M, 3) unless said: z1, z2, alpha, nu_d, nu_d_dot, f_hat (What^T phi), nu_hat (the predictor
+    state used in this step), tau; phi (M, s+1); w_hat_dot_norm (M,).
+    """
+
+    z1: np.ndarray
+    z2: np.ndarray
+    alpha: np.ndarray
+    nu_d: np.ndarray
+    nu_d_dot: np.ndarray
+    f_hat: np.ndarray
+    nu_hat: np.ndarray
+    tau: np.ndarray
+    phi: np.ndarray
+    w_hat_dot_norm: np.ndarray
+
+    @classmethod
+    def nan(cls, m: int, n_features: int) -> DSCOutputs:
+        return cls(**{name: np.full((m, 3), np.nan) for name in ("z1", "z2", "alpha", "nu_d", "nu_d_dot", "f_hat",
+                                                                  "nu_hat", "tau")},
+                   phi=np.full((m, n_features), np.nan), w_hat_dot_norm=np.full(m, np.nan))
+
+
 class NeuralDSC(ABC):
     """Shared machinery of the neural DSC containment laws (eqs. 58-63), vectorised over M followers.
 
@@ -153,11 +214,14 @@ class NeuralDSC(ABC):
             < 2 gamma_s (else the Euler step of the filter (61) is unstable).
         n_followers: M.
 
-    Attributes (after :meth:`step`, the values of that step; shape (M, 3) unless said):
+    Attributes (after :meth:`step`, the values of that step; shape (M, 3) unless said; the arrays of
+    :attr:`outputs`, overwritten in place by the next step, so copy what you keep; they cannot be rebound):
         z1, z2, alpha, nu_d, nu_d_dot, f_hat (= What^T phi, the network output [N, N, N m]),
         w_hat_dot_norm ((M,) Frobenius norm of What_dot), nu_hat, tau [N, N, N m], phi ((M, s+1)).
-        W_hat: (M, s+1, 3) the current weights (already advanced to the next step).
+        W_hat: (M, s+1, 3) the current weights (already advanced to the next step; :attr:`state`).
         n_delay: t_d_s rounded to whole control periods.
+        state, outputs: the :class:`DSCState` and :class:`DSCOutputs` the law advances in place (the hand-over
+            to another implementation of the same law, e.g. ``auv_mujoco.native.ControllerBinding``).
     """
 
     def __init__(
@@ -198,25 +262,40 @@ class NeuralDSC(ABC):
         self._k1 = np.asarray(gains.k1)
         self._k2 = np.asarray(gains.k2)
         self._kappa = np.asarray(gains.kappa)
-        m, p = n_followers, self.features.n_features
-        self.W_hat = np.zeros((m, p, 3))
-        self._nu_hist = np.zeros((self.n_delay + 1, m, 3))  # ring buffer of nu over the last n_delay steps
-        self._hist_pos = 0
-        self._tau_prev = np.zeros((m, 3))
-        self._nu_d = np.zeros((m, 3))
-        self._nu_hat = np.full((m, 3), np.nan)
+        self._state = DSCState.zeros(n_followers, self.features.n_features, self.n_delay)
+        self._outputs = DSCOutputs.nan(n_followers, self.features.n_features)
         self._ready = False
-        nan = np.full((m, 3), np.nan)
-        self.z1 = nan.copy()
-        self.z2 = nan.copy()
-        self.alpha = nan.copy()
-        self.nu_d = nan.copy()
-        self.nu_d_dot = nan.copy()
-        self.f_hat = nan.copy()
-        self.nu_hat = nan.copy()
-        self.tau = nan.copy()
-        self.w_hat_dot_norm = np.full(m, np.nan)
-        self.phi = np.full((m, p), np.nan)
+
+    @property
+    def state(self) -> DSCState:
+        """The internal state (arrays written in place only; see :class:`DSCState`)."""
+        return self._state
+
+    @property
+    def outputs(self) -> DSCOutputs:
+        """This step's values (arrays written in place only; see :class:`DSCOutputs`)."""
+        return self._outputs
+
+    @property
+    def ready(self) -> bool:
+        """True once :meth:`reset` has initialised the state (a step needs it)."""
+        return self._ready
+
+    @property
+    def W_hat(self) -> np.ndarray:
+        return self._state.W_hat
+
+    z1 = property(lambda self: self._outputs.z1, doc="(M, 3) eq. (58) error of the last step.")
+    z2 = property(lambda self: self._outputs.z2, doc="(M, 3) eq. (62) error of the last step.")
+    alpha = property(lambda self: self._outputs.alpha, doc="(M, 3) eq. (60') virtual control of the last step.")
+    nu_d = property(lambda self: self._outputs.nu_d, doc="(M, 3) filtered virtual control used in the last step.")
+    nu_d_dot = property(lambda self: self._outputs.nu_d_dot, doc="(M, 3) eq. (61) of the last step.")
+    f_hat = property(lambda self: self._outputs.f_hat, doc="(M, 3) network output What^T phi of the last step.")
+    nu_hat = property(lambda self: self._outputs.nu_hat, doc="(M, 3) predictor state used in the last step.")
+    tau = property(lambda self: self._outputs.tau, doc="(M, 3) eq. (63) command of the last step.")
+    phi = property(lambda self: self._outputs.phi, doc="(M, s+1) network features of the last step.")
+    w_hat_dot_norm = property(lambda self: self._outputs.w_hat_dot_norm,
+                              doc="(M,) Frobenius norm of What_dot in the last step.")
 
     def reset(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> None:
         """Initialise the internal states at t = 0.
@@ -236,12 +315,13 @@ class NeuralDSC(ABC):
         eta = _check_state("eta", eta, m)
         nu = _check_state("nu", nu, m)
         z1 = coordinate_error(eta, messages)
-        self._nu_d = virtual_control(z1, eta, messages, self._k1).copy()
-        self._nu_hat = nu.copy()
-        self.W_hat = np.zeros_like(self.W_hat)
-        self._nu_hist[:] = nu
-        self._hist_pos = 0
-        self._tau_prev = np.zeros((m, 3))
+        st = self._state
+        st.nu_d[...] = virtual_control(z1, eta, messages, self._k1)
+        st.nu_hat[...] = nu
+        st.W_hat[...] = 0.0
+        st.nu_hist[...] = nu
+        st.hist_pos[0] = 0
+        st.tau_prev[...] = 0.0
         self._ready = True
 
     def step(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> np.ndarray:
@@ -263,35 +343,37 @@ class NeuralDSC(ABC):
         nu = _check_state("nu", nu, m)
         g = self.gains
 
+        st, out = self._state, self._outputs
         z1 = coordinate_error(eta, messages)  # (58)
         alpha = virtual_control(z1, eta, messages, self._k1)  # (60')
-        nu_d = self._nu_d
+        nu_d = st.nu_d.copy()
         nu_d_dot = (alpha - nu_d) / g.gamma_s  # (61)
         z2 = nu - nu_d  # (62)
 
         # nu(t - t_d): the ring buffer holds the last n_delay + 1 samples; write now, read the oldest.
-        self._nu_hist[self._hist_pos] = nu
-        nu_delayed = self._nu_hist[(self._hist_pos + 1) % (self.n_delay + 1)]
-        xi = build_xi(nu, nu_delayed, self._tau_prev)  # tau of the previous step: algebraic loop
+        pos = st.hist_pos[0].item()
+        st.nu_hist[pos] = nu
+        nu_delayed = st.nu_hist[(pos + 1) % (self.n_delay + 1)]
+        xi = build_xi(nu, nu_delayed, st.tau_prev)  # tau of the previous step: algebraic loop
         phi = self.features(xi)  # (M, s+1)
-        f_hat = np.einsum("mk,mkj->mj", phi, self.W_hat)  # What^T phi
+        f_hat = np.einsum("mk,mkj->mj", phi, st.W_hat)  # What^T phi
         tau = -self._k2 * z2 + self.M_bar * nu_d_dot + f_hat  # (63)
 
         w_hat_dot, nu_hat_dot = self._adapt(phi=phi, f_hat=f_hat, tau=tau, nu=nu, z2=z2)
 
-        self.z1, self.z2, self.alpha = z1, z2, alpha
-        self.nu_d, self.nu_d_dot = nu_d.copy(), nu_d_dot
-        self.f_hat, self.tau, self.phi = f_hat, tau, phi
-        self.nu_hat = self._nu_hat.copy()
-        self.w_hat_dot_norm = np.sqrt(np.sum(w_hat_dot**2, axis=(1, 2)))
+        out.z1[...], out.z2[...], out.alpha[...] = z1, z2, alpha
+        out.nu_d[...], out.nu_d_dot[...] = nu_d, nu_d_dot
+        out.f_hat[...], out.tau[...], out.phi[...] = f_hat, tau, phi
+        out.nu_hat[...] = st.nu_hat
+        out.w_hat_dot_norm[...] = np.sqrt(np.sum(w_hat_dot**2, axis=(1, 2)))
 
         dt = self.dt_s  # forward Euler
-        self._nu_d = nu_d + dt * nu_d_dot
-        self.W_hat = self.W_hat + dt * w_hat_dot
+        st.nu_d[...] = nu_d + dt * nu_d_dot
+        st.W_hat[...] = st.W_hat + dt * w_hat_dot
         if nu_hat_dot is not None:
-            self._nu_hat = self._nu_hat + dt * nu_hat_dot
-        self._tau_prev = tau
-        self._hist_pos = (self._hist_pos + 1) % (self.n_delay + 1)
+            st.nu_hat[...] = st.nu_hat + dt * nu_hat_dot
+        st.tau_prev[...] = tau
+        st.hist_pos[0] = (pos + 1) % (self.n_delay + 1)
         return tau.copy()
 
     def _check_messages(self, messages: Messages) -> None:

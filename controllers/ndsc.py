@@ -42,4 +42,4 @@ class NDSC(NeuralDSC):
     def reset(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> None:
         """As :meth:`NeuralDSC.reset`; the (absent) predictor state stays NaN."""
         super().reset(eta, nu, messages)
-        self._nu_hat = np.full_like(self._nu_hat, np.nan)
+        self.state.nu_hat[...] = np.nan

@@ -45,7 +45,7 @@ class PNDSC(NeuralDSC):
         self, *, phi: np.ndarray, f_hat: np.ndarray, tau: np.ndarray, nu: np.ndarray, z2: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         g = self.gains
-        nu_tilde = self._nu_hat - nu
+        nu_tilde = self.state.nu_hat - nu
         nu_hat_dot = (-f_hat + tau - (self._kappa + self._k2) * nu_tilde) / self.M_bar  # (64)
         w_hat_dot = g.Gamma * (phi[:, :, None] * nu_tilde[:, None, :] - g.k_W * self.W_hat)  # (65)
         return w_hat_dot, nu_hat_dot

@@ -1,3 +1,57 @@
+"""Shared test set-up: headless MuJoCo, and the native core's policy.
+
+The native core (the extension built at install, auv_mujoco.native._core) is what the parity tests check
+against the numpy reference. With CI=true (as CI runs) a core that cannot be loaded FAILS every test that needs
+it; elsewhere those tests are skipped, but loudly: the report header says why, each skip reason starts with
+"NATIVE CORE NOT TESTED" (shown by -ra), and the terminal summary ends with a line counting them.
+"""
+
 import os
 
 os.environ.setdefault("MUJOCO_GL", "disable")  # before anything imports dm_control
+
+import pytest  # noqa: E402
+
+IN_CI = os.environ.get("CI", "").strip().lower() == "true"
+SKIP_TAG = "NATIVE CORE NOT TESTED"
+
+
+def native_reason() -> str | None:
+    """Why the native core cannot be loaded here (whatever AUV_MUJOCO_NATIVE says), or None."""
+    from auv_mujoco import native
+
+    return native.unavailable_reason()
+
+
+@pytest.fixture(scope="session")
+def native_lib():
+    """The loaded native core; fails with CI=true, else skips (loudly), when it cannot be loaded."""
+    from auv_mujoco import native
+
+    reason = native_reason()
+    if reason is not None:
+        if IN_CI:
+            pytest.fail(f"CI=true and the native core cannot be loaded: {reason}", pytrace=False)
+        pytest.skip(f"{SKIP_TAG}: {reason}")
+    return native.load()
+
+
+def pytest_report_header(config):
+    reason = native_reason()
+    if reason is None:
+        from auv_mujoco import native
+
+        lib = native.load()
+        fn = "numpy's loops, bit for bit" if lib.bitwise else "libm for some functions"
+        return [f"auv-mujoco native core: {lib.path} (MuJoCo headers {native.info()['mujoco_headers']}; {fn})"]
+    policy = "native tests will FAIL (CI=true)" if IN_CI else "native tests will be SKIPPED"
+    return [f"auv-mujoco native core: UNAVAILABLE ({reason}); {policy}"]
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    skipped = [r for r in terminalreporter.stats.get("skipped", []) if SKIP_TAG in str(r.longrepr)]
+    if skipped:
+        terminalreporter.write_line(
+            f"{len(skipped)} tests SKIPPED because the native core could not be loaded ({SKIP_TAG}); "
+            "the C code was not checked against the numpy reference. Build it: pip install -e .",
+            red=True, bold=True)

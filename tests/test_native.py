@@ -1,4 +1,7 @@
-"""The native (C) hot path against the Python/numpy reference it transcribes (auv_mujoco/native/__init__.py).
+"""The native (C) hot path against the Python/numpy reference it transcribes (auv_mujoco/native/).
+
+The native tests take the ``native_lib`` fixture (tests/conftest.py): with CI=true a native core that cannot be
+loaded fails them; elsewhere they are skipped, loudly (a report-header line, the -ra reason and a summary line).
 
 Tolerances: when numpy's own float64 loops back the C code's sin/cos/tanh/exp (checked at load time,
 ``NativeLibrary.bitwise``) every comparison is exact, bit for bit. With libm instead, tanh/exp differ from
@@ -10,26 +13,45 @@ and one evaluation of the forces to 1e-12 relative.
 from __future__ import annotations
 
 import math
+import os
+import re
+import shutil
+import subprocess
+import sys
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from cffi import FFI
+from conftest import IN_CI
 
 from auv_mujoco import native
-from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from auv_mujoco.errors import DivergenceError
-from auv_mujoco.plant.params import VehicleParams
-from auv_mujoco.plant.fleet import Plant, _ForceInjection
-from auv_mujoco.scenario.io import load_scenario
-from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.loop.closed_loop import ClosedLoop, _advance_many
+from auv_mujoco.native import _build
+from auv_mujoco.plant.fleet import Plant
+from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.plant.scene import build_scene
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
-LIB = native.library() if native.native_mode() != "off" else None
-needs_native = pytest.mark.skipif(LIB is None, reason="native code unavailable or disabled")
-BITWISE = LIB is not None and LIB.bitwise
+LIB: native.NativeLibrary | None = None
+BITWISE = False
+
+
+@pytest.fixture
+def lib(native_lib):
+    """The native core (failing in CI, skipped loudly elsewhere when it cannot be loaded)."""
+    global LIB, BITWISE
+    LIB, BITWISE = native_lib, native_lib.bitwise
+    return native_lib
+
+
+needs_native = pytest.mark.usefixtures("lib")
 
 
 def assert_same(a: np.ndarray, b: np.ndarray, *, rtol: float = 1e-12, what: str = "") -> None:
@@ -68,35 +90,11 @@ def test_modes_follow_the_environment_variable(monkeypatch):
         pass
 
 
-@needs_native
-def test_library_is_cached_under_a_key_of_source_mujoco_and_flags():
-    assert LIB.path.parent == native.cache_dir()
-    assert LIB.path.name == f"auv_native-{native._key(native._compiler())}.so"
-    key = native._key(native._compiler())
-    old = native.FLAGS
-    try:
-        native.FLAGS = (*old, "-DAUV_OTHER")
-        assert native._key(native._compiler()) != key  # other flags, other file
-    finally:
-        native.FLAGS = old
-    info = native.info()
-    assert info["available"] and info["path"] == str(LIB.path)
-
-
-@needs_native
-def test_cached_library_loads_without_compiling(monkeypatch):
-    def no_compiler(*a, **k):
-        raise AssertionError("the compiler must not run when the library is cached")
-
-    monkeypatch.setattr(native.subprocess, "run", no_compiler)
-    assert native._build() == LIB.path
-
-
 def test_numpy_loops_are_read_from_the_ufuncs():
     for uf in (np.sin, np.cos, np.tanh, np.exp):
-        loop = native._numpy_loop(uf)
+        loop = native.numpy_loop(uf)
         assert loop is not None and loop[0] != 0
-    assert native._numpy_loop(np.add) is None  # binary: refused
+    assert native.numpy_loop(np.add) is None  # binary: refused
 
 
 # ------------------------------------------------------------------------------------------- forces
@@ -116,11 +114,12 @@ def test_native_forces_equal_the_python_callback(current):
     nat, ref = _random_plant("all", current=current), _random_plant("off", current=current)
     assert nat.native and not ref.native
     rng = np.random.default_rng(5)
-    nat.tau[:] = ref.tau[:] = rng.uniform(-300, 300, (4, 3))
-    nat.tau_w[:] = ref.tau_w[:] = rng.normal(0, 30, (4, 3))
+    tau, tau_w = rng.uniform(-300, 300, (4, 3)), rng.normal(0, 30, (4, 3))
+    nat.set_inputs(tau, tau_w)
+    ref.set_inputs(tau, tau_w)
     with nat.callback_installed():
         mujoco.mj_forward(nat.model, nat.data)
-    _ForceInjection(ref)(ref.model, ref.data)
+    ref.reference_forces(ref.model, ref.data)
     assert np.abs(nat.data.qfrc_applied).max() > 10  # non-trivial forces
     assert_same(nat.data.qfrc_applied.copy(), ref.data.qfrc_applied.copy(), what="qfrc_applied")
     traj = {}
@@ -141,7 +140,7 @@ def test_native_forces_equal_the_python_callback(current):
 def test_callback_leaves_other_mjdata_alone():
     """mjcb_control is process-global: the native callback only serves the MjData of its active plant."""
     plant = _random_plant("all")
-    plant.tau[:] = 100.0
+    plant.set_inputs(np.full((4, 3), 100.0), np.zeros((4, 3)))
     other = mujoco.MjData(plant.model)
     with plant.callback_installed():
         mujoco.mj_forward(plant.model, other)
@@ -180,16 +179,17 @@ def test_native_law_equals_the_numpy_law(cls, activation, t_d):
         tau_ref = ref.step(eta, nu, Messages(a, eta, nu, phi, phid))
         tau_fast = binding.step(eta, nu, phi, phid)
         assert_same(tau_fast, tau_ref, what=f"tau at step {k}")
-    for name in ("z1", "z2", "alpha", "nu_d", "nu_d_dot", "f_hat", "nu_hat", "phi", "w_hat_dot_norm", "W_hat",
-                 "_nu_d", "_nu_hat", "_tau_prev", "_nu_hist"):
-        assert_same(getattr(fast, name), getattr(ref, name), what=name)
-    assert fast._hist_pos == ref._hist_pos
+    for name in ("z1", "z2", "alpha", "nu_d", "nu_d_dot", "f_hat", "nu_hat", "tau", "phi", "w_hat_dot_norm"):
+        assert_same(getattr(fast.outputs, name), getattr(ref.outputs, name), what=name)
+    for name in ("W_hat", "nu_hist", "hist_pos", "nu_d", "nu_hat", "tau_prev"):
+        assert_same(getattr(fast.state, name), getattr(ref.state, name), what=f"state.{name}")
     assert np.abs(ref.W_hat).max() > 0  # the weights learnt something
 
 
 @needs_native
 def test_numpy_and_native_steps_can_be_mixed():
-    """The bound object shows the native state; a numpy step in between is picked up by the next native one."""
+    """The bound object shows the native state; a numpy step in between is picked up by the next native one
+    (both advance the controller's own DSCState in place: the binding holds no copy of it)."""
     rng = np.random.default_rng(2)
     m, nl = 4, 2
     a = _law_inputs(m, nl, rng)
@@ -229,9 +229,14 @@ def test_native_loop_reproduces_the_reference_loop(paper5):
 def test_native_loop_with_libm_stays_within_the_stated_tolerance(paper5, monkeypatch):
     """Without numpy's loops (libm tanh/exp/sin/cos, 1-ulp differences) the loop stays within 1e-9 m."""
     ref, _ = run_arrays(replace(paper5, simulation=replace(paper5.simulation, duration_s=2.0)), "off")
-    for name in ("sin", "cos", "tanh", "exp"):
-        monkeypatch.setattr(getattr(LIB.math, name), "fn", None)
-    got, what = run_arrays(replace(paper5, simulation=replace(paper5.simulation, duration_s=2.0)), "all")
+    saved = {name: getattr(LIB.math, name).fn for name in native.loader.MATH_FUNCTIONS}
+    try:
+        for name in saved:
+            getattr(LIB.math, name).fn = LIB.ffi.NULL
+        got, what = run_arrays(replace(paper5, simulation=replace(paper5.simulation, duration_s=2.0)), "all")
+    finally:
+        for name, fn in saved.items():
+            getattr(LIB.math, name).fn = fn
     assert what == "loop"
     assert np.abs(got["eta"] - ref["eta"]).max() < 1e-9
     assert np.abs(got["tau"] - ref["tau"]).max() < 1e-9 * np.abs(ref["tau"]).max()
@@ -322,29 +327,220 @@ def test_environment_variable_selects_the_python_reference(monkeypatch, paper5):
     assert result.status == "ok" and np.isfinite(result.arrays["eta"]).all()
 
 
-def test_without_a_compiler_the_python_path_runs_with_one_warning(monkeypatch, tmp_path, paper5):
-    sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
-    monkeypatch.setenv(native.ENV, "1")
-    monkeypatch.setenv("AUV_MUJOCO_CACHE", str(tmp_path / "empty-cache"))
-    monkeypatch.setenv("CC", "/nonexistent/cc")
-    monkeypatch.setattr(native.shutil, "which", lambda name: None)
-    native._reset_for_tests()
-    try:
-        with pytest.warns(RuntimeWarning, match="native code unavailable.*no C compiler"):
-            loop = ClosedLoop(sc)
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")  # only once
-            again = ClosedLoop(sc)
-        assert loop.native == again.native == "none"
-        assert "no C compiler" in native.info()["reason"]
-        fallback = loop.run().arrays
-    finally:
-        native._reset_for_tests()
-    monkeypatch.delenv("CC")
-    monkeypatch.undo()
+@pytest.fixture
+def fresh_loader():
+    """The loader forgets what it loaded before and after the test (which simulates a broken installation)."""
+    native.forget()
+    yield
+    native.forget()
+
+
+def _fallback_runs_the_reference_with_one_warning(sc, match: str) -> None:
+    with pytest.warns(RuntimeWarning, match=match):
+        loop = ClosedLoop(sc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # only once
+        again = ClosedLoop(sc)
+    assert loop.native == again.native == "none" and not loop.plant.native
+    assert native.info()["available"] is False and re.search(match, "native core unavailable (" +
+                                                            native.info()["reason"])
+    fallback = loop.run().arrays
     ref, _ = run_arrays(sc, "off")
     for key in ref:
         assert np.array_equal(fallback[key], ref[key], equal_nan=True), key
+
+
+def test_without_the_extension_the_python_path_runs_with_one_warning(monkeypatch, fresh_loader, paper5):
+    """As on a platform that had no compiler at install: the extension module is absent."""
+    monkeypatch.setenv(native.ENV, "1")
+    monkeypatch.setattr(native.loader, "EXTENSION", "auv_mujoco.native._not_built")
+    sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
+    _fallback_runs_the_reference_with_one_warning(sc, r"native core unavailable \(the native core was not built at "
+                                                      r"install")
+
+
+@needs_native
+def test_a_build_for_other_mujoco_headers_is_refused_once(monkeypatch, fresh_loader, paper5):
+    """mjData's layout is the headers': a core built for another MuJoCo says so and the reference runs."""
+    monkeypatch.setenv(native.ENV, "1")
+    real = mujoco.mj_version()
+    monkeypatch.setattr(native.loader.mujoco, "mj_version", lambda: real + 1)
+    sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
+    _fallback_runs_the_reference_with_one_warning(sc, r"built with the headers of MuJoCo 4\.0\.1, but MuJoCo")
+
+
+@needs_native
+def test_a_stale_in_tree_build_is_refused(monkeypatch, fresh_loader, tmp_path, paper5):
+    """In a checkout the extension must come from the C sources beside it (else `pip install -e .` is due)."""
+    edited = tmp_path / "auv_native.c"
+    edited.write_text(native.loader.SOURCES[1].read_text() + "\n/* edited */\n")
+    monkeypatch.setattr(native.loader, "SOURCES", (native.loader.SOURCES[0], edited))
+    monkeypatch.setenv(native.ENV, "1")
+    sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
+    _fallback_runs_the_reference_with_one_warning(sc, r"stale build.*pip install -e \.")
+
+
+# ------------------------------------------------------------------------------------------- one declaration
+def _declared_structs() -> dict[str, list[tuple[str, str]]]:
+    """Every struct of auv_native.h as cffi parses the header text now: name -> [(field, C type)] in order."""
+    ffi = FFI()
+    ffi.cdef(_build.MUJOCO_TYPES + _build.cdef_text(_build.HEADER.read_text()))
+    out = {}
+    for name in ffi.list_types()[0]:
+        t = ffi.typeof(name)
+        if t.kind == "struct" and t.fields is not None:  # mjModel, mjData stay opaque
+            out[name] = [(f, _cname(ft.type)) for f, ft in t.fields]
+    return out
+
+
+def _cname(t) -> str:
+    """A field's C type, with MuJoCo's opaque structs under their typedef names (as either ffi spells them)."""
+    return t.cname.replace("struct mjModel_", "mjModel").replace("struct mjData_", "mjData")
+
+
+@needs_native
+def test_the_extension_is_built_from_the_header_field_by_field(lib):
+    """The compiled module's structs are the header's (names, order, types); offsets are the compiler's."""
+    declared = _declared_structs()
+    assert set(declared) == {"auv_func", "auv_math", "auv_plant", "auv_ctrl", "auv_loop"}
+    for name, fields in declared.items():
+        compiled = lib.ffi.typeof(name).fields
+        assert [(f, _cname(ft.type)) for f, ft in compiled] == fields, name
+        offsets = [ft.offset for _, ft in compiled]
+        assert offsets == sorted(offsets) and len(set(offsets)) == len(offsets), name  # the compiler's layout
+        assert lib.ffi.sizeof(name) >= offsets[-1] + lib.ffi.sizeof(compiled[-1][1].type), name
+
+
+@needs_native
+def test_every_struct_field_is_filled_by_name_by_its_binding(lib, paper5):
+    """For each struct the bindings fill: fields given + fields only C writes = all fields, exactly."""
+    from auv_mujoco.native.bindings import FILLED, OUTPUT_FIELDS
+
+    FILLED.clear()
+    loop = ClosedLoop(replace(paper5, simulation=replace(paper5.simulation, duration_s=0.05)))
+    loop.start()
+    assert loop.native == "loop"
+    assert set(FILLED) == {"auv_plant", "auv_ctrl", "auv_loop"}
+    for name, given in FILLED.items():
+        fields = {f for f, _ in lib.ffi.typeof(name).fields}
+        assert given | OUTPUT_FIELDS[name] == fields, name
+        assert not given & OUTPUT_FIELDS[name], name
+    members = {f for f, _ in lib.ffi.typeof("auv_math").fields}  # filled by the loader, by name
+    assert members == set(native.loader.MATH_FUNCTIONS)
+    assert {f for f, _ in lib.ffi.typeof("auv_func").fields} == {"fn", "data"}
+
+
+@needs_native
+def test_a_binding_that_disagrees_with_the_header_is_refused(lib):
+    from auv_mujoco.native.bindings import fill_struct
+
+    keep: list = []
+    full = {f: 0 for f, _ in lib.ffi.typeof("auv_func").fields}
+    fill_struct(lib.ffi, "auv_func", {"fn": lib.ffi.NULL, "data": lib.ffi.NULL}, keep)
+    with pytest.raises(RuntimeError, match=r"not filled: \['data'\]"):
+        fill_struct(lib.ffi, "auv_func", {"fn": lib.ffi.NULL}, keep)
+    with pytest.raises(RuntimeError, match=r"unknown: \['extra'\]"):
+        fill_struct(lib.ffi, "auv_func", {**full, "extra": 1}, keep)
+    values = {f: None for f, _ in lib.ffi.typeof("auv_plant").fields if f not in ("forces_s", "n_calls")}
+    values.update(n=1, profile=0, has_current=0, tau=np.zeros((1, 3), dtype=np.float32))
+    with pytest.raises(RuntimeError, match=r"auv_plant\.tau \(double \*\) cannot point into a contiguous float32"):
+        fill_struct(lib.ffi, "auv_plant", values, keep)
+    values["tau"] = np.zeros((3, 3))[:, 0]
+    with pytest.raises(RuntimeError, match="strided float64"):
+        fill_struct(lib.ffi, "auv_plant", values, keep)
+
+
+@needs_native
+def test_the_extension_lives_in_the_package_and_uses_the_bindings_libmujoco(lib):
+    assert lib.path.parent == Path(native.__file__).resolve().parent
+    assert lib.path.name.startswith("_core.") and lib.path.suffix in (".so", ".pyd", ".dylib")
+    assert lib.mujoco_header_version == mujoco.mj_version()
+    assert lib.mujoco.library.parent == Path(mujoco.__file__).resolve().parent
+    info = native.info()
+    assert info["available"] and info["path"] == str(lib.path) and info["mujoco_headers"] == mujoco.__version__
+
+
+# ------------------------------------------------------------------------------------------- no planted code
+OLD_FLAGS = ("-O2", "-shared", "-fPIC", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math")
+PLANT_C = r"""
+#include <stdio.h>
+#include <stdlib.h>
+__attribute__((constructor)) static void planted(void) {
+  FILE *f = fopen(getenv("AUV_PLANT_MARKER"), "a");
+  if (f) { fputs("planted library loaded\n", f); fclose(f); }
+}
+int auv_abi(void) { return 1; }
+"""
+PROBE = r"""
+import os, sys
+from pathlib import Path
+from auv_mujoco import native
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.loop.closed_loop import ClosedLoop
+loop = ClosedLoop(load_scenario("paper").with_overrides(duration_s=0.2))
+r = loop.run()
+roots = [Path(p).resolve() for p in sys.argv[1:]]
+mapped = sorted({line.split()[-1] for line in open("/proc/self/maps") if ".so" in line})
+bad = [m for m in mapped if any(Path(m).resolve().is_relative_to(root) for root in roots)]
+print(r.status, loop.native, native.info().get("path"), bad)
+"""
+
+
+def _old_cache_key(cc: str) -> str:
+    """The file name key the removed run-time compiler used (hash of source, MuJoCo, compiler, flags)."""
+    import hashlib
+    import platform
+
+    pkg = Path(mujoco.__file__).parent
+    lib = (sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")))[-1]
+    h = hashlib.sha256()
+    h.update(native.loader.SOURCES[1].read_bytes())
+    for part in (mujoco.__version__, str(lib), cc, " ".join(OLD_FLAGS), platform.machine(), sys.platform, "1"):
+        h.update(b"\0" + part.encode())
+    return h.hexdigest()[:16]
+
+
+@needs_native
+def test_no_library_is_ever_loaded_from_a_cache_temp_or_home_folder(tmp_path):
+    """A library with a constructor that writes a marker, planted at every path the old run-time compiler
+    searched (~/.cache/auv-mujoco, $XDG_CACHE_HOME/auv-mujoco, $AUV_MUJOCO_CACHE, $TMPDIR/auv-mujoco-<uid>),
+    under the old names: a native run never loads it, and maps no shared library from those folders."""
+    cc = shutil.which(os.environ.get("CC") or "cc") or shutil.which("gcc") or shutil.which("clang")
+    if cc is None:
+        pytest.fail("CI=true: this test needs a C compiler to build the planted library") if IN_CI else \
+            pytest.skip("NATIVE CORE NOT TESTED: no C compiler to build the planted library")
+    home, xdg, cache, tmp = (tmp_path / d for d in ("home", "xdg", "cache", "tmp"))
+    marker = tmp_path / "marker.txt"
+    src = tmp_path / "planted.c"
+    src.write_text(PLANT_C)
+    planted = tmp_path / "planted.so"
+    subprocess.run([cc, "-shared", "-fPIC", str(src), "-o", str(planted)], check=True)
+    uid = os.getuid()
+    names = {f"auv_native-{_old_cache_key(cc)}.so", f"auv_native-{_old_cache_key('/usr/bin/cc')}.so",
+             "auv_native.so", "_core.abi3.so", "libmujoco.so"}
+    folders = [home / ".cache" / "auv-mujoco", xdg / "auv-mujoco", cache, tmp / f"auv-mujoco-{uid}", home, tmp]
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            shutil.copy(planted, folder / name)
+    env = {**os.environ, "HOME": str(home), "XDG_CACHE_HOME": str(xdg), "AUV_MUJOCO_CACHE": str(cache),
+           "TMPDIR": str(tmp), "AUV_PLANT_MARKER": str(marker), "AUV_MUJOCO_NATIVE": "1", "MUJOCO_GL": "disable"}
+    # the planted library does what the report says when something loads it (so the check below can fail)
+    subprocess.run([sys.executable, "-c", f"import ctypes; ctypes.CDLL({str(folders[0] / next(iter(names)))!r})"],
+                   env=env, check=True)
+    assert marker.read_text() == "planted library loaded\n"
+    marker.unlink()
+    out = subprocess.run([sys.executable, "-c", PROBE, str(home), str(xdg), str(cache), str(tmp)], env=env,
+                         capture_output=True, text=True, cwd=tmp_path, check=False)
+    assert out.returncode == 0, out.stderr
+    status, what, path, bad = out.stdout.split(" ", 3)
+    assert (status, what) == ("ok", "loop"), out.stdout
+    assert path == str(Path(native.__file__).resolve().parent / Path(path).name), out.stdout
+    assert bad.strip() == "[]", out.stdout
+    assert not marker.exists(), "a planted library was loaded"
+    for folder in (home, xdg, cache, tmp):  # and nothing was written there either
+        new = {p for p in folder.rglob("*") if p.is_file() and p.name not in names}
+        assert not new, new
 
 
 @needs_native

@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import coriolis_matrix, damping_matrix
 from auv_mujoco.plant.params import VehicleParams
-from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.scene import build_scene
 
 
@@ -218,3 +218,71 @@ def test_divergence_is_reported_with_time_and_vehicle():
     with pytest.raises(DivergenceError, match=r"t = 0\.010 s.*B") as e:
         plant.step(tau, np.zeros((2, 3)))
     assert e.value.vehicle == "B"
+
+
+# --- the buffers the native callback points into, and the process-global callback slot -----------------------
+@pytest.fixture(params=["all", "off"], ids=["native", "python"])
+def small_plant(request):
+    from auv_mujoco import native
+
+    with native.override(request.param):
+        plant = Plant(build_scene(["A", "B"], []), [VehicleParams()] * 2)
+    plant.reset(np.zeros((2, 3)), np.zeros((2, 3)))
+    return plant
+
+
+def test_input_buffers_are_read_only_views_set_in_place(small_plant):
+    """tau / tau_w / the current cannot be rebound or written through (C holds their raw pointers): only
+    set_inputs / set_current change them, in place, and a step sees exactly what was set."""
+    p = small_plant
+    tau_buf, tau_w_buf = p.tau, p.tau_w
+    for name in ("tau", "tau_w", "current_world", "mj_mass"):
+        with pytest.raises(AttributeError):
+            setattr(p, name, np.ones((2, 3)))
+    with pytest.raises(ValueError, match="read-only"):
+        p.tau[:] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        p.tau_w[0, 0] = 1.0
+    tau, tau_w = np.array([[100.0, 0, 0], [0, 50.0, 5.0]]), np.array([[1.0, 2.0, 3.0], [0, 0, 0]])
+    p.set_inputs(tau, tau_w)
+    assert np.shares_memory(p.tau, tau_buf) and np.shares_memory(p.tau_w, tau_w_buf)
+    np.testing.assert_array_equal(p.tau, tau)
+    np.testing.assert_array_equal(p.tau_w, tau_w)
+    tau[:] = 0.0  # the plant copied what it was given
+    assert p.tau[0, 0] == 100.0
+    assert p.current_world is None
+    p.set_current(np.array([0.3, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="read-only"):
+        p.current_world[0] = 1.0
+    np.testing.assert_array_equal(p.current_world, [0.3, 0.0, 0.0])
+    p.step(np.array([[100.0, 0, 0], [0, 0, 0]]), np.zeros((2, 3)), nstep=50)
+    u = p.state()[1][:, 0]
+    assert u[0] > u[1] > 0.0  # thrust on A only; B drifts with the 0.3 m/s current
+
+
+def test_callback_installed_restores_the_previous_mjcb_control(small_plant):
+    """A plant step leaves a callback installed by someone else in place (it used to clear the slot)."""
+    import mujoco
+
+    p = small_plant
+    calls = []
+
+    def mine(m, d):
+        calls.append(d.time)
+
+    before = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(mine)
+    try:
+        p.step(np.zeros((2, 3)), np.zeros((2, 3)), nstep=3)
+        assert calls == []  # during the step the plant's callback served
+        assert mujoco.get_mjcb_control() is mine
+        other = mujoco.MjData(p.model)
+        mujoco.mj_forward(p.model, other)
+        assert calls == [0.0]  # ... and afterwards the previous one runs again
+        with p.callback_installed():
+            assert mujoco.get_mjcb_control() is not mine
+        assert mujoco.get_mjcb_control() is mine
+    finally:
+        mujoco.set_mjcb_control(before)
+    p.step(np.zeros((2, 3)), np.zeros((2, 3)))
+    assert mujoco.get_mjcb_control() is before

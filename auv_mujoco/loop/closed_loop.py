@@ -156,7 +156,7 @@ class ClosedLoop:
 
     def _native_loop(self) -> native.LoopBinding | None:
         lib = native.library() if native.native_mode() == "all" else None
-        if lib is None or self.plant._native is None or native.controller_unsupported(self.controller):
+        if lib is None or self.plant.native_binding is None or native.controller_unsupported(self.controller):
             return None
         return native.LoopBinding(lib, self, max_block=_BLOCK_MAX)
 
@@ -279,7 +279,7 @@ class ClosedLoop:
         assert fast is not None
         if status == 1:
             self._raise_bad_command(k, int(fast.struct.bad))
-        self.plant._raise_diverged(float(fast.struct.t_before), bool(fast.struct.warned))
+        self.plant.raise_diverged(float(fast.struct.t_before), bool(fast.struct.warned))
 
     def _raise_bad_command(self, k: int, bad: int) -> None:
         names = self.scenario.follower_names

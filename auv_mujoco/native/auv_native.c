@@ -2,7 +2,7 @@
  * containment law (eqs. 58-65) and a loop that runs many control steps per call from Python.
  *
  * Every function here is a transcription of a numpy reference, operation for operation and in the same order:
- *   auv_forces      <- auv_mujoco.plant.fleet._ForceInjection.__call__ (and auv_mujoco.plant.hydrodynamics.nu_dot)
+ *   auv_forces      <- auv_mujoco.plant.fleet.Plant.reference_forces (and auv_mujoco.plant.hydrodynamics.nu_dot)
  *   auv_ctrl_step   <- controllers.dsc.NeuralDSC.step with controllers.pndsc / controllers.ndsc._adapt
  *   auv_loop_*      <- auv_mujoco.loop.closed_loop.ClosedLoop.step (leaders, measurement, law, record, plant step)
  * Sums run in numpy's order (sequential over neighbours, inputs and features; numpy's pairwise sum for the
@@ -10,8 +10,13 @@
  * transcendental functions are numpy's own float64 inner loops when auv_mujoco.native could validate them
  * (libm otherwise). The result is the reference's, bit for bit, when those loops are used.
  *
- * The Python side (auv_mujoco/native/__init__.py) owns every buffer; the structs below only point into numpy arrays.
- * Their layout is mirrored by ctypes structures there and checked at load time through auv_sizeof().
+ * The structs are declared once, in auv_native.h, which cffi also reads (auv_mujoco/native/_build.py); the Python
+ * side (auv_mujoco/native/bindings.py) owns every buffer and fills the structs by field name.
+ *
+ * This file is compiled by the build backend at install time into the extension auv_mujoco.native._core. It is not
+ * linked against libmujoco: it uses MuJoCo's headers for mjData's layout, and calls mj_step and sets mjcb_control
+ * through the pointers the loader passes in (auv_loop.mj_step, auv_loop.mjcb_control), taken from the very
+ * libmujoco the Python bindings loaded. The loader checks mjVERSION_HEADER against mujoco.mj_version().
  */
 
 #include <math.h>
@@ -19,133 +24,15 @@
 #include <string.h>
 #include <time.h>
 
-#include <mujoco/mujoco.h>
+#include "auv_native.h"
 
-#define AUV_ABI 1
+#ifndef AUV_SOURCE_SHA256
+#define AUV_SOURCE_SHA256 "unknown"
+#endif
 
-typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
+int auv_mujoco_header_version(void) { return mjVERSION_HEADER; }
 
-/* One float64 -> float64 elementwise function: numpy's inner loop, or libm when fn is NULL. */
-typedef struct {
-  auv_npy_loop fn;
-  void *data;
-} auv_func;
-
-typedef struct {
-  auv_func sin, cos, tanh, exp;
-} auv_math;
-
-/* The plant: M followers of eq. (3) in one MjData. */
-typedef struct {
-  mjData *d;              /* the MjData this plant drives; the callback leaves any other one alone */
-  const auv_math *math;
-  int n;                  /* M */
-  int profile;            /* accumulate the wall time spent in the callback */
-  const int *qadr;        /* (M, 3) qpos addresses of x, y, yaw */
-  const int *dadr;        /* (M, 3) dof addresses */
-  const double *mass;     /* (M, 3) diag(M) */
-  const double *rigid;    /* (M, 3) diag(M_RB) */
-  const double *added;    /* (M, 3) diag(M_A) */
-  const double *d_lin;    /* (M, 3) */
-  const double *d_quad;   /* (M, 3) */
-  const double *mj_mass;  /* (M, 3) MuJoCo's own m, m, Izz */
-  double *tau;            /* (M, 3) body-frame thrust held over the step */
-  double *tau_w;          /* (M, 3) disturbance held over the step */
-  double *current;        /* (3,) world-frame current V_c */
-  int has_current;
-  int pad_;
-  double *scratch;        /* (3 M): psi, cos, sin */
-  double forces_s;        /* profiling: wall time inside the callback */
-  long long n_calls;      /* number of callback evaluations */
-} auv_plant;
-
-/* The containment law of every follower, vectorised over M (controllers/dsc.py). */
-typedef struct {
-  const auv_math *math;
-  int m;                  /* M followers */
-  int n_leaders;          /* L */
-  int n_in;               /* length of xi (10) */
-  int n_hidden;           /* s */
-  int n_feat;             /* s + 1 */
-  int activation;         /* 0 sigmoid, 1 tanh, 2 rbf */
-  int kind;               /* 0 PNDSC, 1 NDSC */
-  int n_delay;            /* t_d in control periods */
-  const int *nb_ptr;      /* (M + 1) CSR rows of the in-neighbours (a_ij != 0), node index j */
-  const int *nb_idx;
-  const double *nb_w;     /* a_ij */
-  const double *deg;      /* (M,) d_i = sum_j a_ij */
-  const double *k1, *k2, *kappa_k2;  /* (3,) each; kappa_k2 = kappa + k2 */
-  const double *M_bar;    /* (M, 3) */
-  const double *in_scale; /* (n_in,) */
-  const double *V;        /* (n_in, s) sigmoid/tanh input weights */
-  const double *centres;  /* (s, n_in - 1) rbf centres */
-  double Gamma, k_W, gamma_s, dt, bias, half_a, rbf_den;
-  /* internal state (advanced by forward Euler at every step) */
-  double *W_hat;          /* (M, s+1, 3) */
-  double *nu_hist;        /* (n_delay + 1, M, 3) ring buffer */
-  long long *hist_pos;
-  double *nu_d_state;     /* (M, 3) */
-  double *nu_hat_state;   /* (M, 3) */
-  double *tau_prev;       /* (M, 3) */
-  /* this step's values */
-  double *z1, *z2, *alpha, *nu_d, *nu_d_dot, *f_hat, *nu_hat, *tau; /* (M, 3) */
-  double *phi;            /* (M, s+1) */
-  double *wdot_norm;      /* (M,) */
-  double *scratch;        /* see auv_ctrl_scratch_len() */
-} auv_ctrl;
-
-/* The closed loop around one plant and one law (auv_mujoco/loop/closed_loop.py). */
-typedef struct {
-  const mjModel *m;
-  mjData *d;
-  auv_plant *plant;
-  auv_ctrl *ctrl;
-  const auv_math *math;
-  int n;                  /* M */
-  int n_leaders;          /* L */
-  int substeps;           /* physics steps per control step */
-  int every;              /* record one control step in `every` */
-  const int *mocap;       /* (L,) mocap index of each leader */
-  const double *phi_all, *phi_dot_all;  /* (K, L, 3) leaders' poses and rates */
-  const double *t_grid;   /* (K,) */
-  const double *mass_nominal;           /* (M, 3) Mbar of the recorded f */
-  const double *tau_w_seq;              /* (B, M, 3) disturbance of steps seq_k0 .. seq_k0 + B - 1 */
-  const double *current_seq;            /* (B, 3) current of the same steps, or NULL without current */
-  long long seq_k0;
-  /* recorder arrays (trajectory.npz layout) */
-  double *r_t, *r_eta, *r_nu, *r_tau, *r_tau_w, *r_f, *r_f_hat, *r_z1, *r_z2, *r_nu_d, *r_nu_hat, *r_wnorm;
-  double *r_leaders_eta, *r_leaders_eta_dot, *r_current;
-  long long rec_count;    /* samples written */
-  /* this step's measurement and command */
-  double *eta, *nu;       /* (M, 3) measured (psi wrapped) */
-  double *tau_law;        /* (M, 3) the law's command */
-  double *scratch;        /* (3 M) raw psi, cos, sin */
-  /* outcome of the last call */
-  long long k_done;       /* control steps completed (the next k) */
-  int status;             /* 0 ok, 1 non-finite command, 2 the plant diverged */
-  int bad;                /* follower with the non-finite command (status 1) */
-  int warned;             /* a MuJoCo warning was raised (status 2) */
-  int pad_;
-  double t_before;        /* simulated time before the failed plant step (status 2) */
-  /* wall time, s */
-  double t_control, t_record, t_step;
-} auv_loop;
-
-int auv_abi(void) { return AUV_ABI; }
-
-/* where this library sees MuJoCo's callback pointer (must be the Python bindings' one: one libmujoco) */
-void *auv_mjcb_control_address(void) { return (void *)&mjcb_control; }
-
-long long auv_sizeof(int which) {
-  switch (which) {
-    case 0: return (long long)sizeof(auv_func);
-    case 1: return (long long)sizeof(auv_math);
-    case 2: return (long long)sizeof(auv_plant);
-    case 3: return (long long)sizeof(auv_ctrl);
-    case 4: return (long long)sizeof(auv_loop);
-    default: return -1;
-  }
-}
+const char *auv_source_sha256(void) { return AUV_SOURCE_SHA256; }
 
 /* ------------------------------------------------------------------------------------------- helpers */
 
@@ -573,10 +460,10 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
   L->t_before = L->d->time;
   /* the callback slot is process-global: install ours for this step and put back what was there */
   auv_plant *old = auv_set_plant(p);
-  mjfGeneric old_cb = mjcb_control;
-  mjcb_control = auv_forces;
-  for (int s = 0; s < L->substeps; s++) mj_step(L->m, L->d);
-  mjcb_control = old_cb;
+  mjfGeneric old_cb = *L->mjcb_control;
+  *L->mjcb_control = auv_forces;
+  for (int s = 0; s < L->substeps; s++) L->mj_step(L->m, L->d);
+  *L->mjcb_control = old_cb;
   auv_set_plant(old);
   warning_counts(L->d, after);
   int warned = before[0] != after[0] || before[1] != after[1] || before[2] != after[2];

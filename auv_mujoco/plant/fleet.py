@@ -14,8 +14,11 @@ previous-step-acceleration scheme, which is unstable when the added mass exceeds
 held over each call of `step` (zero-order hold, as a digital controller and a sampled disturbance are).
 
 The callback is compiled C (`auv_mujoco.native`, the same operations in the same order, no Python per RK4
-stage) unless AUV_MUJOCO_NATIVE=0 or no compiler is available; `_ForceInjection` below is the reference it
-reproduces and the fallback.
+stage) unless AUV_MUJOCO_NATIVE=0 or the native core was not built; `Plant.reference_forces` below is the
+reference it reproduces and the fallback.
+
+The C callback reads the plant's input buffers (tau, tau_w, the current) through raw pointers, so the plant
+exposes them as read-only views and writes them in place only (`set_inputs`, `set_current`).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 
 from auv_mujoco import native
 from auv_mujoco.errors import DivergenceError
-from auv_mujoco.frames import body_to_world, wrap_angle, world_to_body
+from auv_mujoco.frames import body_to_world, world_to_body, wrap_angle
 from auv_mujoco.plant.hydrodynamics import nu_dot
 from auv_mujoco.plant.params import FleetParams, VehicleParams
 from auv_mujoco.plant.scene import Scene
@@ -39,34 +42,6 @@ _BAD_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
-
-
-class _ForceInjection:
-    """mjcb_control callback: writes the exact eq. (3) generalised force into qfrc_applied at the stage state."""
-
-    def __init__(self, plant: Plant) -> None:
-        self.p = plant
-
-    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:  # noqa: ARG002
-        p = self.p
-        if p.profile:
-            t0 = time.perf_counter()
-            self._forces(p)
-            p._forces_s += time.perf_counter() - t0
-        else:
-            self._forces(p)
-
-    @staticmethod
-    def _forces(p: Plant) -> None:
-        q, qd = p._qpos3(), p._qvel3()
-        psi = q[:, 2]
-        nu = world_to_body(psi, qd)
-        nu_c = None if p._current_world is None else world_to_body(psi, np.broadcast_to(p._current_world, nu.shape))
-        acc = nu_dot(nu, p.tau, p.tau_w, p.fleet, nu_c)
-        acc[:, 0] -= nu[:, 2] * nu[:, 1]  # + S(r) nu
-        acc[:, 1] += nu[:, 2] * nu[:, 0]
-        f_world = body_to_world(psi, acc) * p._mj_mass
-        p._write_qfrc(f_world)
 
 
 class Plant:
@@ -91,11 +66,12 @@ class Plant:
             raise ValueError("the AUV model must have its centre of mass on the yaw axis (body ipos = 0)")
         # MuJoCo's own rigid-body mass, read from the compiled model (so the injection is exact for any value)
         self._mj_mass = np.stack([m.body_mass[hb], m.body_mass[hb], m.body_inertia[hb, 2]], axis=1)
-        # written in place only: the native callback reads these buffers
-        self.tau = np.zeros((self.n, 3))
-        self.tau_w = np.zeros((self.n, 3))
-        self._current_world: np.ndarray | None = None
+        # written in place only (set_inputs, set_current): the native callback reads these buffers
+        self._tau = np.zeros((self.n, 3))
+        self._tau_w = np.zeros((self.n, 3))
         self._current_buf = np.zeros(3)
+        self._tau_view, self._tau_w_view = _read_only(self._tau), _read_only(self._tau_w)
+        self._current_world: np.ndarray | None = None
         self._profile = False
         self._forces_s = 0.0
         d = self.data
@@ -117,13 +93,47 @@ class Plant:
 
         self._write_qfrc = write
         lib = native.library()
-        self._native = native.PlantBinding(lib, self) if lib is not None else None
-        self._callback = self._native.callback if self._native is not None else _ForceInjection(self)
+        self._native: native.PlantBinding | None = None
+        if lib is not None:
+            self._native = native.PlantBinding(
+                lib, data=self.data, qpos_adr=scene.qpos_adr, dof_adr=scene.dof_adr, fleet=self.fleet,
+                mj_mass=self._mj_mass, tau=self._tau, tau_w=self._tau_w, current=self._current_buf)
+        self._callback = self._native.callback if self._native is not None else self.reference_forces
 
     @property
     def native(self) -> bool:
         """True when the forces are injected by the compiled callback."""
         return self._native is not None
+
+    @property
+    def native_binding(self) -> native.PlantBinding | None:
+        """The C view of this plant (for the native loop), or None on the reference path."""
+        return self._native
+
+    @property
+    def tau(self) -> np.ndarray:
+        """(M, 3) body-frame thrust held over the present step (read-only; see set_inputs)."""
+        return self._tau_view
+
+    @property
+    def tau_w(self) -> np.ndarray:
+        """(M, 3) disturbance held over the present step (read-only; see set_inputs)."""
+        return self._tau_w_view
+
+    @property
+    def current_world(self) -> np.ndarray | None:
+        """The world-frame current V_c (3,) held until changed (read-only), or None for still water."""
+        return None if self._current_world is None else _read_only(self._current_buf)
+
+    @property
+    def mj_mass(self) -> np.ndarray:
+        """(M, 3) MuJoCo's own rigid-body m, m, Izz of each follower, from the compiled model (read-only)."""
+        return _read_only(self._mj_mass)
+
+    def set_inputs(self, tau: np.ndarray, tau_w: np.ndarray) -> None:
+        """Hold tau (M, 3) body-frame thrust and tau_w (M, 3) disturbance from now on (copied in place)."""
+        self._tau[:] = tau
+        self._tau_w[:] = tau_w
 
     @property
     def profile(self) -> bool:
@@ -134,17 +144,17 @@ class Plant:
     def profile(self, on: bool) -> None:
         self._profile = bool(on)
         if self._native is not None:
-            self._native.struct.profile = int(self._profile)
+            self._native.set_profile(self._profile)
 
     @property
     def forces_s(self) -> float:
         """Wall time spent computing the injected forces while `profile` was on, s."""
-        return self._native.struct.forces_s if self._native is not None else self._forces_s
+        return self._native.forces_s if self._native is not None else self._forces_s
 
     def reset_forces_timer(self) -> None:
         self._forces_s = 0.0
         if self._native is not None:
-            self._native.struct.forces_s = 0.0
+            self._native.reset_forces_timer()
 
     # ------------------------------------------------------------------ state
     @property
@@ -211,7 +221,7 @@ class Plant:
 
     def set_current(self, velocity_world: np.ndarray | None) -> None:
         """World-frame current V_c = [vx, vy, 0] (m/s), or None for still water; held until changed."""
-        self._current_world = None if velocity_world is None else np.asarray(velocity_world, dtype=float)
+        self._current_world = None if velocity_world is None else np.array(velocity_world, dtype=float)
         if self._current_world is not None:
             self._current_buf[:] = self._current_world
         if self._native is not None:
@@ -223,8 +233,7 @@ class Plant:
         Raises:
             DivergenceError: a non-finite state or a MuJoCo warning (bad qacc/qvel/qpos).
         """
-        self.tau[:] = tau
-        self.tau_w[:] = tau_w
+        self.set_inputs(tau, tau_w)
         t0 = self.t_s
         before = [self.data.warning[w].number for w in _BAD_WARNINGS]
         with self.callback_installed():
@@ -232,23 +241,56 @@ class Plant:
         warned = any(self.data.warning[w].number != b for w, b in zip(_BAD_WARNINGS, before, strict=True))
         q, v = self._qpos3(), self._qvel3()
         if warned or not (np.isfinite(q).all() and np.isfinite(v).all()):
-            self._raise_diverged(t0, warned)
+            self.raise_diverged(t0, warned)
 
     @contextlib.contextmanager
     def callback_installed(self) -> Iterator[None]:
-        """Install the force callback for this plant around a block of mj_step calls (removed on exit)."""
+        """Install the force callback for this plant around a block of mj_step calls.
+
+        On exit the ``mjcb_control`` that was installed before (``mujoco.get_mjcb_control()``, None if none) is
+        put back, so a callback of the caller's own survives a plant step.
+        """
         nat = self._native
         previous = nat.activate() if nat is not None else None
+        previous_callback = mujoco.get_mjcb_control()
         mujoco.set_mjcb_control(self._callback)
         try:
             yield
         finally:
-            mujoco.set_mjcb_control(None)
+            mujoco.set_mjcb_control(previous_callback)
             if nat is not None:
                 nat.restore(previous)
 
-    def _raise_diverged(self, t0: float, warned: bool) -> None:
-        """Raise the DivergenceError of a step that started at t0 (s), naming the vehicle."""
+    def reference_forces(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:  # noqa: ARG002
+        """The reference mjcb_control callback: writes the exact eq. (3) generalised force into qfrc_applied at
+        the stage state (the native callback transcribes it)."""
+        if self._profile:
+            t0 = time.perf_counter()
+            self._inject_forces()
+            self._forces_s += time.perf_counter() - t0
+        else:
+            self._inject_forces()
+
+    def _inject_forces(self) -> None:
+        q, qd = self._qpos3(), self._qvel3()
+        psi = q[:, 2]
+        nu = world_to_body(psi, qd)
+        cw = self._current_world
+        nu_c = None if cw is None else world_to_body(psi, np.broadcast_to(cw, nu.shape))
+        acc = nu_dot(nu, self._tau, self._tau_w, self.fleet, nu_c)
+        acc[:, 0] -= nu[:, 2] * nu[:, 1]  # + S(r) nu
+        acc[:, 1] += nu[:, 2] * nu[:, 0]
+        f_world = body_to_world(psi, acc) * self._mj_mass
+        self._write_qfrc(f_world)
+
+    def raise_diverged(self, t0_s: float, warned: bool) -> None:
+        """Raise the DivergenceError of a step that started at t0_s (s), naming the vehicle.
+
+        Args:
+            t0_s: simulated time at the start of the failed step.
+            warned: MuJoCo raised a bad-qacc/qvel/qpos warning during it.
+        """
+        t0 = t0_s
         q, v = self._qpos3(), self._qvel3()
         bad = ~(np.isfinite(q).all(axis=1) & np.isfinite(v).all(axis=1))
         if not bad.any():
@@ -260,3 +302,10 @@ class Plant:
             t_s=t0,
             vehicle=who,
         )
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A view of `a` that cannot be written through (the owner writes `a` in place)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v

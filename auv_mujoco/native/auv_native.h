@@ -1,0 +1,145 @@
+/* The one declaration of everything shared by the native core (auv_native.c) and Python.
+ *
+ * auv_native.c includes this header, and the build (auv_mujoco/native/_build.py) hands the part between the
+ * "cdef begin" and "cdef end" lines to cffi's cdef, so the Python bindings (auv_mujoco/native/bindings.py) set
+ * every field by name through the compiled module's ffi, with the offsets and types the C compiler chose.
+ * Rules for that part: plain C declarations only (no #include, no #if, no macros other than integer #defines);
+ * mjModel, mjData and mjfGeneric come from <mujoco/mujoco.h> (declared opaque for cffi).
+ *
+ * Every buffer belongs to Python (numpy arrays); the structs only point into them.
+ */
+#ifndef AUV_NATIVE_H
+#define AUV_NATIVE_H
+
+#include <stddef.h>
+
+#include <mujoco/mujoco.h>
+
+/* ---- cdef begin ---- */
+
+typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
+
+/* MuJoCo's mj_step, passed in at run time from the libmujoco the Python bindings loaded (never linked). */
+typedef void (*auv_mj_step_fn)(const mjModel *m, mjData *d);
+
+/* One float64 -> float64 elementwise function: numpy's inner loop, or libm when fn is NULL. */
+typedef struct {
+  auv_npy_loop fn;
+  void *data;
+} auv_func;
+
+typedef struct {
+  auv_func sin, cos, tanh, exp;
+} auv_math;
+
+/* The plant: M followers of eq. (3) in one MjData (reference: auv_mujoco.plant.fleet.Plant). */
+typedef struct {
+  mjData *d;              /* the MjData this plant drives; the callback leaves any other one alone */
+  const auv_math *math;
+  int n;                  /* M */
+  int profile;            /* accumulate the wall time spent in the callback */
+  const int *qadr;        /* (M, 3) qpos addresses of x, y, yaw */
+  const int *dadr;        /* (M, 3) dof addresses */
+  const double *mass;     /* (M, 3) diag(M) */
+  const double *rigid;    /* (M, 3) diag(M_RB) */
+  const double *added;    /* (M, 3) diag(M_A) */
+  const double *d_lin;    /* (M, 3) */
+  const double *d_quad;   /* (M, 3) */
+  const double *mj_mass;  /* (M, 3) MuJoCo's own m, m, Izz */
+  double *tau;            /* (M, 3) body-frame thrust held over the step */
+  double *tau_w;          /* (M, 3) disturbance held over the step */
+  double *current;        /* (3,) world-frame current V_c */
+  int has_current;
+  double *scratch;        /* (3 M): psi, cos, sin */
+  double forces_s;        /* output: wall time inside the callback (while profile is on) */
+  long long n_calls;      /* output: number of callback evaluations */
+} auv_plant;
+
+/* The containment law of every follower, vectorised over M (controllers/dsc.py). */
+typedef struct {
+  const auv_math *math;
+  int m;                  /* M followers */
+  int n_leaders;          /* L */
+  int n_in;               /* length of xi (10) */
+  int n_hidden;           /* s */
+  int n_feat;             /* s + 1 */
+  int activation;         /* 0 sigmoid, 1 tanh, 2 rbf */
+  int kind;               /* 0 PNDSC, 1 NDSC */
+  int n_delay;            /* t_d in control periods */
+  const int *nb_ptr;      /* (M + 1) CSR rows of the in-neighbours (a_ij != 0), node index j */
+  const int *nb_idx;
+  const double *nb_w;     /* a_ij */
+  const double *deg;      /* (M,) d_i = sum_j a_ij */
+  const double *k1, *k2, *kappa_k2;  /* (3,) each; kappa_k2 = kappa + k2 */
+  const double *M_bar;    /* (M, 3) */
+  const double *in_scale; /* (n_in,) */
+  const double *V;        /* (n_in, s) sigmoid/tanh input weights */
+  const double *centres;  /* (s, n_in - 1) rbf centres */
+  double Gamma, k_W, gamma_s, dt, bias, half_a, rbf_den;
+  /* internal state (controllers.dsc.DSCState, advanced by forward Euler at every step) */
+  double *W_hat;          /* (M, s+1, 3) */
+  double *nu_hist;        /* (n_delay + 1, M, 3) ring buffer */
+  long long *hist_pos;    /* (1,) */
+  double *nu_d_state;     /* (M, 3) */
+  double *nu_hat_state;   /* (M, 3) */
+  double *tau_prev;       /* (M, 3) */
+  /* this step's values (controllers.dsc.DSCOutputs) */
+  double *z1, *z2, *alpha, *nu_d, *nu_d_dot, *f_hat, *nu_hat, *tau; /* (M, 3) */
+  double *phi;            /* (M, s+1) */
+  double *wdot_norm;      /* (M,) */
+  double *scratch;        /* see auv_ctrl_scratch_len() */
+} auv_ctrl;
+
+/* The closed loop around one plant and one law (auv_mujoco/loop/closed_loop.py). */
+typedef struct {
+  const mjModel *m;
+  mjData *d;
+  auv_mj_step_fn mj_step;     /* libmujoco's mj_step */
+  mjfGeneric *mjcb_control;   /* libmujoco's mjcb_control slot (process-global) */
+  auv_plant *plant;
+  auv_ctrl *ctrl;
+  const auv_math *math;
+  int n;                  /* M */
+  int n_leaders;          /* L */
+  int substeps;           /* physics steps per control step */
+  int every;              /* record one control step in `every` */
+  const int *mocap;       /* (L,) mocap index of each leader */
+  const double *phi_all, *phi_dot_all;  /* (K, L, 3) leaders' poses and rates */
+  const double *t_grid;   /* (K,) */
+  const double *mass_nominal;           /* (M, 3) Mbar of the recorded f */
+  const double *tau_w_seq;              /* (B, M, 3) disturbance of steps seq_k0 .. seq_k0 + B - 1 */
+  const double *current_seq;            /* (B, 3) current of the same steps, or NULL without current */
+  long long seq_k0;
+  /* recorder arrays (trajectory.npz layout) */
+  double *r_t, *r_eta, *r_nu, *r_tau, *r_tau_w, *r_f, *r_f_hat, *r_z1, *r_z2, *r_nu_d, *r_nu_hat, *r_wnorm;
+  double *r_leaders_eta, *r_leaders_eta_dot, *r_current;
+  long long rec_count;    /* samples written */
+  /* this step's measurement and command */
+  double *eta, *nu;       /* (M, 3) measured (psi wrapped) */
+  double *tau_law;        /* (M, 3) the law's command */
+  double *scratch;        /* (3 M) raw psi, cos, sin */
+  /* outcome of the last call */
+  long long k_done;       /* control steps completed (the next k) */
+  int status;             /* output: 0 ok, 1 non-finite command, 2 the plant diverged */
+  int bad;                /* output: follower with the non-finite command (status 1) */
+  int warned;             /* output: a MuJoCo warning was raised (status 2) */
+  double t_before;        /* output: simulated time before the failed plant step (status 2) */
+  /* wall time, s */
+  double t_control, t_record, t_step;
+} auv_loop;
+
+int auv_mujoco_header_version(void);      /* mjVERSION_HEADER of the headers it was compiled with */
+const char *auv_source_sha256(void);      /* sha256 of auv_native.h + auv_native.c at build time */
+auv_plant *auv_set_plant(auv_plant *p);   /* the plant the callback serves in this thread; returns the old one */
+void auv_forces(const mjModel *m, mjData *d);  /* the mjcb_control callback */
+void auv_apply(const auv_math *mf, int which, const double *x, double *y, long long n);
+void auv_wrap(const double *x, double *y, long long n);
+long long auv_ctrl_scratch_len(int m, int n_leaders, int n_in, int n_hidden);
+void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const double *lphi, const double *lphid);
+void auv_loop_control(auv_loop *L, long long k);
+int auv_loop_finish(auv_loop *L, long long k, const double *tau);
+int auv_loop_run(auv_loop *L, long long k0, long long k1);
+
+/* ---- cdef end ---- */
+
+#endif /* AUV_NATIVE_H */

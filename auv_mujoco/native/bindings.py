@@ -1,0 +1,268 @@
+"""The C views of a plant, a controller and a closed loop: the structs of auv_native.h, filled by field name.
+
+Each binding fills every input field of its struct through the extension's ffi (:func:`fill_struct` refuses a
+struct whose fields it does not cover exactly, or an array whose dtype is not the field's C type), and keeps
+alive every numpy array the struct points into. The arrays belong to their owners (the plant's input buffers,
+the controller's :class:`controllers.dsc.DSCState` and :class:`controllers.dsc.DSCOutputs`, the recorder's
+arrays); the owners write them in place only, so the pointers stay valid.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from auv_mujoco.native.loader import NativeLibrary
+
+OUTPUT_FIELDS: dict[str, frozenset[str]] = {
+    "auv_plant": frozenset({"forces_s", "n_calls"}),
+    "auv_ctrl": frozenset(),
+    "auv_loop": frozenset({"status", "bad", "warned", "t_before", "t_control", "t_record", "t_step"}),
+}
+"""Fields only the C code writes (zero-initialised by ffi.new); every other field is filled by a binding."""
+
+FILLED: dict[str, frozenset[str]] = {}
+"""The fields :func:`fill_struct` was given, per struct type (tests/test_native.py checks them)."""
+
+_C_TYPES = {"double": np.dtype(np.float64), "int": np.dtype(np.int32), "long long": np.dtype(np.int64)}
+
+
+def mujoco_address(obj: Any) -> int:
+    """The address of the C struct behind a MuJoCo binding object (MjModel, MjData)."""
+    return int(obj._address)  # noqa: SLF001 - mujoco's bindings expose the struct pointer under this name only
+
+
+def fill_struct(ffi: Any, ctype: str, values: dict[str, Any], keep: list[Any]) -> Any:
+    """A new zeroed ``ctype`` with every input field set by name; numpy arrays are passed as pointers.
+
+    Raises:
+        RuntimeError: the fields given are not exactly the struct's fields minus OUTPUT_FIELDS (the binding and
+            auv_native.h disagree), or an array does not match its field (dtype, contiguity).
+    """
+    fields = dict(ffi.typeof(ctype).fields)
+    outputs = OUTPUT_FIELDS.get(ctype, frozenset())
+    missing = set(fields) - outputs - set(values)
+    unknown = set(values) - set(fields)
+    clash = set(values) & outputs
+    if missing or unknown or clash:
+        raise RuntimeError(f"{ctype}: the binding and auv_native.h disagree (not filled: {sorted(missing)}, "
+                           f"unknown: {sorted(unknown)}, outputs given: {sorted(clash)})")
+    s = ffi.new(f"{ctype} *")
+    for name, value in values.items():
+        ftype = fields[name].type
+        if isinstance(value, np.ndarray):
+            want = _C_TYPES.get(ftype.item.cname) if ftype.kind == "pointer" else None
+            if want is None or value.dtype != want or not value.flags.c_contiguous:
+                raise RuntimeError(f"{ctype}.{name} ({ftype.cname}) cannot point into a "
+                                   f"{'contiguous' if value.flags.c_contiguous else 'strided'} {value.dtype} array")
+            keep.append(value)
+            value = ffi.cast(ftype, value.ctypes.data)
+        elif value is None:
+            value = ffi.NULL
+        setattr(s, name, value)
+    FILLED[ctype] = frozenset(values)
+    return s
+
+
+def _f64(a: Any) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+
+
+def _i32(a: Any) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.int32))
+
+
+class PlantBinding:
+    """The C view of a plant (auv_plant): its MjData, parameters and the input buffers C reads.
+
+    Args:
+        lib: the native core.
+        data: the MjData the plant drives.
+        qpos_adr, dof_adr: (M, 3) addresses of x, y, yaw in qpos and qvel.
+        fleet: the stacked parameters (mass, rigid, added, d_lin, d_quad; (M, 3) each).
+        mj_mass: (M, 3) MuJoCo's own m, m, Izz.
+        tau, tau_w: (M, 3) float64 buffers of the held thrust and disturbance, owned by the plant, which writes
+            them in place only.
+        current: (3,) float64 buffer of the world-frame current, same rule.
+    """
+
+    def __init__(self, lib: NativeLibrary, *, data: Any, qpos_adr: np.ndarray, dof_adr: np.ndarray, fleet: Any,
+                 mj_mass: np.ndarray, tau: np.ndarray, tau_w: np.ndarray, current: np.ndarray) -> None:
+        self.lib = lib
+        ffi = lib.ffi
+        n = int(np.shape(tau)[0])
+        self.scratch = np.zeros(3 * n)
+        self._keep: list[Any] = [data]
+        self.struct = fill_struct(ffi, "auv_plant", {
+            "d": ffi.cast("mjData *", mujoco_address(data)), "math": lib.math, "n": n, "profile": 0,
+            "qadr": _i32(qpos_adr), "dadr": _i32(dof_adr), "mass": _f64(fleet.mass), "rigid": _f64(fleet.rigid),
+            "added": _f64(fleet.added), "d_lin": _f64(fleet.d_lin), "d_quad": _f64(fleet.d_quad),
+            "mj_mass": _f64(mj_mass), "tau": tau, "tau_w": tau_w, "current": current, "has_current": 0,
+            "scratch": self.scratch,
+        }, self._keep)
+        self.callback = lib.forces
+
+    def set_current(self, on: bool) -> None:
+        """Whether the callback applies the current in the current buffer."""
+        self.struct.has_current = int(on)
+
+    def set_profile(self, on: bool) -> None:
+        """Time the callback (see forces_s)."""
+        self.struct.profile = int(on)
+
+    @property
+    def forces_s(self) -> float:
+        """Wall time spent in the callback while profiling, s."""
+        return float(self.struct.forces_s)
+
+    def reset_forces_timer(self) -> None:
+        self.struct.forces_s = 0.0
+
+    def activate(self) -> Any:
+        """Serve this plant from the callback in this thread; returns the previous plant (for restore)."""
+        return self.lib.lib.auv_set_plant(self.struct)
+
+    def restore(self, previous: Any) -> None:
+        self.lib.lib.auv_set_plant(previous)
+
+
+_KINDS = {"PNDSC": 0, "NDSC": 1}
+_ACTIVATIONS = {"sigmoid": 0, "tanh": 1, "rbf": 2}
+
+
+def controller_unsupported(controller: Any) -> str | None:
+    """Why the C law cannot stand in for this controller object, or None when it can."""
+    from controllers import NDSC, PNDSC
+
+    if type(controller) not in (PNDSC, NDSC):
+        return f"{type(controller).__name__} has no native implementation"
+    fm = controller.features
+    if fm.config.activation not in _ACTIVATIONS:
+        return f"activation {fm.config.activation!r} has no native implementation"
+    if fm.n_inputs != 10:
+        return "the native law needs the 10-input AUV network"
+    return None
+
+
+class ControllerBinding:
+    """Runs a PNDSC/NDSC object's law in C on that object's own state and output arrays (auv_ctrl).
+
+    The hand-over is the controller's :attr:`~controllers.dsc.NeuralDSC.state` (a
+    :class:`~controllers.dsc.DSCState`) and :attr:`~controllers.dsc.NeuralDSC.outputs`: the C law reads and
+    advances exactly those arrays, in place, as the numpy ``step`` does, so numpy and C steps can be mixed
+    and the object always shows the state of the last step, whichever implementation took it.
+    """
+
+    def __init__(self, lib: NativeLibrary, controller: Any, adjacency: np.ndarray, n_leaders: int) -> None:
+        reason = controller_unsupported(controller)
+        if reason:
+            raise ValueError(reason)
+        self.lib = lib
+        self.controller = c = controller
+        fm, cfg, g = c.features, c.features.config, c.gains
+        m, p = c.n_followers, fm.n_features
+        if fm.n_inputs - 1 > 64:
+            raise ValueError("too many network inputs for the native law")
+        a = np.asarray(adjacency, dtype=float)
+        rows, cols = np.nonzero(a)  # row-major: neighbours of each row in ascending node order (numpy's sum order)
+        nb_ptr = np.zeros(m + 1, dtype=np.int32)
+        np.add.at(nb_ptr, rows + 1, 1)
+        st, out = c.state, c.outputs
+        self.scratch = np.zeros(lib.lib.auv_ctrl_scratch_len(m, n_leaders, fm.n_inputs, cfg.n_hidden))
+        self._keep: list[Any] = [c]
+        k1, k2, kappa = (np.asarray(v, dtype=np.float64) for v in (g.k1, g.k2, g.kappa))
+        self.struct = fill_struct(lib.ffi, "auv_ctrl", {
+            "math": lib.math, "m": m, "n_leaders": n_leaders, "n_in": fm.n_inputs, "n_hidden": cfg.n_hidden,
+            "n_feat": p, "activation": _ACTIVATIONS[cfg.activation], "kind": _KINDS[type(c).__name__],
+            "n_delay": c.n_delay,
+            "nb_ptr": np.cumsum(nb_ptr).astype(np.int32), "nb_idx": cols.astype(np.int32),
+            "nb_w": _f64(a[rows, cols]), "deg": _f64(a.sum(axis=1)),  # d_i exactly as virtual_control computes it
+            "k1": _f64(k1), "k2": _f64(k2), "kappa_k2": _f64(kappa + k2), "M_bar": _f64(c.M_bar),
+            "in_scale": _f64(fm.input_scale),
+            "V": _f64(fm.V if fm.V is not None else np.zeros((fm.n_inputs, cfg.n_hidden))),
+            "centres": _f64(fm.centres if fm.centres is not None else np.zeros((cfg.n_hidden, fm.n_inputs - 1))),
+            "Gamma": float(g.Gamma), "k_W": float(g.k_W), "gamma_s": float(g.gamma_s), "dt": float(c.dt_s),
+            "bias": float(cfg.bias), "half_a": 0.5 * cfg.sigmoid_a, "rbf_den": 2.0 * cfg.rbf_width**2,
+            "W_hat": st.W_hat, "nu_hist": st.nu_hist, "hist_pos": st.hist_pos, "nu_d_state": st.nu_d,
+            "nu_hat_state": st.nu_hat, "tau_prev": st.tau_prev,
+            "z1": out.z1, "z2": out.z2, "alpha": out.alpha, "nu_d": out.nu_d, "nu_d_dot": out.nu_d_dot,
+            "f_hat": out.f_hat, "nu_hat": out.nu_hat, "tau": out.tau, "phi": out.phi,
+            "wdot_norm": out.w_hat_dot_norm, "scratch": self.scratch,
+        }, self._keep)
+
+    def ensure(self) -> None:
+        """Before a native step: the controller must have been reset."""
+        if not self.controller.ready:
+            raise RuntimeError(f"{type(self.controller).__name__}.step() called before reset()")
+
+    def step(self, eta: np.ndarray, nu: np.ndarray, leader_phi: np.ndarray, leader_phi_dot: np.ndarray) -> np.ndarray:
+        """The reference's ``step(eta, nu, Messages(adjacency, eta, nu, phi, phi_dot))``, in C: tau (M, 3)."""
+        self.ensure()
+        ffi = self.lib.ffi
+        eta, nu = _f64(eta), _f64(nu)
+        lp, lpd = _f64(leader_phi).reshape(-1, 3), _f64(leader_phi_dot).reshape(-1, 3)
+        self.lib.lib.auv_ctrl_step(self.struct, *(ffi.from_buffer("double[]", x) for x in (eta, nu, lp, lpd)))
+        return self.controller.outputs.tau.copy()
+
+
+RECORDED = {"r_t": "t_s", "r_eta": "eta", "r_nu": "nu", "r_tau": "tau", "r_tau_w": "tau_w", "r_f": "f",
+            "r_f_hat": "f_hat", "r_z1": "z1", "r_z2": "z2", "r_nu_d": "nu_d", "r_nu_hat": "nu_hat",
+            "r_wnorm": "w_hat_dot_norm", "r_leaders_eta": "leaders_eta", "r_leaders_eta_dot": "leaders_eta_dot",
+            "r_current": "current_world"}
+"""auv_loop's recorder pointers -> the recorder's array names (trajectory.npz)."""
+
+
+class LoopBinding:
+    """The C loop around a started ClosedLoop (auv_loop): plant, law, leaders' table, disturbance block, recorder."""
+
+    def __init__(self, lib: NativeLibrary, loop: Any, *, max_block: int) -> None:
+        plant = loop.plant
+        if plant.native_binding is None:
+            raise ValueError("the plant has no native binding")
+        ffi = lib.ffi
+        sc = loop.scenario
+        m, nl = plant.n, len(sc.leaders)
+        self.lib = lib
+        self.ctrl = ControllerBinding(lib, loop.controller, loop.graph.adjacency, nl)
+        self.plant = plant.native_binding
+        self.max_block = int(max_block)
+        self.tau_w_seq = np.zeros((self.max_block, m, 3))
+        self.current_seq = np.zeros((self.max_block, 3)) if loop.current is not None else None
+        self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, 3)) for _ in range(4))
+        self.scratch = np.zeros(3 * m)
+        rec = loop.recorder.arrays
+        self._keep: list[Any] = [plant.model, plant.data, self.plant, self.ctrl]
+        self.struct = fill_struct(ffi, "auv_loop", {
+            "m": ffi.cast("mjModel *", mujoco_address(plant.model)),
+            "d": ffi.cast("mjData *", mujoco_address(plant.data)),
+            "mj_step": ffi.cast("auv_mj_step_fn", lib.mujoco.mj_step),
+            "mjcb_control": ffi.cast("mjfGeneric *", lib.mujoco.mjcb_control),
+            "plant": self.plant.struct, "ctrl": self.ctrl.struct, "math": lib.math,
+            "n": m, "n_leaders": nl, "substeps": sc.simulation.substeps, "every": loop.recorder.every,
+            "mocap": _i32(plant.scene.leader_mocap).reshape(-1),
+            "phi_all": _f64(loop.phi_all) if nl else np.zeros((loop.n_steps, 0, 3)),
+            "phi_dot_all": _f64(loop.phi_dot_all) if nl else np.zeros((loop.n_steps, 0, 3)),
+            "t_grid": _f64(loop.t_grid), "mass_nominal": _f64(loop.mass_nominal),
+            "tau_w_seq": self.tau_w_seq, "current_seq": self.current_seq, "seq_k0": 0,
+            **{field: rec[name] for field, name in RECORDED.items()},
+            "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,
+            "scratch": self.scratch, "k_done": loop.k,
+        }, self._keep)
+
+    # thin wrappers (the caller installs the callback)
+    def control(self, k: int) -> None:
+        self.ctrl.ensure()
+        self.lib.lib.auv_loop_control(self.struct, k)
+
+    def finish(self, k: int, tau: np.ndarray) -> int:
+        tau = _f64(tau)
+        return int(self.lib.lib.auv_loop_finish(self.struct, k, self.lib.ffi.from_buffer("double[]", tau)))
+
+    def run(self, k0: int, k1: int) -> int:
+        self.ctrl.ensure()
+        return int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
+
+    def timings(self) -> dict[str, float]:
+        s = self.struct
+        return {"controller": float(s.t_control), "recording": float(s.t_record), "plant": float(s.t_step)}
