@@ -4,13 +4,38 @@ The native core (the extension built at install, auv_mujoco.native._core) is wha
 against the numpy reference. With CI=true (as CI runs) a core that cannot be loaded FAILS every test that needs
 it; elsewhere those tests are skipped, but loudly: the report header says why, each skip reason starts with
 "NATIVE CORE NOT TESTED" (shown by -ra), and the terminal summary ends with a line counting them.
+
+Which copy is tested: the checkout when it has an in-tree build (``pip install -e .``) or is named in PYTHONPATH;
+otherwise, when ``python -m pytest`` from the checkout would shadow an installed copy that has the native core
+(a plain ``pip install .``, as CI does), the installed copy. The report header names the copy.
 """
 
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")  # before anything imports dm_control
 
 import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _has_core(folder: Path) -> bool:
+    return any((folder / "auv_mujoco" / "native").glob("_core.*"))
+
+
+def _installed_copy_shadowed_by_the_checkout() -> bool:
+    if _has_core(ROOT):
+        return False  # an editable / in-place build: test the checkout
+    explicit = {Path(p).resolve() for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p}
+    if ROOT in explicit:
+        return False  # asked for by name
+    return any(Path(e or ".").resolve() != ROOT and _has_core(Path(e or ".").resolve()) for e in sys.path)
+
+
+if _installed_copy_shadowed_by_the_checkout():
+    sys.path[:] = [e for e in sys.path if Path(e or ".").resolve() != ROOT]
 
 IN_CI = os.environ.get("CI", "").strip().lower() == "true"
 SKIP_TAG = "NATIVE CORE NOT TESTED"
@@ -37,15 +62,19 @@ def native_lib():
 
 
 def pytest_report_header(config):
+    import auv_mujoco
+
+    lines = [f"auv-mujoco under test: {Path(auv_mujoco.__file__).parent}"]
     reason = native_reason()
     if reason is None:
         from auv_mujoco import native
 
         lib = native.load()
         fn = "numpy's loops, bit for bit" if lib.bitwise else "libm for some functions"
-        return [f"auv-mujoco native core: {lib.path} (MuJoCo headers {native.info()['mujoco_headers']}; {fn})"]
+        return [*lines, f"auv-mujoco native core: {lib.path} (MuJoCo headers "
+                        f"{native.info()['mujoco_headers']}; {fn})"]
     policy = "native tests will FAIL (CI=true)" if IN_CI else "native tests will be SKIPPED"
-    return [f"auv-mujoco native core: UNAVAILABLE ({reason}); {policy}"]
+    return [*lines, f"auv-mujoco native core: UNAVAILABLE ({reason}); {policy}"]
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):

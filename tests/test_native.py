@@ -39,6 +39,10 @@ from auv_mujoco.scenario.io import load_scenario
 from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
+SOURCE_DIR = Path(__file__).resolve().parents[1] / "auv_mujoco" / "native"
+"""The checkout's C sources (the tested copy may be an installed wheel, which has none)."""
+HEADER, C_SOURCE = SOURCE_DIR / "auv_native.h", SOURCE_DIR / "auv_native.c"
+
 LIB: native.NativeLibrary | None = None
 BITWISE = False
 
@@ -372,9 +376,10 @@ def test_a_build_for_other_mujoco_headers_is_refused_once(monkeypatch, fresh_loa
 @needs_native
 def test_a_stale_in_tree_build_is_refused(monkeypatch, fresh_loader, tmp_path, paper5):
     """In a checkout the extension must come from the C sources beside it (else `pip install -e .` is due)."""
-    edited = tmp_path / "auv_native.c"
-    edited.write_text(native.loader.SOURCES[1].read_text() + "\n/* edited */\n")
-    monkeypatch.setattr(native.loader, "SOURCES", (native.loader.SOURCES[0], edited))
+    header, edited = tmp_path / "auv_native.h", tmp_path / "auv_native.c"
+    header.write_bytes(HEADER.read_bytes())
+    edited.write_text(C_SOURCE.read_text() + "\n/* edited */\n")
+    monkeypatch.setattr(native.loader, "SOURCES", (header, edited))
     monkeypatch.setenv(native.ENV, "1")
     sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
     _fallback_runs_the_reference_with_one_warning(sc, r"stale build.*pip install -e \.")
@@ -384,7 +389,7 @@ def test_a_stale_in_tree_build_is_refused(monkeypatch, fresh_loader, tmp_path, p
 def _declared_structs() -> dict[str, list[tuple[str, str]]]:
     """Every struct of auv_native.h as cffi parses the header text now: name -> [(field, C type)] in order."""
     ffi = FFI()
-    ffi.cdef(_build.MUJOCO_TYPES + _build.cdef_text(_build.HEADER.read_text()))
+    ffi.cdef(_build.MUJOCO_TYPES + _build.cdef_text(HEADER.read_text()))
     out = {}
     for name in ffi.list_types()[0]:
         t = ffi.typeof(name)
@@ -494,7 +499,7 @@ def _old_cache_key(cc: str) -> str:
     pkg = Path(mujoco.__file__).parent
     lib = (sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")))[-1]
     h = hashlib.sha256()
-    h.update(native.loader.SOURCES[1].read_bytes())
+    h.update(C_SOURCE.read_bytes())
     for part in (mujoco.__version__, str(lib), cc, " ".join(OLD_FLAGS), platform.machine(), sys.platform, "1"):
         h.update(b"\0" + part.encode())
     return h.hexdigest()[:16]
