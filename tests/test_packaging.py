@@ -10,6 +10,7 @@ import configparser
 import importlib.metadata
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -29,12 +30,25 @@ def _has_build_requirements() -> bool:
     return (major, minor) >= (70, 1) and all(importlib.util.find_spec(m) for m in ("cffi", "mujoco"))
 
 
+_TOP_LEVEL_JUNK = {".git", ".venv", "venv", "build", "dist", "runs", ".pytest_cache", ".ruff_cache"}
+
+
+def _ignore(folder: str, names: list[str]) -> set[str]:
+    """What a copy of the checkout leaves out: build products, virtual environments, run outputs."""
+    top = Path(folder).resolve() == ROOT
+    return {n for n in names if n == "__pycache__" or n.endswith((".so", ".pyd", ".egg-info"))
+            or (top and n in _TOP_LEVEL_JUNK)}
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
+    """A wheel built from a copy of the checkout (the build writes build/ and *.egg-info beside the sources)."""
     out_dir = tmp_path_factory.mktemp("wheel")
+    src = out_dir / "src"
+    shutil.copytree(ROOT, src, ignore=_ignore)
     isolation = ["--no-build-isolation"] if _has_build_requirements() else []
     out = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-q", "-w", str(out_dir), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-q", "-w", str(out_dir), str(src)],
         capture_output=True, text=True, check=False,
     )
     assert out.returncode == 0, out.stderr
