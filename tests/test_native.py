@@ -41,7 +41,7 @@ from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
 SOURCE_DIR = Path(__file__).resolve().parents[1] / "auv_mujoco" / "native"
 """The checkout's C sources (the tested copy may be an installed wheel, which has none)."""
-HEADER, C_SOURCE = SOURCE_DIR / "auv_native.h", SOURCE_DIR / "auv_native.c"
+HEADER, C_SOURCE, NUMPY_SOURCE = (SOURCE_DIR / n for n in ("auv_native.h", "auv_native.c", "numpy_loops.c"))
 
 LIB: native.NativeLibrary | None = None
 BITWISE = False
@@ -94,11 +94,13 @@ def test_modes_follow_the_environment_variable(monkeypatch):
         pass
 
 
-def test_numpy_loops_are_read_from_the_ufuncs():
+@needs_native
+def test_numpy_loops_are_read_from_the_ufuncs(lib):
     for uf in (np.sin, np.cos, np.tanh, np.exp):
-        loop = native.numpy_loop(uf)
-        assert loop is not None and loop[0] != 0
-    assert native.numpy_loop(np.add) is None  # binary: refused
+        loop = native.numpy_loop(lib.ffi, lib.lib, uf)
+        assert loop is not None and loop.fn != lib.ffi.NULL
+    assert native.numpy_loop(lib.ffi, lib.lib, np.add) is None  # binary: refused
+    assert lib.bitwise  # every one reproduces numpy bit for bit here
 
 
 # ------------------------------------------------------------------------------------------- forces
@@ -376,10 +378,11 @@ def test_a_build_for_other_mujoco_headers_is_refused_once(monkeypatch, fresh_loa
 @needs_native
 def test_a_stale_in_tree_build_is_refused(monkeypatch, fresh_loader, tmp_path, paper5):
     """In a checkout the extension must come from the C sources beside it (else `pip install -e .` is due)."""
-    header, edited = tmp_path / "auv_native.h", tmp_path / "auv_native.c"
+    header, edited, loops = tmp_path / "auv_native.h", tmp_path / "auv_native.c", tmp_path / "numpy_loops.c"
     header.write_bytes(HEADER.read_bytes())
+    loops.write_bytes(NUMPY_SOURCE.read_bytes())
     edited.write_text(C_SOURCE.read_text() + "\n/* edited */\n")
-    monkeypatch.setattr(native.loader, "SOURCES", (header, edited))
+    monkeypatch.setattr(native.loader, "SOURCES", (header, edited, loops))
     monkeypatch.setenv(native.ENV, "1")
     sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
     _fallback_runs_the_reference_with_one_warning(sc, r"stale build.*pip install -e \.")

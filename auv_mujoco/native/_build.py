@@ -27,6 +27,8 @@ from cffi import FFI
 HERE = Path(__file__).resolve().parent
 HEADER = HERE / "auv_native.h"
 SOURCE = HERE / "auv_native.c"
+NUMPY_SOURCE = HERE / "numpy_loops.c"
+"""Reads numpy's inner loops through numpy's own header (the only file that includes Python and numpy)."""
 MODULE = "auv_mujoco.native._core"
 FLAGS = ("-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math")
 """Appended after Python's own CFLAGS, so they win (the last -O and -std count)."""
@@ -42,7 +44,7 @@ typedef void (*mjfGeneric)(const mjModel *m, mjData *d);
 def source_sha256() -> str:
     """sha256 over the header and the C source (what the loader compares in a checkout)."""
     h = hashlib.sha256()
-    for path in (HEADER, SOURCE):
+    for path in (HEADER, SOURCE, NUMPY_SOURCE):
         h.update(path.read_bytes())
     return h.hexdigest()
 
@@ -53,6 +55,13 @@ def cdef_text(header: str) -> str:
     if m is None:
         raise RuntimeError(f"{HEADER.name}: no 'cdef begin' ... 'cdef end' section")
     return m.group(1)
+
+
+def numpy_include() -> Path:
+    """numpy's C headers (numpy is installed with mujoco, a build requirement)."""
+    import numpy
+
+    return Path(numpy.get_include())
 
 
 def mujoco_include() -> Path:
@@ -74,8 +83,8 @@ def make_builder() -> FFI:
     ffi.set_source(
         MODULE,
         '#include "auv_native.h"\n',
-        sources=[str(SOURCE.relative_to(rel))],
-        include_dirs=[str(HERE.relative_to(rel)), str(mujoco_include())],
+        sources=[str(SOURCE.relative_to(rel)), str(NUMPY_SOURCE.relative_to(rel))],
+        include_dirs=[str(HERE.relative_to(rel)), str(mujoco_include()), str(numpy_include())],
         define_macros=[("AUV_SOURCE_SHA256", f'"{source_sha256()}"')],
         extra_compile_args=list(FLAGS),
         libraries=["m"],

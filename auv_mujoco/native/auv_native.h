@@ -132,6 +132,9 @@ int auv_mujoco_header_version(void);      /* mjVERSION_HEADER of the headers it 
 const char *auv_source_sha256(void);      /* sha256 of auv_native.h + auv_native.c at build time */
 auv_plant *auv_set_plant(auv_plant *p);   /* the plant the callback serves in this thread; returns the old one */
 void auv_forces(const mjModel *m, mjData *d);  /* the mjcb_control callback */
+/* numpy's float64 -> float64 inner loop of the unary ufunc object `ufunc` (a PyUFuncObject named `name`) into
+ * out; returns 0 (and NULLs) when it has none (numpy_loops.c). */
+int auv_numpy_loop(const void *ufunc, const char *name, auv_func *out);
 void auv_apply(const auv_math *mf, int which, const double *x, double *y, long long n);
 void auv_wrap(const double *x, double *y, long long n);
 long long auv_ctrl_scratch_len(int m, int n_leaders, int n_in, int n_hidden);

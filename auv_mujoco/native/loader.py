@@ -11,8 +11,8 @@ used, the loader checks:
 * the libmujoco it is handed ``mj_step`` and ``mjcb_control`` from (by ctypes, the file in the mujoco package)
   is the very copy the Python bindings use: a callback set through ``mujoco.set_mjcb_control`` must appear in
   that ``mjcb_control``;
-* numpy's float64 inner loops of sin/cos/tanh/exp, read from the ufunc objects, reproduce numpy bit for bit
-  on a test vector through the C entry point (libm is used for any that does not).
+* numpy's float64 inner loops of sin/cos/tanh/exp, read from the ufunc objects in C through numpy's header,
+  reproduce numpy bit for bit on a test vector through the C entry point (libm is used for any that does not).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ EXTENSION = "auv_mujoco.native._core"
 """The module the build backend produces (setup.py, auv_mujoco/native/_build.py)."""
 
 HERE = Path(__file__).resolve().parent
-SOURCES = (HERE / "auv_native.h", HERE / "auv_native.c")
+SOURCES = (HERE / "auv_native.h", HERE / "auv_native.c", HERE / "numpy_loops.c")
 """Present in a checkout and an editable install (not in a wheel): then the build must match them."""
 
 MATH_FUNCTIONS = ("sin", "cos", "tanh", "exp")
@@ -91,8 +91,9 @@ def _check_sources(ffi: Any, lib: Any) -> None:
         h.update(p.read_bytes())
     built = ffi.string(lib.auv_source_sha256()).decode()
     if built != h.hexdigest():
-        raise NativeUnavailable(f"{EXTENSION} was built from other sources than the {SOURCES[1].name} / "
-                                f"{SOURCES[0].name} beside it (a stale build); rebuild with `pip install -e .`")
+        raise NativeUnavailable(f"{EXTENSION} was built from other sources than the "
+                                f"{', '.join(p.name for p in SOURCES)} beside it (a stale build); rebuild with "
+                                "`pip install -e .`")
 
 
 def _mujoco_library() -> Path:
@@ -127,32 +128,13 @@ def _mujoco_entry_points() -> MujocoEntryPoints:
     return MujocoEntryPoints(library=path, mj_step=int(step), mjcb_control=ctypes.addressof(slot))
 
 
-class _UFuncHead(ctypes.Structure):
-    """The head of numpy's PyUFuncObject (numpy/ufuncobject.h, unchanged from numpy 1.x to 2.x), up to the type
-    signatures. numpy's structure, not one of ours: what is read through it is validated by result below."""
+def numpy_loop(ffi: Any, lib: Any, uf: np.ufunc) -> Any | None:
+    """An ``auv_func`` holding numpy's float64 -> float64 inner loop of the unary ufunc `uf`, or None.
 
-    _fields_ = [
-        ("ob_refcnt", ctypes.c_ssize_t), ("ob_type", ctypes.c_void_p), ("nin", ctypes.c_int),
-        ("nout", ctypes.c_int), ("nargs", ctypes.c_int), ("identity", ctypes.c_int),
-        ("functions", ctypes.POINTER(ctypes.c_void_p)), ("data", ctypes.POINTER(ctypes.c_void_p)),
-        ("ntypes", ctypes.c_int), ("reserved1", ctypes.c_int), ("name", ctypes.c_char_p),
-        ("types", ctypes.POINTER(ctypes.c_char)),
-    ]
-
-
-def numpy_loop(uf: np.ufunc) -> tuple[int, int] | None:
-    """(function, data) addresses of numpy's float64 -> float64 inner loop of a unary ufunc, or None."""
-    try:
-        s = _UFuncHead.from_address(id(uf))
-        if s.nin != 1 or s.nout != 1 or s.nargs != 2 or s.name != uf.__name__.encode():
-            return None
-        dnum = np.dtype(np.float64).num
-        for i in range(s.ntypes):
-            if ord(s.types[2 * i]) == dnum and ord(s.types[2 * i + 1]) == dnum:
-                return int(s.functions[i] or 0), int(s.data[i] or 0)
-    except (ValueError, OverflowError, AttributeError):
-        return None
-    return None
+    Read in C through numpy's own header (numpy_loops.c), from the ufunc object (CPython: id() is its address).
+    """
+    out = ffi.new("auv_func *")
+    return out if lib.auv_numpy_loop(ffi.cast("void *", id(uf)), uf.__name__.encode(), out) else None
 
 
 def _test_vector() -> np.ndarray:
@@ -173,11 +155,11 @@ def _numpy_math(ffi: Any, lib: Any) -> tuple[Any, dict[str, bool]]:
     x = _test_vector()
     for which, name in enumerate(MATH_FUNCTIONS):
         uf = getattr(np, name)
-        loop = numpy_loop(uf)
+        loop = numpy_loop(ffi, lib, uf)
         slot = getattr(math, name)
         ok = False
-        if loop is not None and loop[0]:
-            slot.fn, slot.data = ffi.cast("auv_npy_loop", loop[0]), ffi.cast("void *", loop[1])
+        if loop is not None:
+            slot.fn, slot.data = loop.fn, loop.data
             with np.errstate(all="ignore"):
                 want = uf(x)
             ok = True
