@@ -71,8 +71,8 @@ def pytest_report_header(config):
 
         lib = native.load()
         fn = "numpy's loops, bit for bit" if lib.bitwise else "libm for some functions"
-        return [*lines, f"auv-mujoco native core: {lib.path} (MuJoCo headers "
-                        f"{native.info()['mujoco_headers']}; {fn})"]
+        headers = native.info()["mujoco_headers"]
+        return [*lines, f"auv-mujoco native core: {lib.path} (MuJoCo headers {headers}; {fn})"]
     policy = "native tests will FAIL (CI=true)" if IN_CI else "native tests will be SKIPPED"
     return [*lines, f"auv-mujoco native core: UNAVAILABLE ({reason}); {policy}"]
 
