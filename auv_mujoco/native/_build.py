@@ -30,8 +30,9 @@ SOURCE = HERE / "auv_native.c"
 NUMPY_SOURCE = HERE / "numpy_loops.c"
 """Reads numpy's inner loops through numpy's own header (the only file that includes Python and numpy)."""
 MODULE = "auv_mujoco.native._core"
-FLAGS = ("-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math")
-"""Appended after Python's own CFLAGS, so they win (the last -O and -std count)."""
+FLAGS = ("-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-g0")
+"""Appended after Python's own CFLAGS, so they win (the last -O, -std and -g count). -g0 only drops the debug
+information (which would record the temporary build environment's include paths); it does not change the code."""
 
 MUJOCO_TYPES = """
 typedef struct mjModel_ mjModel;
