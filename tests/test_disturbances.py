@@ -1,10 +1,19 @@
-"""Gauss-Markov disturbances: stationary statistics independent of the step, seeding, stream independence."""
+"""Gauss-Markov disturbances: stationary statistics independent of the step, seeding, stream independence,
+the block draw, and bit-identity of the AR(1) filter with scipy.signal.lfilter (which computed it before)."""
 
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
-from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.disturbances import (
+    AXES,
+    GaussMarkov,
+    GaussMarkovParams,
+    NoDisturbance,
+    ar1_filter,
+    stream,
+)
 
 P = GaussMarkovParams(mean=(20.0, -10.0, 5.0), sigma=(15.0, 30.0, 4.0), gamma_w=(0.5, 2.0, 0.1))
 
@@ -75,3 +84,121 @@ def test_disabled_disturbance_is_zero():
 def test_bad_parameters_are_refused(kwargs, key):
     with pytest.raises(ConfigError, match=key):
         GaussMarkovParams(**kwargs)
+
+
+# ------------------------------------------------------------------------------- bit-identity with lfilter
+def _lfilter_streams(a, b, noise, y_prev):
+    """The pre-change computation: one scipy.signal.lfilter call per stream, zi = a y_prev."""
+    out = np.empty_like(noise)
+    for idx in np.ndindex(a.shape):
+        col = (slice(None), *idx)
+        out[col], _ = lfilter([b[idx]], [1.0, -a[idx]], noise[col], zi=[a[idx] * y_prev[idx]])
+    return out
+
+
+def _awkward_streams(rng, n):
+    """n streams with poles from ~0 to ~1, gains from 0 (also -0.0) to large, start values with signed zeros
+    and subnormals: the cases where a reordering of the operations or a dropped signed zero would show."""
+    a = np.exp(-rng.uniform(1e-6, 30.0, n))
+    a[:4] = (1e-300, 0.5, 1.0 - 1e-12, np.nextafter(1.0, 0.0))
+    b = rng.uniform(0.0, 50.0, n) * np.sqrt(1.0 - a**2)
+    b[4:8] = (0.0, -0.0, 0.0, -0.0)
+    y_prev = rng.standard_normal(n) * rng.choice([1e-3, 1.0, 1e3], n)
+    y_prev[4:12] = (0.0, -0.0, -0.0, 0.0, -5e-324, 5e-324, -0.0, -0.0)
+    return a, b, y_prev
+
+
+@pytest.mark.parametrize("t_len", [0, 1, 2, 7, 64, 1024])
+def test_ar1_filter_is_bit_identical_to_lfilter(t_len):
+    """Every output bit (tobytes, so also the sign of zeros) equals lfilter's, for 200 streams laid out as
+    (40, 5) (the filter works on any stream shape) and blocks from empty to the generator's 1024 steps."""
+    rng = np.random.default_rng(t_len)
+    a, b, y_prev = (v.reshape(40, 5) for v in _awkward_streams(rng, 200))
+    noise = rng.standard_normal((t_len, 40, 5))
+    noise[:, :16] *= rng.choice([1e-300, 1.0, 1e300], (t_len, 16, 5))  # also tiny and huge inputs
+    if t_len:
+        noise[0, :3] = (0.0, -0.0, 5e-324)[:3][0]
+    got, want = ar1_filter(a, b, noise, y_prev), _lfilter_streams(a, b, noise, y_prev)
+    assert got.shape == want.shape and got.dtype == want.dtype
+    assert got.tobytes() == want.tobytes()
+
+
+def test_ar1_filter_chained_blocks_are_bit_identical_to_chained_lfilter():
+    """Blocks chained through the last output (as the generator does), 30 blocks of odd lengths, 60 streams."""
+    rng = np.random.default_rng(11)
+    a, b, y = _awkward_streams(rng, 60)
+    y_ref = y.copy()
+    for t_len in rng.integers(1, 300, 30):
+        noise = rng.standard_normal((t_len, 60))
+        got, want = ar1_filter(a, b, noise, y), _lfilter_streams(a, b, noise, y_ref)
+        assert got.tobytes() == want.tobytes()
+        y, y_ref = got[-1], want[-1]
+
+
+def _reference_gauss_markov(names, params, *, dt_s, seed, block, n_steps):
+    """tau_w as the generator computed it before the change (per-stream lfilter, deviation chained through
+    zi), rebuilt from the documented definition: the same streams, x_0 from their first normal, then blocks."""
+    m = len(names)
+    mean = np.array([p.mean if p.enabled else (0.0,) * 3 for p in params])
+    sigma = np.array([p.sigma if p.enabled else (0.0,) * 3 for p in params])
+    a = np.exp(-np.array([p.gamma_w for p in params]) * dt_s)
+    b = sigma * np.sqrt(1.0 - a**2)
+    rngs = [[stream(seed, "tau_w", name, ax) for ax in AXES] for name in names]
+    dev = sigma * np.array([[r.standard_normal() for r in row] for row in rngs])
+    out = [mean + dev]
+    while len(out) < n_steps + 1:
+        noise = np.array([[r.standard_normal(block) for r in row] for row in rngs]).transpose(2, 0, 1)
+        ys = np.empty_like(noise)
+        for i in range(m):
+            for j in range(3):
+                ys[:, i, j], _ = lfilter([b[i, j]], [1.0, -a[i, j]], noise[:, i, j], zi=[a[i, j] * dev[i, j]])
+        dev = ys[-1]
+        out.extend(ys + mean)
+    return np.array(out[:n_steps + 1])
+
+
+def test_generator_is_bit_identical_to_the_lfilter_version():
+    names = ["F1", "F2", "F3", "F4"]
+    params = [P, GaussMarkovParams(), GaussMarkovParams(sigma=(0.0, 2.0, -0.0)), GaussMarkovParams(enabled=False)]
+    want = _reference_gauss_markov(names, params, dt_s=0.01, seed=9, block=100, n_steps=1000)
+    gm = GaussMarkov(names, params, dt_s=0.01, seed=9, block=100)
+    got = np.array([gm.value.copy()] + [gm.advance().copy() for _ in range(1000)])
+    assert got.tobytes() == want.tobytes()
+
+
+# ------------------------------------------------------------------------------------------ block draw
+def test_take_equals_step_by_step_advance():
+    names = ["F1", "F2", "F3"]
+    params = [GaussMarkovParams(), GaussMarkovParams(sigma=(1.0, 2.0, 3.0)), GaussMarkovParams(enabled=False)]
+    one = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
+    bulk = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
+    want = np.array([one.advance() for _ in range(364)])
+    parts, i = [], 0
+    for n in (0, 1, 5, 63, 0, 64, 100, 67, 64):  # empty draws, and block boundaries crossed at odd places
+        got = bulk.take(n)
+        assert got.shape == (n, 3, 3)
+        parts.append(got)
+        i += n
+        if n:
+            assert np.array_equal(bulk.value, want[i - 1])
+    assert np.array_equal(np.concatenate(parts), want)
+    assert np.array_equal(bulk.advance(), one.advance())  # the state after take() is the same
+
+
+def test_take_writes_into_out_and_checks_its_shape():
+    gm = GaussMarkov(["A", "B"], [P] * 2, dt_s=0.01, seed=2, block=16)
+    ref = GaussMarkov(["A", "B"], [P] * 2, dt_s=0.01, seed=2, block=16)
+    buf = np.full((41, 2, 3), np.nan)
+    assert gm.take(40, out=buf[1:]) is not None
+    assert np.isnan(buf[0]).all() and np.array_equal(buf[1:], ref.take(40))
+    with pytest.raises(ValueError, match="shape"):
+        gm.take(3, out=np.empty((4, 2, 3)))
+    with pytest.raises(ValueError, match=">= 0"):
+        gm.take(-1)
+
+
+def test_no_disturbance_takes_zeros():
+    nd = NoDisturbance(2)
+    assert nd.take(5).shape == (5, 2, 3) and not nd.take(5).any()
+    out = np.ones((3, 2, 3))
+    assert nd.take(3, out=out) is out and not out.any()

@@ -24,7 +24,7 @@ from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.fleet import Plant, _ForceInjection
 from auv_mujoco.scenario.io import load_scenario
 from auv_mujoco.plant.scene import build_scene
-from auv_mujoco.loop.closed_loop import ClosedLoop, _advance_many
+from auv_mujoco.loop.closed_loop import ClosedLoop
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
 LIB = native.library() if native.native_mode() != "off" else None
@@ -307,7 +307,7 @@ def test_disturbance_blocks_equal_step_by_step_draws():
     got = np.empty_like(want)
     i = 0
     for n in (1, 5, 63, 64, 100, 67):  # crosses block boundaries at odd places
-        _advance_many(bulk, got[i:i + n])
+        bulk.take(n, out=got[i:i + n])
         i += n
     assert np.array_equal(got, want)
     assert np.array_equal(bulk.value, one.value) and np.array_equal(bulk.advance(), one.advance())

@@ -295,7 +295,7 @@ class ClosedLoop:
         b = k1 - k0
         t0 = time.perf_counter()
         fast.tau_w_seq[0] = self.tau_w
-        _advance_many(self.disturbance, fast.tau_w_seq[1:b])
+        self.disturbance.take(b - 1, out=fast.tau_w_seq[1:b])
         if fast.current_seq is not None:
             fast.current_seq[0] = self.v_c
             for i in range(1, b):
@@ -387,31 +387,6 @@ def _applied(tau: object, shape: tuple[int, ...]) -> np.ndarray:
     if out.shape != shape:
         raise ValueError(f"tau_fn must return an array of shape {shape}, got {out.shape}")
     return out
-
-
-def _advance_many(disturbance: object, out: np.ndarray) -> None:
-    """out[i] = disturbance.advance() for every i, in one pass over GaussMarkov's pre-drawn block buffer.
-
-    Same values and the same generator state as calling advance() len(out) times (tests/test_native.py); any
-    other disturbance object is simply advanced one step at a time.
-    """
-    n = len(out)
-    if type(disturbance) is not GaussMarkov or not all(
-        hasattr(disturbance, a) for a in ("_k", "_block", "_buf", "_dev_buf", "_refill")
-    ):
-        for i in range(n):
-            out[i] = disturbance.advance()  # type: ignore[attr-defined]
-        return
-    d, i = disturbance, 0
-    while i < n:
-        if d._k >= d._block:
-            d._refill()
-        take = min(n - i, d._block - d._k)
-        out[i:i + take] = d._buf[d._k:d._k + take]
-        d._k += take
-        d._x = d._buf[d._k - 1].copy()
-        d._dev = d._dev_buf[d._k - 1]
-        i += take
 
 
 def simulate(

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auv_mujoco.world.disturbances import stream
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.disturbances import stream
 
 
 def _finite(name: str, v: float, *, nonnegative: bool = False, positive: bool = False) -> float:

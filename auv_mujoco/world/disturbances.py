@@ -9,6 +9,10 @@ is sampled exactly on a grid of step h (HYDRO-NOTES.md):
 with sigma the *stationary* standard deviation, so the statistics do not depend on h; x_0 is drawn from the
 stationary law. Each (vehicle, axis) has its own `np.random.Generator`, derived from the scenario seed and a
 stable key of the vehicle's *name*: adding or reordering vehicles does not change the others' disturbances.
+
+The recurrence is evaluated by :func:`ar1_filter`, vectorised over the streams, with exactly the floating-point
+operations of ``scipy.signal.lfilter([b], [1, -a], n, zi=[a y_prev])`` (which computed it before, and which
+tests/test_disturbances.py compares it with bit for bit), so that the package does not import scipy.signal.
 """
 
 from __future__ import annotations
@@ -19,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from auv_mujoco.errors import ConfigError
 
@@ -69,6 +72,38 @@ class GaussMarkovParams:
         object.__setattr__(self, "gamma_w", _triple("disturbance.gamma_w", self.gamma_w, positive=True))
 
 
+def ar1_filter(a: np.ndarray, b: np.ndarray, noise: np.ndarray, y_prev: np.ndarray) -> np.ndarray:
+    """The AR(1) recurrence y_k = a y_{k-1} + b n_k of many streams at once, k = 0 .. T-1.
+
+    Bit for bit what ``scipy.signal.lfilter([b], [1.0, -a], noise[:, s], zi=[a * y_prev])`` returns for each
+    stream s (its direct form II transposed, scipy/signal/_lfilter.cc ``filt``: the coefficients are padded
+    to b = [b, 0], a = [1, -a] and divided by a[0] = 1, then per sample
+    ``y = z + b0 x; z = x b1 - y a1``, which are the operations below in the same order).
+
+    Args:
+        a: (S...) pole of each stream (a = exp(-gamma h)).
+        b: (S...) input gain of each stream.
+        noise: (T, S...) the input n_k.
+        y_prev: (S...) the output before the first sample, y_{-1}.
+
+    Returns:
+        (T, S...) the outputs y_0 .. y_{T-1}.
+    """
+    a, b, noise = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(noise, dtype=float)
+    out = np.empty_like(noise)
+    bx = b * noise  # b0 x, per sample
+    xb1 = noise * 0.0  # x b1 with b1 = 0: a signed zero, kept so that zeros carry lfilter's sign
+    a1 = -a
+    z = a * np.asarray(y_prev, dtype=float)  # zi = a y_{-1}
+    ya1 = np.empty_like(z)
+    for k in range(noise.shape[0]):
+        y = out[k]
+        np.add(z, bx[k], out=y)  # y = z + b0 x
+        np.multiply(y, a1, out=ya1)
+        np.subtract(xb1[k], ya1, out=z)  # z = x b1 - y a1
+    return out
+
+
 class GaussMarkov:
     """Vectorised exact Gauss-Markov sampler for M vehicles x 3 axes, held over steps of `dt_s`.
 
@@ -113,13 +148,8 @@ class GaussMarkov:
         for i, row in enumerate(self._rngs):
             for j, rng in enumerate(row):
                 noise[:, i, j] = rng.standard_normal(self._block)
-        dev = self._dev  # the deviation is the state, so blocks chain exactly (x - mean would round)
-        out = np.empty_like(noise)
-        for i in range(n):
-            for j in range(3):
-                a, b = self.a[i, j], self.b[i, j]
-                # y_k = a y_{k-1} + b n_k, with y_{-1} = current deviation (zi = a * y_{-1})
-                out[:, i, j], _ = lfilter([b], [1.0, -a], noise[:, i, j], zi=[a * dev[i, j]])
+        # the deviation is the state, so blocks chain exactly (x - mean would round)
+        out = ar1_filter(self.a, self.b, noise, self._dev)
         self._dev_buf = out
         self._buf = out + self.mean
         self._k = 0
@@ -138,6 +168,37 @@ class GaussMarkov:
         self._k += 1
         return self._x
 
+    def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The next n_steps values of tau_w at once, (n_steps, M, 3), copied out of the pre-drawn blocks.
+
+        Same values, and the generator left in the same state (``value`` is the last of them), as n_steps
+        calls of :meth:`advance`; ``take(0)`` changes nothing.
+
+        Args:
+            n_steps: number of steps to move on (>= 0).
+            out: optional (n_steps, M, 3) float array to write into (returned).
+        """
+        n = int(n_steps)
+        if n < 0:
+            raise ValueError(f"GaussMarkov.take: n_steps must be >= 0, got {n_steps!r}")
+        shape = (n, *self._x.shape)
+        if out is None:
+            out = np.empty(shape)
+        elif out.shape != shape:
+            raise ValueError(f"GaussMarkov.take: out must have shape {shape}, got {out.shape}")
+        i = 0
+        while i < n:
+            if self._k >= self._block:
+                self._refill()
+            m = min(n - i, self._block - self._k)
+            out[i:i + m] = self._buf[self._k:self._k + m]
+            self._k += m
+            i += m
+            self._dev = self._dev_buf[self._k - 1]  # the state the next refill starts from
+        if n:
+            self._x = self._buf[self._k - 1].copy()
+        return out
+
 
 class NoDisturbance:
     """tau_w = 0 (a disturbance that is switched off)."""
@@ -151,3 +212,13 @@ class NoDisturbance:
 
     def advance(self) -> np.ndarray:
         return self._x
+
+    def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
+        """n_steps zeros (n_steps, M, 3), as GaussMarkov.take."""
+        shape = (int(n_steps), *self._x.shape)
+        if out is None:
+            return np.zeros(shape)
+        if out.shape != shape:
+            raise ValueError(f"NoDisturbance.take: out must have shape {shape}, got {out.shape}")
+        out[...] = 0.0
+        return out

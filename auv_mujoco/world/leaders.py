@@ -420,7 +420,7 @@ class Offset(Trajectory):
         return o0 + delta * shape, delta * shape_dot, delta * shape_ddot
 
     def _evaluate(self, t: np.ndarray) -> Derivatives:
-        phi_b, dphi_b, ddphi_b = self.base._evaluate(t)
+        phi_b, dphi_b, ddphi_b = self.base.evaluate(t)  # t is (K,): the (K, 3) arrays
         psi, r, r_dot = phi_b[:, 2], dphi_b[:, 2:3], ddphi_b[:, 2:3]
         o, o_dot, o_ddot = self.offset(t)
         c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
