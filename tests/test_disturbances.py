@@ -11,6 +11,7 @@ from auv_mujoco.world.disturbances import (
     GaussMarkov,
     GaussMarkovParams,
     NoDisturbance,
+    _ar1_filter_lfilter_order,
     ar1_filter,
     stream,
 )
@@ -96,9 +97,19 @@ def _lfilter_streams(a, b, noise, y_prev):
     return out
 
 
+def _ordinary_streams(rng, n):
+    """n streams as the generator makes them (a = exp(-gamma h) in (0, 1), b = sigma sqrt(1 - a^2) > 0), over
+    wide ranges of gamma h, sigma and the start value: no product is zero, so ar1_filter's two-operation
+    loop is the one that runs (asserted by the tests that use these)."""
+    a = np.exp(-np.exp(rng.uniform(np.log(1e-7), np.log(30.0), n)))
+    b = np.exp(rng.uniform(np.log(1e-3), np.log(1e3), n)) * np.sqrt(1.0 - a**2)
+    y_prev = rng.standard_normal(n) * np.exp(rng.uniform(np.log(1e-6), np.log(1e6), n))
+    return a, b, y_prev
+
+
 def _awkward_streams(rng, n):
     """n streams with poles from ~0 to ~1, gains from 0 (also -0.0) to large, start values with signed zeros
-    and subnormals: the cases where a reordering of the operations or a dropped signed zero would show."""
+    and subnormals: the cases where lfilter's signed zeros matter (ar1_filter's exact fallback runs)."""
     a = np.exp(-rng.uniform(1e-6, 30.0, n))
     a[:4] = (1e-300, 0.5, 1.0 - 1e-12, np.nextafter(1.0, 0.0))
     b = rng.uniform(0.0, 50.0, n) * np.sqrt(1.0 - a**2)
@@ -108,25 +119,44 @@ def _awkward_streams(rng, n):
     return a, b, y_prev
 
 
+def _no_zero_product(a, out):
+    return bool((out[:-1] * a).all())
+
+
 @pytest.mark.parametrize("t_len", [0, 1, 2, 7, 64, 1024])
 def test_ar1_filter_is_bit_identical_to_lfilter(t_len):
-    """Every output bit (tobytes, so also the sign of zeros) equals lfilter's, for 200 streams laid out as
-    (40, 5) (the filter works on any stream shape) and blocks from empty to the generator's 1024 steps."""
+    """Every output bit (tobytes, so also the sign of zeros) equals lfilter's, for 300 streams laid out as
+    (100, 3) (the filter works on any stream shape) and blocks from empty to the generator's 1024 steps."""
     rng = np.random.default_rng(t_len)
+    a, b, y_prev = (v.reshape(100, 3) for v in _ordinary_streams(rng, 300))
+    noise = rng.standard_normal((t_len, 100, 3))
+    got, want = ar1_filter(a, b, noise, y_prev), _lfilter_streams(a, b, noise, y_prev)
+    assert _no_zero_product(a, got)  # the fast loop ran
+    assert got.shape == want.shape and got.dtype == want.dtype
+    assert got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("t_len", [1, 2, 7, 64, 1024])
+def test_ar1_filter_with_zeros_and_subnormals_is_bit_identical_to_lfilter(t_len):
+    rng = np.random.default_rng(100 + t_len)
     a, b, y_prev = (v.reshape(40, 5) for v in _awkward_streams(rng, 200))
     noise = rng.standard_normal((t_len, 40, 5))
     noise[:, :16] *= rng.choice([1e-300, 1.0, 1e300], (t_len, 16, 5))  # also tiny and huge inputs
-    if t_len:
-        noise[0, :3] = (0.0, -0.0, 5e-324)[:3][0]
+    noise[0, 0, :3] = (0.0, -0.0, 5e-324)
     got, want = ar1_filter(a, b, noise, y_prev), _lfilter_streams(a, b, noise, y_prev)
-    assert got.shape == want.shape and got.dtype == want.dtype
+    assert got.tobytes() == want.tobytes()
+    # the fallback alone, also on ordinary streams
+    ordinary = _ordinary_streams(rng, 30)
+    noise = rng.standard_normal((t_len, 30))
+    want = _lfilter_streams(*ordinary[:2], noise, ordinary[2])
+    got = _ar1_filter_lfilter_order(*ordinary[:2], noise, ordinary[0] * ordinary[2])
     assert got.tobytes() == want.tobytes()
 
 
 def test_ar1_filter_chained_blocks_are_bit_identical_to_chained_lfilter():
     """Blocks chained through the last output (as the generator does), 30 blocks of odd lengths, 60 streams."""
     rng = np.random.default_rng(11)
-    a, b, y = _awkward_streams(rng, 60)
+    a, b, y = _ordinary_streams(rng, 60)
     y_ref = y.copy()
     for t_len in rng.integers(1, 300, 30):
         noise = rng.standard_normal((t_len, 60))
@@ -157,9 +187,12 @@ def _reference_gauss_markov(names, params, *, dt_s, seed, block, n_steps):
     return np.array(out[:n_steps + 1])
 
 
-def test_generator_is_bit_identical_to_the_lfilter_version():
+@pytest.mark.parametrize("params", [
+    [P, GaussMarkovParams(), GaussMarkovParams(sigma=(1.0, 2.0, 3.0)), GaussMarkovParams(gamma_w=(9.0, 1e-3, 2.0))],
+    [P, GaussMarkovParams(), GaussMarkovParams(sigma=(0.0, 2.0, -0.0)), GaussMarkovParams(enabled=False)],
+], ids=["all-random", "with-zero-streams"])
+def test_generator_is_bit_identical_to_the_lfilter_version(params):
     names = ["F1", "F2", "F3", "F4"]
-    params = [P, GaussMarkovParams(), GaussMarkovParams(sigma=(0.0, 2.0, -0.0)), GaussMarkovParams(enabled=False)]
     want = _reference_gauss_markov(names, params, dt_s=0.01, seed=9, block=100, n_steps=1000)
     gm = GaussMarkov(names, params, dt_s=0.01, seed=9, block=100)
     got = np.array([gm.value.copy()] + [gm.advance().copy() for _ in range(1000)])

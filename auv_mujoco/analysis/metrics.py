@@ -10,7 +10,6 @@ import itertools
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
@@ -235,6 +234,8 @@ def hull_polygon(vertices: np.ndarray) -> np.ndarray:
         return np.zeros((0, 2))
     if len(v) == 1:
         return np.vstack([v, v])
+    from scipy.spatial import ConvexHull, QhullError  # here: only drawing needs it, and it costs 0.2 s to import
+
     try:
         ring = v[ConvexHull(v).vertices]
     except (QhullError, ValueError):  # < 3 points, or all on a line: the segment between the extremes

@@ -76,9 +76,15 @@ def ar1_filter(a: np.ndarray, b: np.ndarray, noise: np.ndarray, y_prev: np.ndarr
     """The AR(1) recurrence y_k = a y_{k-1} + b n_k of many streams at once, k = 0 .. T-1.
 
     Bit for bit what ``scipy.signal.lfilter([b], [1.0, -a], noise[:, s], zi=[a * y_prev])`` returns for each
-    stream s (its direct form II transposed, scipy/signal/_lfilter.cc ``filt``: the coefficients are padded
-    to b = [b, 0], a = [1, -a] and divided by a[0] = 1, then per sample
-    ``y = z + b0 x; z = x b1 - y a1``, which are the operations below in the same order).
+    stream s. lfilter runs the direct form II transposed (scipy/signal/_lfilter.cc ``filt``): the coefficients
+    are padded to b = [b, 0], a = [1, -a] and divided by a[0] = 1, then per sample
+
+        y_k = z_{k-1} + b n_k,    z_k = n_k * 0 - y_k * (-a),    z_{-1} = zi = a y_prev.
+
+    Since IEEE multiplication is symmetric in sign, y_k * (-a) = -(y_k a), and (+-0) - (-w) = w for w != 0, so
+    z_k = y_k a whenever that product is not a zero and the inputs are finite: then the two-operation loop
+    below (the same roundings, in the same order) is exact. Otherwise (a zero product, where lfilter's signed
+    zero could differ, or a non-finite value) the block is recomputed with lfilter's three operations.
 
     Args:
         a: (S...) pole of each stream (a = exp(-gamma h)).
@@ -90,17 +96,30 @@ def ar1_filter(a: np.ndarray, b: np.ndarray, noise: np.ndarray, y_prev: np.ndarr
         (T, S...) the outputs y_0 .. y_{T-1}.
     """
     a, b, noise = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(noise, dtype=float)
+    z0 = a * np.asarray(y_prev, dtype=float)  # zi
+    out = b * noise  # b n_k, then y_k in place
+    z = z0.copy()
+    add, mul = np.add, np.multiply
+    for y in out:  # one step of all streams per iteration (the recurrence is sequential in time only)
+        add(y, z, y)  # y_k = z_{k-1} + b n_k
+        mul(y, a, z)  # z_k = y_k a
+    if np.isfinite(out).all() and np.isfinite(noise).all() and (out[:-1] * a).all():
+        return out
+    return _ar1_filter_lfilter_order(a, b, noise, z0)
+
+
+def _ar1_filter_lfilter_order(a: np.ndarray, b: np.ndarray, noise: np.ndarray, z0: np.ndarray) -> np.ndarray:
+    """ar1_filter with literally lfilter's operations: y = z + b0 x; z = x b1 - y a1 (b1 = 0, a1 = -a)."""
     out = np.empty_like(noise)
     bx = b * noise  # b0 x, per sample
-    xb1 = noise * 0.0  # x b1 with b1 = 0: a signed zero, kept so that zeros carry lfilter's sign
+    xb1 = noise * 0.0  # x b1: a signed zero (NaN for an infinite x), which lfilter carries into z
     a1 = -a
-    z = a * np.asarray(y_prev, dtype=float)  # zi = a y_{-1}
+    z = z0.copy()
     ya1 = np.empty_like(z)
-    for k in range(noise.shape[0]):
-        y = out[k]
-        np.add(z, bx[k], out=y)  # y = z + b0 x
+    for y, bxk, xb1k in zip(out, bx, xb1, strict=True):
+        np.add(z, bxk, out=y)  # y = z + b0 x
         np.multiply(y, a1, out=ya1)
-        np.subtract(xb1[k], ya1, out=z)  # z = x b1 - y a1
+        np.subtract(xb1k, ya1, out=z)  # z = x b1 - y a1
     return out
 
 

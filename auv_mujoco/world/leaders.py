@@ -27,7 +27,6 @@ from numbers import Real
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
@@ -281,7 +280,7 @@ class WaypointSpline(_PlanarPath):
     waypoints: np.ndarray
     times_s: np.ndarray
     heading: float | None = None
-    _spline: CubicSpline = field(init=False, repr=False)
+    _spline: Any = field(init=False, repr=False)  # scipy.interpolate.CubicSpline, imported when first needed
 
     MIN_SPEED_M_S = 1e-3
     """Smallest speed, m/s, for which the path heading is accepted."""
@@ -319,6 +318,8 @@ class WaypointSpline(_PlanarPath):
         heading = _heading("spline", self.heading)
         wp.flags.writeable = False
         ts.flags.writeable = False
+        from scipy.interpolate import CubicSpline  # here, so that a run without splines does not import it
+
         spline = CubicSpline(ts, wp, axis=0, bc_type="natural")
         object.__setattr__(self, "waypoints", wp)
         object.__setattr__(self, "times_s", ts)
