@@ -290,7 +290,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command-line parser: every subcommand, or for a core `command` only the core ones (the same parse).
+
+    Args:
+        command: the subcommand about to be parsed, or None for the full parser (help, an unknown command).
+    """
     p = argparse.ArgumentParser(
         prog="auv-mujoco",
         description="MuJoCo testbed for containment control of networked AUVs (Peng et al. 2015, PNDSC).",
@@ -366,13 +371,34 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
     s.set_defaults(func=cmd_scenarios)
 
-    for module in ("auv_mujoco.apps.bench", "auv_mujoco.sweeps.campaign"):  # each adds its own subcommand
-        importlib.import_module(module).register(sub)
+    for module in REGISTERED_COMMANDS.values():  # each module adds its own subcommand
+        if command not in CORE_COMMANDS:  # None (help), bench, sweep, or a typo that lists them all
+            importlib.import_module(module).register(sub)
     return p
 
 
+CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "scenarios")
+"""The subcommands defined in this module."""
+
+REGISTERED_COMMANDS = {"bench": "auv_mujoco.apps.bench", "sweep": "auv_mujoco.sweeps.campaign"}
+"""Subcommands whose module registers them; imported only when the command line may need them."""
+
+
+def _command_word(argv: list[str]) -> str | None:
+    """The subcommand named on the command line (the first word that is not an option), or None."""
+    for word in argv:
+        if word in ("-h", "--help"):
+            return None
+        if not word.startswith("-"):
+            return word
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # A core command parses the same without the registered ones (their modules import the sweep and bench
+    # stacks), so those are added only for themselves, for the top-level help and for an unknown command.
+    parser = build_parser(_command_word(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()

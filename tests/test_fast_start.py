@@ -1,0 +1,71 @@
+"""A fast start: a command imports only what it needs (a property of sys.modules, not a timing).
+
+Each probe runs in a fresh interpreter, so that nothing imported by the test session (pytest, scipy for the
+lfilter comparison, ...) is counted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+import auv_mujoco
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(auv_mujoco.__file__)))
+ENV = {**os.environ, "MUJOCO_GL": "disable", "PYTHONPATH": os.pathsep.join(
+    [ROOT, *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))])}
+"""The probes import the same auv_mujoco as this session, from another working directory."""
+
+HEAVY = ("scipy", "matplotlib", "rerun", "ray", "pyarrow", "pandas", "gymnasium", "auv_mujoco.sweeps",
+         "auv_mujoco.apps.bench", "auv_mujoco.sinks.rerun_sink", "auv_mujoco.sinks.figures")
+"""Packages a headless `run --no-rrd` does not use. scipy (signal, stats, interpolate, spatial) alone cost
+0.6-0.9 s of import before; matplotlib, rerun, ray and pyarrow are for figures, recordings, sweeps and tables."""
+
+_PROBE = r"""
+import json, sys
+from auv_mujoco.apps.cli import main
+try:
+    rc = main({argv!r})
+except SystemExit as e:  # --help exits through argparse
+    rc = e.code
+print(json.dumps({{"rc": rc, "modules": sorted(sys.modules)}}))
+"""
+
+
+def _modules_after(argv: list[str], tmp_path) -> set[str]:
+    proc = subprocess.run([sys.executable, "-c", _PROBE.format(argv=argv)], capture_output=True, text=True,
+                          timeout=300, check=False, env=ENV, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["rc"] == 0, proc.stderr
+    return set(out["modules"])
+
+
+def _loaded(modules: set[str], names: tuple[str, ...]) -> list[str]:
+    return sorted(m for m in modules if any(m == n or m.startswith(n + ".") for n in names))
+
+
+@pytest.mark.parametrize("scenario", ["paper", "current"])
+def test_a_run_without_recording_imports_nothing_heavy(tmp_path, scenario):
+    modules = _modules_after(["run", scenario, "--duration", "0.05", "--no-rrd", "--quiet", "--out",
+                              str(tmp_path / "run")], tmp_path)
+    assert "auv_mujoco.loop.closed_loop" in modules and "mujoco" in modules  # the probe did run the loop
+    assert (tmp_path / "run" / "trajectory.npz").is_file()
+    assert _loaded(modules, HEAVY) == []
+
+
+def test_help_imports_neither_the_simulation_nor_heavy_packages(tmp_path):
+    modules = _modules_after(["--help"], tmp_path)
+    assert _loaded(modules, ("mujoco", "dm_control", "controllers", "auv_mujoco.loop", "auv_mujoco.plant",
+                             "scipy", "matplotlib", "rerun", "ray", "pyarrow")) == []
+
+
+def test_a_core_command_still_lists_every_command_when_mistyped(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "auv_mujoco.apps.cli", "rnu"], capture_output=True, text=True,
+                          timeout=120, check=False, env=ENV, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "'bench'" in proc.stderr and "'sweep'" in proc.stderr and "'run'" in proc.stderr
