@@ -69,3 +69,25 @@ def test_a_core_command_still_lists_every_command_when_mistyped(tmp_path):
                           timeout=120, check=False, env=ENV, cwd=tmp_path)
     assert proc.returncode == 2
     assert "'bench'" in proc.stderr and "'sweep'" in proc.stderr and "'run'" in proc.stderr
+
+
+def test_evaluate_all_shares_a_base_and_equals_each_trajectory_alone():
+    """evaluate_all evaluates each distinct base of Offset leaders once; every value must be the one each
+    trajectory gives alone, bit for bit (the leaders' table is part of trajectory.npz)."""
+    import numpy as np
+
+    from auv_mujoco.world.leaders import Circle, Offset, Sine, evaluate_all
+
+    base = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)
+    same = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)  # equal, not identical
+    other = Circle(center=(1.0, 2.0), radius_m=5.0, angular_rate_rad_s=0.15)
+    trajs = [Offset(base=base, offset_body=(1.0, 2.0)), other, Offset(base=same, offset_body=(-3.0, 0.5)),
+             Offset(base=other, offset_body=(0.0, 1.0), heading=0.3), Offset(base=base, offset_body=(2.0, -2.0),
+                                                                           offset_end_body=(4.0, 0.0),
+                                                                           morph_start_s=5.0, morph_duration_s=10.0)]
+    t = np.linspace(0.0, 80.0, 8001)
+    for t_s in (t, 12.5):
+        got = evaluate_all(trajs, t_s)
+        for d in range(3):
+            want = np.stack([tr.evaluate(t_s)[d] for tr in trajs], axis=-2)
+            assert got[d].tobytes() == want.tobytes()

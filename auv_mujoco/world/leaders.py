@@ -421,7 +421,17 @@ class Offset(Trajectory):
         return o0 + delta * shape, delta * shape_dot, delta * shape_ddot
 
     def _evaluate(self, t: np.ndarray) -> Derivatives:
-        phi_b, dphi_b, ddphi_b = self.base.evaluate(t)  # t is (K,): the (K, 3) arrays
+        return self.on_base(t, self.base.evaluate(t))
+
+    def on_base(self, t: np.ndarray, base: Derivatives) -> Derivatives:
+        """phi, phi_dot, phi_ddot, each (K, 3), from the base's own values at the same times.
+
+        Args:
+            t: (K,) times, s.
+            base: ``self.base.evaluate(t)`` (not modified), which several offsets of one base can share
+                (:func:`evaluate_all` evaluates each distinct base once).
+        """
+        phi_b, dphi_b, ddphi_b = base
         psi, r, r_dot = phi_b[:, 2], dphi_b[:, 2:3], ddphi_b[:, 2:3]
         o, o_dot, o_ddot = self.offset(t)
         c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
@@ -507,6 +517,21 @@ def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) ->
     Returns:
         phi, phi_dot, phi_ddot, each (K, L, 3), or (L, 3) for a scalar time.
     """
-    parts = [traj.evaluate(t_s) for traj in trajectories]
+    t, scalar = _times(t_s)
+    bases: dict[object, Derivatives] = {}  # offsets of one base (a leader formation) share its evaluation
+    parts = []
+    for traj in trajectories:
+        if isinstance(traj, Offset):
+            try:
+                key: object = traj.base
+                hash(key)
+            except TypeError:  # an unhashable custom base: shared only with itself
+                key = id(traj.base)
+            if key not in bases:
+                bases[key] = traj.base.evaluate(t)
+            out = traj.on_base(t, bases[key])
+        else:
+            out = traj.evaluate(t)
+        parts.append(tuple(o[0] for o in out) if scalar else out)
     axis = -2
     return tuple(np.stack([p[k] for p in parts], axis=axis) for k in range(3))  # type: ignore[return-value]
