@@ -81,7 +81,9 @@ def test_evaluate_all_shares_a_base_and_equals_each_trajectory_alone():
     base = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)
     same = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)  # equal, not identical
     other = Circle(center=(1.0, 2.0), radius_m=5.0, angular_rate_rad_s=0.15)
+    slower = Sine(start=(0.0, 1.0), velocity=(0.5, 0.1), amplitude_m=3.0, period_s=60.0)  # same kind, other base
     trajs = [Offset(base=base, offset_body=(1.0, 2.0)), other, Offset(base=same, offset_body=(-3.0, 0.5)),
+             Offset(base=slower, offset_body=(1.0, 2.0)),
              Offset(base=other, offset_body=(0.0, 1.0), heading=0.3), Offset(base=base, offset_body=(2.0, -2.0),
                                                                            offset_end_body=(4.0, 0.0),
                                                                            morph_start_s=5.0, morph_duration_s=10.0)]
