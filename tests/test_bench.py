@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from auv_mujoco.apps import bench
-from auv_mujoco.world.graph import build_graph
-from auv_mujoco.scenario.io import load_scenario
 from auv_mujoco.loop.closed_loop import ClosedLoop
+from auv_mujoco.scenario.io import load_scenario
+from auv_mujoco.world.graph import build_graph
 
 
 def _bench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
@@ -56,6 +56,11 @@ def test_bench_output_is_complete_and_adds_up(tmp_path):
     assert data["main"]["scenario"] == "paper" and data["main"]["followers"] == 5
     assert data["main"]["native"] in ("loop", "forces", "none")
     assert data["startup"]["import_to_first_step_s"] > 0
+    st = data["startup"]
+    # the whole process of `run` contains its loop (both wall clocks of the same machine), and --help ran
+    assert st["help_s"] > 0 and st["run_process_s"] > st["run_loop_s"] > 0
+    assert st["run_ratio"] == pytest.approx(st["run_process_s"] / st["run_loop_s"])
+    assert "auv-mujoco run paper --no-rrd" in text and "auv-mujoco --help" in text
     # the printed total is the JSON one
     total = float(re.search(r"total\s+([\d.]+) us", text).group(1))
     assert total == pytest.approx(data["main"]["per_step_us"]["total"], abs=0.01)

@@ -9,8 +9,9 @@ and integrator, the cost of a bare ``mj_step`` and the ratio of the two.
 
 Options add: the fleet-size scaling (``--followers 5 20 100``: sparse graphs and a square of 4 leaders along a
 sine path, generated as for a large scenario), the three implementations of the loop side by side (``--paths``:
-Python reference, native forces only, native loop), the Rerun sink (``--rerun``) and the start-up time of a
-fresh process (import to the end of the first control step).
+Python reference, native forces only, native loop), the Rerun sink (``--rerun``) and the start-up figures, each
+from fresh processes: import to the end of the first control step, ``auv-mujoco --help``, and the whole process
+of ``auv-mujoco run SCENARIO --no-rrd`` against the loop's own wall time (``--no-startup`` skips them).
 
 The split comes from timers in the loop (C ``clock_gettime`` in the native loop, ``perf_counter`` in Python);
 the force callback is timed only in bench runs (``ClosedLoop.profile``), which costs about 2 x 4 clock reads
@@ -73,8 +74,8 @@ def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenar
     """
     import numpy as np
 
-    from auv_mujoco.world.graph import sparse_graph
     from auv_mujoco.scenario.model import FollowerSpec, LeaderSpec, Scenario
+    from auv_mujoco.world.graph import sparse_graph
     from auv_mujoco.world.leaders import Offset, Sine
 
     if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
@@ -235,6 +236,35 @@ def startup_s(scenario: str, *, mode: str = "all") -> tuple[float, str, float]:
     return float(s), str(what), wall
 
 
+_MAIN = "import sys; from auv_mujoco.apps.cli import main; sys.exit(main())"
+"""What the `auv-mujoco` console script runs (the same interpreter, so the same installation)."""
+
+
+def whole_process_s(scenario: str, *, duration_s: float | None = None, mode: str = "all") -> dict[str, float]:
+    """The fast-start figures, each in a fresh process: wall time of ``auv-mujoco --help``, and of the whole
+    process of ``auv-mujoco run SCENARIO --no-rrd --quiet`` against the loop's own wall time (the "wall time"
+    the run prints, wall_time_s of its metrics.json)."""
+    from auv_mujoco import native
+
+    env = {**os.environ, native.ENV: {"all": "1", "forces": "forces", "off": "0"}[mode]}
+
+    def timed(*argv: str) -> float:
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", _MAIN, *argv], capture_output=True, text=True, env=env,
+                             timeout=600, check=False)
+        wall = time.perf_counter() - t0
+        if out.returncode != 0:
+            raise RuntimeError(f"auv-mujoco {' '.join(argv)} failed: {out.stderr.strip().splitlines()[-1:]}")
+        return wall
+
+    help_s = timed("--help")
+    with tempfile.TemporaryDirectory(prefix="auv-bench-run-") as tmp:
+        extra = () if duration_s is None else ("--duration", repr(float(duration_s)))
+        run_s = timed("run", scenario, "--no-rrd", "--quiet", *extra, "--out", tmp)
+        loop_s = float(json.loads((Path(tmp) / "metrics.json").read_text())["wall_time_s"])
+    return {"help_s": help_s, "run_process_s": run_s, "run_loop_s": loop_s, "run_ratio": run_s / loop_s}
+
+
 # ---------------------------------------------------------------------------------------------- report
 def _fmt_row(label: str, us: float, total: float) -> str:
     return f"  {label:<46}{us:9.2f} us {100.0 * us / total:6.1f} %"
@@ -342,7 +372,9 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
         out["fleet"] = [measure(fleet_scenario(fleet_base, n)) for n in args.followers]
     if not args.no_startup:
         s, what, wall = startup_s(str(args.scenario), mode=native.native_mode())
-        out["startup"] = {"import_to_first_step_s": s, "native": what, "process_wall_s": wall}
+        out["startup"] = {"import_to_first_step_s": s, "native": what, "process_wall_s": wall,
+                          **whole_process_s(str(args.scenario), duration_s=args.duration,
+                                            mode=native.native_mode())}
     return out
 
 
@@ -375,7 +407,10 @@ def format_report(out: dict[str, Any]) -> str:
         s = out["startup"]
         startup = (f"start-up, fresh process (import -> first control step): {s['import_to_first_step_s']:.2f} s "
                    f"(native: {s['native']}; whole process {s['process_wall_s']:.2f} s; target < 2 s)")
-        lines += ["", startup]
+        whole = (f"fast start, fresh processes: 'auv-mujoco --help' {s['help_s']:.2f} s (target < 0.3 s); "
+                 f"'auv-mujoco run {out['main']['scenario']} --no-rrd' {s['run_process_s']:.2f} s whole for "
+                 f"{s['run_loop_s']:.2f} s of loop = {s['run_ratio']:.2f} x (target <= 1.5 x)")
+        lines += ["", startup, whole]
     return "\n".join(lines)
 
 
@@ -427,9 +462,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"also time the Python reference and the forces-only path (at most "
                         f"{REFERENCE_PATH_MAX_S:g} s simulated each): what each native step gains")
     b.add_argument("--rerun", action="store_true", help="also time the run with the Rerun sink recording a .rrd")
-    b.add_argument("--no-startup", action="store_true", help="skip the fresh-process start-up measurement")
+    b.add_argument("--no-startup", action="store_true",
+                   help="skip the fresh-process start-up measurements (first step, --help, whole run)")
     b.add_argument("--json", metavar="PATH", help="also write every number to PATH as JSON")
     b.set_defaults(func=cmd_bench)
 
 
-__all__ = ["build_args", "fleet_scenario", "format_report", "measure", "register", "run_bench"]
+__all__ = ["build_args", "fleet_scenario", "format_report", "measure", "register", "run_bench", "whole_process_s"]
