@@ -58,10 +58,25 @@ def test_a_run_without_recording_imports_nothing_heavy(tmp_path, scenario):
     assert _loaded(modules, HEAVY) == []
 
 
-def test_help_imports_neither_the_simulation_nor_heavy_packages(tmp_path):
+def test_help_imports_neither_numpy_nor_the_simulation(tmp_path):
     modules = _modules_after(["--help"], tmp_path)
-    assert _loaded(modules, ("mujoco", "dm_control", "controllers", "auv_mujoco.loop", "auv_mujoco.plant",
-                             "scipy", "matplotlib", "rerun", "ray", "pyarrow")) == []
+    assert "auv_mujoco.apps.cli" in modules
+    assert _loaded(modules, ("numpy", "mujoco", "dm_control", "controllers", "auv_mujoco.loop", "auv_mujoco.plant",
+                             "auv_mujoco.sweeps", "auv_mujoco.apps.bench", *HEAVY)) == []
+
+
+def test_the_top_level_help_is_the_same_without_the_registered_modules():
+    """The help (and so the list of commands in an "invalid choice" error) built from the one-line stubs
+    equals the one built by importing every module; so does each command's own parser."""
+    from auv_mujoco.apps.cli import REGISTERED_COMMANDS, build_parser
+
+    assert build_parser("").format_help() == build_parser(None).format_help()
+    for name in REGISTERED_COMMANDS:
+        full = build_parser(None)._subparsers._group_actions[0].choices[name]
+        assert build_parser(name)._subparsers._group_actions[0].choices[name].format_help() == full.format_help()
+    run = build_parser("run")._subparsers._group_actions[0].choices
+    assert set(run) == {"run", "check", "compare", "example1", "replay", "scenarios"}
+    assert run["run"].format_help() == build_parser(None)._subparsers._group_actions[0].choices["run"].format_help()
 
 
 def test_a_core_command_still_lists_every_command_when_mistyped(tmp_path):

@@ -291,10 +291,16 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------------------------- parser
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The command-line parser: every subcommand, or for a core `command` only the core ones (the same parse).
+    """The command-line parser, built for the subcommand about to be parsed (the parse is the same).
+
+    The bench and sweep subcommands are defined by their own modules, which import numpy and the sweep stack;
+    they are imported only when needed.
 
     Args:
-        command: the subcommand about to be parsed, or None for the full parser (help, an unknown command).
+        command: None for the full parser (every module imported); a core command (``run``...) for the core
+            subcommands only; ``bench`` or ``sweep`` for the core ones plus that one; anything else (``""``
+            for no command, or a typo) for the core ones plus one-line stubs of the others, which is what the
+            top-level help and the "invalid choice" error show.
     """
     p = argparse.ArgumentParser(
         prog="auv-mujoco",
@@ -371,17 +377,24 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="print the scenario-file reference (Markdown)")
     s.set_defaults(func=cmd_scenarios)
 
-    for module in REGISTERED_COMMANDS.values():  # each module adds its own subcommand
-        if command not in CORE_COMMANDS:  # None (help), bench, sweep, or a typo that lists them all
-            importlib.import_module(module).register(sub)
+    for name, (module, help_line) in REGISTERED_COMMANDS.items():
+        if command is None or command == name:
+            importlib.import_module(module).register(sub)  # the module adds its own subcommand
+        elif command not in CORE_COMMANDS:
+            sub.add_parser(name, help=help_line, add_help=False)  # listed in help; never parsed
     return p
 
 
 CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "scenarios")
 """The subcommands defined in this module."""
 
-REGISTERED_COMMANDS = {"bench": "auv_mujoco.apps.bench", "sweep": "auv_mujoco.sweeps.campaign"}
-"""Subcommands whose module registers them; imported only when the command line may need them."""
+REGISTERED_COMMANDS = {
+    "bench": ("auv_mujoco.apps.bench", "time the closed loop per control step and compare with a bare mj_step"),
+    "sweep": ("auv_mujoco.sweeps.campaign",
+              "run a Monte Carlo campaign (a sweep file) on all local cores or a Ray cluster"),
+}
+"""Subcommands registered by their own module: name -> (module, the one-line help its register() gives;
+tests/test_fast_start.py checks that the two agree)."""
 
 
 def _command_word(argv: list[str]) -> str | None:
@@ -396,9 +409,8 @@ def _command_word(argv: list[str]) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    # A core command parses the same without the registered ones (their modules import the sweep and bench
-    # stacks), so those are added only for themselves, for the top-level help and for an unknown command.
-    parser = build_parser(_command_word(argv))
+    # build only what this command line needs (the parse is the same; see build_parser)
+    parser = build_parser(_command_word(argv) or "")
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
