@@ -108,3 +108,24 @@ def test_evaluate_all_shares_a_base_and_equals_each_trajectory_alone():
         for d in range(3):
             want = np.stack([tr.evaluate(t_s)[d] for tr in trajs], axis=-2)
             assert got[d].tobytes() == want.tobytes()
+
+
+def test_hull_distance_in_pieces_equals_one_pass():
+    """hull_distance works on a long run in pieces; the values must be those of one pass, bit for bit
+    (hull_distance_m is in trajectory.npz): random hulls, collinear and repeated vertices, NaN, points on edges."""
+    import numpy as np
+
+    from auv_mujoco.analysis import metrics
+    from auv_mujoco.analysis.metrics import _CHUNK_SAMPLES, _hull_distance
+
+    rng = np.random.default_rng(5)
+    k = 3 * _CHUNK_SAMPLES + 17
+    v = rng.normal(size=(k, 3, 2)) * 5.0
+    v[:100, 2] = v[:100, 1]  # repeated vertex
+    v[100:200, 2] = 0.5 * (v[100:200, 0] + v[100:200, 1])  # collinear
+    p = rng.normal(size=(k, 5, 2)) * 6.0
+    p[200:300, 0] = 0.5 * (v[200:300, 0] + v[200:300, 1])  # on an edge
+    p[300, 1, 0] = np.nan
+    v[301, 0, 1] = np.nan
+    got, want = metrics.hull_distance(p, v), _hull_distance(p, v)
+    assert got.shape == (k, 5) and got.tobytes() == want.tobytes()
