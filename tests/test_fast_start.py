@@ -129,3 +129,20 @@ def test_hull_distance_in_pieces_equals_one_pass():
     v[301, 0, 1] = np.nan
     got, want = metrics.hull_distance(p, v), _hull_distance(p, v)
     assert got.shape == (k, 5) and got.tobytes() == want.tobytes()
+
+
+def test_targets_in_pieces_equal_one_pass():
+    """Graph.targets works on a long run in pieces; target_eta (in trajectory.npz) must not change a bit."""
+    import numpy as np
+
+    from auv_mujoco.world.graph import _CHUNK_SAMPLES, build_graph
+
+    g = build_graph(["F1", "F2", "F3", "F4"], ["L1", "L2", "L3"],
+                    ["F1<-L1", "F2<-F1", "F2<-L2", "F3<-L3", "F3<-F2", "F4<-F3", "F4<-L1"])
+    rng = np.random.default_rng(2)
+    phi = rng.normal(size=(2 * _CHUNK_SAMPLES + 5, 3, 3)) * np.array([50.0, 50.0, 4.0])  # yaws beyond +-pi
+    got = g.targets(phi)
+    want = np.empty_like(got)
+    g._targets_into(phi, want)
+    assert got.tobytes() == want.tobytes()
+    assert got[7].tobytes() == g.targets(phi[7]).tobytes()  # and a single sample
