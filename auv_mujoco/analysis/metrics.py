@@ -249,7 +249,8 @@ def hull_polygon(vertices: np.ndarray) -> np.ndarray:
         return np.zeros((0, 2))
     if len(v) == 1:
         return np.vstack([v, v])
-    from scipy.spatial import ConvexHull, QhullError  # here: only drawing needs it, and it costs 0.2 s to import
+    # imported here: only drawing needs it, and scipy.spatial costs 0.2 s to import
+    from scipy.spatial import ConvexHull, QhullError
 
     try:
         ring = v[ConvexHull(v).vertices]

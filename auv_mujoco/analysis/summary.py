@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.analysis import metrics
-from auv_mujoco.scenario.model import CHECK_KEYS
 from auv_mujoco.loop.closed_loop import RunResult
+from auv_mujoco.scenario.model import CHECK_KEYS
 
 PACKAGES = ("auv-mujoco", "mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
 
@@ -59,7 +59,7 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
         "duration_s": sc.simulation.duration_s,
         "simulated_s": result.simulated_s,
         "steps": result.steps,
-        "samples": int(len(t)),
+        "samples": len(t),
         "wall_time_s": result.wall_time_s,
         "real_time_factor": _finite_or_none(result.real_time_factor),
         "versions": package_versions(),
