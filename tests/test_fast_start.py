@@ -146,3 +146,23 @@ def test_targets_in_pieces_equal_one_pass():
     g._targets_into(phi, want)
     assert got.tobytes() == want.tobytes()
     assert got[7].tobytes() == g.targets(phi[7]).tobytes()  # and a single sample
+
+
+@pytest.mark.parametrize("scenario", ["paper", "turning", "large", "current"])
+def test_leaders_table_in_pieces_equals_one_pass(scenario):
+    """evaluate_all does a whole run's leaders' table in pieces; phi, phi_dot, phi_ddot must be those of
+    each trajectory evaluated over the whole grid at once, bit for bit (sin, cos, atan2 run in SIMD lanes),
+    also for a grid whose length is not a multiple of the piece."""
+    import numpy as np
+
+    from auv_mujoco.scenario.io import load_scenario
+    from auv_mujoco.world.leaders import _CHUNK_SAMPLES, evaluate_all
+
+    sc = load_scenario(scenario)
+    trajs = [ld.trajectory for ld in sc.leaders]
+    for n in (sc.simulation.n_control_steps, 3 * _CHUNK_SAMPLES + 13):
+        t = np.arange(n) * sc.simulation.control_period_s
+        got = evaluate_all(trajs, t)
+        for d in range(3):
+            want = np.stack([tr.evaluate(t)[d] for tr in trajs], axis=-2)
+            assert got[d].shape == want.shape and got[d].tobytes() == want.tobytes()

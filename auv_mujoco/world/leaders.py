@@ -510,6 +510,9 @@ def make_trajectory(kind: str, params: Mapping[str, Any]) -> Trajectory:
 def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) -> Derivatives:
     """Stack several trajectories (e.g. the L leaders, in ``Graph.leader_names`` order).
 
+    A long time grid (a whole run's leaders' table) is evaluated in pieces of ``_CHUNK_SAMPLES`` times, so
+    that the temporaries stay in the cache; every operation is per time, so the values are the same.
+
     Args:
         trajectories: L trajectories.
         t_s: time in s, scalar or (K,).
@@ -518,7 +521,28 @@ def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) ->
         phi, phi_dot, phi_ddot, each (K, L, 3), or (L, 3) for a scalar time.
     """
     t, scalar = _times(t_s)
-    bases: dict[object, Derivatives] = {}  # offsets of one base (a leader formation) share its evaluation
+    if scalar or t.shape[0] <= _CHUNK_SAMPLES:
+        parts = _evaluate_each(trajectories, t)
+        if scalar:
+            parts = [tuple(o[0] for o in out) for out in parts]
+        return tuple(np.stack([p[d] for p in parts], axis=-2) for d in range(3))  # type: ignore[return-value]
+    out = tuple(np.empty((t.shape[0], len(trajectories), 3)) for _ in range(3))
+    for k in range(0, t.shape[0], _CHUNK_SAMPLES):
+        piece = slice(k, k + _CHUNK_SAMPLES)
+        for j, values in enumerate(_evaluate_each(trajectories, t[piece])):
+            for d in range(3):
+                out[d][piece, j] = values[d]
+    return out
+
+
+_CHUNK_SAMPLES = 4096
+"""evaluate_all works on this many times at a time (a multiple of every SIMD width, so that each time is computed
+by the same instructions as in one pass; half the CPU and almost none of the page faults of one pass)."""
+
+
+def _evaluate_each(trajectories: Sequence[Trajectory], t: np.ndarray) -> list[Derivatives]:
+    """Each trajectory at the times t (K,); Offset leaders of one base share its evaluation."""
+    bases: dict[object, Derivatives] = {}
     parts = []
     for traj in trajectories:
         if isinstance(traj, Offset):
@@ -529,9 +553,7 @@ def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) ->
                 key = id(traj.base)
             if key not in bases:
                 bases[key] = traj.base.evaluate(t)
-            out = traj.on_base(t, bases[key])
+            parts.append(traj.on_base(t, bases[key]))
         else:
-            out = traj.evaluate(t)
-        parts.append(tuple(o[0] for o in out) if scalar else out)
-    axis = -2
-    return tuple(np.stack([p[k] for p in parts], axis=axis) for k in range(3))  # type: ignore[return-value]
+            parts.append(traj.evaluate(t))
+    return parts
