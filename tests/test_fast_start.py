@@ -166,3 +166,19 @@ def test_leaders_table_in_pieces_equals_one_pass(scenario):
         for d in range(3):
             want = np.stack([tr.evaluate(t)[d] for tr in trajs], axis=-2)
             assert got[d].shape == want.shape and got[d].tobytes() == want.tobytes()
+
+
+def test_summary_windows_are_those_of_boolean_masks():
+    """compute_summary takes a time window as a view when it is one run of samples; the RMS values must be
+    the ones of x[mask], bit for bit, for windows at the start, in the middle, at the end, and scattered."""
+    import numpy as np
+
+    from auv_mujoco.analysis.summary import _window
+
+    rng = np.random.default_rng(8)
+    x = rng.normal(size=(5000, 5, 3)) * 100.0
+    t = np.arange(5000) * 0.01
+    for mask in (t <= 10.0, t > 10.0, (t > 3.0) & (t < 17.0), t >= 0.0, t == 20.0, rng.random(5000) < 0.5):
+        want = np.sqrt(np.mean(x[mask] ** 2))
+        got = np.sqrt(np.mean(_window(x, mask) ** 2))
+        assert got.tobytes() == want.tobytes()

@@ -83,7 +83,9 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
         return float(np.max(x[mask])) if mask.any() else None
 
     def window_rms(x: np.ndarray, mask: np.ndarray) -> float | None:
-        return float(np.sqrt(np.mean(x[mask] ** 2))) if mask.any() else None
+        if not mask.any():
+            return None
+        return float(np.sqrt(np.mean(_window(x, mask) ** 2)))
 
     out.update(
         {
@@ -104,6 +106,15 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
         }
     )
     return out
+
+
+def _window(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """x[mask] for a mask over samples; a view (no copy) when the mask is one run of samples, as a time window
+    is (the same elements in the same layout, so every reduction over it gives the same value)."""
+    idx = np.flatnonzero(mask)
+    if idx[-1] - idx[0] + 1 == idx.size:
+        return x[idx[0]:idx[-1] + 1]
+    return x[mask]
 
 
 # the summary key each check bound is compared with
