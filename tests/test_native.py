@@ -30,7 +30,7 @@ from conftest import IN_CI
 
 from auv_mujoco import native
 from auv_mujoco.errors import DivergenceError
-from auv_mujoco.loop.closed_loop import ClosedLoop, _advance_many
+from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.native import _build
 from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.params import VehicleParams
@@ -318,7 +318,7 @@ def test_disturbance_blocks_equal_step_by_step_draws():
     got = np.empty_like(want)
     i = 0
     for n in (1, 5, 63, 64, 100, 67):  # crosses block boundaries at odd places
-        _advance_many(bulk, got[i:i + n])
+        bulk.take(n, out=got[i:i + n])
         i += n
     assert np.array_equal(got, want)
     assert np.array_equal(bulk.value, one.value) and np.array_equal(bulk.advance(), one.advance())

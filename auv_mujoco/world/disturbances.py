@@ -9,6 +9,10 @@ is sampled exactly on a grid of step h (HYDRO-NOTES.md):
 with sigma the *stationary* standard deviation, so the statistics do not depend on h; x_0 is drawn from the
 stationary law. Each (vehicle, axis) has its own `np.random.Generator`, derived from the scenario seed and a
 stable key of the vehicle's *name*: adding or reordering vehicles does not change the others' disturbances.
+
+The recurrence is evaluated by :func:`ar1_filter`, vectorised over the streams, with exactly the floating-point
+operations of ``scipy.signal.lfilter([b], [1, -a], n, zi=[a y_prev])`` (which computed it before, and which
+tests/test_disturbances.py compares it with bit for bit), so that the package does not import scipy.signal.
 """
 
 from __future__ import annotations
@@ -19,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import lfilter
 
 from auv_mujoco.errors import ConfigError
 
@@ -83,6 +86,57 @@ class GaussMarkovParams:
         object.__setattr__(self, "gamma_w", _triple("disturbance.gamma_w", self.gamma_w, positive=True))
 
 
+def ar1_filter(a: np.ndarray, b: np.ndarray, noise: np.ndarray, y_prev: np.ndarray) -> np.ndarray:
+    """The AR(1) recurrence y_k = a y_{k-1} + b n_k of many streams at once, k = 0 .. T-1.
+
+    Bit for bit what ``scipy.signal.lfilter([b], [1.0, -a], noise[:, s], zi=[a * y_prev])`` returns for each
+    stream s. lfilter runs the direct form II transposed (scipy/signal/_lfilter.cc ``filt``): the coefficients
+    are padded to b = [b, 0], a = [1, -a] and divided by a[0] = 1, then per sample
+
+        y_k = z_{k-1} + b n_k,    z_k = n_k * 0 - y_k * (-a),    z_{-1} = zi = a y_prev.
+
+    Since IEEE multiplication is symmetric in sign, y_k * (-a) = -(y_k a), and (+-0) - (-w) = w for w != 0, so
+    z_k = y_k a whenever that product is not a zero and the inputs are finite: then the two-operation loop
+    below (the same roundings, in the same order) is exact. Otherwise (a zero product, where lfilter's signed
+    zero could differ, or a non-finite value) the block is recomputed with lfilter's three operations.
+
+    Args:
+        a: (S...) pole of each stream (a = exp(-gamma h)).
+        b: (S...) input gain of each stream.
+        noise: (T, S...) the input n_k.
+        y_prev: (S...) the output before the first sample, y_{-1}.
+
+    Returns:
+        (T, S...) the outputs y_0 .. y_{T-1}.
+    """
+    a, b, noise = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(noise, dtype=float)
+    z0 = a * np.asarray(y_prev, dtype=float)  # zi
+    out = b * noise  # b n_k, then y_k in place
+    z = z0.copy()
+    add, mul = np.add, np.multiply
+    for y in out:  # one step of all streams per iteration (the recurrence is sequential in time only)
+        add(y, z, y)  # y_k = z_{k-1} + b n_k
+        mul(y, a, z)  # z_k = y_k a
+    if np.isfinite(out).all() and np.isfinite(noise).all() and (out[:-1] * a).all():
+        return out
+    return _ar1_filter_lfilter_order(a, b, noise, z0)
+
+
+def _ar1_filter_lfilter_order(a: np.ndarray, b: np.ndarray, noise: np.ndarray, z0: np.ndarray) -> np.ndarray:
+    """ar1_filter with literally lfilter's operations: y = z + b0 x; z = x b1 - y a1 (b1 = 0, a1 = -a)."""
+    out = np.empty_like(noise)
+    bx = b * noise  # b0 x, per sample
+    xb1 = noise * 0.0  # x b1: a signed zero (NaN for an infinite x), which lfilter carries into z
+    a1 = -a
+    z = z0.copy()
+    ya1 = np.empty_like(z)
+    for y, bxk, xb1k in zip(out, bx, xb1, strict=True):
+        np.add(z, bxk, out=y)  # y = z + b0 x
+        np.multiply(y, a1, out=ya1)
+        np.subtract(xb1k, ya1, out=z)  # z = x b1 - y a1
+    return out
+
+
 class GaussMarkov:
     """Vectorised exact Gauss-Markov sampler for M vehicles x 3 axes, held over steps of `dt_s`.
 
@@ -127,13 +181,8 @@ class GaussMarkov:
         for i, row in enumerate(self._rngs):
             for j, rng in enumerate(row):
                 noise[:, i, j] = rng.standard_normal(self._block)
-        dev = self._dev  # the deviation is the state, so blocks chain exactly (x - mean would round)
-        out = np.empty_like(noise)
-        for i in range(n):
-            for j in range(3):
-                a, b = self.a[i, j], self.b[i, j]
-                # y_k = a y_{k-1} + b n_k, with y_{-1} = current deviation (zi = a * y_{-1})
-                out[:, i, j], _ = lfilter([b], [1.0, -a], noise[:, i, j], zi=[a * dev[i, j]])
+        # the deviation is the state, so blocks chain exactly (x - mean would round)
+        out = ar1_filter(self.a, self.b, noise, self._dev)
         self._dev_buf = out
         self._buf = out + self.mean
         self._k = 0
@@ -152,6 +201,37 @@ class GaussMarkov:
         self._k += 1
         return self._x
 
+    def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The next n_steps values of tau_w at once, (n_steps, M, 3), copied out of the pre-drawn blocks.
+
+        Same values, and the generator left in the same state (``value`` is the last of them), as n_steps
+        calls of :meth:`advance`; ``take(0)`` changes nothing.
+
+        Args:
+            n_steps: number of steps to move on (>= 0).
+            out: optional (n_steps, M, 3) float array to write into (returned).
+        """
+        n = int(n_steps)
+        if n < 0:
+            raise ValueError(f"GaussMarkov.take: n_steps must be >= 0, got {n_steps!r}")
+        shape = (n, *self._x.shape)
+        if out is None:
+            out = np.empty(shape)
+        elif out.shape != shape:
+            raise ValueError(f"GaussMarkov.take: out must have shape {shape}, got {out.shape}")
+        i = 0
+        while i < n:
+            if self._k >= self._block:
+                self._refill()
+            m = min(n - i, self._block - self._k)
+            out[i:i + m] = self._buf[self._k:self._k + m]
+            self._k += m
+            i += m
+            self._dev = self._dev_buf[self._k - 1]  # the state the next refill starts from
+        if n:
+            self._x = self._buf[self._k - 1].copy()
+        return out
+
 
 class NoDisturbance:
     """tau_w = 0 (a disturbance that is switched off)."""
@@ -165,3 +245,13 @@ class NoDisturbance:
 
     def advance(self) -> np.ndarray:
         return self._x
+
+    def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
+        """n_steps zeros (n_steps, M, 3), as GaussMarkov.take."""
+        shape = (int(n_steps), *self._x.shape)
+        if out is None:
+            return np.zeros(shape)
+        if out.shape != shape:
+            raise ValueError(f"NoDisturbance.take: out must have shape {shape}, got {out.shape}")
+        out[...] = 0.0
+        return out

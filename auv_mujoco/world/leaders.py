@@ -27,7 +27,6 @@ from numbers import Real
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
@@ -319,7 +318,7 @@ class WaypointSpline(_PlanarPath):
             "unit": "rad",
         },
     )
-    _spline: CubicSpline = field(init=False, repr=False)
+    _spline: Any = field(init=False, repr=False)  # scipy.interpolate.CubicSpline, imported when first needed
 
     MIN_SPEED_M_S = 1e-3
     """Smallest speed, m/s, for which the path heading is accepted."""
@@ -357,6 +356,8 @@ class WaypointSpline(_PlanarPath):
         heading = _heading("spline", self.heading)
         wp.flags.writeable = False
         ts.flags.writeable = False
+        from scipy.interpolate import CubicSpline  # here, so that a run without splines does not import it
+
         spline = CubicSpline(ts, wp, axis=0, bc_type="natural")
         object.__setattr__(self, "waypoints", wp)
         object.__setattr__(self, "times_s", ts)
@@ -474,7 +475,17 @@ class Offset(Trajectory):
         return o0 + delta * shape, delta * shape_dot, delta * shape_ddot
 
     def _evaluate(self, t: np.ndarray) -> Derivatives:
-        phi_b, dphi_b, ddphi_b = self.base._evaluate(t)
+        return self.on_base(t, self.base.evaluate(t))
+
+    def on_base(self, t: np.ndarray, base: Derivatives) -> Derivatives:
+        """phi, phi_dot, phi_ddot, each (K, 3), from the base's own values at the same times.
+
+        Args:
+            t: (K,) times, s.
+            base: ``self.base.evaluate(t)`` (not modified), which several offsets of one base can share
+                (:func:`evaluate_all` evaluates each distinct base once).
+        """
+        phi_b, dphi_b, ddphi_b = base
         psi, r, r_dot = phi_b[:, 2], dphi_b[:, 2:3], ddphi_b[:, 2:3]
         o, o_dot, o_ddot = self.offset(t)
         c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
@@ -553,6 +564,9 @@ def make_trajectory(kind: str, params: Mapping[str, Any]) -> Trajectory:
 def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) -> Derivatives:
     """Stack several trajectories (e.g. the L leaders, in ``Graph.leader_names`` order).
 
+    A long time grid (a whole run's leaders' table) is evaluated in pieces of ``_CHUNK_SAMPLES`` times, so
+    that the temporaries stay in the cache; every operation is per time, so the values are the same.
+
     Args:
         trajectories: L trajectories.
         t_s: time in s, scalar or (K,).
@@ -560,6 +574,40 @@ def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) ->
     Returns:
         phi, phi_dot, phi_ddot, each (K, L, 3), or (L, 3) for a scalar time.
     """
-    parts = [traj.evaluate(t_s) for traj in trajectories]
-    axis = -2
-    return tuple(np.stack([p[k] for p in parts], axis=axis) for k in range(3))  # type: ignore[return-value]
+    t, scalar = _times(t_s)
+    if scalar or t.shape[0] <= _CHUNK_SAMPLES:
+        parts = _evaluate_each(trajectories, t)
+        if scalar:
+            parts = [tuple(o[0] for o in out) for out in parts]
+        return tuple(np.stack([p[d] for p in parts], axis=-2) for d in range(3))  # type: ignore[return-value]
+    out = tuple(np.empty((t.shape[0], len(trajectories), 3)) for _ in range(3))
+    for k in range(0, t.shape[0], _CHUNK_SAMPLES):
+        piece = slice(k, k + _CHUNK_SAMPLES)
+        for j, values in enumerate(_evaluate_each(trajectories, t[piece])):
+            for d in range(3):
+                out[d][piece, j] = values[d]
+    return out
+
+
+_CHUNK_SAMPLES = 4096
+"""evaluate_all works on this many times at a time (a multiple of every SIMD width, so that each time is computed
+by the same instructions as in one pass; half the CPU and almost none of the page faults of one pass)."""
+
+
+def _evaluate_each(trajectories: Sequence[Trajectory], t: np.ndarray) -> list[Derivatives]:
+    """Each trajectory at the times t (K,); Offset leaders of one base share its evaluation."""
+    bases: dict[object, Derivatives] = {}
+    parts = []
+    for traj in trajectories:
+        if isinstance(traj, Offset):
+            try:
+                key: object = traj.base
+                hash(key)
+            except TypeError:  # an unhashable custom base: shared only with itself
+                key = id(traj.base)
+            if key not in bases:
+                bases[key] = traj.base.evaluate(t)
+            parts.append(traj.on_base(t, bases[key]))
+        else:
+            parts.append(traj.evaluate(t))
+    return parts
