@@ -1,8 +1,10 @@
 """The `auv-mujoco` command line. Turns the library's exceptions into one line and an exit code.
 
-Exit codes: 0 success, 1 a check failed, 2 bad input, 3 the simulation diverged (what was recorded up to
-then is written), 4 an internal error (a bug: please report it with --debug output), 130 interrupted (Ctrl-C;
-what was recorded is written).
+Exit codes: 0 success, 1 a check failed, 2 bad input (also: --out in use by another run, holding an earlier
+run without --overwrite, or not writable; a run that would not fit in memory), 3 the simulation diverged (what
+was recorded up to then is written), 4 an internal error (a bug: please report it with --debug output),
+128 + N stopped by signal N: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (what was simulated is written, status
+"interrupted"). The run directory is written as a whole (docs/run-directory.md).
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ def _load(args: argparse.Namespace):
 
 
 def _default_out(scenario, suffix: str) -> Path:
-    return Path("runs") / f"{scenario.name}-{suffix}"
+    from auv_mujoco.sinks.run_dir import safe_name
+
+    return Path("runs") / f"{safe_name(scenario.name)}-{suffix}"
 
 
 def _say(args: argparse.Namespace, text: str = "") -> None:
@@ -88,45 +92,31 @@ def summary_table(summaries: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rrd: Path | None, spawn: bool,
-                        label: str):
-    """Run one scenario, write its run directory (and recording); returns (result, summary, sink)."""
-    from auv_mujoco.sinks.run_dir import write_run_dir
-    from auv_mujoco.scenario.io import dump_scenario
-    from auv_mujoco.loop.closed_loop import ClosedLoop
-    from auv_mujoco.analysis.summary import compute_summary
+def _simulate_and_write(args: argparse.Namespace, scenario, dest: Path, *, stage, guard, rrd: Path | None,
+                        spawn: bool, label: str, on_summary=None):
+    """Run one scenario and write its files into ``dest`` (inside the staging folder ``stage``).
 
-    loop = ClosedLoop(scenario)
-    toml_text = dump_scenario(scenario)
-    observers = []
-    sink = None
-    if spawn:  # a live viewer: the sink streams while the run goes on
-        from auv_mujoco.sinks.rerun_sink import RerunSink
+    ``on_summary(result, summary, sink)`` runs before the recording is closed (the check events). Returns
+    (result, summary); the caller commits the stage.
+    """
+    from auv_mujoco.apps.execute import simulate_into
 
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=True, scenario_text=toml_text)
-        if sink.viewer_message and not getattr(args, "quiet", False):
-            print(f"auv-mujoco: {sink.viewer_message}", file=sys.stderr)
-        observers.append(sink)
-    result = loop.run(progress=_progress(args, scenario, label), observers=observers)
-    if rrd is not None and sink is None:
-        # a file-only recording is written in one batch after the run (cheaper than streaming it), also
-        # after a divergence or Ctrl-C
-        from auv_mujoco.sinks.rerun_sink import RerunSink
-
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, scenario_text=toml_text)
-        sink.finish(result)
-    summary = compute_summary(result)
-    write_run_dir(result, out_dir, summary=summary, scenario_toml=toml_text)
-    return result, summary, sink
+    return simulate_into(scenario, dest, stage=stage, guard=guard, rrd=rrd, spawn=spawn,
+                         progress=_progress(args, scenario, label), quiet=getattr(args, "quiet", False),
+                         on_summary=on_summary)
 
 
-def _status_exit(result) -> int | None:
+def _status_exit(result, guard=None) -> int | None:
+    from auv_mujoco.scenario.limits import terminal_safe
+
     if result.status == "diverged":
-        print(f"auv-mujoco: {result.error} (recorded data kept)", file=sys.stderr)
+        print(f"auv-mujoco: {terminal_safe(str(result.error))} (recorded data kept)", file=sys.stderr)
         return EXIT_DIVERGED
     if result.status == "interrupted":
         print(f"auv-mujoco: {result.error} (recorded data kept)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        from auv_mujoco.apps.signals import exit_code
+
+        return exit_code(guard.signum) if guard is not None and guard.signum is not None else EXIT_INTERRUPTED
     return None
 
 
@@ -136,24 +126,44 @@ def _rrd_path(args: argparse.Namespace, out_dir: Path) -> Path | None:
     return Path(args.rrd) if getattr(args, "rrd", None) else out_dir / "recording.rrd"
 
 
+def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None):
+    """Checks before simulating (exit 2 at once): memory, --rrd, --junit, then the locked staging folder."""
+    from auv_mujoco.loop.budget import check_run
+    from auv_mujoco.sinks.run_dir import StagedRun, check_writable_file
+
+    check_run(scenario, recording=rrd is not None)
+    overwrite = getattr(args, "overwrite", False)
+    if rrd is not None and getattr(args, "rrd", None):
+        check_writable_file(rrd, "--rrd", overwrite=overwrite)
+    if getattr(args, "junit", None):
+        check_writable_file(Path(args.junit), "--junit")
+    return StagedRun(out_dir, overwrite=overwrite)
+
+
 # ----------------------------------------------------------------------------------------------- commands
 def cmd_run(args: argparse.Namespace) -> int:
-    scenario = _load(args)
-    out_dir = Path(args.out) if args.out else _default_out(scenario, scenario.controller.kind)
-    _say(args, f"running {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} s, "
-               f"seed {scenario.simulation.seed}) -> {out_dir}")
-    result, summary, sink = _simulate_and_write(
-        args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=args.spawn, label=scenario.controller.kind)
-    if sink is not None:
-        sink.close()
-    code = _status_exit(result)
-    _say(args, summary_table({scenario.controller.kind: summary}))
-    _say(args, f"wrote {out_dir}/")
+    from auv_mujoco.apps.signals import SignalGuard
+
+    with SignalGuard() as guard:
+        scenario = _load(args)
+        out_dir = Path(args.out) if args.out else _default_out(scenario, scenario.controller.kind)
+        rrd = _rrd_path(args, out_dir)
+        with _prepare(args, scenario, out_dir, rrd) as stage:
+            _say(args, f"running {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} "
+                       f"s, seed {scenario.simulation.seed}) -> {out_dir}")
+            result, summary = _simulate_and_write(args, scenario, stage.path, stage=stage, guard=guard, rrd=rrd,
+                                                  spawn=args.spawn, label=scenario.controller.kind)
+            stage.commit()
+        code = _status_exit(result, guard)
+        _say(args, summary_table({scenario.controller.kind: summary}))
+        _say(args, f"wrote {out_dir}/")
     return EXIT_OK if code is None else code
 
 
 def _junit(path: Path, scenario, results, summary: dict[str, Any]) -> None:
     import xml.etree.ElementTree as ET
+
+    from auv_mujoco.sinks.run_dir import write_file_atomic
 
     suite = ET.Element("testsuite", name=f"auv-mujoco check {scenario.name}", tests=str(len(results)),
                        failures=str(sum(not r.passed for r in results)), time=f"{summary.get('wall_time_s', 0):.3f}")
@@ -165,67 +175,97 @@ def _junit(path: Path, scenario, results, summary: dict[str, Any]) -> None:
         out = ET.SubElement(case, "system-out")
         out.text = r.line()
     path.parent.mkdir(parents=True, exist_ok=True)
-    ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
+    write_file_atomic(path, ET.tostring(suite, encoding="unicode", xml_declaration=True))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     from auv_mujoco.analysis.summary import evaluate_checks
+    from auv_mujoco.apps.signals import SignalGuard
 
-    scenario = _load(args)
-    if not scenario.checks:
-        raise UsageError(f"{scenario.source or scenario.name}: checks: the scenario has no [checks] bounds")
-    out_dir = Path(args.out) if args.out else _default_out(scenario, "check")
-    _say(args, f"checking {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} s, "
-               f"seed {scenario.simulation.seed}) -> {out_dir}")
-    result, summary, sink = _simulate_and_write(
-        args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=False, label="check")
-    checks = evaluate_checks(summary, scenario.checks)
-    if sink is not None:
+    with SignalGuard() as guard:
+        scenario = _load(args)
+        if not scenario.checks:
+            raise UsageError(f"{scenario.source or scenario.name}: checks: the scenario has no [checks] bounds")
+        out_dir = Path(args.out) if args.out else _default_out(scenario, "check")
+        rrd = _rrd_path(args, out_dir)
+        checks: list = []
+
+        def on_summary(result, summary, sink):
+            checks.extend(evaluate_checks(summary, scenario.checks))
+            if sink is not None:
+                for c in checks:
+                    sink.event(result.simulated_s, c.line(), "INFO" if c.passed else "ERROR")
+
+        with _prepare(args, scenario, out_dir, rrd) as stage:
+            _say(args, f"checking {scenario.name} ({scenario.controller.kind}, "
+                       f"{scenario.simulation.duration_s:g} s, seed {scenario.simulation.seed}) -> {out_dir}")
+            result, summary = _simulate_and_write(args, scenario, stage.path, stage=stage, guard=guard, rrd=rrd,
+                                                  spawn=False, label="check", on_summary=on_summary)
+            stage.commit()
         for c in checks:
-            sink.event(result.simulated_s, c.line(), "INFO" if c.passed else "ERROR")
-        sink.close()
-    for c in checks:
-        print(c.line())
-    if args.junit:
-        _junit(Path(args.junit), scenario, checks, summary)
-    code = _status_exit(result)
-    if code is not None:
-        return code
-    failed = [c for c in checks if not c.passed]
-    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
-    return EXIT_CHECK_FAILED if failed else EXIT_OK
+            print(c.line())
+        code = _status_exit(result, guard)
+        failed = [c for c in checks if not c.passed]
+        if code is None:
+            print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
+            code = EXIT_CHECK_FAILED if failed else EXIT_OK
+        if args.junit:
+            try:
+                _junit(Path(args.junit), scenario, checks, summary)
+            except OSError as e:  # checked before the run; the disk may have changed since: keep the verdict
+                print(f"auv-mujoco: error: --junit {args.junit}: cannot write: {e.strerror}", file=sys.stderr)
+                return code if code != EXIT_OK else EXIT_BAD_INPUT
+    return code
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from auv_mujoco.sinks.run_dir import write_json
+    from auv_mujoco.apps.signals import SignalGuard
+    from auv_mujoco.loop.budget import check_run
+    from auv_mujoco.sinks.run_dir import StagedRun, write_json
 
-    base = _load(args)
-    out_dir = Path(args.out) if args.out else _default_out(base, "compare")
-    results, summaries = {}, {}
-    worst = None
-    for kind in ("ndsc", "pndsc"):
-        sc = base.with_overrides(controller=kind)
-        _say(args, f"running {sc.name} with {kind} ({sc.simulation.duration_s:g} s, seed {sc.simulation.seed})")
-        rrd = None if args.no_rrd else out_dir / kind / "recording.rrd"
-        result, summary, sink = _simulate_and_write(args, sc, out_dir / kind, rrd=rrd, spawn=False, label=kind)
-        if sink is not None:
-            sink.close()
-        results[kind], summaries[kind] = result, summary
-        worst = worst or _status_exit(result)
-    ratios = {}
-    for key in ("tau_peak_N", "tau_l2", "w_hat_dot_l2", "f_rms_error_transient", "settle_time_s"):
-        a, b = summaries["pndsc"].get(key), summaries["ndsc"].get(key)
-        ratios[key] = (a / b) if (a is not None and b) else None
-    write_json(out_dir / "comparison.json", {"pndsc": summaries["pndsc"], "ndsc": summaries["ndsc"],
-                                            "ratio_pndsc_over_ndsc": ratios})
-    figs = []
-    if not args.no_figures and all(r.arrays["t_s"].size > 1 for r in results.values()):
-        from auv_mujoco.sinks.figures import compare_figures
+    with SignalGuard() as guard:
+        base = _load(args)
+        out_dir = Path(args.out) if args.out else _default_out(base, "compare")
+        results, summaries = {}, {}
+        worst = None
+        for kind in ("ndsc", "pndsc"):
+            check_run(base.with_overrides(controller=kind), recording=not args.no_rrd)
+        with StagedRun(out_dir, overwrite=args.overwrite) as stage:
+            for kind in ("ndsc", "pndsc"):
+                if guard.stopped:
+                    break
+                sc = base.with_overrides(controller=kind)
+                _say(args, f"running {sc.name} with {kind} ({sc.simulation.duration_s:g} s, seed {sc.simulation.seed})")
+                dest = stage.path / kind
+                rrd = None if args.no_rrd else dest / "recording.rrd"
+                result, summary = _simulate_and_write(args, sc, dest, stage=stage, guard=guard, rrd=rrd,
+                                                      spawn=False, label=kind)
+                results[kind], summaries[kind] = result, summary
+                worst = worst or _status_exit(result, guard)
+            ratios = {}
+            figs = []
+            if len(summaries) == 2:
+                for key in ("tau_peak_N", "tau_l2", "w_hat_dot_l2", "f_rms_error_transient", "settle_time_s"):
+                    a, b = summaries["pndsc"].get(key), summaries["ndsc"].get(key)
+                    ratios[key] = (a / b) if (a is not None and b) else None
+                write_json(stage.path / "comparison.json", {"pndsc": summaries["pndsc"], "ndsc": summaries["ndsc"],
+                                                           "ratio_pndsc_over_ndsc": ratios})
+                if not args.no_figures and not guard.stopped and all(r.arrays["t_s"].size > 1
+                                                                     for r in results.values()):
+                    from auv_mujoco.sinks.figures import compare_figures
 
-        figs = compare_figures(results, out_dir)
-    _say(args, summary_table(summaries))
-    _say(args, "ratio PNDSC / NDSC: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ratios.items()))
-    _say(args, f"wrote {out_dir}/comparison.json" + (f" and {len(figs)} figures" if figs else ""))
+                    figs = compare_figures(results, stage.path)
+                    figs = [out_dir / Path(f).name for f in figs]
+            stage.commit()
+        if guard.stopped and worst is None:
+            from auv_mujoco.apps.signals import exit_code
+
+            print(f"auv-mujoco: interrupted by {guard.describe()} (recorded data kept)", file=sys.stderr)
+            worst = exit_code(guard.signum)
+        _say(args, summary_table(summaries))
+        if ratios:
+            _say(args, "ratio PNDSC / NDSC: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ratios.items()))
+            _say(args, f"wrote {out_dir}/comparison.json" + (f" and {len(figs)} figures" if figs else ""))
     return EXIT_OK if worst is None else worst
 
 
@@ -294,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-mujoco",
         description="MuJoCo testbed for containment control of networked AUVs (Peng et al. 2015, PNDSC).",
-        epilog="Exit codes: 0 ok, 1 a check failed, 2 bad input, 3 simulation diverged, 130 interrupted. "
+        epilog="Exit codes: 0 ok, 1 a check failed (or no run of a sweep succeeded), 2 bad input, 3 simulation "
+               "diverged, 4 internal error, 128+N stopped by signal N (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP). "
                "SCENARIO is a path to a .toml file or the name of a shipped scenario (see 'auv-mujoco scenarios').",
     )
     p.add_argument("--debug", action="store_true", help="show the full traceback of errors")
@@ -312,6 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--seed", type=int, metavar="N", help="override simulation.seed")
         sp.add_argument("--every", type=int, metavar="N", help="override logging.every (keep 1 control step in N)")
         sp.add_argument("--out", metavar="DIR", help="run directory (default: runs/<scenario>-<what>)")
+        sp.add_argument("--overwrite", action="store_true",
+                        help="replace an earlier run in DIR (kept until the new run is complete)")
         sp.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
     def rrd_options(sp):
@@ -378,13 +421,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_BAD_INPUT
     from auv_mujoco.errors import ConfigError
+    from auv_mujoco.scenario.limits import terminal_safe
 
     try:
         return args.func(args)
     except (ConfigError, UsageError) as e:
         if args.debug:
             raise
-        print(f"auv-mujoco: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        line = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"auv-mujoco: error: {terminal_safe(line)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("auv-mujoco: interrupted", file=sys.stderr)
@@ -394,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # a bug, not a user mistake
         if args.debug:
             raise
-        print(f"auv-mujoco: internal error: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''} "
+        print(f"auv-mujoco: internal error: {type(e).__name__}: "
+              f"{terminal_safe(str(e).splitlines()[0]) if str(e) else ''} "
               "(run with --debug for the traceback)", file=sys.stderr)
         return EXIT_INTERNAL
 

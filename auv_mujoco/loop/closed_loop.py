@@ -27,6 +27,7 @@ from controllers.gains import GainError
 from controllers.messages import Messages
 
 from auv_mujoco import native
+from auv_mujoco.loop import budget
 from auv_mujoco.world.currents import Current
 from auv_mujoco.world.disturbances import GaussMarkov
 from auv_mujoco.errors import ConfigError, DivergenceError
@@ -102,6 +103,7 @@ class ClosedLoop:
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = sc = scenario
         sim = sc.simulation
+        budget.check_run(sc)  # refuse what cannot fit in memory before allocating it (exit 2)
         self.graph = build_graph(sc.follower_names, sc.leader_names, sc.edges)
         params = [f.vehicle for f in sc.followers]
         self.scene = build_scene(sc.follower_names, sc.leader_names, params, timestep_s=sim.timestep_s,

@@ -50,6 +50,7 @@ from auv_mujoco.errors import ConfigError
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.resources import find_shipped, shipped
+from auv_mujoco.scenario import limits
 from auv_mujoco.validation import Issue as _Issue
 from auv_mujoco.validation import as_string as _str
 from auv_mujoco.validation import as_table as _table
@@ -141,7 +142,7 @@ def load_scenario(source: str | Path) -> Scenario:
 def loads_scenario(text: str, *, source: str = "<string>") -> Scenario:
     """Parse TOML text and validate it (``source`` names it in error messages)."""
     try:
-        data = tomllib.loads(text)
+        data = limits.parse_toml(text, source)
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
@@ -157,6 +158,7 @@ def loads_scenario(text: str, *, source: str = "<string>") -> Scenario:
 
 def parse_scenario(data: Mapping[str, Any], *, source: str = "<string>") -> Scenario:
     """Validate a scenario given as the dict ``tomllib`` returns (``source`` names it in error messages)."""
+    limits.check_document(data, source)  # depth, sizes, magnitudes, control characters (exit 2)
     try:
         return _parse(data, source)
     except _Issue as issue:

@@ -4,18 +4,31 @@
     metrics.json     compute_summary(result)
     scenario.toml    the fully resolved scenario that reproduces the run
     recording.rrd    the Rerun recording (written by auv_mujoco.sinks.rerun_sink)
+    warnings.txt     numerical warnings of the run, if any (a diverging run's details)
+
+How a run directory is written as a whole (lock, staging folder, swap) is :class:`StagedRun`; the policy is in
+docs/run-directory.md.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
+import os
+import re
+import shutil
+import sys
+import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from auv_mujoco.loop.closed_loop import RunResult
+from auv_mujoco.errors import ConfigError
+
+if TYPE_CHECKING:
+    from auv_mujoco.loop.closed_loop import RunResult
 
 TRAJECTORY_KEYS = (
     "t_s", "eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "w_hat_dot_norm", "leaders_eta",
@@ -62,3 +75,257 @@ def write_run_dir(result: RunResult, out_dir: Path, *, summary: dict[str, Any], 
     write_trajectory(result, out_dir / "trajectory.npz")
     write_json(out_dir / "metrics.json", summary)
     return out_dir
+
+
+# ---------------------------------------------------------------------------------------------- whole runs
+INCOMPLETE = "INCOMPLETE"
+"""The marker file of a folder being written (or left behind by a writer that died)."""
+
+RUN_FILES = ("metrics.json", "trajectory.npz", "scenario.toml", "recording.rrd", "comparison.json", INCOMPLETE)
+"""A folder holding any of these is a run directory (an earlier run, complete or not)."""
+
+_RENAME_EXCHANGE = 2  # linux/fs.h
+_AT_FDCWD = -100
+
+
+def safe_name(name: str) -> str:
+    """``name`` as one file-name component: letters, digits, '.', '_', '-' only, no leading dot.
+
+    A scenario named ``../../x`` or ``/etc/x`` or holding control characters gives ``x`` or ``etc_x``: the
+    default run directory ``runs/<name>-<what>`` can never leave ``runs/``.
+    """
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._-")
+    return safe[:100] or "scenario"
+
+
+def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` is a folder holding a run (complete or not)."""
+    return path.is_dir() and any((path / f).exists() for f in RUN_FILES)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2 RENAME_EXCHANGE); False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _fsync_tree(path: Path) -> None:
+    for p in sorted(path.rglob("*")):
+        if p.is_file():
+            with open(p, "rb") as f:
+                os.fsync(f.fileno())
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _earlier(path: Path) -> str:
+    """What an earlier run directory holds, for a message."""
+    if (path / INCOMPLETE).exists():
+        return "an incomplete run"
+    try:
+        m = json.loads((path / "metrics.json").read_text())
+        return f"an earlier run (status {m.get('status')}, seed {m.get('seed')})"
+    except (OSError, ValueError, AttributeError):
+        return "an earlier run"
+
+
+class StagedRun:
+    """A run directory written whole: files go to a sibling staging folder that replaces ``out`` at commit.
+
+    Layout while a run goes on (``out = runs/paper-pndsc``)::
+
+        runs/.paper-pndsc.lock              flock held by the writer (a second writer is refused)
+        runs/paper-pndsc.incomplete-<pid>/  the new run, with an INCOMPLETE file saying who writes it and why
+                                            it would stay incomplete
+        runs/paper-pndsc/                   the earlier run (if any), untouched until the commit
+
+    ``commit()`` removes the marker, syncs the files and swaps the staging folder into place in one
+    ``renameat2(RENAME_EXCHANGE)`` (two renames where the system lacks it), then deletes the earlier run.
+    A crash at any moment leaves the earlier complete run, the new complete run, or the staging folder,
+    named ``.incomplete-<pid>`` and holding its INCOMPLETE note. Use as a context manager: leaving it
+    without commit() removes the staging folder when nothing was simulated (``keep`` false), else keeps it
+    and writes the reason into INCOMPLETE.
+    """
+
+    def __init__(self, out: Path, *, overwrite: bool = False, option: str = "--out") -> None:
+        self.out = out = Path(out)
+        self.option = option
+        self.committed = False
+        self.keep = False
+        """Set once there is something worth keeping (the simulation ran): a failure then keeps the folder."""
+        self._extra: list[tuple[Path, Path]] = []
+        self._lock_file = None
+        where = f"{option} {out}"
+        for parent in [out, *out.parents]:
+            if parent.exists() and not parent.is_dir():
+                raise ConfigError(f"{where}: {parent} is a file, not a folder")
+            if parent.exists():
+                break
+        name = out.name
+        if name in ("", ".", ".."):
+            raise ConfigError(f"{where}: name a folder of its own (not {str(out)!r})")
+        parent = out.parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"{where}: cannot create {parent}: {e.strerror}") from None
+        self._lock(parent / f".{name}.lock")
+        try:
+            if out.exists():
+                if any(out.iterdir()):
+                    if not is_run_dir(out):
+                        raise ConfigError(f"{where}: the folder exists and holds files that are not a run; "
+                                          "choose another folder")
+                    if not overwrite:
+                        raise ConfigError(f"{where}: holds {_earlier(out)}; pass --overwrite to replace it "
+                                          "(it is kept until the new run is complete), or choose another folder")
+                if not os.access(out, os.W_OK | os.X_OK):
+                    raise ConfigError(f"{where}: the folder is not writable")
+            self.path = parent / f"{name}.incomplete-{os.getpid()}"
+            try:
+                if self.path.exists():
+                    shutil.rmtree(self.path)
+                self.path.mkdir()
+                self._note("is being written")
+            except OSError as e:
+                raise ConfigError(f"{where}: cannot write in {parent}: {e.strerror}") from None
+        except BaseException:
+            self._unlock()
+            raise
+
+    # ------------------------------------------------------------------ lock
+    def _lock(self, path: Path) -> None:
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return
+        try:
+            f = open(path, "a+")  # noqa: SIM115  (held until commit or failure)
+        except OSError as e:
+            raise ConfigError(f"{self.option} {self.out}: cannot write in {path.parent}: {e.strerror}") from None
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            who = f.read().strip()
+            f.close()
+            raise ConfigError(f"{self.option} {self.out}: another run is writing this folder"
+                              + (f" ({who})" if who else "") + "; wait for it or choose another folder") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}\n")
+        f.flush()
+        self._lock_file = f
+
+    def _unlock(self) -> None:
+        if self._lock_file is not None:
+            self._lock_file.close()  # closing releases the flock; the empty lock file stays (harmless)
+            self._lock_file = None
+
+    # ------------------------------------------------------------------ writing
+    def _note(self, what: str) -> None:
+        (self.path / INCOMPLETE).write_text(
+            f"This folder is incomplete: auv-mujoco (pid {os.getpid()}, started "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S %z')}) {what}.\n"
+            f"It was to become {self.out}. If no auv-mujoco process {os.getpid()} is running, it died (killed, "
+            "out of memory or disk) before the run was complete; what it wrote is kept here, and the folder may "
+            "be deleted.\n"
+        )
+
+    def file(self, final: Path) -> Path:
+        """Where to write a file that belongs outside the run directory (--rrd PATH); moved at commit."""
+        final = Path(final)
+        tmp = final.parent / f".{final.name}.incomplete-{os.getpid()}"
+        self._extra.append((tmp, final))
+        return tmp
+
+    def commit(self) -> Path:
+        """Put the staged run in place of ``out`` (see the class); returns ``out``."""
+        (self.path / INCOMPLETE).unlink()
+        _fsync_tree(self.path)
+        out, parent = self.out, self.out.parent
+        old = parent / f".{out.name}.replaced-{os.getpid()}"
+        if out.exists():
+            if _exchange(self.path, out):
+                self.path.rename(old)
+            else:
+                out.rename(old)
+                self.path.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            self.path.rename(out)
+        for tmp, final in self._extra:
+            if tmp.exists():
+                os.replace(tmp, final)
+        self.committed = True
+        self._unlock()
+        return out
+
+    def __enter__(self) -> StagedRun:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if not self.committed:
+                if self.keep and self.path.exists():
+                    why = "stopped" if exc is None else f"stopped by {type(exc).__name__}: {str(exc)[:300]}"
+                    try:
+                        self._note(why)
+                    except OSError:
+                        pass
+                else:
+                    shutil.rmtree(self.path, ignore_errors=True)
+                    for tmp, _ in self._extra:
+                        tmp.unlink(missing_ok=True)
+        finally:
+            self._unlock()
+
+
+def check_writable_file(path: Path, option: str, *, overwrite: bool = True) -> None:
+    """Refuse (ConfigError) a file path that cannot be created or written: ``option`` names it."""
+    path = Path(path)
+    where = f"{option} {path}"
+    if path.is_dir():
+        raise ConfigError(f"{where}: is a folder, not a file")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ConfigError(f"{where}: {parent} is a file, not a folder")
+        if parent.exists():
+            break
+    if path.exists() and not overwrite:
+        raise ConfigError(f"{where}: the file exists; pass --overwrite to replace it, or choose another path")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe = path.parent / f".{path.name}.probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        if path.exists():
+            with open(path, "ab"):
+                pass
+    except OSError as e:
+        raise ConfigError(f"{where}: cannot write: {e.strerror}") from None
+
+
+def write_file_atomic(path: Path, text: str) -> None:
+    """Write ``text`` beside ``path`` and rename it into place (a reader sees the old file or the new)."""
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.incomplete-{os.getpid()}"
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)

@@ -56,6 +56,7 @@ from typing import Any
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.resources import find_shipped, scenarios_dir, shipped
+from auv_mujoco.scenario import limits
 from auv_mujoco.validation import Issue as _Issue
 from auv_mujoco.validation import as_string as _str
 from auv_mujoco.validation import as_table as _table
@@ -477,9 +478,10 @@ def loads_sweep(
 ) -> Sweep:
     """Parse and validate sweep TOML text; ``folder`` is where a relative ``base`` path is looked up."""
     try:
-        data = tomllib.loads(text)
+        data = limits.parse_toml(text, source)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(_one_line(f"{source}: TOML syntax error: {exc}")) from None
+    limits.check_document(data, source)  # depth, sizes, magnitudes, control characters (exit 2)
     try:
         return _parse(data, source, folder or Path.cwd(), default_name)
     except _Issue as issue:
@@ -504,7 +506,7 @@ def _base(value: Any, folder: Path) -> tuple[dict[str, Any], str]:
             f"(shipped: {', '.join(shipped) if shipped else 'none'})",
         )
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = limits.parse_toml(path.read_text(encoding="utf-8"), label)
     except tomllib.TOMLDecodeError as exc:
         raise _Issue("sweep.base", _one_line(f"{label}: TOML syntax error: {exc}")) from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -1,0 +1,88 @@
+"""Ctrl-C, SIGTERM and SIGHUP stop a run cleanly: what was simulated is written, marked ``interrupted``.
+
+While a :class:`SignalGuard` is installed, the three signals do not kill the process: the handler only notes
+the first one. The closed loop learns of it through :meth:`SignalGuard.observer` (an observer updated at every
+block of control steps, which raises KeyboardInterrupt inside the loop, where it becomes status
+``interrupted``); whatever comes after the loop (the recording, the files, the rename) runs to its end, and the
+command then exits with ``128 + signal number`` (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP). A third signal ends the
+process at once (exit 128 + signum), leaving the staging folder marked INCOMPLETE: the way out of a write that
+hangs (a full network disk).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from typing import Any
+
+SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
+HARD_STOP_AFTER = 3
+"""The signal that ends the process at once (counting from the first)."""
+
+
+def exit_code(signum: int) -> int:
+    """The exit code of a command stopped by signal ``signum``: 128 + signum (the shell's convention)."""
+    return 128 + int(signum)
+
+
+def signal_name(signum: int) -> str:
+    try:
+        return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class _StopObserver:
+    """An Observer (auv_mujoco.loop.closed_loop) that stops the loop once a signal has been noted."""
+
+    interval_s = 0.0
+
+    def __init__(self, guard: SignalGuard) -> None:
+        self.guard = guard
+
+    def update(self, arrays: Any, n_recorded: int) -> None:
+        if self.guard.signum is not None:
+            raise KeyboardInterrupt
+
+    def finish(self, result: Any) -> None:
+        pass
+
+
+class SignalGuard:
+    """Note SIGINT/SIGTERM/SIGHUP instead of dying (main thread; a no-op elsewhere). A context manager."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.count = 0
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.count += 1
+        if self.signum is None:
+            self.signum = signum
+        if self.count >= HARD_STOP_AFTER:
+            os._exit(exit_code(signum))
+
+    def __enter__(self) -> SignalGuard:
+        try:
+            for sig in SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handler)
+        except ValueError:  # not the main thread: signals stay as they are
+            pass
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    @property
+    def stopped(self) -> bool:
+        return self.signum is not None
+
+    def observer(self) -> _StopObserver:
+        """The observer to pass to ``ClosedLoop.run(observers=...)``."""
+        return _StopObserver(self)
+
+    def describe(self) -> str:
+        return signal_name(self.signum) if self.signum is not None else "nothing"

@@ -1,0 +1,195 @@
+"""Memory a run will need, estimated from the scenario alone, and refused before anything is allocated.
+
+The estimate (bytes, float64 = 8 bytes) adds the arrays whose size grows with the scenario:
+
+* the record (:class:`auv_mujoco.loop.recorder.Recorder` plus the derived target and hull arrays):
+  ``ceil(n / every) * (1 + 31 M + 6 L + 3 + 4 M)`` floats for n control steps, M followers, L leaders;
+* the leaders' table that ``ClosedLoop.start`` evaluates at once for every control step (phi, phi_dot and
+  the grid): ``n * (9 L + 1)`` floats, independent of ``[logging] every``;
+* the controller: the weights ``M (s + 1) 3`` and hidden layer ``2 s n_in`` for s hidden neurons, and the
+  ``nu(t - t_d)`` ring buffer of ``(t_d / dt + 1) M 3`` floats;
+* the Rerun recording (when one is written), held in memory until it is flushed: about
+  ``RRD_FLOATS_PER_ENTITY`` floats per vehicle per recorded frame at ``[logging] rerun_rate_hz``;
+* a fixed ``BASE_BYTES`` for MuJoCo, the interpreter and the imports.
+
+Everything is computed in Python floats (no int conversion that could overflow), so ``duration_s = 1e308``
+gives an estimate of ``inf`` and a one-line refusal, not an OverflowError. The limit is the memory the
+process may use (:func:`memory_limit_bytes`): ``AUV_MUJOCO_MEMORY_LIMIT`` if set (bytes, or with a suffix
+K/M/G/T), else the smallest of the cgroup's ``memory.max``, ``RLIMIT_AS`` and 90 % of ``MemAvailable``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from auv_mujoco.errors import ConfigError
+
+BASE_BYTES = 300e6
+"""MuJoCo, numpy and the interpreter (measured RSS of a 1 s paper run: 230-260 MB)."""
+
+RRD_FLOATS_PER_ENTITY = 64.0
+"""Floats the Rerun sink logs per vehicle per frame (pose, velocity, force arrows, trails), rounded up."""
+
+NEURAL_INPUTS = 16.0
+"""Upper bound of the network's input size n_in (10 in the paper's design)."""
+
+ROW_BYTES = 20e3
+"""Memory per run of a sweep held by the parent (its RunSpec with the scenario dict and its result row);
+measured 9-14 kB for the shipped sweeps (tracemalloc), rounded up."""
+
+_FLOAT = 8.0
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Estimated bytes per part; ``key`` names the scenario key that drives the largest part."""
+
+    parts: dict[str, float]
+    keys: dict[str, str]
+    hints: dict[str, str]
+
+    @property
+    def total(self) -> float:
+        return sum(self.parts.values())
+
+    @property
+    def largest(self) -> str:
+        return max(self.parts, key=lambda k: self.parts[k])
+
+
+def _f(x: object) -> float:
+    try:
+        return float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return math.inf
+
+
+def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
+    """The memory one run of ``scenario`` (a :class:`~auv_mujoco.scenario.model.Scenario`) will use, bytes."""
+    sc = scenario
+    sim = sc.simulation  # type: ignore[attr-defined]
+    m = float(len(sc.followers))  # type: ignore[attr-defined]
+    n_l = float(len(sc.leaders))  # type: ignore[attr-defined]
+    dt = _f(sim.control_period_s)
+    n = _f(sim.duration_s) / dt if dt > 0 else math.inf
+    every = max(1.0, _f(sc.logging.every))  # type: ignore[attr-defined]
+    k = math.ceil(n / every) if math.isfinite(n) else math.inf
+    neural = sc.controller.neural  # type: ignore[attr-defined]
+    s = _f(neural.n_hidden)
+    delay = _f(neural.t_d_s) / dt if dt > 0 else math.inf
+    parts = {
+        "record": k * (1 + 31 * m + 6 * n_l + 3 + 4 * m) * _FLOAT,
+        "leaders": n * (9 * n_l + 1) * _FLOAT,
+        "network": (m * (s + 1) * 3 * 3 + 2 * s * NEURAL_INPUTS) * _FLOAT,
+        "delay": (delay + 1) * m * 3 * _FLOAT,
+        "base": BASE_BYTES,
+    }
+    keys = {
+        "record": "simulation.duration_s",
+        "leaders": "simulation.duration_s",
+        "network": "controller.neural.n_hidden",
+        "delay": "controller.neural.t_d_s",
+        "base": "simulation.duration_s",
+    }
+    hints = {
+        "record": "keep fewer samples with [logging] every (--every N) or shorten simulation.duration_s",
+        "leaders": "shorten simulation.duration_s or lengthen simulation.control_period_s",
+        "network": "use fewer hidden neurons",
+        "delay": "shorten the delay",
+        "base": "free memory or raise AUV_MUJOCO_MEMORY_LIMIT",
+    }
+    if recording:
+        rate = _f(sc.logging.rerun_rate_hz)  # type: ignore[attr-defined]
+        frames = min(n, _f(sim.duration_s) * rate)
+        parts["recording"] = frames * (m + n_l) * RRD_FLOATS_PER_ENTITY * _FLOAT
+        keys["recording"] = "logging.rerun_rate_hz"
+        hints["recording"] = "lower [logging] rerun_rate_hz or pass --no-rrd"
+    return Estimate(parts, keys, hints)
+
+
+def _parse_bytes(text: str) -> float | None:
+    t = text.strip().upper().removesuffix("B")
+    mult = {"K": 2.0**10, "M": 2.0**20, "G": 2.0**30, "T": 2.0**40}.get(t[-1:], 1.0)
+    try:
+        v = float(t[:-1] if mult != 1.0 else t) * mult
+    except ValueError:
+        return None
+    return v if v > 0 and math.isfinite(v) else None
+
+
+def memory_limit_bytes() -> tuple[float, str]:
+    """What this process may use, bytes, and where that figure comes from."""
+    env = os.environ.get("AUV_MUJOCO_MEMORY_LIMIT")
+    if env:
+        v = _parse_bytes(env)
+        if v is None:
+            raise ConfigError(f"AUV_MUJOCO_MEMORY_LIMIT: expected bytes such as 4G or 512M, got {env!r}")
+        return v, "AUV_MUJOCO_MEMORY_LIMIT"
+    found: list[tuple[float, str]] = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    found.append((0.9 * float(line.split()[1]) * 1024, "available memory"))
+    except OSError:
+        pass
+    try:
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as f:
+            text = f.read().strip()
+        if text.isdigit():
+            found.append((float(text), "the cgroup's memory.max"))
+    except OSError:
+        pass
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY:
+            found.append((float(soft), "ulimit -v"))
+    except (ImportError, OSError, ValueError):
+        pass
+    if not found:
+        return math.inf, "no known limit"
+    return min(found)
+
+
+def human(n_bytes: float) -> str:
+    """1.2 GB, 340 MB, ... (inf for an estimate that overflows)."""
+    if not math.isfinite(n_bytes):
+        return "more than can be counted"
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n_bytes >= size:
+            return f"{n_bytes / size:.3g} {unit}"
+    return f"{n_bytes:.0f} B"
+
+
+def check_fits(estimate: Estimate, *, what: str = "the run", copies: float = 1.0, extra_bytes: float = 0.0,
+               extra_key: str | None = None, extra_hint: str | None = None) -> None:
+    """Refuse (ConfigError, exit 2) an estimate beyond :func:`memory_limit_bytes`.
+
+    Args:
+        estimate: one run's estimate.
+        what: what is estimated, for the message ("the run", "the sweep", "an episode").
+        copies: runs in memory at once (a sweep's parallel workers).
+        extra_bytes: memory besides the runs (a sweep's table of runs).
+        extra_key, extra_hint: the key and the advice when extra_bytes is the largest part.
+    """
+    limit, source = memory_limit_bytes()
+    total = copies * estimate.total + extra_bytes
+    if total <= limit:
+        return
+    part = estimate.largest
+    key, hint = estimate.keys[part], estimate.hints[part]
+    if extra_key is not None and extra_bytes > copies * estimate.parts[part]:
+        key, hint = extra_key, extra_hint or hint
+    raise ConfigError(
+        f"{key}: {what} would need about {human(total)} of memory, more than the {human(limit)} allowed "
+        f"({source}); {hint}"
+    )
+
+
+def check_run(scenario: object, *, recording: bool = False, what: str = "the run") -> None:
+    """:func:`check_fits` for one run of ``scenario`` (ClosedLoop calls it before allocating anything)."""
+    check_fits(estimate_run(scenario, recording=recording), what=what)
