@@ -127,6 +127,7 @@ from dm_env import specs
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import AuvMujocoError, ConfigError, DivergenceError
 from auv_mujoco.scenario.model import AgentSpec, Scenario
+from auv_mujoco.loop import budget
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
 
 __all__ = [
@@ -382,6 +383,9 @@ class ContainmentTask(control.Task):
         """
         shape = (len(self._rows), 3)
         try:
+            kind = np.asarray(action).dtype.kind
+            if kind not in "biuf":  # complex would lose its imaginary part, objects may hold anything
+                raise TypeError(f"its entries are {np.asarray(action).dtype}, not real numbers")
             a = np.array(action, dtype=np.float64)
         except (TypeError, ValueError) as e:
             raise ActionError(
@@ -548,6 +552,7 @@ class ContainmentEnv(control.Environment):
                 f"agent.action_period_s: {period} s does not divide the duration {sim.duration_s} s "
                 f"({sim.n_control_steps} control periods of {sim.control_period_s} s)"
             )
+        budget.check_run(sc, what="an episode")  # before anything is allocated (exit 2 in the CLI)
         loop = ClosedLoop(sc)
         scale = np.array(sc.agent.action_limit) if sc.agent.reward.effort != 0.0 else None
         physics = FleetPhysics(loop, rows, sc.agent.mode, scale)

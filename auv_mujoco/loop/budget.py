@@ -193,3 +193,42 @@ def check_fits(estimate: Estimate, *, what: str = "the run", copies: float = 1.0
 def check_run(scenario: object, *, recording: bool = False, what: str = "the run") -> None:
     """:func:`check_fits` for one run of ``scenario`` (ClosedLoop calls it before allocating anything)."""
     check_fits(estimate_run(scenario, recording=recording), what=what)
+
+
+MAX_RUNS = 100_000
+"""Most runs one sweep invocation may hold: the parent builds every run's scenario dict before the first run
+(about 1.6 ms and 7 kB each, measured on the shipped sweeps), so 1e6 runs would spend half an hour and ~10 GB
+before starting. Larger campaigns are several sweeps (each with its --out)."""
+
+
+def check_sweep(sweep: object, *, workers: int, duration_s: float | None = None) -> None:
+    """Refuse a sweep with more than MAX_RUNS runs, or whose runs (``workers`` at once) and table do not fit.
+
+    Called before any run's scenario dict is built, so that the refusal takes milliseconds.
+    """
+    from auv_mujoco.scenario.io import parse_scenario
+
+    n = sweep.n_runs  # type: ignore[attr-defined]
+    groups = sweep.groups()  # type: ignore[attr-defined]
+    key = max(groups, key=lambda g: len(g[0].values))[0].key if groups else "axis"
+    if n > MAX_RUNS:
+        raise ConfigError(f"{key}: the sweep has {n} runs, more than the {MAX_RUNS} one sweep may hold; split it "
+                          f"into several sweeps (fewer values of {key}), each with its own --out")
+    try:
+        scenario = parse_scenario(sweep.base_data, source=sweep.base_label)  # type: ignore[attr-defined]
+    except ConfigError:
+        return  # the runs are validated one by one (a bad combination is a row with status "failed")
+    longest = duration_s
+    for ax in sweep.axes:  # type: ignore[attr-defined]
+        if ax.key == "simulation.duration_s":
+            vals = [_f(v) * (scenario.simulation.duration_s if ax.scale else 1.0) for v in ax.values
+                    if isinstance(v, (int, float)) and not isinstance(v, bool)]
+            longest = max(vals, default=longest)
+    if longest is not None and 0 < longest < math.inf:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, simulation=dataclasses.replace(scenario.simulation,
+                                                                                duration_s=float(longest)))
+    check_fits(estimate_run(scenario), what=f"the sweep ({n} runs, {workers} at a time)", copies=workers,
+               extra_bytes=n * ROW_BYTES, extra_key=key,
+               extra_hint=f"split it into several sweeps (fewer values of {key})")

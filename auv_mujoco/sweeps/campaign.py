@@ -33,7 +33,7 @@ from auv_mujoco.sweeps.spec import BACKENDS, RunSpec, Sweep, check_backend, load
 
 __all__ = ["SweepOutcome", "SweepProgress", "register", "run_sweep"]
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_ALL_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 SWEEP_FILE_EXAMPLE = """\
 a sweep file (every key: auv_mujoco/sweeps/spec.py):
@@ -133,13 +133,13 @@ def _duration(s: float) -> str:
 
 @contextlib.contextmanager
 def _signals_as_interrupt():
-    """SIGINT and SIGTERM stop a sweep as Ctrl-C does (finished rows kept).
+    """SIGINT, SIGTERM and SIGHUP stop a sweep as Ctrl-C does (finished rows kept; exit 130).
 
     Also where the shell that started the sweep in the background set SIGINT to be ignored; main thread only.
     """
     old = {}
     try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             old[sig] = signal.signal(sig, signal.default_int_handler)
     except ValueError:  # not the main thread
         pass
@@ -208,6 +208,10 @@ def run_sweep(
         raise ConfigError(f"--workers: must be an integer >= 1, got {workers!r}")
     if address and backend != "ray":
         raise ConfigError("--address: only with --backend ray")
+    from auv_mujoco.loop.budget import check_sweep
+
+    check_sweep(sweep, workers=1 if backend == "ray" else min(workers or default_workers(), max(1, sweep.n_runs)),
+                duration_s=duration_s)  # before any run is built: exit 2 in milliseconds
     runs = sweep.runs(duration_s=duration_s)
     if backend == "ray":
         from auv_mujoco.sweeps.workers import _import_ray
@@ -290,7 +294,8 @@ def run_sweep(
 
 # ---------------------------------------------------------------------------------------------- CLI
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """The ``sweep`` subcommand; exit 0 when every run has a row, 2 bad input, 130 interrupted."""
+    """The ``sweep`` subcommand; exit 0 when every run has a row and one at least is ok, 1 when no run is ok,
+    2 bad input, 130 interrupted."""
     from auv_mujoco.sweeps.spec import find_sweep
 
     sweep = load_sweep(args.sweep)
@@ -338,6 +343,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             f"{len(outcome.runs) - outcome.ran} were done before"
         )
         print(f"wrote {', '.join(str(p) for p in outcome.files)}")
+    if outcome.records and not outcome.counts.get("ok"):
+        first = next((r.get("error") for r in outcome.records if r.get("error")), None)
+        print(f"auv-mujoco: no run of the sweep succeeded ({counts})" + (f"; first error: {first}" if first else ""),
+              file=sys.stderr)
+        return EXIT_ALL_FAILED
     return EXIT_OK
 
 
@@ -358,7 +368,7 @@ def register(subparsers: Any) -> None:
     epilog = (
         textwrap.fill(
             f"SWEEP is a sweep file or the name of a shipped sweep ({shipped}). Exit codes: 0 done, 2 bad "
-            "input, 130 interrupted (finished rows kept). Ray is optional: pip install 'auv-mujoco[ray]'.",
+            "input, 1 no run ended ok, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP; finished rows kept). Ray is optional: pip install 'auv-mujoco[ray]'.",
             width=100,
         )
         + "\n\n"

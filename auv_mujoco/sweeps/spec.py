@@ -788,6 +788,7 @@ def _range(t: Mapping[str, Any], path: str) -> list[Any]:
         num = t["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 0:
             raise _Issue(f"{path}.num", f"expected an integer >= 0, got {_what(num)}")
+        _at_most(num, f"{path}.num")
         if num == 1:
             return [_clean(float(start))]
         return [_clean(start + (stop - start) * i / (num - 1)) for i in range(num)]
@@ -795,9 +796,17 @@ def _range(t: Mapping[str, Any], path: str) -> list[Any]:
     if step == 0:
         raise _Issue(f"{path}.step", "must not be 0")
     if all(isinstance(x, int) for x in (start, stop, step)):
+        _at_most(len(range(start, stop, step)), path)
         return list(range(start, stop, step))
     n = max(0, math.ceil((stop - start) / step - 1e-9))
+    _at_most(n, path)
     return [_clean(start + i * step) for i in range(n)]
+
+
+def _at_most(n: int, path: str) -> None:
+    """Refuse an axis of more values than one sweep may hold (limits.MAX_ITEMS), before building it."""
+    if n > limits.MAX_ITEMS:
+        raise _Issue(path, f"gives {n} values, more than the {limits.MAX_ITEMS} one axis may hold; split the sweep")
 
 
 def _random(t: Mapping[str, Any], path: str) -> list[Any]:
@@ -816,6 +825,7 @@ def _random(t: Mapping[str, Any], path: str) -> list[Any]:
     n = t["n"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise _Issue(f"{path}.n", f"expected an integer >= 0, got {_what(n)}")
+    _at_most(n, f"{path}.n")
     seed = t.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _Issue(f"{path}.seed", f"expected an integer >= 0, got {_what(seed)}")
