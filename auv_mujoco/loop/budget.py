@@ -3,7 +3,8 @@
 The estimate (bytes, float64 = 8 bytes) adds the arrays whose size grows with the scenario:
 
 * the record (:class:`auv_mujoco.loop.recorder.Recorder` plus the derived target and hull arrays):
-  ``ceil(n / every) * (1 + 31 M + 6 L + 3 + 4 M)`` floats for n control steps, M followers, L leaders;
+  ``ceil(n / every) * (1 + 31 M + 6 L + 3 + 4 M)`` floats for n control steps, M followers, L leaders,
+  times ``RECORD_OVERHEAD`` for the temporaries of the metrics;
 * the leaders' table that ``ClosedLoop.start`` evaluates at once for every control step (phi, phi_dot and
   the grid): ``n * (9 L + 1)`` floats, independent of ``[logging] every``;
 * the controller: the weights ``M (s + 1) 3`` and hidden layer ``2 s n_in`` for s hidden neurons, and the
@@ -31,6 +32,11 @@ BASE_BYTES = 300e6
 
 RRD_FLOATS_PER_ENTITY = 64.0
 """Floats the Rerun sink logs per vehicle per frame (pose, velocity, force arrows, trails), rounded up."""
+
+RECORD_OVERHEAD = 1.5
+"""Peak memory per recorded float over the float itself: the metrics and hull distances computed after the run
+make temporaries of the record's size (measured: peak RSS grows 1.24x the arrays' bytes between a 1 s and a
+20 s paper run; tests/test_robustness.py checks the estimate stays between 1x and 3x of it)."""
 
 NEURAL_INPUTS = 16.0
 """Upper bound of the network's input size n_in (10 in the paper's design)."""
@@ -80,7 +86,7 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
     s = _f(neural.n_hidden)
     delay = _f(neural.t_d_s) / dt if dt > 0 else math.inf
     parts = {
-        "record": k * (1 + 31 * m + 6 * n_l + 3 + 4 * m) * _FLOAT,
+        "record": RECORD_OVERHEAD * k * (1 + 31 * m + 6 * n_l + 3 + 4 * m) * _FLOAT,
         "leaders": n * (9 * n_l + 1) * _FLOAT,
         "network": (m * (s + 1) * 3 * 3 + 2 * s * NEURAL_INPUTS) * _FLOAT,
         "delay": (delay + 1) * m * 3 * _FLOAT,
