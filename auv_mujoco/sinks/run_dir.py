@@ -135,6 +135,20 @@ def _fsync_tree(path: Path) -> None:
         os.close(fd)
 
 
+def _fsync_dir(path: Path) -> None:
+    """Make a rename in ``path`` durable (a no-op where directories cannot be opened)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def _earlier(path: Path) -> str:
     """What an earlier run directory holds, for a message."""
     if (path / INCOMPLETE).exists():
@@ -271,6 +285,7 @@ class StagedRun:
             shutil.rmtree(old, ignore_errors=True)
         else:
             self.path.rename(out)
+        _fsync_dir(parent)
         for tmp, final in self._extra:
             if tmp.exists():
                 os.replace(tmp, final)
