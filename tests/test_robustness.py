@@ -202,10 +202,28 @@ def test_a_signal_during_the_final_write_keeps_the_finished_run(tmp_path, sig, c
 
 
 # --------------------------------------------------------------------------------------------- memory
-def _rss_mb(proc: subprocess.Popen) -> float:
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return usage.ru_maxrss / 1024
+_MEASURED = (
+    "import atexit, sys\n"
+    "def hwm():\n"
+    "    with open('/proc/self/status') as f:\n"
+    "        kb = [ln.split()[1] for ln in f if ln.startswith('VmHWM:')][0]\n"
+    "    sys.stderr.write(f'\\nVmHWM_kB {kb}\\n')\n"
+    "atexit.register(hwm)\n"
+    "from auv_mujoco.apps.cli import main\n"
+    "raise SystemExit(main(sys.argv[1:]))\n"
+)
+
+
+def measured(*args, cwd=None):
+    """The CLI's main() in a fresh interpreter; returns (proc, peak RSS in MB, stderr without the figure).
+
+    The peak is the process's own VmHWM (ru_maxrss of a child would include the pytest process it was forked
+    from: Linux keeps it across exec).
+    """
+    proc = subprocess.run([sys.executable, "-c", _MEASURED, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, env=ENV, timeout=300)
+    head, _, kb = proc.stderr.rpartition("VmHWM_kB ")
+    return proc, int(kb) / 1024, head
 
 
 @pytest.mark.parametrize("args, key", [
@@ -214,9 +232,7 @@ def _rss_mb(proc: subprocess.Popen) -> float:
 ])
 def test_a_run_that_cannot_fit_in_memory_is_refused_at_once(tmp_path, args, key):
     t0 = time.monotonic()
-    proc = popen("run", "paper", *args, "--no-rrd", "--out", tmp_path / "m", cwd=tmp_path)
-    rss = _rss_mb(proc)
-    err = proc.stderr.read()
+    proc, rss, err = measured("run", "paper", *args, "--no-rrd", "--out", tmp_path / "m", cwd=tmp_path)
     # the process starts in ~1 s on a quiet host; 10 s leaves room for a loaded CI machine, far below the
     # minutes it took to fill the record
     assert time.monotonic() - t0 < 10
@@ -257,9 +273,9 @@ def test_the_estimate_bounds_the_measured_memory(tmp_path):
 
     rss = {}
     for d in (1, 20):
-        proc = popen("run", "paper", "--duration", d, "--no-rrd", "--out", tmp_path / f"r{d}", "--quiet")
-        rss[d] = _rss_mb(proc)
-        assert proc.returncode == 0
+        proc, rss[d], err = measured("run", "paper", "--duration", d, "--no-rrd", "--out", tmp_path / f"r{d}",
+                                     "--quiet")
+        assert proc.returncode == 0, err
     sc = load_scenario("paper")
     est = {d: budget.estimate_run(sc.with_overrides(duration_s=float(d))).total / 2**20 for d in (1, 20)}
     grown, predicted = rss[20] - rss[1], est[20] - est[1]
