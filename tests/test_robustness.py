@@ -33,7 +33,7 @@ def _exe() -> list[str]:
 
 def cli(*args, cwd=None, prefix=(), env=None, timeout=300):
     return subprocess.run([*prefix, *_exe(), *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          env=env or ENV, timeout=timeout)
+                          env=env or ENV, timeout=timeout, check=False)
 
 
 def popen(*args, cwd=None):
@@ -221,7 +221,7 @@ def measured(*args, cwd=None):
     from: Linux keeps it across exec).
     """
     proc = subprocess.run([sys.executable, "-c", _MEASURED, *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, env=ENV, timeout=300)
+                          cwd=cwd, env=ENV, timeout=300, check=False)
     head, _, kb = proc.stderr.rpartition("VmHWM_kB ")
     return proc, int(kb) / 1024, head
 
@@ -386,7 +386,7 @@ def test_out_that_is_a_file_or_under_a_file_is_refused_at_once(tmp_path):
 def test_read_only_out_rrd_and_junit_are_refused_at_once(tmp_path, read_only):
     pre = _unprivileged()
     probe = subprocess.run([*pre, sys.executable, "-c", f"open({str(read_only / 'x')!r}, 'w')"],
-                           capture_output=True)
+                           capture_output=True, check=False)
     assert probe.returncode != 0, "the permission test would not test anything: the folder is writable"
     t0 = time.monotonic()
     proc = cli("run", "paper", "--duration", "30", "--no-rrd", "--out", read_only / "o", prefix=pre)

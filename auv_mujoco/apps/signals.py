@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 import signal
-from typing import Any
+from typing import Any, Self
 
 SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
 HARD_STOP_AFTER = 3
@@ -63,7 +63,7 @@ class SignalGuard:
         if self.count >= HARD_STOP_AFTER:
             os._exit(exit_code(signum))
 
-    def __enter__(self) -> SignalGuard:
+    def __enter__(self) -> Self:
         try:
             for sig in SIGNALS:
                 self._old[sig] = signal.signal(sig, self._handler)
@@ -71,7 +71,7 @@ class SignalGuard:
             pass
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old.clear()

@@ -73,7 +73,7 @@ def check_document(data: Any, source: str) -> None:
     while stack:
         path, v, depth = stack.pop()
         where = f"{source}: {path}: " if path else f"{source}: "
-        if isinstance(v, Mapping) or isinstance(v, (list, tuple)):
+        if isinstance(v, (Mapping, list, tuple)):
             if depth >= MAX_DEPTH:
                 raise ConfigError(f"{where}nested deeper than {MAX_DEPTH} levels of tables and arrays")
             if isinstance(v, Mapping):
