@@ -43,6 +43,9 @@ def check_action(action: Any, names: tuple[str, ...], limit: np.ndarray, out_of_
     """
     shape = (len(names), 3)
     try:
+        kind = np.asarray(action).dtype.kind
+        if kind not in "biuf":  # complex would lose its imaginary part, objects may hold anything
+            raise TypeError(f"its entries are {np.asarray(action).dtype}, not real numbers")
         a = np.array(action, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise ActionError(

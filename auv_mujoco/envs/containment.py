@@ -125,6 +125,7 @@ from auv_mujoco.envs.fleet_physics import FleetPhysics
 from auv_mujoco.envs.rewards import REWARD_TERMS
 from auv_mujoco.envs.task import ContainmentTask
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop import budget
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
 from auv_mujoco.scenario.model import AgentSpec, Scenario
 
@@ -194,6 +195,7 @@ class ContainmentEnv(control.Environment):
                 f"agent.action_period_s: {period} s does not divide the duration {sim.duration_s} s "
                 f"({sim.n_control_steps} control periods of {sim.control_period_s} s)"
             )
+        budget.check_run(sc, what="an episode")  # before anything is allocated (exit 2 in the CLI)
         loop = ClosedLoop(sc)
         scale = np.array(sc.agent.action_limit) if sc.agent.reward.effort != 0.0 else None
         physics = FleetPhysics(loop, rows, sc.agent.mode, scale)

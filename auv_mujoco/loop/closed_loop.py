@@ -24,6 +24,7 @@ import numpy as np
 
 from auv_mujoco import native
 from auv_mujoco.errors import ConfigError, DivergenceError
+from auv_mujoco.loop import budget
 from auv_mujoco.loop.recorder import Recorder, derived_signals
 from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import unknown_dynamics
@@ -101,6 +102,7 @@ class ClosedLoop:
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = sc = scenario
         sim = sc.simulation
+        budget.check_run(sc)  # refuse what cannot fit in memory before allocating it (exit 2)
         self.graph = build_graph(sc.follower_names, sc.leader_names, sc.edges)
         params = [f.vehicle for f in sc.followers]
         self.scene = build_scene(sc.follower_names, sc.leader_names, params, timestep_s=sim.timestep_s,
