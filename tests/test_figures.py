@@ -115,3 +115,85 @@ def test_transient_end():
     y = np.sin(t) + 100.0 * np.exp(-t / 0.2)  # a spike that dies out within ~1.5 s
     assert figures.transient_end(t, [y]) in (1.0, 2.0, 2.5)
     assert figures.transient_end(t, [np.sin(t)]) == pytest.approx(0.2)  # no transient: the 1 % floor
+
+
+# ------------------------------------------------------------------------------------------- content
+@pytest.fixture
+def drawn(monkeypatch):
+    """The matplotlib Figures the figure functions save (captured at Figure.savefig, a public API)."""
+    import matplotlib.figure
+
+    captured = []
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(self, *args, **kwargs):
+        captured.append(self)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    return captured
+
+
+def _lines(fig):
+    return [ln for ax in fig.axes for ln in ax.get_lines()]
+
+
+def _has_curve(fig, x, y, *, label=None):
+    """Some line of the figure plots exactly (x, y) (NaN where y <= 0 on a log axis), optionally labelled."""
+    for ln in _lines(fig):
+        lx, ly = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        if lx.shape != np.shape(x) or (label is not None and label.lower() not in ln.get_label().lower()):
+            continue
+        ok = np.isfinite(ly)
+        if np.array_equal(lx, x) and ok.any() and np.allclose(ly[ok], np.asarray(y)[ok], rtol=1e-12, atol=0):
+            return True
+    return False
+
+
+@pytest.mark.parametrize("name,signal", [("z1", "z1"), ("tau", "tau")])
+def test_norm_figures_plot_the_stacked_norm_of_each_run(runs, tmp_path, drawn, name, signal):
+    """Fig. 4 / 7: one curve per law, equal to ||signal(t)|| with all followers stacked (hand-computed)."""
+    fn = figures.figure_z1 if name == "z1" else figures.figure_tau
+    fn(runs, tmp_path / f"{name}.png")
+    (fig,) = drawn
+    for kind, r in runs.items():
+        a = r.arrays
+        norm = np.sqrt(np.sum(a[signal].reshape(len(a["t_s"]), -1) ** 2, axis=1))
+        assert _has_curve(fig, a["t_s"], norm, label=kind), f"{name}: no curve of ||{signal}|| for {kind}"
+    assert not _has_curve(fig, runs["pndsc"].arrays["t_s"], np.zeros(len(runs["pndsc"].arrays["t_s"])))
+    labels = " ".join(ln.get_label() for ln in _lines(fig)).lower()
+    assert "pndsc" in labels and "ndsc" in labels.replace("pndsc", "")
+
+
+@pytest.mark.parametrize("follower", [0, "F3"])
+def test_learning_figure_plots_f_and_f_hat_of_that_follower_on_each_axis(runs, tmp_path, drawn, follower):
+    r = runs["pndsc"]
+    figures.figure_learning(r, tmp_path / "l.png", follower=follower)
+    (fig,) = drawn
+    i = 0 if follower == 0 else 2
+    a = r.arrays
+    for j in range(3):
+        assert _has_curve(fig, a["t_s"], a["f"][:, i, j]), f"f axis {j}"
+        assert _has_curve(fig, a["t_s"], a["f_hat"][:, i, j]), f"f_hat axis {j}"
+        other = (i + 1) % 5
+        assert not _has_curve(fig, a["t_s"], a["f"][:, other, j])
+    assert "F3" in fig.get_suptitle() if follower == "F3" else "F1" in fig.get_suptitle()
+
+
+def test_formation_figure_draws_each_followers_path_in_east_north_axes(runs, tmp_path, drawn):
+    r = runs["pndsc"]
+    figures.figure_formation(r, tmp_path / "f.png", n_snapshots=3)
+    (fig,) = drawn
+    eta = r.arrays["eta"]
+    for i in range(eta.shape[1]):
+        # x axis east (y), y axis north (x): a figure with the axes swapped fails
+        assert _has_curve(fig, eta[:, i, 1], eta[:, i, 0]), f"path of follower {i}"
+    ax = fig.axes[0]
+    assert "east" in ax.get_xlabel() and "north" in ax.get_ylabel()
+
+
+def test_pngs_differ_with_the_data(runs, tmp_path):
+    """Two different runs give different pixels (a figure that ignores its data would not)."""
+    a = figures.figure_learning(runs["pndsc"], tmp_path / "a.png", follower=0)
+    b = figures.figure_learning(runs["ndsc"], tmp_path / "b.png", follower=0)
+    assert a.read_bytes() != b.read_bytes()
