@@ -79,8 +79,10 @@ def test_plant_matches_independent_ode_reference(equivalence_run):
     print(f"plant vs solve_ivp, 3 vehicles, 20 s: max position error {pos_err:.2e} m, yaw {yaw_err:.2e} rad")
     # the vehicles actually moved (the test would be empty for a plant that stays still)
     assert np.linalg.norm(traj[-1, :, :2] - traj[0, :, :2], axis=-1).min() > 5.0
-    assert pos_err < 1e-6, f"max position error {pos_err:.3e} m"
-    assert yaw_err < 1e-6, f"max yaw error {yaw_err:.3e} rad"
+    # measured 2.8e-11 m and 1.5e-11 rad: RK4's global error at h = 1 ms (it scales as h^4; solve_ivp's own error
+    # at rtol 2.5e-14 is ~1e-13). The bound is 1.8x / 3.3x the measurement, so a 2x-worse plant fails.
+    assert pos_err < 5e-11, f"max position error {pos_err:.3e} m"
+    assert yaw_err < 5e-11, f"max yaw error {yaw_err:.3e} rad"
 
 
 def test_reference_is_sensitive_to_the_sway_added_mass():
@@ -91,7 +93,8 @@ def test_reference_is_sensitive_to_the_sway_added_mass():
     plant.step(tau, np.zeros((1, 3)), nstep=5000)
     sol = solve_ivp(reference_rhs, (0, 5.0), [0, 0, 0, 0, 0, 0], method="DOP853", rtol=1e-12, atol=1e-12,
                     args=(tau[0], np.zeros(3)))
-    assert np.linalg.norm(plant.data.qpos[:2] - sol.y[:2, -1]) > 1e-3
+    # measured 0.30 m after 5 s; require half of it (the reference's own error is ~1e-11 m)
+    assert np.linalg.norm(plant.data.qpos[:2] - sol.y[:2, -1]) > 0.15
 
 
 def test_coriolis_does_no_work():
@@ -100,7 +103,9 @@ def test_coriolis_does_no_work():
     mass = np.array([200.0, 250.0, 80.0])
     C = coriolis_matrix(nu, np.broadcast_to(mass, nu.shape))
     power = np.einsum("ki,kij,kj->k", nu, C, nu)
-    assert np.abs(power).max() < 1e-9
+    # exactly 0 in exact arithmetic; round-off: products up to ~5e3 (m22 |v| |r| |u|), so 8 ulp ~ 1e-11
+    # (measured 2.3e-13)
+    assert np.abs(power).max() < 1e-11
     assert np.allclose(C, -np.swapaxes(C, -1, -2))  # skew-symmetric
 
 
@@ -125,7 +130,8 @@ def test_kinetic_energy_never_increases_without_inputs():
         plant.step(zero, zero)
     energy = np.array(energy)
     assert energy[0].min() > 100  # it started with real energy
-    # non-increasing to round-off (relative 1e-12 of the initial energy)
+    # non-increasing to round-off: one step's energy change is computed from O(E) numbers, a few ulp each,
+    # so 1e-12 relative (~4500 ulp) is round-off; a real gain of energy is O(dt * power) ~ 1e-3 relative
     assert (np.diff(energy, axis=0) <= 1e-12 * energy[0]).all()
     assert (energy[-1] < 1e-3 * energy[0]).all()  # and the paper's damping makes it decay (stable)
 
@@ -138,8 +144,10 @@ def test_steady_surge_speed_solves_damping_balance():
     tau = np.array([[tau_u, 0, 0]])
     plant.step(tau, np.zeros((1, 3)), nstep=6000)
     _, nu = plant.state()
-    assert abs(nu[0, 0] - u_star) < 1e-6
-    assert abs(nu[0, 1]) < 1e-9 and abs(nu[0, 2]) < 1e-9
+    # 60 s is > 50 time constants m11 / (70 + 200 u*) ~ 1 s, so the residual decay is e^-50 ~ 2e-22; what is
+    # left is round-off (measured 5e-15, 2e-15, 3e-15): 1e-12 allows ~4500 ulp
+    assert abs(nu[0, 0] - u_star) < 1e-12
+    assert abs(nu[0, 1]) < 1e-12 and abs(nu[0, 2]) < 1e-12
 
 
 def test_constant_current_is_galilean():
@@ -168,8 +176,10 @@ def test_constant_current_is_galilean():
         plant.step(tau, tau_w, nstep=10000)
         runs.append((plant.data.qpos.reshape(2, 3).copy(), plant.t_s))
     (qa, t), (qb, _) = runs
-    assert np.abs(qb[:, :2] - (qa[:, :2] + v_c[:2] * t)).max() < 1e-9
-    assert np.abs(qb[:, 2] - qa[:, 2]).max() < 1e-9
+    # an identity of the equations, not an approximation: measured 5e-14 m and 7e-16 rad of round-off over
+    # 10000 steps; 1e-12 is 20x that, and any wrong current term gives >= 1e-4 m here
+    assert np.abs(qb[:, :2] - (qa[:, :2] + v_c[:2] * t)).max() < 1e-12
+    assert np.abs(qb[:, 2] - qa[:, 2]).max() < 1e-12
 
 
 def test_drifting_vehicle_moves_with_the_water():
@@ -178,7 +188,9 @@ def test_drifting_vehicle_moves_with_the_water():
     plant.reset([[0, 0, 1.0]], [[0, 0, 0]])
     plant.set_current(v_c)
     plant.step(np.zeros((1, 3)), np.zeros((1, 3)), nstep=6000)
-    assert np.allclose(plant.data.qvel[:2], v_c[:2], atol=1e-4)
+    # the relative velocity decays exponentially (time constant m22 / d22 = 2.5 s, 60 s = 24 of them):
+    # measured residual 1.7e-10 m/s; bound 3x that
+    assert np.abs(plant.data.qvel[:2] - v_c[:2]).max() < 5e-10
 
 
 def test_rigid_added_split_is_irrelevant_without_current():
@@ -189,7 +201,9 @@ def test_rigid_added_split_is_irrelevant_without_current():
         plant.reset([[0, 0, 0]], [[0.5, 0.2, 0.1]])
         plant.step(np.array([[150.0, 40.0, 10.0]]), np.zeros((1, 3)), nstep=5000)
         out.append(plant.data.qpos.copy())
-    assert np.abs(out[0] - out[1]).max() < 1e-9 and np.abs(out[0] - out[2]).max() < 1e-9
+    # without a current the split does not enter eq. (3) at all: measured 1e-16 (MuJoCo's own mass differs, the
+    # injection makes it irrelevant up to round-off)
+    assert np.abs(out[0] - out[1]).max() < 1e-14 and np.abs(out[0] - out[2]).max() < 1e-14
 
 
 @pytest.mark.parametrize(
