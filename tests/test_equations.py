@@ -198,3 +198,29 @@ def test_closed_loop_records_what_the_equations_say(mode, kind, with_current):
     hr.disturbance_innovations(r.arrays, sc)
     if with_current:
         hr.current_check(r.arrays, sc)
+
+
+def test_kinetic_energy_for_any_leading_shape():
+    from auv_mujoco.plant.hydrodynamics import kinetic_energy
+
+    rng = np.random.default_rng(4)
+    nu = rng.normal(size=(2, 4, 3))
+    e = kinetic_energy(nu, FLEET.mass)
+    assert e.shape == (2, 4)
+    for k in range(2):
+        for i, veh in enumerate(HAND):
+            want = 0.5 * (veh["m11"] * nu[k, i, 0] ** 2 + veh["m22"] * nu[k, i, 1] ** 2 + veh["m33"] * nu[k, i, 2] ** 2)
+            assert e[k, i] == pytest.approx(want, rel=1e-14)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_leaders_are_posed_where_they_are_told(mode):
+    """The mocap leaders (no dynamics) end up at the commanded (x, y, psi): a swapped coordinate fails."""
+    with native.override(mode):
+        plant = Plant(build_scene(["A"], ["L1", "L2"]), [VehicleParams()])
+    plant.reset([[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], np.array([[1.5, -2.5, 0.7], [-3.25, 4.0, -2.9]]))
+    np.testing.assert_allclose(plant.leaders_pose(), [[1.5, -2.5, 0.7], [-3.25, 4.0, -2.9]], atol=1e-12)
+    plant.set_leaders(np.array([[7.0, 8.0, 3.0], [-1.0, -2.0, 1.0]]))
+    plant.step(np.zeros((1, 3)), np.zeros((1, 3)))
+    np.testing.assert_allclose(plant.leaders_pose(), [[7.0, 8.0, 3.0], [-1.0, -2.0, 1.0]], atol=1e-12)
+    assert np.all(plant.data.mocap_pos[:, 2] == 0.0)
