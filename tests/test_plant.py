@@ -232,3 +232,20 @@ def test_divergence_is_reported_with_time_and_vehicle():
     with pytest.raises(DivergenceError, match=r"t = 0\.010 s.*B") as e:
         plant.step(tau, np.zeros((2, 3)))
     assert e.value.vehicle == "B"
+
+
+@pytest.mark.parametrize("mode", ["off", "all"])
+def test_an_exploding_vehicle_is_named_from_its_velocity(mode):
+    """A finite but huge thrust on the third vehicle: MuJoCo warns (bad qacc) and the state stays finite, so
+    the vehicle is found by its velocity; it is C, not the first vehicle nor the first axis."""
+    from auv_mujoco import native
+    from auv_mujoco.errors import DivergenceError
+
+    with native.override(mode):
+        plant = Plant(build_scene(["A", "B", "C"], []), [VehicleParams()] * 3)
+    plant.reset(np.zeros((3, 3)), np.zeros((3, 3)))
+    tau = np.zeros((3, 3))
+    tau[2, 0] = 1e14
+    with pytest.raises(DivergenceError, match=r"vehicle C .*MuJoCo warning") as e:
+        plant.step(tau, np.zeros((3, 3)), nstep=5)
+    assert e.value.vehicle == "C"
