@@ -182,3 +182,55 @@ def test_constant_current_is_exactly_the_configured_vector():
     np.testing.assert_allclose(arrays["current_world"], np.tile([0.0, 0.5, 0.0], (len(arrays["t_s"]), 1)),
                                atol=1e-15)
     hr.check_plant(arrays, sc)
+
+
+def _sine_offset_leaders(d, t):
+    """Hand evaluation of the fixture's leaders: a sine base path and body-frame offsets (leaders.py docs).
+
+    Base p(t) = start + v t + A sin(w t) n (n = v / |v| turned +90 deg), heading psi = atan2(p_dot),
+    leader = p + R(psi) o; rates p_dot + psi_dot J R o and psi_dot = (x' y'' - y' x'') / |p'|^2."""
+    b = d["paths"]["base"]
+    start, v = np.array(b["start"], float), np.array(b["velocity"], float)
+    amp, w = b["amplitude_m"], 2 * np.pi / b["period_s"]
+    n = np.array([-v[1], v[0]]) / np.hypot(*v)
+    out, out_dot = [], []
+    for ld in d["leaders"]:
+        o = np.array(ld["offset"], float)
+        rows, rows_dot = [], []
+        for tk in t:
+            p = start + v * tk + amp * np.sin(w * tk) * n
+            pd = v + amp * w * np.cos(w * tk) * n
+            pdd = -amp * w * w * np.sin(w * tk) * n
+            psi = np.arctan2(pd[1], pd[0])
+            r = (pd[0] * pdd[1] - pd[1] * pdd[0]) / (pd @ pd)
+            R = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
+            ro = R @ o
+            rows.append([*(p + ro), psi])
+            rows_dot.append([*(pd + r * np.array([-ro[1], ro[0]])), r])
+        out.append(rows)
+        out_dot.append(rows_dot)
+    return np.array(out).transpose(1, 0, 2), np.array(out_dot).transpose(1, 0, 2)
+
+
+LEADER_KEYS = {
+    "paths.base.start": [1.0, -2.0],
+    "paths.base.velocity": [0.3, 0.6],
+    "paths.base.amplitude_m": 9.0,
+    "paths.base.period_s": 5.0,
+    "leaders.1.offset": [-3.0, 1.0],
+}
+
+
+@pytest.mark.parametrize("key", [None, *LEADER_KEYS])
+def test_leader_keys_move_the_leaders_the_law_sees(key, base):
+    """The leaders' recorded poses and rates are the sine path with its offsets (hand-evaluated with the
+    changed value; 1e-12 m covers the round-off of ~10 m numbers), and the law uses them (oracle)."""
+    changes = {} if key is None else {key: LEADER_KEYS[key]}
+    sc = ff.scenario(**changes)
+    arrays, loop = _run(sc)
+    phi, phi_dot = _sine_offset_leaders(ff.data(**changes), arrays["t_s"])
+    np.testing.assert_allclose(arrays["leaders_eta"], phi, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(arrays["leaders_eta_dot"], phi_dot, rtol=0, atol=1e-12)
+    hr.check_law(arrays, sc, loop.controller.features)
+    if key is not None:
+        assert not np.array_equal(arrays["tau"][-1], base[1]["tau"][-1])
