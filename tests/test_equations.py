@@ -224,3 +224,11 @@ def test_leaders_are_posed_where_they_are_told(mode):
     plant.step(np.zeros((1, 3)), np.zeros((1, 3)))
     np.testing.assert_allclose(plant.leaders_pose(), [[7.0, 8.0, 3.0], [-1.0, -2.0, 1.0]], atol=1e-12)
     assert np.all(plant.data.mocap_pos[:, 2] == 0.0)
+
+
+@pytest.mark.parametrize("cls", [PNDSC, NDSC])
+def test_a_law_refuses_to_step_before_reset(cls):
+    ctrl = cls(gains=Gains(), neural=NeuralConfig(), M_bar=(200.0, 250.0, 80.0), dt_s=0.001, n_followers=1)
+    msg = Messages(np.array([[0.0, 1.0]]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    with pytest.raises(RuntimeError, match="before reset"):
+        ctrl.step(np.zeros((1, 3)), np.zeros((1, 3)), msg)
