@@ -232,3 +232,14 @@ def test_a_law_refuses_to_step_before_reset(cls):
     msg = Messages(np.array([[0.0, 1.0]]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
     with pytest.raises(RuntimeError, match="before reset"):
         ctrl.step(np.zeros((1, 3)), np.zeros((1, 3)), msg)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_wide_network_is_still_the_hand_law(mode):
+    """70 hidden units: sums over more than 128 terms (numpy's pairwise blocks) in the weight-rate norm."""
+    sc = ff.scenario(**{"controller.neural.n_hidden": 70, "simulation.duration_s": 0.03})
+    with native.override(mode):
+        loop = ClosedLoop(sc)
+        r = loop.run()
+    assert r.status == "ok", r.error
+    hr.check_law(r.arrays, sc, loop.controller.features)
