@@ -53,3 +53,53 @@ def test_is_inside_hull_default_tolerance_is_1e_9_m():
     pts = np.array([[[-0.95e-9, 0.5], [-1.05e-9, 0.5], [0.2, 0.2], [-1e-3, 0.5]]])
     assert is_inside_hull(pts, tri).tolist() == [[True, False, True, False]]
     assert is_inside_hull(pts, tri, tol=2e-9).tolist() == [[True, True, True, False]]
+
+
+def test_hull_polygon_of_collinear_points_is_the_segment_between_the_extremes():
+    """Qhull has no 2-D hull of collinear points: the ring is the two extreme points along their line."""
+    from auv_mujoco.analysis.metrics import hull_polygon
+
+    pts = np.array([[1.0, 1.0], [4.0, 7.0], [2.0, 3.0], [0.0, -1.0], [3.0, 5.0]])  # on y = 2x - 1
+    ring = hull_polygon(pts)
+    assert ring.shape == (3, 2) and np.array_equal(ring[0], ring[-1])
+    assert {tuple(ring[0]), tuple(ring[1])} == {(0.0, -1.0), (4.0, 7.0)}
+
+
+def test_gauss_markov_defaults_are_the_documented_reconstruction():
+    """Tens of newtons (paper.toml and NOTES.md): mean (20, 10, 5), sigma (20, 20, 5), gamma_w 0.5 1/s."""
+    from auv_mujoco.world.disturbances import GaussMarkovParams
+
+    p = GaussMarkovParams()
+    assert (p.mean, p.sigma, p.gamma_w, p.enabled) == ((20.0, 10.0, 5.0), (20.0, 20.0, 5.0), (0.5, 0.5, 0.5), True)
+
+
+@pytest.mark.parametrize("kwargs", [{"sigma": (1.0, True, 1.0)}, {"mean": ("a", 1.0, 1.0)},
+                                    {"gamma_w": (1.0, 1.0, float("inf"))}])
+def test_gauss_markov_entries_must_be_finite_numbers(kwargs):
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.world.disturbances import GaussMarkovParams
+
+    with pytest.raises(ConfigError, match=next(iter(kwargs))):
+        GaussMarkovParams(**kwargs)
+
+
+@pytest.mark.parametrize("dt_s", [0.0, -0.01, float("inf"), float("nan")])
+def test_gauss_markov_step_must_be_finite_and_positive(dt_s):
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
+
+    with pytest.raises(ConfigError, match="step"):
+        GaussMarkov(["A"], [GaussMarkovParams()], dt_s=dt_s, seed=0)
+
+
+def test_the_current_starts_from_its_stationary_law():
+    """x_0 ~ N(mu, sigma^2) for speed and direction, not x_0 = mu: over n = 3000 seeds the first samples have
+    mean mu (se sigma / sqrt(n)) and standard deviation sigma (se sigma / sqrt(2 n)); 4 se allowed."""
+    from auv_mujoco.world.currents import Current, CurrentParams
+
+    p = CurrentParams(speed_mps=0.6, direction_rad=0.8, speed_sigma_mps=0.05, direction_sigma_rad=0.2)
+    n = 3000
+    x = np.array([Current(p, dt_s=0.1, seed=s).speed_direction for s in range(n)])
+    mu, sigma = np.array([0.6, 0.8]), np.array([0.05, 0.2])
+    assert np.all(np.abs(x.mean(axis=0) - mu) < 4 * sigma / np.sqrt(n))
+    assert np.all(np.abs(x.std(axis=0) - sigma) < 4 * sigma / np.sqrt(2 * n))

@@ -276,6 +276,7 @@ def main() -> int:
     ap.add_argument("--sample", type=int, default=0, help="run a random sample of this many mutants (0: all)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", action="append", help="restrict to these target paths")
+    ap.add_argument("--grep", help="keep only mutants whose description matches this regular expression")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", default="mutation-report.md")
     args = ap.parse_args()
@@ -283,6 +284,9 @@ def main() -> int:
     cfg = load_config(Path(args.config))
     targets = [t for t in cfg["target"] if not args.only or t["path"] in args.only]
     pool = [(m, t) for t in targets for m in mutants_of(root, t)]
+    if args.grep:
+        pat = re.compile(args.grep)
+        pool = [(m, t) for m, t in pool if pat.search(m.describe((root / m.path).read_text()))]
     print(f"{len(pool)} mutants in {len(targets)} files", file=sys.stderr)
     rng = random.Random(args.seed)
     if args.sample and args.sample < len(pool):
