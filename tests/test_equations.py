@@ -243,3 +243,36 @@ def test_a_wide_network_is_still_the_hand_law(mode):
         r = loop.run()
     assert r.status == "ok", r.error
     hr.check_law(r.arrays, sc, loop.controller.features)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_loop_poses_the_leaders_where_the_law_sees_them(mode):
+    sc = ff.scenario(**{"simulation.duration_s": 0.02})
+    with native.override(mode):
+        loop = ClosedLoop(sc)
+        r = loop.run()
+    # the last control step posed the leaders at its phi before stepping the plant
+    np.testing.assert_allclose(loop.plant.leaders_pose(), r.arrays["leaders_eta"][-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_non_finite_command_on_any_axis_is_caught_before_the_plant(mode, axis):
+    """A tau_fn hook that returns NaN in one axis of F2: the loop names F2's command, on every axis."""
+    from auv_mujoco.errors import DivergenceError
+
+    sc = ff.scenario(**{"simulation.duration_s": 0.01})
+    with native.override(mode):
+        loop = ClosedLoop(sc)
+    loop.start()
+
+    def bad(tau, eta, nu):
+        out = tau.copy()
+        if loop.k == 3:
+            out[1, axis] = np.nan
+        return out
+
+    with pytest.raises(DivergenceError, match="the command of F2 is not finite"):
+        while not loop.done:
+            loop.step(bad)
+    assert loop.k == 3
