@@ -63,6 +63,9 @@ def test_hull_polygon_of_collinear_points_is_the_segment_between_the_extremes():
     ring = hull_polygon(pts)
     assert ring.shape == (3, 2) and np.array_equal(ring[0], ring[-1])
     assert {tuple(ring[0]), tuple(ring[1])} == {(0.0, -1.0), (4.0, 7.0)}
+    # a horizontal line whose first point is the centroid: only the line's own direction ranks the points
+    ring = hull_polygon(np.array([[2.0, 0.0], [0.0, 0.0], [4.0, 0.0], [1.0, 0.0], [3.0, 0.0]]))
+    assert {tuple(ring[0]), tuple(ring[1])} == {(0.0, 0.0), (4.0, 0.0)}
 
 
 def test_gauss_markov_defaults_are_the_documented_reconstruction():
