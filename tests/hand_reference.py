@@ -149,7 +149,7 @@ class HandLaw:
         self.dt = dt
         self.a = np.array(adjacency, float)
         self.m = self.a.shape[0]
-        self.n_delay = int(round(neural.t_d_s / dt))
+        self.n_delay = round(neural.t_d_s / dt)
         self.V = None if feature_map.V is None else np.array(feature_map.V)
         self.centres = None if feature_map.centres is None else np.array(feature_map.centres)
         self.scale = np.array([1.0, *neural.nu_scale, *neural.nu_scale, *neural.tau_scale])

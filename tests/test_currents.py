@@ -60,7 +60,7 @@ def _ar1(x: np.ndarray, mean: float) -> float:
 
 @pytest.mark.parametrize("which", ["speed", "direction"])
 def test_speed_and_direction_are_gauss_markov_with_the_given_statistics(wandering, which):
-    p, speed, direction, v = wandering
+    p, speed, direction, _ = wandering
     x = speed if which == "speed" else direction
     mu = p.speed_mps if which == "speed" else p.direction_rad
     sigma = p.speed_sigma_mps if which == "speed" else p.direction_sigma_rad

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
 
 P = GaussMarkovParams(mean=(20.0, -10.0, 5.0), sigma=(15.0, 30.0, 4.0), gamma_w=(0.5, 2.0, 0.1))
 

@@ -9,16 +9,23 @@ parameter moves the compared quantity by >= 1e-6 relative).
 
 from __future__ import annotations
 
+import fleet_fixtures as ff
+import hand_reference as hr
 import numpy as np
 import pytest
 
-import fleet_fixtures as ff
-import hand_reference as hr
 from auv_mujoco import native
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.plant.fleet import Plant
-from auv_mujoco.plant.hydrodynamics import (coriolis_matrix, coriolis_times_nu, damping_matrix, damping_times_nu,
-                                            hydro_force, nu_dot, unknown_dynamics)
+from auv_mujoco.plant.hydrodynamics import (
+    coriolis_matrix,
+    coriolis_times_nu,
+    damping_matrix,
+    damping_times_nu,
+    hydro_force,
+    nu_dot,
+    unknown_dynamics,
+)
 from auv_mujoco.plant.params import FleetParams, VehicleParams
 from auv_mujoco.plant.scene import build_scene
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
@@ -38,7 +45,7 @@ FLEET = FleetParams.stack(VEHICLES)
 MODES = ["off", "all"]
 
 
-def _states(rng, n=len(VEHICLES)):
+def _states(rng, n=4):
     nu = rng.uniform(-1, 1, (n, 3)) * [1.2, 0.7, 0.5]
     tau = rng.uniform(-1, 1, (n, 3)) * [300, 200, 60]
     tau_w = rng.normal(0, 1, (n, 3)) * [30, 25, 8]
@@ -71,7 +78,7 @@ def test_coriolis_and_damping_matrices_are_table_1():
     C = coriolis_matrix(nu, FLEET.mass)
     D = damping_matrix(nu, FLEET.d_lin, FLEET.d_quad)
     for i, veh in enumerate(HAND):
-        u, v, r = nu[i]
+        u, v, _ = nu[i]
         want_c = np.array([[0, 0, -veh["m22"] * v], [0, 0, veh["m11"] * u], [veh["m22"] * v, -veh["m11"] * u, 0]])
         np.testing.assert_array_equal(C[i], want_c)
         want_d = np.diag([veh["dl"][k] + veh["dq"][k] * abs(nu[i, k]) for k in range(3)])

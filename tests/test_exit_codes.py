@@ -18,8 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_mujoco.apps.cli import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_DIVERGED, EXIT_INTERNAL, EXIT_INTERRUPTED, \
-    EXIT_OK, main
+from auv_mujoco.apps.cli import (
+    EXIT_BAD_INPUT,
+    EXIT_CHECK_FAILED,
+    EXIT_DIVERGED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    main,
+)
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.resources import scenarios_dir
 
@@ -177,6 +184,6 @@ def test_console_script_returns_the_same_codes(cmd, tmp_path):
     for i, (path, duration, code) in enumerate(cases):
         proc = subprocess.run([*_exe(), cmd, str(path), "--duration", duration, "--no-rrd", "--quiet", "--out",
                                str(tmp_path / f"o{i}"), *extra], capture_output=True, text=True, env=env,
-                              timeout=300)
+                              timeout=300, check=False)
         assert proc.returncode == code, (path.name, proc.stdout, proc.stderr)
         assert "Traceback" not in proc.stderr

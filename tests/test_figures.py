@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_mujoco.sinks import figures
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.scenario.model import ControllerSpec, FollowerSpec, LeaderSpec, Scenario, SimulationSpec
 from auv_mujoco.loop.closed_loop import simulate
+from auv_mujoco.scenario.model import ControllerSpec, FollowerSpec, LeaderSpec, Scenario, SimulationSpec
+from auv_mujoco.sinks import figures
 from auv_mujoco.world.leaders import Offset, make_trajectory
 
 DURATION_S = 2.5

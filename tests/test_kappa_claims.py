@@ -21,6 +21,7 @@ Each doubling of kappa lowers each norm by 12-25 %; the tests require a decrease
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -58,13 +59,13 @@ def norms():
 @pytest.mark.parametrize("what", ["prediction_error", "w_hat_dot"])
 def test_remark3_a_larger_kappa_lowers_the_l2_norms(norms, what):
     values = [norms[s][what] for s in SCALES]
-    for lo, hi, a, b in zip(SCALES, SCALES[1:], values, values[1:]):
+    for (lo, hi), (a, b) in zip(itertools.pairwise(SCALES), itertools.pairwise(values), strict=True):
         assert b < 0.95 * a, f"{what}: kappa x{hi} gives {b:.4g}, not 5 % below x{lo} ({a:.4g})"
 
 
 def test_remark6_kappa_damps_the_learning(norms):
     values = [norms[s]["f_hat_rate"] for s in SCALES]
-    for a, b in zip(values, values[1:]):
+    for a, b in itertools.pairwise(values):
         assert b < 0.95 * a
 
 

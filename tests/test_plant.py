@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import coriolis_matrix, damping_matrix
 from auv_mujoco.plant.params import VehicleParams
-from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.scene import build_scene
 
 

@@ -11,11 +11,11 @@ A key the loop ignored would leave the run equal to the base run, or fail the or
 
 from __future__ import annotations
 
+import fleet_fixtures as ff
+import hand_reference as hr
 import numpy as np
 import pytest
 
-import fleet_fixtures as ff
-import hand_reference as hr
 from auv_mujoco.loop.closed_loop import ClosedLoop
 
 KEYS = {
@@ -118,16 +118,14 @@ def _same_normals(name, got, want, k=None):
 
 @pytest.mark.parametrize("key", list(KEYS))
 def test_key_changes_the_run_as_it_says(key, base):
-    sc0, a0, n0 = base
+    _, a0, n0 = base
     sc = ff.scenario(**{key: KEYS[key]})
     arrays, loop = _run(sc)
     _oracle(sc, arrays, loop)
     n = hr.disturbance_innovations(arrays, sc)
     if key == "simulation.seed":
         assert np.abs(n - n0).max() > 0.1
-    elif key == "simulation.control_period_s":  # one draw per control step: the same normals, half as many
-        _same_normals(key, n, n0)
-    elif key != "disturbance.enabled":
+    elif key == "simulation.control_period_s" or key != "disturbance.enabled":  # one draw per control step: the same normals, half as many
         _same_normals(key, n, n0)
     else:
         assert not arrays["tau_w"].any()
@@ -143,7 +141,7 @@ def test_key_changes_the_run_as_it_says(key, base):
 
 @pytest.mark.parametrize("key", list(CURRENT_KEYS))
 def test_current_key_changes_the_run_as_it_says(key, current_base):
-    sc0, a0, n0, c0 = current_base
+    _, a0, n0, c0 = current_base
     sc = ff.scenario(current=ff.CURRENT, **{key: CURRENT_KEYS[key]})
     arrays, loop = _run(sc)
     _oracle(sc, arrays, loop)
@@ -177,7 +175,7 @@ def test_rigid_added_split_does_not_change_the_run_even_in_a_current(key, value,
 
 def test_constant_current_is_exactly_the_configured_vector():
     sc = ff.scenario(current={"speed_mps": 0.5, "direction_rad": np.pi / 2})
-    arrays, loop = _run(sc)
+    arrays, _ = _run(sc)
     # direction pi/2: towards east (+y), not north
     np.testing.assert_allclose(arrays["current_world"], np.tile([0.0, 0.5, 0.0], (len(arrays["t_s"]), 1)),
                                atol=1e-15)

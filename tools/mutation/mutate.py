@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import itertools
 import os
 import random
 import re
@@ -140,7 +141,6 @@ def python_mutants(path: str, source: str) -> list[Mutant]:
                 add(a, b, "1.0" if v == 0.0 else repr(v * 1.1), "const", node.lineno)
         elif isinstance(node, ast.Attribute) and node.attr in TRIG:
             a, b = seg(node)
-            text = source[a:b]
             add(b - len(node.attr), b, TRIG[node.attr], "trig", node.lineno)
         elif isinstance(node, ast.Name) and node.id in TRIG:
             a, b = seg(node)
@@ -155,7 +155,7 @@ def python_mutants(path: str, source: str) -> list[Mutant]:
                     add(a, b, str((e.value + 1) % 3), "index", node.lineno)
         elif isinstance(node, ast.BoolOp):
             vals = node.values
-            for x, y in zip(vals, vals[1:]):
+            for x, y in itertools.pairwise(vals):
                 xe, ys = seg(x)[1], seg(y)[0]
                 gap = source[xe:ys]
                 sym = "and" if isinstance(node.op, ast.And) else "or"
@@ -251,12 +251,12 @@ def run_one(m: Mutant, scratch: Path, tests: list[str], timeout: int, env: dict,
     try:
         if native:  # a mutated C file that does not compile (or load) is stillborn, not killed
             probe = subprocess.run([sys.executable, "-W", "ignore", "-c", NATIVE_PROBE], cwd=scratch, env=env,
-                                   capture_output=True, text=True, timeout=timeout)
+                                   capture_output=True, text=True, timeout=timeout, check=False)
             if probe.returncode != 0:
                 return "stillborn", time.time() - t0, "does not compile or load"
         proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                                "-m", "not slow", *tests], cwd=scratch, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+                              timeout=timeout, check=False)
         status = "survived" if proc.returncode == 0 else ("error" if proc.returncode in (4, 5) else "killed")
         tail = (proc.stdout.strip().splitlines() or [""])[-1]
         if status == "killed":
@@ -319,8 +319,8 @@ def main() -> int:
         shutil.rmtree(scratch_parent, ignore_errors=True)
     counts = {s: sum(1 for r in results if r[1] == s) for s in ("killed", "survived", "error", "stillborn")}
     lines = ["# Mutation report", "", f"config: {args.config}, sample {args.sample or 'all'}, seed {args.seed}", "",
-             f"killed {counts['killed']}, survived {counts['survived']}, error {counts['error']}, "
-             f"stillborn {counts['stillborn']} (of {len(results)})", "", "## Survivors", ""]
+             (f"killed {counts['killed']}, survived {counts['survived']}, error {counts['error']}, "
+              f"stillborn {counts['stillborn']} (of {len(results)})"), "", "## Survivors", ""]
     lines += [f"- {r[4]}" for r in results if r[1] == "survived"] or ["(none)"]
     lines += ["", "## All", ""]
     lines += [f"- {r[1]} ({r[2]:.1f} s) {r[4]} :: {r[3]}" for r in results]
