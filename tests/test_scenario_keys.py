@@ -91,7 +91,15 @@ def _run(sc):
 def base():
     sc = ff.scenario()
     arrays, _ = _run(sc)
-    return sc, arrays, hr.disturbance_innovations(arrays, sc)
+    n = hr.disturbance_innovations(arrays, sc)
+    # the innovations are i.i.d. N(0, 1): n = 120 x 4 x 3 = 1440 values, mean within 4/sqrt(n) = 0.11 of 0,
+    # std within 4/sqrt(2n) = 0.075 of 1, lag-1 correlation within 4/sqrt(n) of 0 (a wrong sqrt(1 - a^2) scale
+    # or a repeated sample in the block draw breaks these)
+    flat = n.reshape(len(n), -1)
+    assert abs(flat.mean()) < 4 / np.sqrt(flat.size) and abs(flat.std() - 1) < 4 / np.sqrt(2 * flat.size)
+    lag1 = np.sum(flat[1:] * flat[:-1]) / np.sum(flat[:-1] ** 2)
+    assert abs(lag1) < 4 / np.sqrt(flat[1:].size)
+    return sc, arrays, n
 
 
 @pytest.fixture(scope="module")
