@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from matplotlib.path import Path
 from scipy.spatial import ConvexHull, QhullError
 
-from auv_mujoco.errors import ConfigError
 from auv_mujoco.analysis.metrics import (
     heading_error,
     hull_distance,
@@ -19,6 +17,7 @@ from auv_mujoco.analysis.metrics import (
     settle_time,
     target_error,
 )
+from auv_mujoco.errors import ConfigError
 
 TRIANGLE = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
 

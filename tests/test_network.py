@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auv_mujoco.errors import ConfigError
 from auv_mujoco.analysis.metrics import hull_distance
+from auv_mujoco.errors import ConfigError
 from auv_mujoco.world.graph import Graph, build_graph, random_graph, ring_graph, sparse_graph
 
 FOLLOWERS = ("F1", "F2", "F3", "F4", "F5")

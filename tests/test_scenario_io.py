@@ -9,12 +9,10 @@ import tomllib
 
 import numpy as np
 import pytest
-from controllers.gains import Gains, NeuralConfig
 
-from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.scenario.load import load_scenario, loads_scenario, parse_scenario, shipped_scenarios
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
     ControllerSpec,
@@ -25,10 +23,12 @@ from auv_mujoco.scenario.model import (
     Scenario,
     SimulationSpec,
 )
-from auv_mujoco.scenario.load import load_scenario, loads_scenario, parse_scenario, shipped_scenarios
-from auv_mujoco.scenario.write import dump_scenario, toml_dumps
 from auv_mujoco.scenario.reference import reference_table
+from auv_mujoco.scenario.write import dump_scenario, toml_dumps
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
+from controllers.gains import Gains, NeuralConfig
 
 BASE = """\
 name = "t"
