@@ -25,10 +25,10 @@ import itertools
 
 import numpy as np
 import pytest
-from auv_mujoco.scenario.load import load_scenario
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.loop.closed_loop import simulate
+from auv_mujoco.scenario.load import load_scenario
 
 SCALES = (0.01, 0.5, 1.0, 2.0, 4.0)
 

@@ -17,11 +17,11 @@ import tomllib
 
 import pyarrow.parquet as pq
 import pytest
-from auv_mujoco.scenario.load import parse_scenario
 
 from auv_mujoco.analysis.summary import compute_summary
 from auv_mujoco.loop.closed_loop import simulate
 from auv_mujoco.resources import scenarios_dir
+from auv_mujoco.scenario.load import parse_scenario
 from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.sweeps.spec import loads_sweep
 

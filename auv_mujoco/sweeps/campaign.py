@@ -258,8 +258,8 @@ def run_sweep(
                         for row in stream:
                             if row.get("status") == "interrupted":  # a worker stopped early: not done
                                 continue
+                            log.append(row)  # the log first: rows never holds a row the log lacks
                             rows[row["run_id"]] = row
-                            log.append(row)
                             ran += 1
                             if bar is not None:
                                 bar.update(row["status"])
@@ -269,6 +269,8 @@ def run_sweep(
                 interrupted = True
             finally:
                 log.close()
+                if interrupted:  # a signal between the two lines above: the log is what a resume sees
+                    rows.update(RowLog(out).read())
                 if bar is not None and tasks:
                     bar.draw(final=True)
             columns, kinds, records = results_table(sweep, runs, rows)
