@@ -89,7 +89,7 @@ def summary_table(summaries: dict[str, dict[str, Any]]) -> str:
 
 
 def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rrd: Path | None, spawn: bool,
-                        label: str):
+                        label: str, live_url: str | None = None):
     """Run one scenario, write its run directory (and recording); returns (result, summary, sink)."""
     from auv_mujoco.sinks.run_dir import write_run_dir
     from auv_mujoco.scenario.io import dump_scenario
@@ -100,10 +100,11 @@ def _simulate_and_write(args: argparse.Namespace, scenario, out_dir: Path, *, rr
     toml_text = dump_scenario(scenario)
     observers = []
     sink = None
-    if spawn:  # a live viewer: the sink streams while the run goes on
+    if spawn or live_url:  # a live viewer: the sink streams while the run goes on
         from auv_mujoco.sinks.rerun_sink import RerunSink
 
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=True, scenario_text=toml_text)
+        sink = RerunSink(scenario, loop.graph, rrd_path=rrd, spawn=spawn, scenario_text=toml_text,
+                         connect_url=live_url)
         if sink.viewer_message and not getattr(args, "quiet", False):
             print(f"auv-mujoco: {sink.viewer_message}", file=sys.stderr)
         observers.append(sink)
@@ -140,15 +141,30 @@ def _rrd_path(args: argparse.Namespace, out_dir: Path) -> Path | None:
 def cmd_run(args: argparse.Namespace) -> int:
     scenario = _load(args)
     out_dir = Path(args.out) if args.out else _default_out(scenario, scenario.controller.kind)
+    viewer = None
+    if args.serve:  # Rerun's web viewer, started before the run so that the browser follows it live
+        from auv_mujoco.sinks.web_viewer import announce, serve
+
+        viewer = serve(host=args.host, web_port=args.port, grpc_port=args.grpc_port)
+        print(announce(viewer, "the run live"), flush=True)
     _say(args, f"running {scenario.name} ({scenario.controller.kind}, {scenario.simulation.duration_s:g} s, "
                f"seed {scenario.simulation.seed}) -> {out_dir}")
-    result, summary, sink = _simulate_and_write(
-        args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=args.spawn, label=scenario.controller.kind)
-    if sink is not None:
-        sink.close()
-    code = _status_exit(result)
-    _say(args, summary_table({scenario.controller.kind: summary}))
-    _say(args, f"wrote {out_dir}/")
+    try:
+        result, summary, sink = _simulate_and_write(
+            args, scenario, out_dir, rrd=_rrd_path(args, out_dir), spawn=args.spawn, label=scenario.controller.kind,
+            live_url=viewer.grpc_url if viewer is not None else None)
+        if sink is not None:
+            sink.close()
+        code = _status_exit(result)
+        _say(args, summary_table({scenario.controller.kind: summary}))
+        _say(args, f"wrote {out_dir}/")
+        if viewer is not None and result.status != "interrupted":
+            from auv_mujoco.sinks.web_viewer import serve_until_interrupted
+
+            serve_until_interrupted(viewer, "the finished run")
+    finally:
+        if viewer is not None:
+            viewer.stop()
     return EXIT_OK if code is None else code
 
 
@@ -265,12 +281,20 @@ def cmd_example1(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    path = Path(args.file)
-    if not path.is_file():
-        raise UsageError(f"{path}: no such recording")
-    from auv_mujoco.sinks.rerun_sink import replay
+    from auv_mujoco.sinks.replay_target import recording_path
+
+    path = recording_path(Path(args.file), args.run_id or args.run_id_opt)
+    if args.web:
+        from auv_mujoco.sinks.web_viewer import serve, serve_until_interrupted
+
+        viewer = serve(path, host=args.host, web_port=args.port, grpc_port=args.grpc_port)
+        serve_until_interrupted(viewer, str(path))
+        return EXIT_OK
+    from auv_mujoco.sinks.rerun_sink import replay, viewer_available
 
     print(replay(path))
+    if not viewer_available()[0]:
+        print(f"(to see it in a browser: auv-mujoco replay {path} --web)")
     return EXIT_OK
 
 
@@ -314,6 +338,14 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", metavar="DIR", help="run directory (default: runs/<scenario>-<what>)")
         sp.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
+    def web_options(sp):
+        sp.add_argument("--host", default="127.0.0.1", metavar="ADDR",
+                        help="address the web viewer listens on (default 127.0.0.1; 0.0.0.0: every interface)")
+        sp.add_argument("--port", type=int, metavar="N",
+                        help="web viewer page port (default 9090, or a free one if that is in use)")
+        sp.add_argument("--grpc-port", type=int, metavar="N",
+                        help="port of the recording's gRPC proxy (default 9876, or a free one if that is in use)")
+
     def rrd_options(sp):
         sp.add_argument("--rrd", metavar="PATH", help="where to write the Rerun recording (default: DIR/recording.rrd)")
         sp.add_argument("--no-rrd", action="store_true", help="do not write a Rerun recording")
@@ -325,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(r)
     rrd_options(r)
     r.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
+    r.add_argument("--serve", action="store_true",
+                   help="serve Rerun's web viewer for the live run (open the printed URL; Ctrl-C stops it)")
+    web_options(r)
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser("check", help="run a scenario and check its [checks] bounds (exit 1 if one fails)",
@@ -354,10 +389,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--quiet", action="store_true", help="print nothing")
     e.set_defaults(func=cmd_example1)
 
-    rp = sub.add_parser("replay", help="open a .rrd recording in the Rerun viewer (summary when headless)",
+    rp = sub.add_parser("replay", help="open a .rrd recording in the Rerun viewer (--web: in a browser)",
                         description="Open a recording in the Rerun viewer; with no display, print a one-screen "
-                                    "summary (entities, time range, number of samples).")
-    rp.add_argument("file", metavar="FILE.rrd")
+                                    "summary (entities, time range, number of samples). With --web, serve "
+                                    "Rerun's web viewer (127.0.0.1 unless --host) and print its URL. FILE may "
+                                    "be a run directory, or a sweep folder followed by a run id (a run kept by "
+                                    "sweep --record-failures).")
+    rp.add_argument("file", metavar="FILE.rrd", help="a recording, a run directory, or a sweep folder")
+    rp.add_argument("run_id", metavar="RUN_ID", nargs="?", help="with a sweep folder: the run to open")
+    rp.add_argument("--run-id", dest="run_id_opt", metavar="RUN_ID", help="the same as RUN_ID")
+    rp.add_argument("--web", action="store_true", help="serve Rerun's web viewer and print the URL to open")
+    web_options(rp)
     rp.set_defaults(func=cmd_replay)
 
     s = sub.add_parser("scenarios", help="list the shipped scenarios (or print the key reference)",

@@ -95,6 +95,8 @@ class RerunSink:
         close_on_finish: close the file at the end of ``finish``. By default it stays open for late events
             (:meth:`event`) until :meth:`close` (or until the sink is garbage collected).
         trail_rate_hz: rate of the follower trail updates in simulated time, Hz.
+        connect_url: also stream to this Rerun gRPC server (``rerun+http://host:port/proxy``), e.g. the web
+            viewer of :func:`auv_mujoco.sinks.web_viewer.serve`.
 
     Attributes:
         viewer_message: why no viewer was spawned (or which one was), None if ``spawn`` was False.
@@ -115,6 +117,7 @@ class RerunSink:
         close_on_finish: bool = False,
         trail_rate_hz: float = 5.0,
         stream: bool | None = None,
+        connect_url: str | None = None,
     ) -> None:
         rate = scenario.logging.rerun_rate_hz if rate_hz is None else rate_hz
         for name, v in (("rate_hz", rate), ("interval_s", interval_s), ("trail_rate_hz", trail_rate_hz)):
@@ -157,6 +160,9 @@ class RerunSink:
             if url is not None:
                 sinks.append(rr.GrpcSink(url))
                 live = True
+        if connect_url is not None:
+            sinks.append(rr.GrpcSink(connect_url))
+            live = True
         self.stream = live if stream is None else bool(stream)
         self._enabled = bool(sinks)
         if not self._enabled:

@@ -27,7 +27,15 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.sweeps.results import RowLog, results_table, write_summary, write_table
+from auv_mujoco.sweeps.results import (
+    FailureKeeper,
+    RowLog,
+    failures_text,
+    kept_failures,
+    results_table,
+    write_summary,
+    write_table,
+)
 from auv_mujoco.sweeps.spec import BACKENDS, RunSpec, Sweep, check_backend, load_sweep
 from auv_mujoco.sweeps.workers import FINAL_STATUSES, default_workers, run_local, run_ray
 
@@ -181,6 +189,7 @@ def run_sweep(
     progress: bool = True,
     plot: bool = True,
     sweep_text: str | None = None,
+    record_failures: int | None = None,
 ) -> SweepOutcome:
     """Run every run of a sweep not yet in ``out_dir`` and write the table and summary.
 
@@ -195,6 +204,8 @@ def run_sweep(
         progress: draw the progress bar on stderr.
         plot: draw summary.png.
         sweep_text: the sweep file's text, copied to ``out_dir/sweep.toml``.
+        record_failures: keep the run directory and recording.rrd of at most this many runs that diverged or
+            broke a ``[checks]`` bound (``out_dir/runs/<run_id>/``; the summary names them); None: none.
 
     Returns:
         The outcome; on Ctrl-C (or SIGTERM) ``interrupted`` is set and the table holds the finished runs.
@@ -208,6 +219,9 @@ def run_sweep(
         raise ConfigError(f"--workers: must be an integer >= 1, got {workers!r}")
     if address and backend != "ray":
         raise ConfigError("--address: only with --backend ray")
+    if record_failures is not None and (isinstance(record_failures, bool) or not isinstance(record_failures, int)
+                                        or record_failures < 1):
+        raise ConfigError(f"--record-failures: must be an integer >= 1, got {record_failures!r}")
     runs = sweep.runs(duration_s=duration_s)
     if backend == "ray":
         from auv_mujoco.sweeps.workers import _import_ray
@@ -226,6 +240,7 @@ def run_sweep(
             }.values()
         )
         done_before = sum(rows.get(r.run_id, {}).get("status") in FINAL_STATUSES for r in runs)
+        keeper = FailureKeeper(out, record_failures, keep_runs, rows) if record_failures else None
         tasks = [
             {
                 "run_id": r.run_id,
@@ -233,6 +248,7 @@ def run_sweep(
                 "data": r.data,
                 "source": sweep.base_label,
                 "keep_dir": str(out / "runs" / r.run_id) if keep_runs else None,
+                "failure_dir": keeper.failure_dir(r.run_id) if keeper else None,
             }
             for r in todo
         ]
@@ -254,6 +270,9 @@ def run_sweep(
                         for row in stream:
                             if row.get("status") == "interrupted":  # a worker stopped early: not done
                                 continue
+                            if keeper is not None and not keeper.admit(row):
+                                for t in tasks:  # the cap is reached: tasks not yet submitted record nothing
+                                    t["failure_dir"] = None
                             rows[row["run_id"]] = row
                             log.append(row)
                             ran += 1
@@ -272,6 +291,10 @@ def run_sweep(
             text = ""
             if not interrupted:
                 text, more = write_summary(out, sweep, records, plot=plot)
+                failures = failures_text(out, kept_failures(rows, runs), record_failures)
+                if failures:
+                    text += "\n\n" + failures
+                    (out / "summary.txt").write_text(text + "\n", encoding="utf-8")
                 files += more
     counts = Counter(r["status"] for r in records)
     done = sum(c for s, c in counts.items() if s in FINAL_STATUSES)
@@ -321,6 +344,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         progress=not quiet,
         plot=not args.no_plot,
         sweep_text=text,
+        record_failures=args.record_failures,
     )
     counts = ", ".join(f"{c} {s}" for s, c in sorted(outcome.counts.items(), key=lambda x: x[0] != "ok"))
     if outcome.interrupted:
@@ -398,6 +422,16 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="also write each run's directory (trajectory.npz, metrics.json, scenario.toml) "
         "to DIR/runs/<run_id>/",
+    )
+    s.add_argument(
+        "--record-failures",
+        type=int,
+        nargs="?",
+        const=10,
+        default=None,
+        metavar="N",
+        help="keep the run directory and Rerun recording of every run that diverged or broke a [checks] bound, "
+        "at most N (default 10), in DIR/runs/<run_id>/; open one with: auv-mujoco replay DIR RUN_ID",
     )
     s.add_argument(
         "--duration",

@@ -9,6 +9,8 @@
     DIR/summary.png      box plots of the key metrics per axis value
     DIR/sweep.toml       a copy of the sweep file
     DIR/runs/<run_id>/   with --keep-runs: each run's directory (trajectory.npz, metrics.json, scenario.toml)
+                         (with --record-failures N: also recording.rrd, for the first N runs that diverged
+                         or broke a [checks] bound; their rows name it in "recorded" and "failure")
 
 Columns of the results table: run_id, index, one per axis (its name; arrays and tables as JSON text), a
 ``<name>_label`` column for an axis with labels, seed, status ("ok", "diverged", "failed", "error"),
@@ -30,7 +32,16 @@ from typing import Any
 
 from auv_mujoco.sweeps.spec import RunSpec, Sweep
 
-__all__ = ["RowLog", "results_table", "summarise", "write_summary", "write_table"]
+__all__ = [
+    "FailureKeeper",
+    "RowLog",
+    "failures_text",
+    "kept_failures",
+    "results_table",
+    "summarise",
+    "write_summary",
+    "write_table",
+]
 
 ROWS_FILE = "rows.jsonl"
 
@@ -381,3 +392,63 @@ def _box_plots(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# ---------------------------------------------------------------------------------------------- failures
+FAILURES_DIR = "runs"
+"""Where recorded failures go: ``DIR/runs/<run_id>/`` (with recording.rrd), beside --keep-runs' folders."""
+
+
+class FailureKeeper:
+    """The cap of ``sweep --record-failures N``: at most N failing runs keep their directory and recording.
+
+    Failures kept by an earlier (resumed) invocation count. Workers record every failure they meet while the
+    cap is not reached; a failure that finishes after the cap was reached (it was already in flight) has its
+    recording removed (and its directory, unless --keep-runs keeps every directory).
+
+    Args:
+        out_dir: the sweep's output folder. cap: N (>= 1). keep_runs: --keep-runs is on.
+        rows: the rows already in the folder's log.
+    """
+
+    def __init__(self, out_dir: Path, cap: int, keep_runs: bool, rows: dict[str, dict[str, Any]]) -> None:
+        self.out_dir, self.cap, self.keep_runs = Path(out_dir), int(cap), keep_runs
+        self.kept = sum(1 for r in rows.values() if r.get("recorded"))
+
+    def failure_dir(self, run_id: str) -> str | None:
+        """The task's ``failure_dir``: where a failure of this run would be recorded (None once full)."""
+        return str(self.out_dir / FAILURES_DIR / run_id) if self.kept < self.cap else None
+
+    def admit(self, row: dict[str, Any]) -> bool:
+        """Count a finished row; drop its recording if it came past the cap. True while there is room left."""
+        if row.get("recorded"):
+            if self.kept < self.cap:
+                self.kept += 1
+            else:
+                import shutil
+
+                where = Path(row["recorded"])
+                if self.keep_runs:
+                    (where / "recording.rrd").unlink(missing_ok=True)
+                else:
+                    shutil.rmtree(where, ignore_errors=True)
+                row["recorded"] = None
+        return self.kept < self.cap
+
+
+def kept_failures(rows: dict[str, dict[str, Any]], runs: Sequence[RunSpec]) -> list[tuple[str, str]]:
+    """(run_id, why) of every run whose recording was kept, in sweep order."""
+    return [(r.run_id, rows[r.run_id].get("failure") or "failed") for r in runs
+            if rows.get(r.run_id, {}).get("recorded")]
+
+
+def failures_text(out_dir: Path, kept: list[tuple[str, str]], cap: int | None) -> str:
+    """The summary's section naming the recorded failures and how to open one."""
+    if cap is None:
+        return ""
+    if not kept:
+        return "recorded failures: none (no run diverged or broke a [checks] bound)"
+    lines = [(f"recorded failures ({len(kept)}, at most {cap}; open one with: auv-mujoco replay {out_dir} RUN_ID "
+             "[--web]):")]
+    lines += [f"  {run_id}  {why}" for run_id, why in kept]
+    return "\n".join(lines)

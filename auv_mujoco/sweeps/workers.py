@@ -77,12 +77,14 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
 
     Args:
         task: ``run_id``, ``index``, ``data`` (the scenario TOML dict), ``source`` (its label in error
-            messages), and ``keep_dir`` (a run directory to write, or None).
+            messages), ``keep_dir`` (a run directory to write, or None) and ``failure_dir`` (optional: where
+            to write the run directory and recording.rrd if the run diverges or breaks a ``[checks]`` bound).
 
     Returns:
         The row: run_id, index, status ("ok", "diverged", "failed": an invalid combination, "error": an
         unexpected exception, "interrupted"), error (one line or None), seed, wall_time_s (the whole task,
-        s) and metrics (every numeric key of compute_summary, None where undefined).
+        s) and metrics (every numeric key of compute_summary, None where undefined); for a recorded
+        failure also ``recorded`` (its directory) and ``failure`` (diverged / checks failed: names).
     """
     from auv_mujoco.analysis.summary import compute_summary
     from auv_mujoco.errors import ConfigError
@@ -113,15 +115,45 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         row["metrics"] = {
             k: v for k, v in summary.items() if _metric_value(v) and k not in ("seed", "wall_time_s")
         }
-        if task.get("keep_dir") and result.status != "interrupted":
-            write_run_dir(
-                result, Path(task["keep_dir"]), summary=summary, scenario_toml=dump_scenario(scenario)
-            )
+        failure = _failure(task, scenario, result, summary)
+        keep_dir = task.get("keep_dir") or (task.get("failure_dir") if failure else None)
+        if keep_dir and result.status != "interrupted":
+            write_run_dir(result, Path(keep_dir), summary=summary, scenario_toml=dump_scenario(scenario))
+        if failure is not None and task.get("failure_dir"):
+            _record_failure(task, scenario, result, failure)
+            row["recorded"], row["failure"] = task["failure_dir"], failure["why"]
     except Exception as exc:  # noqa: BLE001  (a bug, a MuJoCo error: a row, not the end of the sweep)
         row.update(status="error", error=_one_line(f"{type(exc).__name__}: {exc}"))
     finally:
         row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+def _failure(task: dict[str, Any], scenario: Any, result: Any, summary: dict[str, Any]) -> dict[str, Any] | None:
+    """Why a run is a failure worth recording (``task["failure_dir"]`` set): it diverged, or broke a bound
+    of the scenario's ``[checks]``; None otherwise (or when not recording failures)."""
+    if not task.get("failure_dir") or result.status == "interrupted":
+        return None
+    from auv_mujoco.analysis.summary import evaluate_checks
+
+    checks = evaluate_checks(summary, scenario.checks) if scenario.checks else []
+    broken = [c for c in checks if not c.passed]
+    if result.status == "diverged":
+        return {"why": "diverged", "checks": checks}
+    if broken:
+        return {"why": "checks failed: " + ", ".join(c.name for c in broken), "checks": checks}
+    return None
+
+
+def _record_failure(task: dict[str, Any], scenario: Any, result: Any, failure: dict[str, Any]) -> None:
+    """Write the failing run's Rerun recording (with its check results as events) into its run directory."""
+    from auv_mujoco.scenario.io import dump_scenario
+    from auv_mujoco.sinks.rerun_sink import write_recording  # rerun is imported only for a failure
+
+    events = [(result.simulated_s, c.line(), "INFO" if c.passed else "ERROR") for c in failure["checks"]]
+    events.append((result.simulated_s, f"sweep run {task['run_id']}: {failure['why']}", "ERROR"))
+    write_recording(result, Path(task["failure_dir"]) / "recording.rrd", scenario_text=dump_scenario(scenario),
+                    events=events, recording_id=f"{scenario.name}-{task['run_id']}")
 
 
 def _metric_value(v: Any) -> bool:
