@@ -5,10 +5,11 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | entity | archetype | content (SI units) |
 |---|---|---|
 | `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
+| `/legend` | TextDocument, static | what the plan view's colours and marks mean (shown under it) |
 | `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
 | `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
-| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out |
+| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; label on hover |
 | `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz) |
 | `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
 | `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
@@ -19,6 +20,15 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 
 Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
 (:func:`log_static`).
+
+Readability of the plan view (checked on screenshots of the web viewer, ``auv-mujoco screenshot``): once
+the followers are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their
+names are not drawn (``show_labels=False``: hovering a follower shows its name) and each follower is known
+by its trail's colour, listed in the legend under the plan view; the dot and heading arrow stay green
+(inside the hull) or red (outside). The leaders, several metres apart, keep their labels. The learning plots
+show a window of the last ``LEARNING_WINDOW_S`` seconds before the time cursor (the first second's
+transient of f, thousands of N, would otherwise flatten the rest of the run), one plot per axis u, v, r
+(N, N, N m); the metric plots show the whole run.
 
 Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coordinates (y points *down*,
 rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
@@ -45,11 +55,13 @@ __all__ = [
     "APPLICATION_ID",
     "AXES",
     "HULL_TOL_M",
+    "LEARNING_WINDOW_S",
     "PER_FOLLOWER_PARENTS",
     "TIMELINE",
     "default_blueprint",
     "event_level",
     "heading_vectors",
+    "legend_document",
     "log_static",
     "plan_xy",
     "scenario_document",
@@ -62,6 +74,8 @@ HULL_TOL_M = 1e-6
 """A follower counts as inside the leaders' hull when its hull distance is at most this, m."""
 
 AXES = ("u", "v", "r")
+LEARNING_WINDOW_S = 20.0
+"""The learning plots' default time window: the last this many seconds before the time cursor, s."""
 PER_FOLLOWER_PARENTS = ("followers", "hull_distance", "inside_hull", "learning")
 """Entity path segments followed by a follower's name (``/world/followers/<name>``, ...)."""
 
@@ -81,6 +95,8 @@ _PALETTE = (  # matplotlib tab10, so that the figures and the viewer agree
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
     (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
 )
+_COLOR_NAMES = ("blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan")
+"""Names of the _PALETTE colours, for the legend."""
 _ARROW_M = 1.0
 
 
@@ -121,22 +137,38 @@ def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
     Args:
         follower_names: one learning tab per follower when given; otherwise a single view of ``/learning``.
     """
+    window = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-LEARNING_WINDOW_S),
+                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.infinite())
     if follower_names:
-        learning: rrb.Container | rrb.View = rrb.Tabs(
-            *[rrb.TimeSeriesView(name=f"f vs f_hat: {n}", origin=f"/learning/{n}") for n in follower_names]
-        )
+        learning: rrb.Container | rrb.View = rrb.Tabs(*[
+            rrb.Vertical(*[rrb.TimeSeriesView(name=f"{n}: f_{ax} vs f_hat_{ax} ({'N m' if ax == 'r' else 'N'})",
+                                              origin=f"/learning/{n}/{ax}", time_ranges=window,
+                                              plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))
+                           for ax in AXES], name=f"f vs f_hat: {n}")
+            for n in follower_names
+        ])
     else:
-        learning = rrb.TimeSeriesView(name="f vs f_hat", origin="/learning")
+        learning = rrb.TimeSeriesView(name="f vs f_hat", origin="/learning", time_ranges=window)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="Plan view (north up, east right; m)", origin="/world"),
             rrb.Vertical(
-                rrb.Tabs(
-                    rrb.TimeSeriesView(name="||z1||", origin="/metrics/z1_norm"),
-                    rrb.TimeSeriesView(name="||tau||", origin="/metrics/tau_norm"),
-                    rrb.TimeSeriesView(name="Hull distance (m)", origin="/metrics/hull_distance"),
-                    rrb.TimeSeriesView(name="Inside hull (0/1)", origin="/metrics/inside_hull"),
-                ),
+                rrb.Spatial2DView(name="Plan view (north up, east right; m)", origin="/world"),
+                rrb.TextDocumentView(name="Legend", origin="/legend"),
+                row_shares=[7, 1],
+            ),
+            rrb.Vertical(
+                rrb.Tabs(*[
+                    rrb.TimeSeriesView(name=name, origin=origin, time_ranges=whole,
+                                       axis_x=rrb.TimeAxis(link=rrb.components.LinkAxis.Independent,
+                                                           view_range=rr.TimeRange(
+                                                               start=rrb.TimeRangeBoundary.infinite(),
+                                                               end=rrb.TimeRangeBoundary.infinite())))
+                    for name, origin in (("||z1||", "/metrics/z1_norm"), ("||tau||", "/metrics/tau_norm"),
+                                         ("Hull distance (m)", "/metrics/hull_distance"),
+                                         ("Inside hull (0/1)", "/metrics/inside_hull"))
+                ]),
                 learning,
                 rrb.Tabs(
                     rrb.TextLogView(name="Events", origin="/events"),
@@ -148,6 +180,14 @@ def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
         ),
         collapse_panels=True,
     )
+
+
+def legend_document(follower_names: Sequence[str]) -> str:
+    """The Markdown of ``/legend``: what the plan view's marks and colours mean."""
+    trails = ", ".join(f"{n} {_COLOR_NAMES[i % len(_COLOR_NAMES)]}" for i, n in enumerate(follower_names))
+    return ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
+            f"name); trails {trails}. **Leaders**: blue, labelled; **hull**: blue outline; "
+            "**targets** phi_d: orange dots.\n")
 
 
 def scenario_document(scenario: Scenario, scenario_text: str) -> str:
@@ -163,16 +203,17 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str) 
     rec.log("/scenario", rr.TextDocument(scenario_document(scenario, scenario_text),
                                          media_type=rr.MediaType.MARKDOWN), static=True)
     nl = len(leader_names)
-    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.35],
+    rec.log("/legend", rr.TextDocument(legend_document(names), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.3],
                                                       colors=[_LEADER], show_labels=True), static=True)
     rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
-    rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04],
-                                                       labels=["leaders' hull"]), static=True)
+    rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],
+                                                       show_labels=False), static=True)
     rec.log("/world/targets", rr.Points2D.from_fields(radii=[0.15], colors=[_TARGET]), static=True)
     for i, n in enumerate(names):
         col = _PALETTE[i % len(_PALETTE)]
         rec.log(f"/world/followers/{n}",
-                rr.Points2D.from_fields(labels=[n], radii=[0.3], show_labels=True), static=True)
+                rr.Points2D.from_fields(labels=[n], radii=[0.2], show_labels=False), static=True)
         rec.log(f"/world/followers/{n}/trail", rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]),
                 static=True)
         rec.log(f"/metrics/hull_distance/{n}", rr.SeriesLines(names=n, colors=col), static=True)

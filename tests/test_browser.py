@@ -1,0 +1,85 @@
+"""A real browser opens a served recording (issue 17): Rerun's web viewer in headless Chromium.
+
+One test (the software-rendered viewer needs 30-45 s on 2 cores): a short run is recorded, served with
+``serve`` (what ``replay --web`` does), opened in the system Chromium through Playwright, and the screenshot
+is checked for what the recording draws, not for the viewer's chrome:
+
+* the page's console shows the web viewer started and loaded data from our gRPC proxy;
+* the screenshot is not blank nor Rerun's welcome screen: the standard deviation of its grey levels is
+  above 24 (of 255); measured at 1600x1000: the welcome screen (served with no recording) 20.0, its loading
+  page 20.8, this test's loaded viewer 27.9-28.5;
+* the plan view (left half, below the top bar) holds pixels of the followers' green (inside the hull, the
+  membership colour) and of the second follower's trail colour (tab10 orange), at least 30 each, matched
+  within 40 per channel (Rerun shades the dots): measured 2358-3749 and ~1700 for this 10-s run, 0 and 0 on
+  the welcome screen (whose blue highlight is why the leaders' blue is not used). Their absence would mean
+  the recording was not drawn, or the membership colours were lost.
+
+Requirements: Debian's ``chromium`` and the ``playwright`` Python package (the ``test`` extra); no
+``playwright install``. In CI (CI=true) a missing browser fails the test; elsewhere it is skipped, loudly.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_mujoco.apps import cli
+from auv_mujoco.apps.screenshots import chromium_path, launch_browser, open_viewer
+from auv_mujoco.sinks.rerun_layout import _PALETTE, GREEN
+from auv_mujoco.sinks.web_viewer import serve
+
+WAIT_S = 45.0
+"""Wall time given to the viewer to load and draw, s (30-45 s measured with SwiftShader on 2 cores)."""
+MIN_STD = 24.0
+MIN_PIXELS = 30
+TOL = 40
+
+
+def _missing() -> str | None:
+    if chromium_path() is None:
+        return "no Chromium on PATH (apt-get install chromium)"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright package is not installed (pip install playwright)"
+    return None
+
+
+def _near(img: np.ndarray, rgb: tuple[int, ...]) -> int:
+    return int(np.sum(np.all(np.abs(img[..., :3].astype(int) - np.array(rgb[:3])) <= TOL, axis=-1)))
+
+
+def test_web_viewer_shows_the_recording(tmp_path):
+    why = _missing()
+    if why:
+        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+            pytest.fail(f"CI: the browser test needs a browser: {why}")
+        import warnings
+
+        warnings.warn(f"test_browser SKIPPED: {why}", stacklevel=1)
+        pytest.skip(f"SKIPPED (not in CI): {why}")
+    from PIL import Image
+
+    run = tmp_path / "run"
+    assert cli.main(["run", "paper", "--duration", "10", "--out", str(run), "--quiet"]) == 0
+    console: list[str] = []
+    shot = tmp_path / "viewer.png"
+    t0 = time.monotonic()
+    with serve(run / "recording.rrd", web_port=None, grpc_port=None) as viewer, launch_browser() as browser:
+        page = open_viewer(browser, viewer.url, wait_s=WAIT_S, console=console)
+        page.screenshot(path=str(shot))
+    elapsed = time.monotonic() - t0
+    text = "\n".join(console)
+    assert "App started" in text, text[-2000:]  # the WebAssembly viewer ran
+    img = np.asarray(Image.open(shot).convert("RGB"))
+    grey = img.mean(axis=-1)
+    assert grey.std() > MIN_STD, f"blank screenshot: std {grey.std():.1f}"
+    plan = img[40:, : img.shape[1] // 2]
+    n_green, n_trail = _near(plan, GREEN), _near(plan, _PALETTE[1])
+    assert n_green >= MIN_PIXELS and n_trail >= MIN_PIXELS, (n_green, n_trail, f"see {shot}")
+    print(f"browser test: {elapsed:.1f} s, grey std {grey.std():.1f}, green px {n_green}, trail px {n_trail}")
+    Path(shot).unlink()
