@@ -7,11 +7,11 @@ is checked for what the recording draws, not for the viewer's chrome:
 * the page's console shows the web viewer started and loaded data from our gRPC proxy;
 * the screenshot is not blank nor Rerun's welcome screen: the standard deviation of its grey levels is
   above 24 (of 255); measured at 1600x1000: the welcome screen (served with no recording) 20.0, its loading
-  page 20.8, this test's loaded viewer 27.9-28.5;
+  page 20.8, this test's loaded viewer 27.9-28.5 (three layouts tried);
 * the plan view (left half, below the top bar) holds pixels of the followers' green (inside the hull, the
   membership colour) and of the second follower's trail colour (tab10 orange), at least 30 each, matched
-  within 40 per channel (Rerun shades the dots): measured 2358-3749 and ~1700 for this 10-s run, 0 and 0 on
-  the welcome screen (whose blue highlight is why the leaders' blue is not used). Their absence would mean
+  within 40 per channel (Rerun shades the dots): measured 1500-3750 and 340-1700 for this 10-s run, 0 and 0
+  on the welcome screen (whose blue highlight is why the leaders' blue is not used). Their absence would mean
   the recording was not drawn, or the membership colours were lost.
 
 Requirements: Debian's ``chromium`` and the ``playwright`` Python package (the ``test`` extra); no

@@ -61,8 +61,9 @@ def test_serves_the_page_on_loopback_only(run_dir):
 
 def test_host_every_interface(run_dir):
     web, grpc = _free_port(), _free_port()
-    with serve(run_dir / "recording.rrd", host="0.0.0.0", web_port=web, grpc_port=grpc):
+    with serve(run_dir / "recording.rrd", host="0.0.0.0", web_port=web, grpc_port=grpc) as v:
         assert _accepts("127.0.0.2", web)
+        assert v.url.startswith(f"http://{socket.gethostname()}:{web}/?url=")  # reachable from elsewhere
 
 
 def test_a_port_in_use(run_dir):

@@ -24,8 +24,11 @@ Series styles (``SeriesLines`` names and colours) and the leaders' labels are lo
 Readability of the plan view (checked on screenshots of the web viewer, ``auv-mujoco screenshot``): once
 the followers are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their
 names are not drawn (``show_labels=False``: hovering a follower shows its name) and each follower is known
-by its trail's colour, listed in the legend under the plan view; the dot and heading arrow stay green
-(inside the hull) or red (outside). The leaders, several metres apart, keep their labels. The learning plots
+by its trail's colour, listed in the legend under the plan views; the dot and heading arrow stay green
+(inside the hull) or red (outside). The leaders, several metres apart, keep their labels. Two plan views:
+"paths" shows everything (the whole trails, so the formation is small after a long run) and "formation
+now" the same without the trails, so that Rerun's automatic bounds frame the leaders' hull and the
+followers at the time cursor. The learning plots
 show a window of the last ``LEARNING_WINDOW_S`` seconds before the time cursor (the first second's
 transient of f, thousands of N, would otherwise flatten the rest of the run), one plot per axis u, v, r
 (N, N, N m); the metric plots show the whole run.
@@ -132,7 +135,8 @@ def event_level(level: str) -> Any:
 
 
 def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
-    """Plan view on the left, time series (metrics, learning per follower) and the event log on the right.
+    """Plan views (paths; formation now) and the legend on the left, time series (metrics, learning per
+    follower) and the event log on the right.
 
     Args:
         follower_names: one learning tab per follower when given; otherwise a single view of ``/learning``.
@@ -154,9 +158,11 @@ def default_blueprint(follower_names: Sequence[str] = ()) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(name="Plan view (north up, east right; m)", origin="/world"),
+                rrb.Spatial2DView(name="Plan view: paths (north up, east right; m)", origin="/world"),
+                rrb.Spatial2DView(name="Plan view: formation now (north up, east right; m)", origin="/world",
+                                  contents=["+ $origin/**", *[f"- $origin/followers/{n}/trail" for n in follower_names]]),
                 rrb.TextDocumentView(name="Legend", origin="/legend"),
-                row_shares=[7, 1],
+                row_shares=[4, 4, 1],
             ),
             rrb.Vertical(
                 rrb.Tabs(*[
@@ -204,7 +210,7 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str) 
                                          media_type=rr.MediaType.MARKDOWN), static=True)
     nl = len(leader_names)
     rec.log("/legend", rr.TextDocument(legend_document(names), media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.3],
+    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.2],
                                                       colors=[_LEADER], show_labels=True), static=True)
     rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],

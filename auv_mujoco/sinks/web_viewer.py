@@ -171,8 +171,14 @@ class WebViewer:
 
     @property
     def url(self) -> str:
-        """The page to open in a browser (the proxy as the browser reaches it)."""
-        page = "localhost" if self.host in (DEFAULT_HOST, "0.0.0.0", "::") else self.host
+        """The page to open in a browser (the proxy as the browser reaches it): ``localhost`` for a loopback
+        server (through a tunnel from elsewhere), this machine's host name for one on every interface."""
+        if self.host in (DEFAULT_HOST, "localhost", "::1"):
+            page = "localhost"
+        elif self.host in ("0.0.0.0", "::", ""):
+            page = socket.gethostname()
+        else:
+            page = self.host
         proxy = urllib.parse.quote(f"rerun+http://{page}:{self.grpc_port}/proxy", safe="")
         return f"http://{page}:{self.web_port}/?url={proxy}"
 
@@ -271,6 +277,9 @@ def announce(viewer: WebViewer, what: str) -> str:
     lines = [*viewer.notes, f"serving {what} in Rerun's web viewer: open {viewer.url}"]
     if viewer.host in (DEFAULT_HOST, "localhost", "::1"):
         lines.append(tunnel_hint(viewer.web_port, viewer.grpc_port, viewer.host))
+    else:
+        lines.append(f"listening on {viewer.host} (ports {viewer.web_port} and {viewer.grpc_port}): anyone who "
+                     "can reach them can see the recording")
     lines.append("press Ctrl-C to stop")
     return "\n".join(lines)
 
