@@ -222,3 +222,37 @@ def test_sweep_record_failures_keeps_the_capped_failures_and_replay_opens_one(tm
     events = read_rrd(out / "runs" / run_id / "recording.rrd")["/events"]["columns"]["TextLog:text"]
     assert any(e.startswith("FAIL  max_tau_norm_N") for e in events)
     assert f"sweep run {run_id}: checks failed: max_tau_norm_N" in events
+
+
+DIVERGE_SWEEP = """
+[sweep]
+name = "div"
+base = "paper"
+metrics = ["steps"]
+
+[set]               # NDSC's Euler weight update is unstable at a 10 ms control period (tests/test_cli.py)
+"simulation.duration_s" = 20.0
+"simulation.timestep_s" = 0.01
+"simulation.control_period_s" = 0.01
+"controller.kind" = "ndsc"
+
+[[axis]]
+key = "simulation.seed"
+values = [1]
+"""
+
+
+def test_sweep_records_a_diverged_run(tmp_path, capsys):
+    (tmp_path / "div.toml").write_text(DIVERGE_SWEEP)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(tmp_path / "div.toml"), "--out", str(out), "--workers", "1",
+                     "--record-failures", "--no-plot", "--quiet"]) == 0
+    (row,) = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
+    assert row["status"] == "diverged" and row["failure"] == "diverged"
+    rrd = recording_path(out, row["run_id"])
+    from test_rerun_log import read_rrd
+
+    events = read_rrd(rrd)["/events"]["columns"]["TextLog:text"]
+    assert f"sweep run {row['run_id']}: diverged" in events
+    assert any(e.startswith("diverged at t =") or "diverged" in e for e in events[:-1])
+    capsys.readouterr()
