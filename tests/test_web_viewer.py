@@ -88,6 +88,13 @@ def test_a_port_in_use(run_dir):
             web_viewer.DEFAULT_WEB_PORT = old
 
 
+@pytest.mark.parametrize("host", ["no-such-host.invalid", "192.0.2.1"])  # unresolvable; not this machine's
+def test_a_host_one_cannot_listen_on(run_dir, host, capsys):
+    assert cli.main(["replay", str(run_dir), "--web", "--host", host]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--host: cannot listen on {host!r} here" in err
+
+
 def test_cli_port_in_use_is_exit_2_one_line(run_dir, capsys):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

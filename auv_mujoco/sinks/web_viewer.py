@@ -98,6 +98,15 @@ def _free(host: str, port: int) -> bool:
     return True
 
 
+def _check_host(host: str) -> None:
+    """Raises ConfigError (one line) unless this machine can listen on ``host``."""
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind((host, 0))
+    except (OSError, UnicodeError) as e:
+        raise ConfigError(f"--host: cannot listen on {host!r} here ({getattr(e, 'strerror', None) or e})") from None
+
+
 def _pick_port(host: str, port: int | None, default: int, what: str, avoid: set[int], notes: list[str]) -> int:
     if port is not None:
         if not 0 < port < 65536:
@@ -247,6 +256,7 @@ def serve(rrd_path: Path | str | None = None, *, host: str = DEFAULT_HOST, web_p
     exe = rerun_executable()
     if rrd_path is not None and not Path(rrd_path).is_file():
         raise ConfigError(f"{rrd_path}: no such recording")
+    _check_host(host)
     notes: list[str] = []
     web = _pick_port(host, web_port, DEFAULT_WEB_PORT, "--port", set(), notes)
     grpc = _pick_port(host, grpc_port, DEFAULT_GRPC_PORT, "--grpc-port", {web}, notes)
