@@ -46,7 +46,8 @@ def _staged_rrd(rrd: Path, stage: Any) -> Path:
 
 def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Path | None, spawn: bool,
                   progress: Any = None, quiet: bool = False,
-                  on_summary: Callable[[Any, dict[str, Any], Any], None] | None = None) -> tuple[Any, dict]:
+                  on_summary: Callable[[Any, dict[str, Any], Any], None] | None = None,
+                  live_url: str | None = None) -> tuple[Any, dict]:
     """Simulate ``scenario`` and write trajectory.npz, metrics.json, scenario.toml (and the recording).
 
     Args:
@@ -59,6 +60,7 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
         spawn: also stream to a live viewer.
         progress: the progress callback.
         on_summary: ``f(result, summary, sink)`` called before the recording is closed.
+        live_url: the gRPC address of a served web viewer (``run --serve``) to stream the run to.
 
     Returns:
         (result, summary).
@@ -75,10 +77,11 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
     rrd_tmp = _staged_rrd(rrd, stage) if rrd is not None else None
     observers: list[Any] = [guard.observer()]
     sink = None
-    if spawn:  # a live viewer: the sink streams while the run goes on
+    if spawn or live_url:  # a live viewer: the sink streams while the run goes on
         from auv_mujoco.sinks.rerun_sink import RerunSink
 
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd_tmp, spawn=True, scenario_text=toml_text)
+        sink = RerunSink(scenario, loop.graph, rrd_path=rrd_tmp, spawn=spawn, scenario_text=toml_text,
+                         connect_url=live_url)
         if sink.viewer_message and not quiet:
             print(f"auv-mujoco: {sink.viewer_message}", file=sys.stderr)
         observers.append(sink)
