@@ -252,8 +252,9 @@ values = [1]
 def test_sweep_records_a_diverged_run(tmp_path, capsys):
     (tmp_path / "div.toml").write_text(DIVERGE_SWEEP)
     out = tmp_path / "out"
+    # its only run diverged, so the sweep exits 1 ("no run ended ok"), and that run is kept for replay
     assert cli.main(["sweep", str(tmp_path / "div.toml"), "--out", str(out), "--workers", "1",
-                     "--record-failures", "--no-plot", "--quiet"]) == 0
+                     "--record-failures", "--no-plot", "--quiet"]) == 1
     (row,) = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
     assert row["status"] == "diverged" and row["failure"] == "diverged"
     rrd = recording_path(out, row["run_id"])
