@@ -4,13 +4,19 @@
 Usage (see docs/mutation-testing.md)::
 
     python tools/mutation/mutate.py --config tools/mutation/config.toml --sample 200 --seed 0 \
-        --out mutation-report.md [--only controllers/pndsc.py] [--list]
+        --out mutation-report.md [--only controllers/pndsc.py] [--grep REGEX] [--no-baseline] [--list]
 
-How it works: the project tree (without .git) is copied once to a scratch directory; for each mutant the
-target file there is rewritten, the mapped test files are run with ``python -m pytest -x -q`` (PYTHONPATH =
-the scratch tree, AUV_MUJOCO_CACHE = a scratch cache so the C library of a mutated auv_native.c is compiled
-there), and the file is restored. Exit status 0 = survived; anything else (a failing test, a crash, a
-timeout) = killed. The original tree is never written.
+How it works: the project tree (without .git and without any built extension) is copied once to a scratch
+directory, and the native core ``auv_mujoco.native._core`` is built there from the unmutated C sources with the
+project's own cffi builder (``auv_mujoco/native/_build.py: make_builder().compile(tmpdir=<scratch>)``, the
+compile the build backend runs at install time), by this Python with PYTHONPATH = the scratch tree. The mapped
+tests of every chosen target are then run once on the unmutated scratch tree (the baseline: a failing baseline
+stops the run, since a mutant "killed" by an already failing test means nothing). For each mutant the target
+file there is rewritten; for a C target (``native = true``) the extension is rebuilt into the scratch tree from
+the mutated sources (so its compiled-in source hash matches them and the loader accepts it), and a mutant that
+does not compile or load is *stillborn*. The mapped test files are run with ``python -m pytest -x -q``
+(PYTHONPATH = the scratch tree), the file is restored, and the unmutated build is put back. Exit status 0 =
+survived; anything else (a failing test, a crash, a timeout) = killed. The original tree is never written.
 
 Mutation operators (Python, via ``ast`` positions, so strings and comments are never touched):
 
@@ -35,6 +41,7 @@ import os
 import random
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -237,11 +244,84 @@ def mutants_of(root: Path, target: dict) -> list[Mutant]:
     return [m for m in ms if m.line not in skip_lines]
 
 
-NATIVE_PROBE = "from auv_mujoco import native; import sys; sys.exit(0 if native.library() is not None else 1)"
+NATIVE_DIR = "auv_mujoco/native"
+"""Where the extension auv_mujoco.native._core is built (in place, as an editable install builds it)."""
+BUILD = "from auv_mujoco.native._build import make_builder; make_builder().compile(tmpdir='.', verbose=False)"
+"""Run with cwd = PYTHONPATH = the scratch tree: _build.py resolves the sources (and their hash) beside itself."""
+NATIVE_PROBE = "from auv_mujoco import native; import sys; r = native.unavailable_reason(); print(r or 'ok'); " \
+               "sys.exit(0 if r is None else 1)"
+"""The loader's own verdict: imports _core from the scratch package folder and checks hash, MuJoCo, numpy loops."""
+BUILT = ("_core*.so", "_core*.pyd", "_core.c", "*.o")
+"""Build products of the extension (never copied from the checkout: the scratch tree builds its own)."""
+
+
+def _clean_build(scratch: Path) -> None:
+    for pattern in BUILT:
+        for f in (scratch / NATIVE_DIR).glob(pattern):
+            f.unlink()
+
+
+def build_native(scratch: Path, env: dict, timeout: int) -> tuple[bool, str]:
+    """Build ``_core`` into the scratch tree from its current sources and load it; (ok, why not)."""
+    _clean_build(scratch)  # also keeps distutils from skipping the build on file dates
+    try:
+        build = subprocess.run([sys.executable, "-W", "ignore", "-c", BUILD], cwd=scratch, env=env,
+                               capture_output=True, text=True, timeout=timeout, check=False)
+        built = list((scratch / NATIVE_DIR).glob("_core*.so")) + list((scratch / NATIVE_DIR).glob("_core*.pyd"))
+        if build.returncode != 0 or not built:  # the extension is optional=True: a failed compile may exit 0
+            err = [ln for ln in (build.stderr + build.stdout).splitlines() if "error" in ln.lower()]
+            return False, "does not compile: " + (err[0].strip() if err else f"exit {build.returncode}")
+        probe = subprocess.run([sys.executable, "-W", "ignore", "-c", NATIVE_PROBE], cwd=scratch, env=env,
+                               capture_output=True, text=True, timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return False, "build or load timed out"
+    if probe.returncode != 0:
+        return False, "does not load: " + ((probe.stdout + probe.stderr).strip().splitlines() or ["?"])[-1]
+    return True, ""
+
+
+class NativeBuild:
+    """The unmutated build of the scratch tree, kept aside so it can be put back after each C mutant."""
+
+    def __init__(self, scratch: Path, keep: Path, env: dict, timeout: int):
+        self.scratch, self.keep = scratch, keep
+        ok, why = build_native(scratch, env, timeout)
+        if not ok:
+            raise SystemExit(f"mutate.py: the unmutated native core does not build in the scratch tree ({why})")
+        keep.mkdir()
+        self.files = sorted((scratch / NATIVE_DIR).glob("_core*.so")) + sorted((scratch / NATIVE_DIR).glob(
+            "_core*.pyd"))
+        for f in self.files:
+            shutil.copy2(f, keep / f.name)
+
+    def restore(self) -> None:
+        _clean_build(self.scratch)
+        for f in self.files:
+            shutil.copy2(self.keep / f.name, f)
+
+
+def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict) -> tuple[str, str]:
+    """(status, one line) of the mapped tests on the scratch tree as it is now."""
+    try:
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+                               "-m", "not slow", *tests], cwd=scratch, env=env, capture_output=True, text=True,
+                              timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return "killed", "timeout"
+    status = "survived" if proc.returncode == 0 else ("error" if proc.returncode in (4, 5) else "killed")
+    tail = (proc.stdout.strip().splitlines() or [""])[-1]
+    if proc.returncode < 0:  # e.g. SIGSEGV / SIGFPE in a mutated C loop
+        name = signal.Signals(-proc.returncode).name if -proc.returncode in signal.valid_signals() else "?"
+        tail = f"pytest crashed ({name})"
+    elif status == "killed":
+        failed = [ln for ln in proc.stdout.splitlines() if ln.startswith(("FAILED", "ERROR"))]
+        tail = failed[0] if failed else tail
+    return status, tail
 
 
 def run_one(m: Mutant, scratch: Path, tests: list[str], timeout: int, env: dict,
-            native: bool = False) -> tuple[str, float, str]:
+            native: NativeBuild | None = None) -> tuple[str, float, str]:
+    """Apply `m` in the scratch tree, (rebuild the extension,) run the tests, restore; (status, s, line)."""
     path = scratch / m.path
     original = path.read_bytes()
     src = original.decode()
@@ -249,23 +329,15 @@ def run_one(m: Mutant, scratch: Path, tests: list[str], timeout: int, env: dict,
     path.write_text(mutated)
     t0 = time.time()
     try:
-        if native:  # a mutated C file that does not compile (or load) is stillborn, not killed
-            probe = subprocess.run([sys.executable, "-W", "ignore", "-c", NATIVE_PROBE], cwd=scratch, env=env,
-                                   capture_output=True, text=True, timeout=timeout, check=False)
-            if probe.returncode != 0:
-                return "stillborn", time.time() - t0, "does not compile or load"
-        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               "-m", "not slow", *tests], cwd=scratch, env=env, capture_output=True, text=True,
-                              timeout=timeout, check=False)
-        status = "survived" if proc.returncode == 0 else ("error" if proc.returncode in (4, 5) else "killed")
-        tail = (proc.stdout.strip().splitlines() or [""])[-1]
-        if status == "killed":
-            failed = [ln for ln in proc.stdout.splitlines() if ln.startswith(("FAILED", "ERROR"))]
-            tail = failed[0] if failed else tail
-    except subprocess.TimeoutExpired:
-        status, tail = "killed", "timeout"
+        if native is not None:  # a mutated C file that does not compile (or load) is stillborn, not killed
+            ok, why = build_native(scratch, env, timeout)
+            if not ok:
+                return "stillborn", time.time() - t0, why
+        status, tail = run_tests(scratch, tests, timeout, env)
     finally:
         path.write_bytes(original)
+        if native is not None:
+            native.restore()
     return status, time.time() - t0, tail
 
 
@@ -279,6 +351,8 @@ def main() -> int:
     ap.add_argument("--grep", help="keep only mutants whose description matches this regular expression")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", default="mutation-report.md")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip running the mapped tests on the unmutated tree first")
     args = ap.parse_args()
     root = Path(args.root).resolve()
     cfg = load_config(Path(args.config))
@@ -303,15 +377,30 @@ def main() -> int:
         return 0
     scratch_parent = Path(tempfile.mkdtemp(prefix="mutation-"))
     scratch = scratch_parent / "tree"
-    shutil.copytree(root, scratch, ignore=shutil.ignore_patterns(".git", ".venv", "__pycache__", "runs",
-                                                                 "*.egg-info"))
-    env = {**os.environ, "PYTHONPATH": str(scratch), "MUJOCO_GL": "disable", "PYTHONDONTWRITEBYTECODE": "1",
-           "AUV_MUJOCO_CACHE": str(scratch_parent / "cache")}
-    results = []
+    results, baseline = [], []
     try:
+        shutil.copytree(root, scratch, ignore=shutil.ignore_patterns(
+            ".git", ".venv", "__pycache__", "runs", "*.egg-info", "build", ".pytest_cache", *BUILT))
+        env = {**os.environ, "PYTHONPATH": str(scratch), "MUJOCO_GL": "disable", "PYTHONDONTWRITEBYTECODE": "1"}
+        t0 = time.time()
+        native = NativeBuild(scratch, scratch_parent / "core-unmutated", env, cfg["timeout_s"])
+        print(f"native core built in the scratch tree ({time.time() - t0:.1f} s): "
+              f"{', '.join(f.name for f in native.files)}", file=sys.stderr, flush=True)
+        if not args.no_baseline:
+            for tests in dict.fromkeys(tuple(t["tests"]) for _, t in pool):
+                t0 = time.time()
+                status, tail = run_tests(scratch, list(tests), cfg["timeout_s"], env)
+                baseline.append((tests, status, time.time() - t0, tail))
+                print(f"[baseline] {'passed' if status == 'survived' else status:8s} {time.time() - t0:5.1f}s "
+                      f"{' '.join(tests)} :: {tail}", file=sys.stderr, flush=True)
+                if status != "survived":
+                    print(f"mutate.py: the unmutated tree fails its mapped tests ({' '.join(tests)}: {tail}); "
+                          "fix that first", file=sys.stderr)
+                    return 2
         for n, (m, t) in enumerate(pool, start=1):
             src = (root / m.path).read_text()
-            status, dt, tail = run_one(m, scratch, t["tests"], cfg["timeout_s"], env, t.get("native", False))
+            status, dt, tail = run_one(m, scratch, t["tests"], cfg["timeout_s"], env,
+                                       native if t.get("native", False) else None)
             results.append((m, status, dt, tail, m.describe(src)))
             print(f"[{n}/{len(pool)}] {status:8s} {dt:5.1f}s {m.describe(src)} :: {tail}", file=sys.stderr,
                   flush=True)
@@ -320,12 +409,19 @@ def main() -> int:
     counts = {s: sum(1 for r in results if r[1] == s) for s in ("killed", "survived", "error", "stillborn")}
     lines = ["# Mutation report", "", f"config: {args.config}, sample {args.sample or 'all'}, seed {args.seed}", "",
              (f"killed {counts['killed']}, survived {counts['survived']}, error {counts['error']}, "
-              f"stillborn {counts['stillborn']} (of {len(results)})"), "", "## Survivors", ""]
+              f"stillborn {counts['stillborn']} (of {len(results)})"), ""]
+    if baseline:
+        lines += ["baseline (unmutated tree, native core built in the scratch tree):", ""]
+        lines += [f"- {'passed' if b[1] == 'survived' else b[1]} ({b[2]:.1f} s) {' '.join(b[0])} :: {b[3]}"
+                  for b in baseline]
+        lines += [""]
+    lines += ["## Survivors", ""]
     lines += [f"- {r[4]}" for r in results if r[1] == "survived"] or ["(none)"]
     lines += ["", "## All", ""]
     lines += [f"- {r[1]} ({r[2]:.1f} s) {r[4]} :: {r[3]}" for r in results]
     Path(args.out).write_text("\n".join(lines) + "\n")
-    print(f"killed {counts['killed']}, survived {counts['survived']}, error {counts['error']} -> {args.out}",
+    print(f"killed {counts['killed']}, survived {counts['survived']}, error {counts['error']}, "
+          f"stillborn {counts['stillborn']} -> {args.out}",
           file=sys.stderr)
     return 0
 
