@@ -103,6 +103,24 @@ def test_numpy_loops_are_read_from_the_ufuncs(lib):
     assert lib.bitwise  # every one reproduces numpy bit for bit here
 
 
+@needs_native
+def test_native_wrap_angle_equals_the_numpy_wrap_bit_for_bit(lib):
+    """auv_wrap is the C law's wrap_angle (the yaw differences of eq. 58): every element of a vector with the
+    awkward cases (multiples of pi, -pi -> pi, +-0, huge and tiny angles) equals controllers' numpy wrap_angle."""
+    from controllers.dsc import wrap_angle
+
+    rng = np.random.default_rng(5)
+    x = np.concatenate([
+        [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 2 * math.pi, 1e-300, -1e-300, 1e15, -1e15,
+         math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, -4.0)],
+        rng.uniform(-50.0, 50.0, 4000), rng.normal(0.0, 1e-3, 500),
+    ])
+    y = np.empty_like(x)
+    lib.lib.auv_wrap(lib.ffi.cast("const double *", x.ctypes.data), lib.ffi.cast("double *", y.ctypes.data),
+                     x.size)
+    assert np.array_equal(y.view(np.uint64), wrap_angle(x).view(np.uint64))
+
+
 # ------------------------------------------------------------------------------------------- forces
 def _random_plant(mode: str, n: int = 4, *, current=None, seed: int = 3) -> Plant:
     with native.override(mode):
