@@ -15,12 +15,14 @@ from auv_mujoco import resources
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_source_checkout_finds_the_top_level_folders():
+def test_the_package_under_test_finds_its_shipped_folders():
+    """The copy under test finds its own data: auv_mujoco/_data/<folder> when installed from a wheel (as in
+    CI), the checkout's top-level folders otherwise (both layouts are also built from scratch below)."""
     package = Path(resources.__file__).resolve().parent
-    if (package / "_data").is_dir():
-        pytest.skip("this package has installed data (auv_mujoco/_data); the checkout layout is tested below")
+    installed = (package / "_data").is_dir()
     for folder in resources.FOLDERS:
-        assert resources.data_dir(folder) == package.parent / folder
+        want = package / "_data" / folder if installed else package.parent / folder
+        assert resources.data_dir(folder) == want
     assert resources.model_path("auv").is_file() and resources.model_path("leader").is_file()
     assert {"paper", "current", "turning", "large"} <= set(resources.shipped("scenarios"))
     assert resources.shipped("sweeps")
