@@ -463,3 +463,20 @@ def test_the_environment_refuses_complex_and_object_actions(action):
     env.reset()
     with pytest.raises(ActionError, match="not real numbers"):
         env.step(action)
+
+
+def test_example1_folders_are_written_whole_and_never_replaced_silently(tmp_path):
+    """example1 writes its folder like a run directory: into a staging folder swapped into place, refused over
+    an earlier one without --overwrite (exit 2, one line), replaced whole with it."""
+    out = tmp_path / "ex1"
+    first = cli("example1", "--duration", "0.5", "--no-figures", "--quiet", "--out", out)
+    assert first.returncode == 0, first.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["example1.npz", "metrics.json"] and not staging(out)
+    before = (out / "metrics.json").read_text()
+    again = cli("example1", "--duration", "0.5", "--no-figures", "--quiet", "--out", out)
+    assert again.returncode == 2
+    one_error_line(again, "--overwrite")
+    assert (out / "metrics.json").read_text() == before
+    longer = cli("example1", "--duration", "1.0", "--no-figures", "--quiet", "--out", out, "--overwrite")
+    assert longer.returncode == 0, longer.stderr
+    assert (out / "metrics.json").read_text() != before and not staging(out)

@@ -286,14 +286,27 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_example1(args: argparse.Namespace) -> int:
-    from auv_mujoco.sinks.run_dir import write_json
+    from auv_mujoco.sinks.run_dir import StagedRun
     from controllers.example1 import Example1Params, run_example1
 
     out_dir = Path(args.out) if args.out else Path("runs") / "example1"
-    out_dir.mkdir(parents=True, exist_ok=True)
     params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
-    res = {kind: run_example1(kind, params) for kind in ("pndsc", "ndsc")}
+    with StagedRun(out_dir, overwrite=args.overwrite) as stage:  # written whole, like a run directory
+        figs = _example1_files(args, run_example1, params, stage)
+        stage.commit()
+    _say(args, f"wrote {out_dir}/" + (f" ({len(figs)} figure)" if figs else ""))
+    return EXIT_OK
+
+
+def _example1_files(args: argparse.Namespace, run_example1, params, stage) -> list:
+    """Example 1 under both laws, its arrays, metrics and figure, into the staging folder; returns the figures."""
     import numpy as np
+
+    from auv_mujoco.sinks.run_dir import write_json
+
+    out_dir = stage.path
+    res = {kind: run_example1(kind, params) for kind in ("pndsc", "ndsc")}
+    stage.keep = True
 
     summary = {}
     for kind, r in res.items():
@@ -315,8 +328,7 @@ def cmd_example1(args: argparse.Namespace) -> int:
     for kind, s in summary.items():
         _say(args, f"{kind:>6}: max |x1| (second half) {s['max_abs_x1_second_half']:.3g}, L2(u) {s['u_l2']:.4g}, "
                    f"L2(du/dt) {s['u_rate_l2']:.4g}, peak |u| {s['u_peak']:.4g}")
-    _say(args, f"wrote {out_dir}/" + (f" ({len(figs)} figure)" if figs else ""))
-    return EXIT_OK
+    return figs
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -438,6 +450,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                                    "example1.npz, metrics.json and the Fig. 1 analogue.")
     e.add_argument("--duration", type=float, metavar="S", help="simulated time (default 20 s)")
     e.add_argument("--out", metavar="DIR", help="output directory (default: runs/example1)")
+    e.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in DIR (kept until the new one is complete)")
     e.add_argument("--no-figures", action="store_true", help="do not draw the figure")
     e.add_argument("--quiet", action="store_true", help="print nothing")
     e.set_defaults(func=cmd_example1)
