@@ -7,6 +7,7 @@ are the values held over [t_k, t_k+1).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,28 +19,79 @@ PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d",
 """Recorded (K, M, 3) signals."""
 
 
+def allocate(n_samples: int, n_followers: int, n_leaders: int) -> dict[str, np.ndarray]:
+    """The record's arrays for n_samples samples, NaN-filled (what is never written stays NaN)."""
+    k, m, nl = n_samples, n_followers, n_leaders
+    a = {"t_s": np.full(k, np.nan)}
+    for name in PER_FOLLOWER_3:
+        a[name] = np.full((k, m, 3), np.nan)
+    a["w_hat_dot_norm"] = np.full((k, m), np.nan)
+    a["leaders_eta"] = np.full((k, nl, 3), np.nan)
+    a["leaders_eta_dot"] = np.full((k, nl, 3), np.nan)
+    a["current_world"] = np.full((k, 3), np.nan)
+    return a
+
+
+def n_samples(n_steps: int, every: int) -> int:
+    """Samples kept of n_steps control steps, one in `every` (the first step always)."""
+    return -(-n_steps // every)  # ceil
+
+
+class Prefetch:
+    """A record allocated in a background thread while the caller sets up the rest of the run.
+
+    Filling fresh memory costs about 1 s per GB on the machines measured (the first touch of each page), and
+    numpy's fill releases the GIL, so on two or more cores this work overlaps the scene, plant and native set-up
+    instead of adding to it. ``take()`` waits for it and hands the arrays over once.
+    """
+
+    def __init__(self, n_samples: int, n_followers: int, n_leaders: int) -> None:
+        self.shape = (n_samples, n_followers, n_leaders)
+        self._arrays: dict[str, np.ndarray] | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="record-prefetch", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self._arrays = allocate(*self.shape)
+        except BaseException as e:  # noqa: BLE001 (re-raised in the caller's thread by take())
+            self._error = e
+
+    def take(self) -> dict[str, np.ndarray]:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        arrays, self._arrays = self._arrays, None
+        if arrays is None:
+            raise RuntimeError("the prefetched record was already taken")
+        return arrays
+
+
 @dataclass
 class Recorder:
-    """Preallocated arrays for n_steps control steps, keeping one in `every`."""
+    """Preallocated arrays for n_steps control steps, keeping one in `every`.
+
+    ``prefetch``: a :class:`Prefetch` of the same size whose arrays are used instead of allocating new ones.
+    """
 
     n_steps: int
     n_followers: int
     n_leaders: int
     every: int = 1
+    prefetch: Prefetch | None = field(default=None, repr=False)
     arrays: dict[str, np.ndarray] = field(init=False)
     count: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        k = -(-self.n_steps // self.every)  # ceil
-        m, nl = self.n_followers, self.n_leaders
-        a = {"t_s": np.full(k, np.nan)}
-        for name in PER_FOLLOWER_3:
-            a[name] = np.full((k, m, 3), np.nan)
-        a["w_hat_dot_norm"] = np.full((k, m), np.nan)
-        a["leaders_eta"] = np.full((k, nl, 3), np.nan)
-        a["leaders_eta_dot"] = np.full((k, nl, 3), np.nan)
-        a["current_world"] = np.full((k, 3), np.nan)
-        self.arrays = a
+        shape = (n_samples(self.n_steps, self.every), self.n_followers, self.n_leaders)
+        if self.prefetch is not None:
+            if self.prefetch.shape != shape:
+                raise ValueError(f"prefetched record {self.prefetch.shape} != needed {shape}")
+            self.arrays = self.prefetch.take()
+            self.prefetch = None
+        else:
+            self.arrays = allocate(*shape)
 
     def wants(self, step: int) -> bool:
         return step % self.every == 0
