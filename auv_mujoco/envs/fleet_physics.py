@@ -133,6 +133,6 @@ class FleetPhysics(MjPhysics):
         """Leaders' poses and pose rates (L, 3) at the present control step (also after the last one)."""
         loop = self._loop
         if loop.k < loop.n_steps:
-            return loop.phi_all[loop.k], loop.phi_dot_all[loop.k]
+            return loop.leaders_step(loop.k)
         phi, phi_dot = loop.leaders_at(np.array([loop.k * loop.dt_s]))
         return phi[0], phi_dot[0]

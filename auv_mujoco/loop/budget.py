@@ -5,8 +5,9 @@ The estimate (bytes, float64 = 8 bytes) adds the arrays whose size grows with th
 * the record (:class:`auv_mujoco.loop.recorder.Recorder` plus the derived target and hull arrays):
   ``ceil(n / every) * (1 + 31 M + 6 L + 3 + 4 M)`` floats for n control steps, M followers, L leaders,
   times ``RECORD_OVERHEAD`` for the temporaries of the metrics;
-* the leaders' table that ``ClosedLoop.start`` evaluates at once for every control step (phi, phi_dot and
-  the grid): ``n * (9 L + 1)`` floats, independent of ``[logging] every``;
+* the leaders' table, of which the loop holds one window (:class:`auv_mujoco.loop.closed_loop.LeadersTable`:
+  phi, phi_dot and t of two chunks of steps, plus the evaluation of one chunk): ``min(n, LEADERS_STEPS)
+  * (9 L + 1)`` floats, whatever the duration (a long run thinned by ``[logging] every`` fits);
 * the controller: the weights ``M (s + 1) 3`` and hidden layer ``2 s n_in`` for s hidden neurons, and the
   ``nu(t - t_d)`` ring buffer of ``(t_d / dt + 1) M 3`` floats;
 * the Rerun recording (when one is written), held in memory until it is flushed: about
@@ -38,6 +39,10 @@ RECORD_OVERHEAD = 1.5
 make temporaries of the record's size (measured: peak RSS grows 1.24x the arrays' bytes between a 1 s and a
 20 s paper run; tests/test_robustness.py checks the estimate stays between 1x and 3x of it)."""
 
+LEADERS_STEPS = 3 * 4096.0
+"""Control steps of the leaders' table in memory at once: the window of 2 x closed_loop.TABLE_CHUNK steps plus
+the phi, phi_dot, phi_ddot of the chunk being evaluated (tests/test_long_runs.py checks it against TABLE_CHUNK)."""
+
 NEURAL_INPUTS = 16.0
 """Upper bound of the network's input size n_in (10 in the paper's design)."""
 
@@ -64,6 +69,14 @@ class Estimate:
     def largest(self) -> str:
         return max(self.parts, key=lambda k: self.parts[k])
 
+    def to_blame(self, limit: float) -> str:
+        """The part to name when the total exceeds ``limit``: the largest one the scenario can shrink ("base",
+        the fixed cost, only when it alone exceeds the limit)."""
+        rest = [k for k in self.parts if k != "base"]
+        if "base" in self.parts and (self.parts["base"] > limit or not rest):
+            return "base"
+        return max(rest, key=lambda k: self.parts[k])
+
 
 def _f(x: object) -> float:
     try:
@@ -87,21 +100,21 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
     delay = _f(neural.t_d_s) / dt if dt > 0 else math.inf
     parts = {
         "record": RECORD_OVERHEAD * k * (1 + 31 * m + 6 * n_l + 3 + 4 * m) * _FLOAT,
-        "leaders": n * (9 * n_l + 1) * _FLOAT,
+        "leaders": min(n, LEADERS_STEPS) * (9 * n_l + 1) * _FLOAT,
         "network": (m * (s + 1) * 3 * 3 + 2 * s * NEURAL_INPUTS) * _FLOAT,
         "delay": (delay + 1) * m * 3 * _FLOAT,
         "base": BASE_BYTES,
     }
     keys = {
         "record": "simulation.duration_s",
-        "leaders": "simulation.duration_s",
+        "leaders": "leaders",
         "network": "controller.neural.n_hidden",
         "delay": "controller.neural.t_d_s",
         "base": "simulation.duration_s",
     }
     hints = {
         "record": "keep fewer samples with [logging] every (--every N) or shorten simulation.duration_s",
-        "leaders": "shorten simulation.duration_s or lengthen simulation.control_period_s",
+        "leaders": "use fewer leaders",
         "network": "use fewer hidden neurons",
         "delay": "shorten the delay",
         "base": "free memory or raise AUV_MUJOCO_MEMORY_LIMIT",
@@ -186,7 +199,7 @@ def check_fits(estimate: Estimate, *, what: str = "the run", copies: float = 1.0
     total = copies * estimate.total + extra_bytes
     if total <= limit:
         return
-    part = estimate.largest
+    part = estimate.to_blame(limit)
     key, hint = estimate.keys[part], estimate.hints[part]
     if extra_key is not None and extra_bytes > copies * estimate.parts[part]:
         key, hint = extra_key, extra_hint or hint

@@ -47,6 +47,11 @@ current ("disturbances"), and the rest of the loop ("loop": Python overhead, pro
 _BLOCK_MIN, _BLOCK_MAX, _BLOCK_WALL_S = 16, 4096, 0.05
 """run(): control steps per native call, adapted so that one call takes about _BLOCK_WALL_S of wall time."""
 
+TABLE_CHUNK = 4096
+"""LeadersTable: the leaders' table is evaluated in chunks of this many control steps, starting at multiples of it
+(a multiple of world.leaders' own evaluation piece, so every time is computed by the same instructions as in a
+one-pass table of the whole run: the values are the same bit for bit); at least _BLOCK_MAX."""
+
 OBSERVER_PIECES = 16
 """run(): observers are updated at least this many times over a run, however fast it goes."""
 
@@ -96,6 +101,84 @@ class RunResult:
         return self.simulated_s / self.wall_time_s if self.wall_time_s > 0 else float("nan")
 
 
+class LeadersTable:
+    """The leaders' poses phi, rates phi_dot and time t of a window of control steps, moved forward on demand.
+
+    The table of the whole run would take ``n (6 L + 1)`` floats (23 GB for 1e5 s at 1 ms with 4 leaders), so
+    only two chunks of TABLE_CHUNK steps are held: rows ``0 .. 2 TABLE_CHUNK - 1`` of :attr:`phi`,
+    :attr:`phi_dot` and :attr:`t` are the control steps ``k_base ..``; :meth:`ensure` makes any span of at most
+    :attr:`capacity` steps available (the native loop reads the same arrays, with ``auv_loop.k_base``).
+    Each chunk is ``evaluate_all(trajectories, np.arange(k0, k1) * dt)`` with k0 a multiple of TABLE_CHUNK, so
+    the values equal those of ``evaluate_all(trajectories, np.arange(n) * dt)`` bit for bit
+    (tests/test_long_runs.py). The arrays are overwritten in place when the window moves: copy what you keep.
+    """
+
+    capacity = TABLE_CHUNK
+    """The most steps one ensure() call can make available (a native block must not be longer)."""
+
+    def __init__(self, trajectories: Sequence[object], n_steps: int, dt_s: float) -> None:
+        self.trajectories = list(trajectories)
+        self.n_steps, self.dt_s = int(n_steps), float(dt_s)
+        rows = min(2 * TABLE_CHUNK, self.n_steps)
+        nl = len(self.trajectories)
+        self.phi = np.zeros((rows, nl, 3))
+        self.phi_dot = np.zeros((rows, nl, 3))
+        self.t = np.zeros(rows)
+        self.k_base = 0
+        self._end = 0  # rows 0 .. _end - k_base - 1 hold valid steps
+        self.chunks_evaluated = 0
+        if self.n_steps:
+            self._load(0)
+
+    def _chunk(self, c: int, row: int) -> int:
+        """Evaluate chunk c (steps c C .. (c + 1) C - 1, clipped to the run) into the rows from ``row``."""
+        k0, k1 = c * TABLE_CHUNK, min((c + 1) * TABLE_CHUNK, self.n_steps)
+        if k1 <= k0:
+            return row
+        t = np.arange(k0, k1) * self.dt_s  # the same floats as (np.arange(n) * dt)[k0:k1]
+        self.t[row:row + k1 - k0] = t
+        if self.trajectories:
+            phi, phi_dot, _ = evaluate_all(self.trajectories, t)
+            self.phi[row:row + k1 - k0] = phi
+            self.phi_dot[row:row + k1 - k0] = phi_dot
+        self.chunks_evaluated += 1
+        return row + k1 - k0
+
+    def _load(self, c: int) -> None:
+        """Window = chunks c and c + 1."""
+        self.k_base = c * TABLE_CHUNK
+        self._end = self.k_base + self._chunk(c + 1, self._chunk(c, 0))
+
+    def ensure(self, k0: int, k1: int) -> None:
+        """Make the steps k0 .. k1 - 1 (0 <= k0 < k1 <= n, k1 - k0 <= capacity) rows of the window."""
+        if not (0 <= k0 < k1 <= self.n_steps and k1 - k0 <= self.capacity):
+            raise IndexError(f"LeadersTable.ensure({k0}, {k1}): outside 0 .. {self.n_steps} or longer than "
+                             f"{self.capacity} steps")
+        if self.k_base <= k0 and k1 <= self._end:
+            return
+        c = k0 // TABLE_CHUNK
+        if c == self.k_base // TABLE_CHUNK + 1 and self._end == self.k_base + 2 * TABLE_CHUNK:
+            # forward by one chunk: the second chunk becomes the first, only the new one is evaluated
+            half = TABLE_CHUNK
+            self.phi[:half] = self.phi[half:]
+            self.phi_dot[:half] = self.phi_dot[half:]
+            self.t[:half] = self.t[half:]
+            self.k_base = c * TABLE_CHUNK
+            self._end = self.k_base + self._chunk(c + 1, half)
+        else:
+            self._load(c)
+
+    def row(self, k: int) -> int:
+        """The row of control step k in the window (moving it if needed)."""
+        self.ensure(k, k + 1)
+        return k - self.k_base
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """phi (L, 3), phi_dot (L, 3) (views into the window) and t (s) at control step k."""
+        j = self.row(k)
+        return self.phi[j], self.phi_dot[j], float(self.t[j])
+
+
 class ClosedLoop:
     """A scenario instantiated: scene, plant, graph, leaders, disturbances, current, controller."""
 
@@ -129,6 +212,34 @@ class ClosedLoop:
         phi, phi_dot, _ = evaluate_all(self.trajectories, t_s)
         return phi, phi_dot
 
+    def leaders_step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the leaders' phi and phi_dot (L, 3) at control step k (0 <= k < n_steps), as the loop uses
+        them (after start())."""
+        phi, phi_dot, _ = self.leaders.at(k)
+        return phi.copy(), phi_dot.copy()
+
+    def full_leaders_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """t (n,), phi and phi_dot (n, L, 3) for every control step, computed now (n (6 L + 1) floats: for short
+        runs, tests and analysis; the loop itself holds only a window, ClosedLoop.leaders)."""
+        t = np.arange(self.n_steps) * self.dt_s
+        phi, phi_dot = self.leaders_at(t)
+        return t, phi, phi_dot
+
+    @property
+    def t_grid(self) -> np.ndarray:
+        """Every control step's time, s (n,), computed on demand."""
+        return np.arange(self.n_steps) * self.dt_s
+
+    @property
+    def phi_all(self) -> np.ndarray:
+        """(n, L, 3) leaders' poses of every control step, computed on demand (see full_leaders_table)."""
+        return self.full_leaders_table()[1]
+
+    @property
+    def phi_dot_all(self) -> np.ndarray:
+        """(n, L, 3) leaders' pose rates of every control step, computed on demand (see full_leaders_table)."""
+        return self.full_leaders_table()[2]
+
     # ------------------------------------------------------------------ stepping API
     def start(self) -> None:
         """Reset plant, controller, disturbances and recorder to t = 0 (a scenario can be run many times)."""
@@ -139,11 +250,10 @@ class ClosedLoop:
                                        dt_s=self.dt_s, seed=sim.seed)
         self.current = Current(sc.current, dt_s=self.dt_s, seed=sim.seed) if sc.current.active else None
         self.recorder = Recorder(n, m, nl, every=sc.logging.every)
-        self.t_grid = np.arange(n) * self.dt_s
-        self.phi_all, self.phi_dot_all = self.leaders_at(self.t_grid)  # analytic, all at once: (n, L, 3)
+        self.leaders = LeadersTable(self.trajectories, n, self.dt_s)  # a window of the table, moved per block
         eta0 = np.array([f.eta0 for f in sc.followers], dtype=float)
         nu0 = np.array([f.nu0 for f in sc.followers], dtype=float)
-        plant.reset(eta0, nu0, self.phi_all[0] if nl else None)
+        plant.reset(eta0, nu0, self.leaders.at(0)[0] if nl else None)
         self.v_c = self.current.velocity_world if self.current is not None else np.zeros(3)
         plant.set_current(self.v_c if self.current is not None else None)
         eta, nu = plant.state()
@@ -180,7 +290,8 @@ class ClosedLoop:
 
     def messages(self, k: int, eta: np.ndarray, nu: np.ndarray) -> Messages:
         """What the followers receive at control step k (own poses/velocities broadcast, leaders' phi)."""
-        return Messages(self.graph.adjacency, eta, nu, self.phi_all[k], self.phi_dot_all[k])
+        phi, phi_dot, _ = self.leaders.at(k)
+        return Messages(self.graph.adjacency, eta, nu, phi, phi_dot)
 
     @property
     def done(self) -> bool:
@@ -205,8 +316,9 @@ class ClosedLoop:
         """The reference loop body (numpy law, Plant.step)."""
         k, plant, ctrl, sc = self.k, self.plant, self.controller, self.scenario
         t0 = time.perf_counter()
+        phi, phi_dot, t_s = self.leaders.at(k)
         if len(sc.leaders):
-            plant.set_leaders(self.phi_all[k])
+            plant.set_leaders(phi)
         eta, nu = plant.state()
         tau = ctrl.step(eta, nu, self.messages(k, eta, nu))
         if tau_fn is not None:
@@ -219,10 +331,10 @@ class ClosedLoop:
         if rec.wants(k):
             f = unknown_dynamics(nu, tau, tau_w, plant.fleet, self.mass_nominal, plant.current_body())
             rec.write(
-                k, t_s=self.t_grid[k], eta=eta, nu=nu, tau=tau, tau_w=tau_w, f=f, f_hat=ctrl.f_hat,
+                k, t_s=t_s, eta=eta, nu=nu, tau=tau, tau_w=tau_w, f=f, f_hat=ctrl.f_hat,
                 z1=ctrl.z1, z2=ctrl.z2, nu_d=ctrl.nu_d, nu_hat=ctrl.nu_hat,
-                w_hat_dot_norm=ctrl.w_hat_dot_norm, leaders_eta=self.phi_all[k],
-                leaders_eta_dot=self.phi_dot_all[k], current_world=self.v_c,
+                w_hat_dot_norm=ctrl.w_hat_dot_norm, leaders_eta=phi,
+                leaders_eta_dot=phi_dot, current_world=self.v_c,
             )
         t2 = time.perf_counter()
         try:
@@ -252,6 +364,8 @@ class ClosedLoop:
         if fast.current_seq is not None:
             fast.current_seq[0] = self.v_c
         fast.struct.seq_k0 = k
+        self.leaders.ensure(k, k + 1)
+        fast.struct.k_base = self.leaders.k_base
         if tau_fn is None:
             status = fast.run(k, k + 1)
         else:
@@ -284,9 +398,10 @@ class ClosedLoop:
 
     def _raise_bad_command(self, k: int, bad: int) -> None:
         names = self.scenario.follower_names
+        t_s = self.leaders.at(k)[2]
         raise DivergenceError(
-            f"simulation diverged at t = {self.t_grid[k]:.3f} s: the command of {names[bad]} "
-            "is not finite", t_s=float(self.t_grid[k]), vehicle=names[bad])
+            f"simulation diverged at t = {t_s:.3f} s: the command of {names[bad]} "
+            "is not finite", t_s=t_s, vehicle=names[bad])
 
     def _run_block(self, n_block: int) -> None:
         """Control steps k .. k + n_block - 1 in one native call (no tau_fn)."""
@@ -303,6 +418,10 @@ class ClosedLoop:
                 fast.current_seq[i] = self.current.advance()
         fast.struct.seq_k0 = k0
         self._timings["disturbances"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self.leaders.ensure(k0, k1)
+        fast.struct.k_base = self.leaders.k_base
+        self._timings["controller"] += time.perf_counter() - t0  # the leaders are part of "controller"
         try:
             status = fast.run(k0, k1)
         finally:

@@ -387,7 +387,8 @@ static void measure(auv_loop *L) {
 /* Leaders, measurement and the law at control step k: fills L->eta, L->nu, L->tau_law. */
 void auv_loop_control(auv_loop *L, long long k) {
   double t0 = now_s();
-  const double *phi = L->phi_all + k * 3 * L->n_leaders, *phid = L->phi_dot_all + k * 3 * L->n_leaders;
+  const long long r = (k - L->k_base) * 3 * L->n_leaders; /* the row of step k in the leaders' window */
+  const double *phi = L->phi_tab + r, *phid = L->phi_dot_tab + r;
   set_leaders(L, phi);
   measure(L);
   auv_ctrl_step(L->ctrl, L->eta, L->nu, phi, phid);
@@ -423,7 +424,7 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
     long long j = k / L->every;
     const auv_plant *p = L->plant;
     const double *cs = L->scratch + n, *sn = L->scratch + 2 * n;
-    L->r_t[j] = L->t_grid[k];
+    L->r_t[j] = L->t_tab[k - L->k_base];
     for (int i = 0; i < n; i++) {
       long long o = (j * n + i) * 3;
       double nuc[3], acc[3];
@@ -443,8 +444,9 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
       }
       L->r_wnorm[j * n + i] = L->ctrl->wdot_norm[i];
     }
-    memcpy(L->r_leaders_eta + j * 3 * nl, L->phi_all + k * 3 * nl, sizeof(double) * 3 * nl);
-    memcpy(L->r_leaders_eta_dot + j * 3 * nl, L->phi_dot_all + k * 3 * nl, sizeof(double) * 3 * nl);
+    const long long r = (k - L->k_base) * 3 * nl;
+    memcpy(L->r_leaders_eta + j * 3 * nl, L->phi_tab + r, sizeof(double) * 3 * nl);
+    memcpy(L->r_leaders_eta_dot + j * 3 * nl, L->phi_dot_tab + r, sizeof(double) * 3 * nl);
     for (int a = 0; a < 3; a++) L->r_current[j * 3 + a] = vc ? vc[a] : 0.0;
     L->rec_count = j + 1;
   }

@@ -104,8 +104,9 @@ typedef struct {
   int substeps;           /* physics steps per control step */
   int every;              /* record one control step in `every` */
   const int *mocap;       /* (L,) mocap index of each leader */
-  const double *phi_all, *phi_dot_all;  /* (K, L, 3) leaders' poses and rates */
-  const double *t_grid;   /* (K,) */
+  const double *phi_tab, *phi_dot_tab;  /* (W, L, 3) leaders' poses and rates of steps k_base .. k_base + W - 1 */
+  const double *t_tab;    /* (W,) time of the same steps (ClosedLoop's LeadersTable window) */
+  long long k_base;       /* the control step of row 0 of phi_tab, phi_dot_tab and t_tab */
   const double *mass_nominal;           /* (M, 3) Mbar of the recorded f */
   const double *tau_w_seq;              /* (B, M, 3) disturbance of steps seq_k0 .. seq_k0 + B - 1 */
   const double *current_seq;            /* (B, 3) current of the same steps, or NULL without current */

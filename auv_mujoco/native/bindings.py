@@ -214,7 +214,7 @@ RECORDED = {"r_t": "t_s", "r_eta": "eta", "r_nu": "nu", "r_tau": "tau", "r_tau_w
 
 
 class LoopBinding:
-    """The C loop around a started ClosedLoop (auv_loop): plant, law, leaders' table, disturbance block, recorder."""
+    """The C loop around a started ClosedLoop (auv_loop): plant, law, leaders' window, disturbance block, recorder."""
 
     def __init__(self, lib: NativeLibrary, loop: Any, *, max_block: int) -> None:
         plant = loop.plant
@@ -232,6 +232,9 @@ class LoopBinding:
         self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, 3)) for _ in range(4))
         self.scratch = np.zeros(3 * m)
         rec = loop.recorder.arrays
+        table = loop.leaders  # the window of the leaders' table; ClosedLoop moves it and sets k_base
+        if table.capacity < self.max_block:
+            raise ValueError(f"the leaders' window ({table.capacity} steps) is shorter than a block ({max_block})")
         self._keep: list[Any] = [plant.model, plant.data, self.plant, self.ctrl]
         self.struct = fill_struct(ffi, "auv_loop", {
             "m": ffi.cast("mjModel *", mujoco_address(plant.model)),
@@ -241,9 +244,8 @@ class LoopBinding:
             "plant": self.plant.struct, "ctrl": self.ctrl.struct, "math": lib.math,
             "n": m, "n_leaders": nl, "substeps": sc.simulation.substeps, "every": loop.recorder.every,
             "mocap": _i32(plant.scene.leader_mocap).reshape(-1),
-            "phi_all": _f64(loop.phi_all) if nl else np.zeros((loop.n_steps, 0, 3)),
-            "phi_dot_all": _f64(loop.phi_dot_all) if nl else np.zeros((loop.n_steps, 0, 3)),
-            "t_grid": _f64(loop.t_grid), "mass_nominal": _f64(loop.mass_nominal),
+            "phi_tab": table.phi, "phi_dot_tab": table.phi_dot, "t_tab": table.t, "k_base": table.k_base,
+            "mass_nominal": _f64(loop.mass_nominal),
             "tau_w_seq": self.tau_w_seq, "current_seq": self.current_seq, "seq_k0": 0,
             **{field: rec[name] for field, name in RECORDED.items()},
             "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,
