@@ -145,3 +145,15 @@ def test_a_long_run_that_fits_only_thinned_runs(tmp_path):
     assert len(lines) == 1 and "--every" in lines[0] and "simulation.duration_s" in lines[0], refused.stderr
     assert "control_period_s" not in lines[0]
     assert not (tmp_path / "full").exists()
+
+
+def test_more_steps_than_float64_counts_is_refused_with_the_key(tmp_path):
+    """The memory no longer bounds a thinned run's length; 1e16 steps (> 2^53) are refused up front (exit 2)."""
+    env = {**os.environ, "MUJOCO_GL": "disable"}
+    proc = subprocess.run([*_exe(), "run", "paper", "--duration", "1e13", "--every", str(10**15), "--no-rrd",
+                           "--out", str(tmp_path / "m")], capture_output=True, text=True, env=env, timeout=60,
+                          check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "simulation.duration_s" in lines[0] and "2^53" in lines[0], proc.stderr
+    budget.check_steps(load_scenario("paper").with_overrides(duration_s=9e12))  # 9e15 steps: still countable

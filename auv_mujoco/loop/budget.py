@@ -209,8 +209,25 @@ def check_fits(estimate: Estimate, *, what: str = "the run", copies: float = 1.0
     )
 
 
+MAX_STEPS = 2.0**53
+"""Most control steps a run may have: beyond 2^53 a step's index k, and so its time k dt, is no longer exact in
+float64 (the memory no longer bounds the length, since a thinned record and the leaders' window are small)."""
+
+
+def check_steps(scenario: object) -> None:
+    """Refuse (ConfigError, exit 2) a run of more than MAX_STEPS control steps."""
+    sim = scenario.simulation  # type: ignore[attr-defined]
+    dt = _f(sim.control_period_s)
+    n = _f(sim.duration_s) / dt if dt > 0 else math.inf
+    if not n <= MAX_STEPS:
+        raise ConfigError(f"simulation.duration_s: {n:.3g} control steps, more than the 2^53 a run can count "
+                          "exactly; shorten simulation.duration_s")
+
+
 def check_run(scenario: object, *, recording: bool = False, what: str = "the run") -> None:
-    """:func:`check_fits` for one run of ``scenario`` (ClosedLoop calls it before allocating anything)."""
+    """:func:`check_steps`, then :func:`check_fits` for one run of ``scenario`` (ClosedLoop calls it before
+    allocating anything)."""
+    check_steps(scenario)
     check_fits(estimate_run(scenario, recording=recording), what=what)
 
 
@@ -248,6 +265,7 @@ def check_sweep(sweep: object, *, workers: int, duration_s: float | None = None)
 
         scenario = dataclasses.replace(scenario, simulation=dataclasses.replace(scenario.simulation,
                                                                                 duration_s=float(longest)))
+    check_steps(scenario)
     check_fits(estimate_run(scenario), what=f"the sweep ({n} runs, {workers} at a time)", copies=workers,
                extra_bytes=n * ROW_BYTES, extra_key=key,
                extra_hint=f"split it into several sweeps (fewer values of {key})")
