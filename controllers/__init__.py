@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from controllers.dsc import NeuralDSC, coordinate_error, virtual_control, wrap_angle
-from controllers.gains import GainError, Gains, NeuralConfig
+from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.messages import MessageError, Messages
 from controllers.ndsc import NDSC
 from controllers.neural import FeatureMap, build_xi
@@ -20,6 +20,7 @@ __all__ = [
     "FeatureMap",
     "GainError",
     "Gains",
+    "InitialState",
     "MessageError",
     "Messages",
     "NDSC",

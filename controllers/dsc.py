@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.gains import GainError, Gains, NeuralConfig
+from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.messages import MessageError, Messages
 from controllers.neural import FeatureMap, build_xi
 
@@ -213,6 +213,8 @@ class NeuralDSC(ABC):
         dt_s: control period [s]; the internal states are advanced by forward Euler over it. Must be
             < 2 gamma_s (else the Euler step of the filter (61) is unstable).
         n_followers: M.
+        initial: the initial states at t = 0 (:class:`controllers.gains.InitialState`; default: the shipped
+            choices nu_d(0) = alpha(0), nuhat(0) = nu(0), What(0) = 0).
 
     Attributes (after :meth:`step`, the values of that step; shape (M, 3) unless said; the arrays of
     :attr:`outputs`, overwritten in place by the next step, so copy what you keep; they cannot be rebound):
@@ -225,12 +227,16 @@ class NeuralDSC(ABC):
     """
 
     def __init__(
-        self, *, gains: Gains, neural: NeuralConfig, M_bar: np.ndarray, dt_s: float, n_followers: int
+        self, *, gains: Gains, neural: NeuralConfig, M_bar: np.ndarray, dt_s: float, n_followers: int,
+        initial: InitialState | None = None,
     ) -> None:
         if not isinstance(gains, Gains):
             raise GainError(f"gains: expected a Gains instance, got {type(gains).__name__}")
         if not isinstance(neural, NeuralConfig):
             raise GainError(f"neural: expected a NeuralConfig instance, got {type(neural).__name__}")
+        initial = InitialState() if initial is None else initial
+        if not isinstance(initial, InitialState):
+            raise GainError(f"initial: expected an InitialState instance, got {type(initial).__name__}")
         if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
             raise GainError(f"n_followers: must be an integer >= 1, got {n_followers!r}")
         if (
@@ -254,6 +260,7 @@ class NeuralDSC(ABC):
             raise GainError(f"M_bar: nominal inertias must be finite and > 0, got {mb.tolist()}")
         self.gains = gains
         self.neural = neural
+        self.initial = initial
         self.M_bar = mb
         self.dt_s = float(dt_s)
         self.n_followers = n_followers
@@ -298,12 +305,14 @@ class NeuralDSC(ABC):
                               doc="(M,) Frobenius norm of What_dot in the last step.")
 
     def reset(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> None:
-        """Initialise the internal states at t = 0.
+        """Initialise the internal states at t = 0, as :attr:`initial` says (**reconstructed** choices).
 
-        nuhat(0) = nu(0) (Remark 2: no initial prediction error, hence no learning kick); What(0) = 0;
-        nu_d(0) = alpha(0) (**reconstructed**: the paper does not say; this avoids an initial kick
-        Mbar nu_d_dot of the filter (61)); the nu history is filled with nu(0), so that
-        nu(t - t_d) = nu(0) for t < t_d; tau(-dt) = 0.
+        Shipped defaults: nuhat(0) = nu(0) (Remark 2: no initial prediction error, hence no learning kick);
+        What(0) = 0; nu_d(0) = alpha(0) (the paper does not say; this avoids an initial kick Mbar nu_d_dot of
+        the filter (61)). Alternatives: nu_d(0) = 0, nuhat(0) = 0, What(0) with i.i.d. normal entries
+        (std ``weights_std``, drawn from ``weights_seed``; the same draw whatever the law). Always: the nu
+        history is filled with nu(0), so that nu(t - t_d) = nu(0) for t < t_d; tau(-dt) = 0. These arrays are
+        the hand-over to a native step (``auv_mujoco.native.ControllerBinding``), which starts from them.
 
         Args:
             eta: (M, 3) own poses [m, m, rad].
@@ -316,9 +325,13 @@ class NeuralDSC(ABC):
         nu = _check_state("nu", nu, m)
         z1 = coordinate_error(eta, messages)
         st = self._state
-        st.nu_d[...] = virtual_control(z1, eta, messages, self._k1)
-        st.nu_hat[...] = nu
-        st.W_hat[...] = 0.0
+        ini = self.initial
+        st.nu_d[...] = virtual_control(z1, eta, messages, self._k1) if ini.nu_d == "alpha" else 0.0
+        st.nu_hat[...] = nu if ini.nu_hat == "nu" else 0.0
+        if ini.weights == "random":
+            st.W_hat[...] = np.random.default_rng(ini.weights_seed).normal(0.0, ini.weights_std, st.W_hat.shape)
+        else:
+            st.W_hat[...] = 0.0
         st.nu_hist[...] = nu
         st.hist_pos[0] = 0
         st.tau_prev[...] = 0.0

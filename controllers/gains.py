@@ -16,10 +16,18 @@ import operator
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["GainError", "Gains", "NeuralConfig", "ACTIVATIONS"]
+__all__ = ["GainError", "Gains", "InitialState", "NeuralConfig", "ACTIVATIONS", "NU_D_INITIAL", "NU_HAT_INITIAL",
+           "WEIGHTS_INITIAL"]
 
 ACTIVATIONS: tuple[str, ...] = ("sigmoid", "tanh", "rbf")
 """Hidden-layer kinds understood by :class:`controllers.neural.FeatureMap`."""
+
+NU_D_INITIAL: tuple[str, ...] = ("alpha", "zero")
+"""Initial filter states nu_d(0) of eq. (61): alpha(0) (no initial kick) or 0."""
+NU_HAT_INITIAL: tuple[str, ...] = ("nu", "zero")
+"""Initial predictor states nuhat(0) of eq. (64): nu(0) (Remark 2) or 0."""
+WEIGHTS_INITIAL: tuple[str, ...] = ("zero", "random")
+"""Initial network weights What(0): 0 or seeded normal entries."""
 
 
 class GainError(ValueError):
@@ -252,3 +260,59 @@ class NeuralConfig:
         object.__setattr__(self, "weight_scale", check_scalar("neural.weight_scale", self.weight_scale))
         object.__setattr__(self, "rbf_width", check_scalar("neural.rbf_width", self.rbf_width))
         object.__setattr__(self, "seed", _check_int("neural.seed", self.seed, minimum=0))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The initial internal states of the laws at t = 0, which the paper leaves open (**reconstructed**).
+
+    The defaults are the shipped choices (NOTES.md section 3, Remark 2); every alternative is what another
+    reading of the paper would do.
+
+    Attributes:
+        nu_d: filter state nu_d(0) of eq. (61): ``"alpha"`` (nu_d(0) = alpha(0): no initial kick of
+            Mbar nu_d_dot) or ``"zero"`` (nu_d(0) = 0: the first command carries Mbar alpha(0) / gamma).
+        nu_hat: predictor state nuhat(0) of eq. (64), PNDSC only: ``"nu"`` (nuhat(0) = nu(0), Remark 2) or
+            ``"zero"`` (nuhat(0) = 0; the same as "nu" when the vehicles start at rest).
+        weights: What(0): ``"zero"`` or ``"random"`` (entries drawn once, i.i.d. normal with standard
+            deviation ``weights_std`` from ``np.random.default_rng(weights_seed)``, the same for both laws).
+        weights_std: standard deviation of the random What(0) entries [N, N, N m per unit of phi].
+        weights_seed: seed of the random What(0).
+    """
+
+    nu_d: str = field(
+        default="alpha",
+        metadata={
+            "doc": "Filter state nu_d(0) of eq. (61): alpha (nu_d(0) = alpha(0), no initial kick) or zero "
+            "(nu_d(0) = 0: the first command carries Mbar alpha(0) / gamma).",
+        },
+    )
+    nu_hat: str = field(
+        default="nu",
+        metadata={
+            "doc": "Predictor state nuhat(0) of eq. (64) (pndsc only): nu (nuhat(0) = nu(0), Remark 2) or "
+            "zero (the same when the followers start at rest).",
+        },
+    )
+    weights: str = field(
+        default="zero",
+        metadata={
+            "doc": "Network weights What(0): zero, or random (i.i.d. normal entries, `weights_std`, "
+            "`weights_seed`; the same draw for both laws).",
+        },
+    )
+    weights_std: float = field(
+        default=1.0,
+        metadata={
+            "doc": "Standard deviation of the random What(0) entries (weights = random), > 0.",
+            "unit": "N or N m",
+        },
+    )
+    weights_seed: int = field(default=0, metadata={"doc": "Seed of the random What(0), integer >= 0."})
+
+    def __post_init__(self) -> None:
+        for name, known in (("nu_d", NU_D_INITIAL), ("nu_hat", NU_HAT_INITIAL), ("weights", WEIGHTS_INITIAL)):
+            if getattr(self, name) not in known:
+                raise GainError(f"initial.{name}: must be one of {known}, got {getattr(self, name)!r}")
+        object.__setattr__(self, "weights_std", check_scalar("initial.weights_std", self.weights_std))
+        object.__setattr__(self, "weights_seed", _check_int("initial.weights_seed", self.weights_seed, minimum=0))

@@ -140,8 +140,9 @@ def adjacency_from_edges(scenario) -> np.ndarray:
 class HandLaw:
     """PNDSC (eqs. 58-65) or NDSC for M followers, one follower at a time, written from NOTES.md section 3."""
 
-    def __init__(self, *, kind, gains, neural, mbar, dt, adjacency, feature_map):
+    def __init__(self, *, kind, gains, neural, mbar, dt, adjacency, feature_map, initial=None):
         self.kind = kind
+        self.initial = initial  # controllers.gains.InitialState or None (the shipped choices)
         self.k1, self.k2, self.kappa = (np.array(x, float) for x in (gains.k1, gains.k2, gains.kappa))
         self.Gamma, self.kW, self.gamma = gains.Gamma, gains.k_W, gains.gamma_s
         self.neural = neural
@@ -204,10 +205,15 @@ class HandLaw:
         out = {k: np.zeros((K, m, 3)) for k in ("z1", "z2", "nu_d", "nu_hat", "f_hat", "tau")}
         out["w_hat_dot_norm"] = np.zeros((K, m))
         p = self.neural.n_hidden + 1
+        ini = self.initial
         W = np.zeros((m, p, 3))
+        if ini is not None and ini.weights == "random":  # What(0): i.i.d. N(0, std^2) from weights_seed
+            W = np.random.default_rng(ini.weights_seed).normal(0.0, ini.weights_std, (m, p, 3))
         z1, alpha = self.z1_alpha(eta[0], nu[0], phi_l[0], phi_dot_l[0])
-        nu_d = alpha.copy()
+        nu_d = np.zeros((m, 3)) if ini is not None and ini.nu_d == "zero" else alpha.copy()
         nu_hat = nu[0].copy() if self.kind == "pndsc" else np.full((m, 3), np.nan)
+        if self.kind == "pndsc" and ini is not None and ini.nu_hat == "zero":
+            nu_hat[...] = 0.0
         tau_prev = np.zeros((m, 3))
         for k in range(K):
             z1, alpha = self.z1_alpha(eta[k], nu[k], phi_l[k], phi_dot_l[k])
@@ -261,7 +267,8 @@ def check_law(arrays, scenario, feature_map) -> None:
     """The recorded z1, z2, nu_d, nu_hat, f_hat, tau, ||What_dot|| equal the hand law on the recorded inputs."""
     sim, ctl = scenario.simulation, scenario.controller
     law = HandLaw(kind=ctl.kind, gains=ctl.gains, neural=ctl.neural, mbar=mass_nominal(scenario),
-                  dt=sim.control_period_s, adjacency=adjacency_from_edges(scenario), feature_map=feature_map)
+                  dt=sim.control_period_s, adjacency=adjacency_from_edges(scenario), feature_map=feature_map,
+                  initial=ctl.initial)
     hand = law.replay(arrays["eta"], arrays["nu"], arrays["leaders_eta"], arrays["leaders_eta_dot"])
     for key, want in hand.items():
         _close(key, arrays[key], want)

@@ -25,7 +25,7 @@ from auv_mujoco.scenario.reference import reference_table, sections
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
-from controllers.gains import Gains, NeuralConfig
+from controllers.gains import Gains, InitialState, NeuralConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,6 +51,7 @@ SECTION_TABLES = {
     "current": CurrentParams,
     "controller.gains": Gains,
     "controller.neural": NeuralConfig,
+    "controller.initial": InitialState,
     "agent": AgentSpec,
     "agent.reward": RewardSpec,
     "logging": LoggingSpec,
@@ -61,7 +62,7 @@ SECTION_TABLES = {
 
 def _accepted_keys() -> dict[str, set[str]]:
     """Every key the loader accepts, per table, from the very lists its unknown-key checks use."""
-    sub_tables = {"controller": {"gains", "neural"}, "agent": {"reward"}}
+    sub_tables = {"controller": {"gains", "neural", "initial"}, "agent": {"reward"}}
     accepted = {table: set(field_specs(cls)) - sub_tables.get(table, set()) for table, cls in SECTION_TABLES.items()}
     accepted[""] = {"name", "description"}  # the other top-level keys are tables, checked below
     accepted["followers"] = set(load.FOLLOWER_KEYS)

@@ -28,7 +28,7 @@ from auv_mujoco.scenario.write import dump_scenario, toml_dumps
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
-from controllers.gains import Gains, NeuralConfig
+from controllers.gains import Gains, InitialState, NeuralConfig
 
 BASE = """\
 name = "t"
@@ -611,9 +611,10 @@ REFERENCED = [
     (CurrentParams, {}, ()),
     (Gains, {}, ()),
     (NeuralConfig, {}, ()),
+    (InitialState, {}, ()),
     (LoggingSpec, {}, ()),
     (MetricsSpec, {}, ()),
-    (ControllerSpec, {}, ("gains", "neural")),  # sections of their own, checked above
+    (ControllerSpec, {}, ("gains", "neural", "initial")),  # sections of their own, checked above
     (FollowerSpec, {}, ("vehicle", "disturbance")),  # inline overrides (test_reference_table_other_keys)
     (Offset, {"offset_body": "offset", "offset_end_body": "offset_end"}, ("base",)),  # base: the `path` key
     *((cls, {}, ()) for cls in TRAJECTORY_KINDS.values()),

@@ -61,6 +61,10 @@ KEYS = {
     "controller.neural.tau_scale": [400.0, 1500.0, 80.0],
     "controller.neural.weight_scale": 0.4,
     "controller.neural.seed": 9,
+    # the laws' initial states (reconstructed choices)
+    "controller.initial.nu_d": "zero",
+    "controller.initial.nu_hat": "zero",
+    "controller.initial.weights": "random",
     # time
     "simulation.timestep_s": 0.001,
     "simulation.control_period_s": 0.002,

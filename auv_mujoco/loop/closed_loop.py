@@ -115,7 +115,7 @@ class ClosedLoop:
         try:
             self.controller = make_controller(
                 sc.controller.kind, gains=sc.controller.gains, neural=sc.controller.neural,
-                M_bar=self.mass_nominal, dt_s=dt, n_followers=len(sc.followers),
+                M_bar=self.mass_nominal, dt_s=dt, n_followers=len(sc.followers), initial=sc.controller.initial,
             )
         except GainError as e:
             raise ConfigError(str(e)) from e

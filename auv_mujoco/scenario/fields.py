@@ -25,7 +25,7 @@ from auv_mujoco.scenario.model import (
     RewardSpec,
     SimulationSpec,
 )
-from controllers.gains import ACTIVATIONS, NeuralConfig
+from controllers.gains import ACTIVATIONS, NU_D_INITIAL, NU_HAT_INITIAL, WEIGHTS_INITIAL, InitialState, NeuralConfig
 
 __all__ = ["FieldSpec", "dataclass_table", "field_specs", "labels", "plain"]
 
@@ -65,6 +65,9 @@ class FieldSpec:
 CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (SimulationSpec, "integrator"): tuple(INTEGRATORS),
     (NeuralConfig, "activation"): tuple(ACTIVATIONS),
+    (InitialState, "nu_d"): NU_D_INITIAL,
+    (InitialState, "nu_hat"): NU_HAT_INITIAL,
+    (InitialState, "weights"): WEIGHTS_INITIAL,
     (AgentSpec, "mode"): AGENT_MODES,
     (AgentSpec, "out_of_bounds"): OUT_OF_BOUNDS_POLICIES,
     (RewardSpec, "average_over"): ("agent", "all"),

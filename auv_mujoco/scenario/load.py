@@ -21,7 +21,7 @@ Shape of a file (see docs/scenario-reference.md for every key)::
                           OR path = "<name>", offset = [dx, dy]
                              (+ offset_end, morph_start_s, morph_duration_s, heading)
     [network]      edges = ["F1 <- L1", ["F2", "F1", 0.5], ...]
-    [controller]   kind, nominal_mass_scale, [controller.gains], [controller.neural]
+    [controller]   kind, nominal_mass_scale, [controller.gains], [controller.neural], [controller.initial]
     [agent]        followers, mode, action_limit, ... and [agent.reward] (only the learning environment,
                    auv_mujoco.envs.containment, reads them)
 """
@@ -73,7 +73,7 @@ from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
-from controllers.gains import GainError, Gains, NeuralConfig
+from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 
 __all__ = [
     "load_scenario",
@@ -105,7 +105,7 @@ SHARED_LEADER_KEYS = ("name", "path", "offset", "offset_end", "morph_start_s", "
 """Keys of a leader on a shared path; they map onto :class:`Offset` (offset -> offset_body, offset_end ->
 offset_end_body, the others by name)."""
 OFFSET_KEYS = {"offset_body": "offset", "offset_end_body": "offset_end"}
-CONTROLLER_KEYS = ("kind", "nominal_mass_scale", "gains", "neural")
+CONTROLLER_KEYS = ("kind", "nominal_mass_scale", "gains", "neural", "initial")
 NETWORK_KEYS = ("edges",)
 
 
@@ -546,7 +546,8 @@ def _controller(value: Any) -> ControllerSpec:
         raise Issue(sp, f"must be > 0 on every axis, got {list(scale)}")
     gains = _section(Gains, t.get("gains"), f"{p}.gains", ("gains.",))
     neural = _section(NeuralConfig, t.get("neural"), f"{p}.neural", ("neural.",))
-    return ControllerSpec(kind=kind, gains=gains, neural=neural, nominal_mass_scale=scale)
+    initial = _section(InitialState, t.get("initial"), f"{p}.initial", ("initial.",))
+    return ControllerSpec(kind=kind, gains=gains, neural=neural, nominal_mass_scale=scale, initial=initial)
 
 
 def _agent(value: Any, followers: list[str]) -> AgentSpec:

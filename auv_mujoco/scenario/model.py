@@ -16,7 +16,7 @@ from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import Trajectory
-from controllers.gains import Gains, NeuralConfig
+from controllers.gains import Gains, InitialState, NeuralConfig
 
 CONTROLLER_KINDS = ("pndsc", "ndsc")
 
@@ -76,7 +76,7 @@ class ControllerSpec:
 
     Attributes:
         kind: "pndsc" (eqs. 58-65) or "ndsc" (the baseline).
-        gains, neural: as in `controllers.gains`.
+        gains, neural, initial: as in `controllers.gains` (initial: the states at t = 0).
         nominal_mass_scale: Mbar = scale * diag(M) of each follower (1 = exact knowledge, the default).
     """
 
@@ -97,6 +97,13 @@ class ControllerSpec:
         default=(1.0, 1.0, 1.0),
         metadata={
             "doc": "The controller's nominal mass is scale * diag(M) of each follower (1: exact), > 0.",
+        },
+    )
+    initial: InitialState = field(
+        default_factory=InitialState,
+        metadata={
+            "doc": "The laws' internal states at t = 0 (reconstructed: the paper gives none; defaults are the "
+            "shipped choices).",
         },
     )
 

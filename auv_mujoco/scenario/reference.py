@@ -34,7 +34,7 @@ from auv_mujoco.scenario.model import (
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
-from controllers.gains import Gains, NeuralConfig
+from controllers.gains import Gains, InitialState, NeuralConfig
 
 __all__ = ["Row", "Section", "reference_table", "sections"]
 
@@ -185,7 +185,7 @@ def sections() -> tuple[Section, ...]:
     )
     crows = []
     for name, f in ctl.items():
-        if name in ("gains", "neural"):
+        if name in ("gains", "neural", "initial"):
             continue
         if name == "kind":
             crows.append(
@@ -199,6 +199,7 @@ def sections() -> tuple[Section, ...]:
         Section("controller", "`[controller]`", sc["controller"].doc, tuple(crows)),
         Section("controller.gains", "`[controller.gains]`", ctl["gains"].doc, _rows(Gains)),
         Section("controller.neural", "`[controller.neural]`", ctl["neural"].doc, _rows(NeuralConfig)),
+        Section("controller.initial", "`[controller.initial]`", ctl["initial"].doc, _rows(InitialState)),
     ]
     arows = [
         dataclasses.replace(_row(f), type="array of strings") if name == "followers" else _row(f)

@@ -121,6 +121,7 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
         "nominal_mass_scale": plain(c.nominal_mass_scale),
         "gains": dataclass_table(c.gains),
         "neural": dataclass_table(c.neural),
+        "initial": dataclass_table(c.initial),
     }
     doc["logging"] = dataclass_table(s.logging)
     doc["metrics"] = dataclass_table(s.metrics)
