@@ -23,6 +23,8 @@ __all__ = [
     "rms",
     "settle_time",
     "target_error",
+    "total_variation",
+    "turning_points",
 ]
 
 
@@ -206,6 +208,64 @@ def settle_time(z1_norm: np.ndarray, t_s: np.ndarray, threshold: float) -> float
     if z.size == 0 or (above.size and above[-1] == z.size - 1):
         return float("inf")
     return float(t[0] if above.size == 0 else t[above[-1] + 1])
+
+
+def total_variation(x: np.ndarray) -> float:
+    """Total variation sum_k |x_{k+1} - x_k| of a sampled scalar signal (K,), in its unit (0 for K < 2).
+
+    Of ||tau(t)|| over a window it measures how much the command's size goes up and down (Fig. 7's
+    "oscillations"), the initial rise or fall included: a monotone signal scores |x_end - x_0|.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ConfigError(f"total_variation: x must have shape (K,), got {a.shape}")
+    return float(np.sum(np.abs(np.diff(a)))) if a.size > 1 else 0.0
+
+
+def turning_points(x: np.ndarray, band: float) -> int:
+    """How many times a sampled scalar signal reverses by at least ``band`` (a hysteresis count of extrema).
+
+    Starting from the first sample, the signal's running maximum (or minimum) since the last reversal is
+    tracked; a reversal is counted when the signal falls ``band`` below that maximum (or rises ``band`` above
+    that minimum), and the tracking then goes the other way. So a sign change of dx/dt counts only when the
+    swing around it is at least ``band``: ripple smaller than the band is ignored, and each full oscillation of
+    amplitude > band / 2 counts twice (one peak, one trough). The first sample starts the count as an
+    extremum: the first move of at least ``band`` sets the direction and is not itself a turn (so a signal that
+    starts at its peak, as ||tau|| with nu_d(0) = 0 does, and falls, has no turn there). A monotone signal
+    scores 0.
+
+    Args:
+        x: (K,) samples (NaN samples are skipped).
+        band: the smallest swing that counts, in the signal's unit, > 0.
+
+    Returns:
+        The number of reversals.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ConfigError(f"turning_points: x must have shape (K,), got {a.shape}")
+    if not (band > 0.0 and np.isfinite(band)):
+        raise ConfigError(f"turning_points: band must be a finite number > 0, got {band!r}")
+    a = a[np.isfinite(a)]
+    if a.size < 2:
+        return 0
+    count, direction = 0, 0  # +1: rising (tracking a maximum), -1: falling, 0: not yet known
+    hi = lo = float(a[0])
+    for v in a[1:].tolist():
+        if direction >= 0:
+            if v > hi:
+                hi = v
+            elif hi - v >= band:
+                count += direction == 1
+                direction, lo = -1, v
+                continue
+        if direction <= 0:
+            if v < lo:
+                lo = v
+            elif v - lo >= band:
+                count += direction == -1
+                direction, hi = 1, v
+    return count
 
 
 def rms(x: np.ndarray, axis: int | tuple[int, ...] | None = None) -> np.ndarray | float:

@@ -44,6 +44,9 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
       max_z1_norm: the steady-state maximum of ||z1|| over [max(settle_time_s, transient_s), end] (after
         settling it is below the settle threshold by definition, so the steady window is what says more).
       tau_peak_N, tau_l2: peak and truncated L2 norm of ||tau(t)|| (stacked) over the run.
+      tau_tv_transient, tau_turns_transient: Fig. 7's oscillations of ||tau(t)|| (stacked) over [0,
+        transient_s]: its total variation sum |d||tau|||, N, and the number of its reversals by at least
+        oscillation_band_N (metrics.turning_points: sign changes of d||tau||/dt whose swing is >= the band).
       w_hat_dot_l2: truncated L2 norm of What_dot, sqrt(sum_i int ||What_dot_i||_F^2 dt).
       f_rms_error_transient / _after_transient: RMS over followers and axes of f_hat - f over
         [0, transient_s] and [transient_s, end]; f_rms_* the RMS of f over the same windows (relative errors).
@@ -99,6 +102,9 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
             "tau_l2": metrics.l2_norm(tau_n, t),
             "w_hat_dot_l2": metrics.l2_norm(w_dot, t),
             "transient_s": sc.metrics.transient_s,
+            "oscillation_band_N": sc.metrics.oscillation_band_N,
+            "tau_tv_transient": metrics.total_variation(_window(tau_n, trans)),
+            "tau_turns_transient": metrics.turning_points(_window(tau_n, trans), sc.metrics.oscillation_band_N),
             "f_rms_transient": window_rms(a["f"], trans),
             "f_rms_error_transient": window_rms(err, trans),
             "f_rms_after_transient": window_rms(a["f"], ~trans),

@@ -186,6 +186,8 @@ class MetricsSpec:
     settle_fraction: the run has settled once ||z1(t)|| (all followers stacked) stays below
     settle_fraction * ||z1(0)|| for the rest of the run (0.01: the 100x fall of the issue).
     transient_s: the window [0, transient_s] over which transient learning is measured.
+    oscillation_band_N: the smallest swing of ||tau|| (all followers stacked) that counts as a turn of the
+    command in tau_turns_transient (Fig. 7's oscillations).
     """
 
     settle_fraction: float = field(
@@ -199,12 +201,23 @@ class MetricsSpec:
         default=10.0,
         metadata={"doc": "Window [0, transient_s] over which transient learning is measured.", "unit": "s"},
     )
+    oscillation_band_N: float = field(
+        default=100.0,
+        metadata={
+            "doc": "Smallest swing of ||tau|| (all followers stacked) counted as a turn of the command in "
+            "tau_turns_transient (Fig. 7's oscillations); > 0.",
+            "unit": "N",
+        },
+    )
 
     def __post_init__(self) -> None:
         if not (0 < self.settle_fraction < 1):
             raise ConfigError(f"metrics.settle_fraction: must be in (0, 1), got {self.settle_fraction!r}")
         if not (self.transient_s > 0 and math.isfinite(self.transient_s)):
             raise ConfigError(f"metrics.transient_s: must be > 0, got {self.transient_s!r}")
+        b = self.oscillation_band_N
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not (math.isfinite(b) and b > 0):
+            raise ConfigError(f"metrics.oscillation_band_N: must be a finite number > 0, got {b!r}")
 
 
 AGENT_MODES = ("direct", "residual")

@@ -40,6 +40,8 @@ METRIC_KEYS = (
     "max_z1_norm",
     "tau_peak_N",
     "tau_l2",
+    "tau_tv_transient",
+    "tau_turns_transient",
     "w_hat_dot_l2",
     "f_rms_transient",
     "f_rms_error_transient",
@@ -53,6 +55,7 @@ METRIC_KEYS = (
     "real_time_factor",
     "settle_fraction",
     "transient_s",
+    "oscillation_band_N",
     "n_followers",
     "n_leaders",
 )
