@@ -119,6 +119,8 @@ class RunSpec:
         params: axis name -> value (the factor for a scale axis).
         labels: axis name -> display label.
         data: the scenario as a TOML dict, overrides applied (validated by the worker).
+        pair_id: with ``[sweep] pair``: the run id of the pair's reference run (the run that differs from this
+            one only in the pair axis' key, which has the reference value there); None without pairing.
     """
 
     index: int
@@ -126,6 +128,7 @@ class RunSpec:
     params: dict[str, Any]
     labels: dict[str, str]
     data: dict[str, Any] = dataclasses.field(repr=False)
+    pair_id: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,6 +145,12 @@ class Sweep:
         metrics: compute_summary keys tabulated; summary_metrics: the ones summarised.
         split_by: an axis name, or None.
         backend, workers: defaults for the command line (None: not given).
+        pair: the name of the paired axis (None: no pairing); pair_reference: the index of its reference value;
+            pair_metrics: the metrics whose per-pair ratios are tabulated (``<metric>_ratio`` columns).
+        pair_exclude: (metric, bound): a pair where either run's metric exceeds the bound (a run that blew up
+            without being caught as diverged) gets no ratios; None: none excluded.
+        sample: (n, seed): run a seeded random sample of n cells of the product of the other axes (every cell
+            once at most, each crossed with every value of the paired axis); None: every cell.
     """
 
     name: str
@@ -157,13 +166,39 @@ class Sweep:
     split_by: str | None = None
     backend: str | None = None
     workers: int | None = None
+    pair: str | None = None
+    pair_reference: int = 0
+    pair_metrics: tuple[str, ...] = ()
+    sample: tuple[int, int] | None = None
+    pair_exclude: tuple[str, float] | None = None
 
     @property
     def n_runs(self) -> int:
-        n = 1
-        for group in self.groups():
-            n *= len(group[0].values)
-        return n
+        sizes = [len(g[0].values) for g in self.groups()]
+        n_pair = 1
+        if self.pair is not None:
+            n_pair = len(self.axis(self.pair).values)
+            sizes = [s for g, s in zip(self.groups(), sizes, strict=True) if g[0].name != self.pair]
+        cells = math.prod(sizes)
+        if self.sample is not None:
+            cells = min(cells, self.sample[0])
+        return cells * n_pair
+
+    def _cells(self) -> list[tuple[int, ...]]:
+        """The chosen combinations (one value index per group), in sweep order (the first group slowest)."""
+        groups = self.groups()
+        sizes = [len(g[0].values) for g in groups]
+        full = list(itertools.product(*(range(s) for s in sizes)))
+        if self.sample is None:
+            return full
+        import numpy as np
+
+        free = [k for k, g in enumerate(groups) if g[0].name != self.pair]
+        n_free = math.prod(sizes[k] for k in free)
+        n, seed = self.sample
+        keep = set(np.random.default_rng(seed).choice(n_free, size=min(n, n_free), replace=False).tolist())
+        return [c for c in full
+                if (int(np.ravel_multi_index([c[k] for k in free], [sizes[k] for k in free])) if free else 0) in keep]
 
     def groups(self) -> list[list[Axis]]:
         """The axes grouped by zip group (in order of first appearance); each group varies as one axis."""
@@ -205,8 +240,11 @@ class Sweep:
             if isinstance(duration_s, bool) or not (duration_s > 0 and math.isfinite(duration_s)):
                 raise ConfigError(f"--duration: must be a finite number > 0, got {duration_s!r}")
         groups = self.groups()
+        pair_group = next((k for k, g in enumerate(groups) if g[0].name == self.pair), None)
+        cells = self._cells()
+        ids: dict[tuple[int, ...], str] = {}
         out = []
-        for index, choice in enumerate(itertools.product(*(range(len(g[0].values)) for g in groups))):
+        for index, choice in enumerate(cells):
             data = copy.deepcopy(self.base_data)
             params, labels = {}, {}
             for group, i in zip(groups, choice, strict=True):
@@ -219,6 +257,11 @@ class Sweep:
             if duration_s is not None:
                 set_path(data, "simulation.duration_s", float(duration_s), self.resolved)
             out.append(RunSpec(index=index, run_id=run_id(data), params=params, labels=labels, data=data))
+            ids[choice] = out[-1].run_id
+        if pair_group is not None:  # pair id: the run id of the cell with the reference value of the pair axis
+            for k, (run, choice) in enumerate(zip(out, cells, strict=True)):
+                ref = choice[:pair_group] + (self.pair_reference,) + choice[pair_group + 1:]
+                out[k] = dataclasses.replace(run, pair_id=ids[ref])
         return out
 
 

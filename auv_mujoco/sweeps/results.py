@@ -7,6 +7,9 @@
     DIR/summary.txt      per axis value, the distribution of the key metrics (what the command prints)
     DIR/summary.csv      the same in long form: axis, value, split, metric, n, mean, std, min, q25, ...
     DIR/summary.png      box plots of the key metrics per axis value
+    DIR/pairs.txt        with [sweep] pair: per claim (pair metric) the fraction of pairs won, the ratio's
+                         median and spread, which axes move it most (auv_mujoco.sweeps.pairs); also in summary.txt
+    DIR/pairs.csv        the same in long form; DIR/pairs.png: the ratios' distributions per axis value
     DIR/sweep.toml       a copy of the sweep file
     DIR/runs/<run_id>/   with --keep-runs: each run's directory (trajectory.npz, metrics.json, scenario.toml)
                          (with --record-failures N: also recording.rrd, for the first N runs that diverged
@@ -15,7 +18,8 @@
 Columns of the results table: run_id, index, one per axis (its name; arrays and tables as JSON text), a
 ``<name>_label`` column for an axis with labels, seed, status ("ok", "diverged", "failed", "error"),
 error (one line), the sweep's metrics (SI units as in metrics.json; null where undefined) and wall_time_s
-(the whole run: build, simulate, summarise, s).
+(the whole run: build, simulate, summarise, s). With ``[sweep] pair``: also pair_id (before seed: the run id of
+the pair's reference run) and ``<metric>_ratio`` per pair metric (the run's value over its reference's).
 """
 
 from __future__ import annotations
@@ -162,6 +166,9 @@ def results_table(
         wall = row.get("wall_time_s")
         rec["wall_time_s"] = float(wall) if isinstance(wall, (int, float)) else None
         records.append(rec)
+    from auv_mujoco.sweeps.pairs import add_ratios
+
+    add_ratios(sweep, list(runs), records, columns, kinds)
     return columns, kinds, records
 
 
@@ -339,6 +346,13 @@ def write_summary(
                 )
     if plot and groups:
         files.append(_box_plots(out_dir / "summary.png", sweep, records))
+    from auv_mujoco.sweeps.pairs import write_pairs
+
+    ptext, pfiles = write_pairs(out_dir, sweep, records, plot=plot)
+    if ptext:
+        text += "\n\n" + ptext
+        (out_dir / "summary.txt").write_text(text + "\n", encoding="utf-8")
+    files += pfiles
     return text, files
 
 

@@ -11,6 +11,11 @@ A sweep file (``sweeps/*.toml``)::
     split_by = "controller.kind"       # optional: an axis whose values split each summary box
     backend = "local"                  # optional default of --backend ("local" or "ray")
     workers = 2                        # optional default of --workers
+    pair = "controller.kind"           # optional: an axis (not zipped) whose runs are compared in pairs
+    pair_reference = "ndsc"            # its reference value (or label); required with pair
+    pair_metrics = ["tau_l2", ...]     # the metrics whose per-pair ratios are tabulated (default: summary_metrics)
+    pair_exclude = { metric = "tau_peak_N", above = 1e6 }  # optional: pairs where a run blew up get no ratio
+    sample = { n = 64, seed = 1 }      # optional: a seeded random sample of n cells of the other axes' product
 
     [set]                              # fixed overrides of every run (dotted key paths, quoted)
     "simulation.duration_s" = 20.0
@@ -34,6 +39,13 @@ Each run's scenario is the base file's TOML dict with [set], the axis values and
 --duration written in at their key paths, then validated by :func:`parse_scenario` exactly like a file, so
 an impossible combination is a failed run with the loader's one-line error. A run's id is a hash of that
 dict: re-running a sweep finds the runs already done whatever the order or the other axes.
+
+Paired comparisons (``pair``): every combination of the other axes is run with every value of the paired
+axis, the rest of the scenario (seed included) unchanged, so the runs of one pair differ only in that key.
+Each row carries ``pair_id`` (the run id of its pair's reference run) and, per pair metric, ``<metric>_ratio``
+= its value / the reference run's value (1 for the reference; null when either is undefined, the reference
+is 0, or either run did not end "ok"). ``sample`` draws n of the other axes' combinations without replacement
+(numpy's default_rng(seed)); each drawn combination keeps all its pair members.
 
 Errors in the sweep file itself are one-line :class:`ConfigError` s, ``"<file>: <key.path>: <what>"``.
 """
@@ -93,7 +105,8 @@ __all__ = [  # the design and key-path names are re-exported for the callers of 
 ]
 
 TOP_KEYS = ("sweep", "set", "axis")
-SWEEP_KEYS = ("name", "description", "base", "metrics", "summary_metrics", "split_by", "backend", "workers")
+SWEEP_KEYS = ("name", "description", "base", "metrics", "summary_metrics", "split_by", "backend", "workers", "pair",
+              "pair_reference", "pair_metrics", "pair_exclude", "sample")
 AXIS_KEYS = ("key", "values", "range", "random", "scale", "labels", "name", "zip", "summary")
 MAX_SUMMARY_VALUES = 12
 """An axis with more distinct values is left out of the summary unless it says ``summary = true``."""
@@ -301,6 +314,19 @@ def _parse(data: Mapping[str, Any], source: str, folder: Path, default_name: str
             raise _Issue("sweep.workers", f"expected an integer >= 1, got {_what(w)}")
         workers = w
 
+    pair, pair_reference, pair_metrics, sample = _pairing(sw, axes, metrics, summary_metrics)
+    pair_exclude = None
+    if "pair_exclude" in sw:
+        if pair is None:
+            raise _Issue("sweep.pair_exclude", 'only with pair = "<axis name>"')
+        t = _table(sw["pair_exclude"], "sweep.pair_exclude")
+        _unknown(t, ("metric", "above"), "sweep.pair_exclude")
+        if "metric" not in t or "above" not in t:
+            raise _Issue("sweep.pair_exclude", 'expected { metric = "<metric of sweep.metrics>", above = <number> }')
+        em = _names([t["metric"]], "sweep.pair_exclude.metric", metrics, "metric (of sweep.metrics)")[0]
+        if not _is_num(t["above"]):
+            raise _Issue("sweep.pair_exclude.above", f"expected a number, got {_what(t['above'])}")
+        pair_exclude = (em, float(t["above"]))
     sweep = Sweep(
         name=name,
         description=description,
@@ -315,6 +341,11 @@ def _parse(data: Mapping[str, Any], source: str, folder: Path, default_name: str
         split_by=split_by,
         backend=backend,
         workers=workers,
+        pair=pair,
+        pair_reference=pair_reference,
+        pair_metrics=pair_metrics,
+        sample=sample,
+        pair_exclude=pair_exclude,
     )
     for group in sweep.groups():
         n = {len(ax.values) for ax in group}
@@ -326,6 +357,52 @@ def _parse(data: Mapping[str, Any], source: str, folder: Path, default_name: str
                 f"({', '.join(f'{ax.name}: {len(ax.values)}' for ax in group)})",
             )
     return sweep
+
+
+def _pairing(
+    sw: Mapping[str, Any], axes: list[Axis], metrics: tuple[str, ...], summary_metrics: tuple[str, ...]
+) -> tuple[str | None, int, tuple[str, ...], tuple[int, int] | None]:
+    """[sweep] pair, pair_reference, pair_metrics and sample, checked."""
+    pair, ref, pair_metrics = None, 0, ()
+    if "pair" in sw:
+        pair = _str(sw["pair"], "sweep.pair")
+        known = [ax.name for ax in axes]
+        if pair not in known:
+            close = difflib.get_close_matches(pair, known, n=1, cutoff=0.6)
+            hint = f"did you mean {close[0]!r}?" if close else f"axes: {', '.join(known) or 'none'}"
+            raise _Issue("sweep.pair", f"not an axis name {pair!r} ({hint})")
+        ax = next(a for a in axes if a.name == pair)
+        if ax.zip is not None:
+            raise _Issue("sweep.pair", f"axis {pair!r} is in zip group {ax.zip!r}: its pairs would differ in more "
+                         "than one key")
+        if len(ax.values) < 2:
+            raise _Issue("sweep.pair", f"axis {pair!r} has one value: nothing to pair")
+        if "pair_reference" not in sw:
+            raise _Issue("sweep.pair_reference", f"required with pair (one of: "
+                         f"{', '.join(ax.label(i) for i in range(len(ax.values)))})")
+        r = sw["pair_reference"]
+        hits = [i for i in range(len(ax.values)) if r == ax.values[i] or r == ax.label(i)]
+        if not hits:
+            shown = repr(r) if isinstance(r, str) else _what(r)
+            raise _Issue("sweep.pair_reference", f"{shown} is not a value of axis {pair!r} (values: "
+                         f"{', '.join(ax.label(i) for i in range(len(ax.values)))})")
+        ref = hits[0]
+        pair_metrics = (_names(sw["pair_metrics"], "sweep.pair_metrics", metrics, "metric (of sweep.metrics)")
+                        if "pair_metrics" in sw else summary_metrics)
+    else:
+        for k in ("pair_reference", "pair_metrics"):
+            if k in sw:
+                raise _Issue(f"sweep.{k}", 'only with pair = "<axis name>"')
+    sample = None
+    if "sample" in sw:
+        t = _table(sw["sample"], "sweep.sample")
+        _unknown(t, ("n", "seed"), "sweep.sample")
+        for k in ("n", "seed"):
+            v = t.get(k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "n" else 0):
+                raise _Issue(f"sweep.sample.{k}", f"expected an integer >= {1 if k == 'n' else 0}, got {_what(v)}")
+        sample = (t["n"], t["seed"])
+    return pair, ref, pair_metrics, sample
 
 
 def check_backend(value: Any, path: str = "--backend") -> str:
