@@ -329,7 +329,8 @@ class NeuralDSC(ABC):
         st.nu_d[...] = virtual_control(z1, eta, messages, self._k1) if ini.nu_d == "alpha" else 0.0
         st.nu_hat[...] = nu if ini.nu_hat == "nu" else 0.0
         if ini.weights == "random":
-            st.W_hat[...] = np.random.default_rng(ini.weights_seed).normal(0.0, ini.weights_std, st.W_hat.shape)
+            rng = np.random.default_rng(ini.weights_seed)
+            st.W_hat[...] = rng.normal(0.0, ini.weights_std, st.W_hat.shape)
         else:
             st.W_hat[...] = 0.0
         st.nu_hist[...] = nu

@@ -16,8 +16,8 @@ import operator
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["GainError", "Gains", "InitialState", "NeuralConfig", "ACTIVATIONS", "NU_D_INITIAL", "NU_HAT_INITIAL",
-           "WEIGHTS_INITIAL"]
+__all__ = ["GainError", "Gains", "InitialState", "NeuralConfig", "ACTIVATIONS", "NU_D_INITIAL",
+           "NU_HAT_INITIAL", "WEIGHTS_INITIAL"]
 
 ACTIVATIONS: tuple[str, ...] = ("sigmoid", "tanh", "rbf")
 """Hidden-layer kinds understood by :class:`controllers.neural.FeatureMap`."""
@@ -315,4 +315,5 @@ class InitialState:
             if getattr(self, name) not in known:
                 raise GainError(f"initial.{name}: must be one of {known}, got {getattr(self, name)!r}")
         object.__setattr__(self, "weights_std", check_scalar("initial.weights_std", self.weights_std))
-        object.__setattr__(self, "weights_seed", _check_int("initial.weights_seed", self.weights_seed, minimum=0))
+        seed = _check_int("initial.weights_seed", self.weights_seed, minimum=0)
+        object.__setattr__(self, "weights_seed", seed)

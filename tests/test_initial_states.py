@@ -27,8 +27,9 @@ RATIO_KEYS = ("tau_peak_N", "tau_l2", "w_hat_dot_l2", "f_rms_error_transient")
 
 def _paper(kind: str, duration_s: float, **initial) -> object:
     sc = load_scenario("paper").with_overrides(duration_s=duration_s)
-    return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, kind=kind,
-                                                                  initial=InitialState(**initial)))
+    return dataclasses.replace(
+        sc, controller=dataclasses.replace(sc.controller, kind=kind, initial=InitialState(**initial))
+    )
 
 
 def _run(sc):
@@ -51,7 +52,12 @@ def test_issue_18_table_from_the_keys_on_the_native_path():
     # zero 1.000 / 0.908 / 0.656 / 0.710. Tolerance 0.01 absolute on every ratio: far below the gaps the
     # claim is about (the smallest change between the columns is 0.6), far above run-to-run noise (none:
     # the runs are deterministic; the margin is for a libm or MuJoCo update)
-    want_shipped = {"tau_peak_N": 0.204, "tau_l2": 0.310, "w_hat_dot_l2": 0.078, "f_rms_error_transient": 0.056}
+    want_shipped = {
+        "tau_peak_N": 0.204,
+        "tau_l2": 0.310,
+        "w_hat_dot_l2": 0.078,
+        "f_rms_error_transient": 0.056,
+    }
     want_zero = {"tau_peak_N": 1.000, "tau_l2": 0.908, "w_hat_dot_l2": 0.656, "f_rms_error_transient": 0.710}
     for k in RATIO_KEYS:
         assert shipped[k] == pytest.approx(want_shipped[k], abs=0.01), k
@@ -72,9 +78,13 @@ CASES = [
 
 @pytest.mark.skipif(native.library() is None, reason="the native core is not built")
 @pytest.mark.parametrize("kind", ["pndsc", "ndsc"])
-@pytest.mark.parametrize("initial", CASES, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()) or "shipped")
+@pytest.mark.parametrize(
+    "initial", CASES, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()) or "shipped"
+)
 def test_numpy_and_native_agree_bit_for_bit_on_the_initial_keys(kind, initial):
-    sc = ff.scenario(**{"controller.kind": kind, **{f"controller.initial.{k}": v for k, v in initial.items()}})
+    sc = ff.scenario(
+        **{"controller.kind": kind, **{f"controller.initial.{k}": v for k, v in initial.items()}}
+    )
     with native.override("all"):
         a = _run(sc).arrays
     with native.override("off"):
@@ -86,8 +96,13 @@ def test_numpy_and_native_agree_bit_for_bit_on_the_initial_keys(kind, initial):
 def test_random_weights_follow_std_and_seed_and_the_hand_law():
     runs = {}
     for std, seed in ((1.0, 0), (4.0, 0), (1.0, 7)):
-        sc = ff.scenario(**{"controller.initial.weights": "random", "controller.initial.weights_std": std,
-                            "controller.initial.weights_seed": seed})
+        sc = ff.scenario(
+            **{
+                "controller.initial.weights": "random",
+                "controller.initial.weights_std": std,
+                "controller.initial.weights_seed": seed,
+            }
+        )
         loop = ClosedLoop(sc)
         r = loop.run()
         assert r.status == "ok", r.error
@@ -113,13 +128,15 @@ def test_the_defaults_are_the_shipped_choices():
     "table, message",
     [
         ('nu_d = "half"', "controller.initial.nu_d: unknown nu_d 'half' (known: alpha, zero)"),
-        ('weights_std = -1.0', "controller.initial.weights_std: must be > 0"),
-        ('weights_seed = -2', "controller.initial.weights_seed: must be an integer >= 0"),
+        ("weights_std = -1.0", "controller.initial.weights_std: must be > 0"),
+        ("weights_seed = -2", "controller.initial.weights_seed: must be an integer >= 0"),
         ('nu_dd = "zero"', "controller.initial.nu_dd: unknown key"),
     ],
 )
 def test_bad_initial_values_are_one_line_errors(table, message):
-    doc = Path(load_scenario("paper").source).read_text(encoding="utf-8") + f"\n[controller.initial]\n{table}\n"
+    doc = (
+        Path(load_scenario("paper").source).read_text(encoding="utf-8") + f"\n[controller.initial]\n{table}\n"
+    )
     with pytest.raises(ConfigError) as exc:
         loads_scenario(doc, source="paper.toml")
     assert message in str(exc.value) and "\n" not in str(exc.value)

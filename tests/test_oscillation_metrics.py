@@ -1,4 +1,4 @@
-"""Fig. 7's oscillation metrics of ||tau||: total variation and turning points (auv_mujoco.analysis.metrics)."""
+"""Fig. 7's oscillation metrics of ||tau||: total variation and turning points (analysis.metrics)."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def test_turning_points_ignore_ripple_and_agree_with_scipy_prominence():
     x = 100.0 * np.exp(-t) * np.cos(2 * np.pi * t) + 200.0 + rng.normal(0.0, 0.5, t.size)  # decaying + ripple
     n = turning_points(x, 10.0)
     # independent count: peaks and troughs of prominence >= the band (scipy); the hysteresis count and the
-    # prominence count agree on a decaying oscillation, up to the last extremum (whose swing is cut by the end)
+    # prominence count agree on a decaying oscillation, up to the last extremum (its swing is cut by the end)
     peaks = len(find_peaks(x, prominence=10.0)[0]) + len(find_peaks(-x, prominence=10.0)[0])
     assert abs(n - peaks) <= 1 and n >= 6
     assert turning_points(x, 1e6) == 0

@@ -65,7 +65,9 @@ def test_sample_keeps_whole_pairs_that_differ_only_in_the_paired_key():
     # the same sample whatever the run: seeded
     assert [r.run_id for r in loads_sweep(TINY).runs()] == [r.run_id for r in runs]
     other = {r.run_id for r in loads_sweep(TINY.replace("n = 3, seed = 0", "n = 3, seed = 1")).runs()}
-    assert other != {r.run_id for r in runs}  # another seed, another sample (3 of 4 cells: 4 possible samples)
+    assert other != {
+        r.run_id for r in runs
+    }  # another seed, another sample (3 of 4 cells: 4 possible samples)
 
 
 def test_a_pairs_ratio_is_the_ratio_of_the_two_direct_runs(tiny):
@@ -111,9 +113,13 @@ def test_pair_exclude_drops_the_ratio_of_a_blown_up_pair(tiny):
     sweep, outcome, _ = tiny
     from auv_mujoco.sweeps.results import results_table
 
-    strict = loads_sweep(TINY.replace('sample = {', 'pair_exclude = { metric = "tau_peak_N", above = 1.0 }\nsample = {'))
-    rows = {r["run_id"]: {"status": r["status"], "seed": r["seed"], "metrics": {m: r[m] for m in sweep.metrics}}
-            for r in outcome.records}
+    strict = loads_sweep(
+        TINY.replace("sample = {", 'pair_exclude = { metric = "tau_peak_N", above = 1.0 }\nsample = {')
+    )
+    rows = {
+        r["run_id"]: {"status": r["status"], "seed": r["seed"], "metrics": {m: r[m] for m in sweep.metrics}}
+        for r in outcome.records
+    }
     _, _, records = results_table(strict, strict.runs(), rows)
     assert all(r["tau_l2_ratio"] is None for r in records)  # every run's peak is above 1 N
     s = pair_summary(strict, records)
@@ -146,7 +152,8 @@ def test_zipped_pair_axis_and_missing_reference_are_refused():
     with pytest.raises(ConfigError, match="sweep.pair_reference: required with pair"):
         loads_sweep(TINY.replace('pair_reference = "ndsc"\n', ""))
     zipped = TINY.replace('values = ["pndsc", "ndsc"]', 'values = ["pndsc", "ndsc"]\nzip = "z"').replace(
-        'values = [1, 2]', 'values = [1, 2]\nzip = "z"')
+        "values = [1, 2]", 'values = [1, 2]\nzip = "z"'
+    )
     with pytest.raises(ConfigError, match="zip group"):
         loads_sweep(zipped)
 

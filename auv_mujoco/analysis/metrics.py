@@ -228,11 +228,11 @@ def turning_points(x: np.ndarray, band: float) -> int:
     Starting from the first sample, the signal's running maximum (or minimum) since the last reversal is
     tracked; a reversal is counted when the signal falls ``band`` below that maximum (or rises ``band`` above
     that minimum), and the tracking then goes the other way. So a sign change of dx/dt counts only when the
-    swing around it is at least ``band``: ripple smaller than the band is ignored, and each full oscillation of
-    amplitude > band / 2 counts twice (one peak, one trough). The first sample starts the count as an
-    extremum: the first move of at least ``band`` sets the direction and is not itself a turn (so a signal that
-    starts at its peak, as ||tau|| with nu_d(0) = 0 does, and falls, has no turn there). A monotone signal
-    scores 0.
+    swing around it is at least ``band``: ripple smaller than the band is ignored, and each full oscillation
+    of amplitude > band / 2 counts twice (one peak, one trough). The first sample starts the count as an
+    extremum: the first move of at least ``band`` sets the direction and is not itself a turn (so a signal
+    that starts at its peak, as ||tau|| with nu_d(0) = 0 does, and falls, has no turn there). A monotone
+    signal scores 0.
 
     Args:
         x: (K,) samples (NaN samples are skipped).

@@ -104,7 +104,9 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
             "transient_s": sc.metrics.transient_s,
             "oscillation_band_N": sc.metrics.oscillation_band_N,
             "tau_tv_transient": metrics.total_variation(_window(tau_n, trans)),
-            "tau_turns_transient": metrics.turning_points(_window(tau_n, trans), sc.metrics.oscillation_band_N),
+            "tau_turns_transient": metrics.turning_points(
+                _window(tau_n, trans), sc.metrics.oscillation_band_N
+            ),
             "f_rms_transient": window_rms(a["f"], trans),
             "f_rms_error_transient": window_rms(err, trans),
             "f_rms_after_transient": window_rms(a["f"], ~trans),

@@ -49,6 +49,9 @@ a sweep file (every key: auv_mujoco/sweeps/spec.py):
   base = "paper"                     # a scenario file beside the sweep file, or a shipped name
   metrics = ["tau_l2", "max_target_error_m"]     # compute_summary keys (default: a standard set)
   split_by = "controller.kind"       # optional: summary boxes split by this axis
+  pair = "controller.kind"           # optional: runs differing only in this axis, compared as ratios
+  pair_reference = "ndsc"            #   (<metric>_ratio columns, DIR/pairs.txt and pairs.png)
+  sample = { n = 64, seed = 1 }      # optional: a seeded random sample of the other axes' combinations
   [set]                              # fixed overrides of every run
   "simulation.duration_s" = 20.0
   [[axis]]
@@ -61,7 +64,7 @@ a sweep file (every key: auv_mujoco/sweeps/spec.py):
   [[axis]]
   key = "simulation.seed"
   range = { start = 1, stop = 21 }   # or { start, stop, num }, or random = { dist, low, high, n, seed }
-runs: the cartesian product of the axes (axes with the same zip = "group" vary together)."""
+runs: the cartesian product of the axes (axes with the same zip = "group" vary together), or a sample of it."""
 
 
 @dataclasses.dataclass

@@ -145,7 +145,8 @@ class Sweep:
         metrics: compute_summary keys tabulated; summary_metrics: the ones summarised.
         split_by: an axis name, or None.
         backend, workers: defaults for the command line (None: not given).
-        pair: the name of the paired axis (None: no pairing); pair_reference: the index of its reference value;
+        pair: the name of the paired axis (None: no pairing); pair_reference: the index of its reference
+            value;
             pair_metrics: the metrics whose per-pair ratios are tabulated (``<metric>_ratio`` columns).
         pair_exclude: (metric, bound): a pair where either run's metric exceeds the bound (a run that blew up
             without being caught as diverged) gets no ratios; None: none excluded.
@@ -197,8 +198,12 @@ class Sweep:
         n_free = math.prod(sizes[k] for k in free)
         n, seed = self.sample
         keep = set(np.random.default_rng(seed).choice(n_free, size=min(n, n_free), replace=False).tolist())
-        return [c for c in full
-                if (int(np.ravel_multi_index([c[k] for k in free], [sizes[k] for k in free])) if free else 0) in keep]
+        shape = [sizes[k] for k in free]
+
+        def flat(c: tuple[int, ...]) -> int:
+            return int(np.ravel_multi_index([c[k] for k in free], shape)) if free else 0
+
+        return [c for c in full if flat(c) in keep]
 
     def groups(self) -> list[list[Axis]]:
         """The axes grouped by zip group (in order of first appearance); each group varies as one axis."""
@@ -258,7 +263,7 @@ class Sweep:
                 set_path(data, "simulation.duration_s", float(duration_s), self.resolved)
             out.append(RunSpec(index=index, run_id=run_id(data), params=params, labels=labels, data=data))
             ids[choice] = out[-1].run_id
-        if pair_group is not None:  # pair id: the run id of the cell with the reference value of the pair axis
+        if pair_group is not None:  # pair id: the run id of the cell with the pair axis' reference value
             for k, (run, choice) in enumerate(zip(out, cells, strict=True)):
                 ref = choice[:pair_group] + (self.pair_reference,) + choice[pair_group + 1:]
                 out[k] = dataclasses.replace(run, pair_id=ids[ref])

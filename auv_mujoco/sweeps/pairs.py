@@ -15,7 +15,8 @@ both runs ended ok with the metric defined:
   ratio), and the axes are ranked by it. The joint fit matters with a random sample of the factorial, whose
   levels are not exactly balanced; seed axes, which should not matter, show the fit's noise floor.
 
-``DIR/pairs.png`` shows the distribution of each ratio per value of each summarised axis (log scale, 1 marked).
+``DIR/pairs.png`` shows the distribution of each ratio per value of each summarised axis (log scale, 1
+marked).
 """
 
 from __future__ import annotations
@@ -35,7 +36,11 @@ RATIO_SUFFIX = "_ratio"
 
 
 def add_ratios(
-    sweep: Sweep, runs: list[RunSpec], records: list[dict[str, Any]], columns: list[str], kinds: dict[str, str]
+    sweep: Sweep,
+    runs: list[RunSpec],
+    records: list[dict[str, Any]],
+    columns: list[str],
+    kinds: dict[str, str],
 ) -> None:
     """Add the pair_id and ``<metric>_ratio`` columns to a results table, in place (no-op without pairing)."""
     if sweep.pair is None:
@@ -82,8 +87,15 @@ def _ratio(rec: dict[str, Any], ref: dict[str, Any] | None, m: str) -> float | N
 def _stats(xs: list[float]) -> dict[str, float]:
     a = np.asarray(xs, dtype=float)
     q = np.quantile(a, [0.0, 0.25, 0.5, 0.75, 1.0])
-    return {"n": int(a.size), "wins": float(np.mean(a < 1.0)), "min": float(q[0]), "q25": float(q[1]),
-            "median": float(q[2]), "q75": float(q[3]), "max": float(q[4])}
+    return {
+        "n": int(a.size),
+        "wins": float(np.mean(a < 1.0)),
+        "min": float(q[0]),
+        "q25": float(q[1]),
+        "median": float(q[2]),
+        "q75": float(q[3]),
+        "max": float(q[4]),
+    }
 
 
 def _summary_axes(sweep: Sweep) -> list[Any]:
@@ -151,12 +163,18 @@ def pair_summary(sweep: Sweep, records: list[dict[str, Any]]) -> list[dict[str, 
             if overall is not None and sweep.pair_exclude is not None:
                 by_id = {r["run_id"]: r for r in records}
                 refs = [by_id.get(r["pair_id"]) for r in mine]
-                overall["blown_self"] = sum(_blown(r, sweep) and not (f is not None and _blown(f, sweep))
-                                            for r, f in zip(mine, refs, strict=True))
-                overall["blown_ref"] = sum(f is not None and _blown(f, sweep) and not _blown(r, sweep)
-                                           for r, f in zip(mine, refs, strict=True))
-                overall["blown_both"] = sum(f is not None and _blown(f, sweep) and _blown(r, sweep)
-                                            for r, f in zip(mine, refs, strict=True))
+                overall["blown_self"] = sum(
+                    _blown(r, sweep) and not (f is not None and _blown(f, sweep))
+                    for r, f in zip(mine, refs, strict=True)
+                )
+                overall["blown_ref"] = sum(
+                    f is not None and _blown(f, sweep) and not _blown(r, sweep)
+                    for r, f in zip(mine, refs, strict=True)
+                )
+                overall["blown_both"] = sum(
+                    f is not None and _blown(f, sweep) and _blown(r, sweep)
+                    for r, f in zip(mine, refs, strict=True)
+                )
             entry: dict[str, Any] = {"value": pax.label(v), "metric": m, "overall": overall, "by_axis": {}}
             fits = _main_effects(mine, key, axes)
             for ax in axes:
@@ -185,9 +203,20 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
         return ""
     pax = sweep.axis(sweep.pair)
     ref = pax.label(sweep.pair_reference)
-    lines = [f"paired by {pax.name}: ratio = value / {ref} of the same setting (wins: fraction of pairs with "
-             "ratio < 1; effect: the fitted factor range of a choice, see auv_mujoco/sweeps/pairs.py)"]
-    head = ["value", "metric", "pairs", "wins", "median", "[q25, q75]", "[min, max]", "moved most by (effect)"]
+    lines = [
+        f"paired by {pax.name}: ratio = value / {ref} of the same setting (wins: fraction of pairs with "
+        "ratio < 1; effect: the fitted factor range of a choice, see auv_mujoco/sweeps/pairs.py)"
+    ]
+    head = [
+        "value",
+        "metric",
+        "pairs",
+        "wins",
+        "median",
+        "[q25, q75]",
+        "[min, max]",
+        "moved most by (effect)",
+    ]
     rows = []
     for e in summary:
         s = e["overall"]
@@ -195,8 +224,18 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
         if s is None:
             rows.append([e["value"], e["metric"], "0", "n/a", "n/a", "n/a", "n/a", top])
         else:
-            rows.append([e["value"], e["metric"], str(s["n"]), f"{s['wins']:.2f}", _g(s["median"]),
-                         f"[{_g(s['q25'])}, {_g(s['q75'])}]", f"[{_g(s['min'])}, {_g(s['max'])}]", top])
+            rows.append(
+                [
+                    e["value"],
+                    e["metric"],
+                    str(s["n"]),
+                    f"{s['wins']:.2f}",
+                    _g(s["median"]),
+                    f"[{_g(s['q25'])}, {_g(s['q75'])}]",
+                    f"[{_g(s['min'])}, {_g(s['max'])}]",
+                    top,
+                ]
+            )
     widths = [max(len(head[c]), *(len(r[c]) for r in rows)) for c in range(len(head))]
     lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip())
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
@@ -204,9 +243,11 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
     if sweep.pair_exclude is not None and "blown_self" in s0:
         m, bound = sweep.pair_exclude
         v = summary[0]["value"]
-        lines.append(f"excluded pairs ({m} > {bound:g}): {v} only {s0['blown_self']}, {ref} only "
-                     f"{s0['blown_ref']}, both {s0['blown_both']}; other pairs without a ratio (a run not ok): "
-                     f"{s0['lost'] - s0['blown_self'] - s0['blown_ref'] - s0['blown_both']}")
+        lines.append(
+            f"excluded pairs ({m} > {bound:g}): {v} only {s0['blown_self']}, {ref} only "
+            f"{s0['blown_ref']}, both {s0['blown_both']}; other pairs without a ratio (a run not ok): "
+            f"{s0['lost'] - s0['blown_self'] - s0['blown_ref'] - s0['blown_both']}"
+        )
     lines.append("")
     lines.append("median ratio per value of each choice (fitted factor in parentheses), choices by effect:")
     for e in summary:
@@ -214,12 +255,16 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
         for a in e["ranking"] or list(e["by_axis"]):
             d = e["by_axis"][a]
             fac = d["factors"] or {}
-            cells = ", ".join(f"{k} {_g(x)}" + (f" ({fac[k]:.2g})" if k in fac else "") for k, x in d["medians"].items())
+            cells = ", ".join(
+                f"{k} {_g(x)}" + (f" ({fac[k]:.2g})" if k in fac else "") for k, x in d["medians"].items()
+            )
             lines.append(f"    {a} [{_g(d['effect'])}x]: {cells}")
     return "\n".join(lines)
 
 
-def write_pairs(out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True) -> tuple[str, list[Path]]:
+def write_pairs(
+    out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True
+) -> tuple[str, list[Path]]:
     """pairs.txt, pairs.csv and (plot) pairs.png; returns the text and the files ([] without pairing)."""
     summary = pair_summary(sweep, records)
     if not summary:
@@ -229,18 +274,59 @@ def write_pairs(out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, p
     (out_dir / "pairs.txt").write_text(text + "\n", encoding="utf-8")
     with (out_dir / "pairs.csv").open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["value", "metric", "axis", "axis_value", "n", "wins", "min", "q25", "median", "q75", "max",
-                    "factor", "effect", "lost"])
+        w.writerow(
+            [
+                "value",
+                "metric",
+                "axis",
+                "axis_value",
+                "n",
+                "wins",
+                "min",
+                "q25",
+                "median",
+                "q75",
+                "max",
+                "factor",
+                "effect",
+                "lost",
+            ]
+        )
         for e in summary:
             s = e["overall"] or {}
-            w.writerow([e["value"], e["metric"], "", "", *(s.get(k, "") for k in
-                                                            ("n", "wins", "min", "q25", "median", "q75", "max")),
-                        "", "", s.get("lost", "")])
+            w.writerow(
+                [
+                    e["value"],
+                    e["metric"],
+                    "",
+                    "",
+                    *(s.get(k, "") for k in ("n", "wins", "min", "q25", "median", "q75", "max")),
+                    "",
+                    "",
+                    s.get("lost", ""),
+                ]
+            )
             for a, d in e["by_axis"].items():
                 for label, med in d["medians"].items():
                     fac = (d["factors"] or {}).get(label)
-                    w.writerow([e["value"], e["metric"], a, label, "", "", "", "", "" if med is None else med, "", "",
-                                "" if fac is None else fac, "" if d["effect"] is None else d["effect"], ""])
+                    w.writerow(
+                        [
+                            e["value"],
+                            e["metric"],
+                            a,
+                            label,
+                            "",
+                            "",
+                            "",
+                            "",
+                            "" if med is None else med,
+                            "",
+                            "",
+                            "" if fac is None else fac,
+                            "" if d["effect"] is None else d["effect"],
+                            "",
+                        ]
+                    )
     files = [out_dir / "pairs.txt", out_dir / "pairs.csv"]
     if plot:
         files.append(_plot(out_dir / "pairs.png", sweep, records))
@@ -281,16 +367,27 @@ def _plot(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
             if xs.size == 0:
                 continue
             inside = xs[(xs >= lo) & (xs <= hi)]
-            p.boxplot([xs], positions=[pos], widths=0.6, manage_ticks=False, showfliers=False,
-                      medianprops={"color": "tab:orange", "lw": 1.5})
+            p.boxplot(
+                [xs],
+                positions=[pos],
+                widths=0.6,
+                manage_ticks=False,
+                showfliers=False,
+                medianprops={"color": "tab:orange", "lw": 1.5},
+            )
             jit = np.linspace(-0.18, 0.18, inside.size) if inside.size > 1 else np.zeros(inside.size)
             p.plot(pos + jit, inside, ".", ms=2.5, alpha=0.45, color="tab:blue")
             for edge, mark in ((lo, "v"), (hi, "^")):
                 n_out = int(np.sum(xs < lo)) if edge == lo else int(np.sum(xs > hi))
                 if n_out:
                     p.plot([pos], [edge * (1.15 if edge == lo else 0.87)], mark, ms=4, color="tab:red")
-                    p.annotate(str(n_out), (pos + 0.2, edge * (1.15 if edge == lo else 0.87)), fontsize=6,
-                               color="tab:red", va="center")
+                    p.annotate(
+                        str(n_out),
+                        (pos + 0.2, edge * (1.15 if edge == lo else 0.87)),
+                        fontsize=6,
+                        color="tab:red",
+                        va="center",
+                    )
         p.axhline(1.0, color="tab:red", lw=0.8, ls="--")
         p.set_yscale("log")
         p.set_ylim(lo, hi)
@@ -298,21 +395,33 @@ def _plot(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
         p.grid(True, axis="y", alpha=0.3, which="major")
         p.set_ylabel(m.replace("_", " ") + "\nratio", fontsize=8)
         p.tick_params(axis="y", labelsize=7)
-        p.set_xticks([pos for _, _, pos in slots], [ax.label(k) for ax, k, _ in slots], fontsize=6, rotation=60)
+        p.set_xticks(
+            [pos for _, _, pos in slots], [ax.label(k) for ax, k, _ in slots], fontsize=6, rotation=60
+        )
         start = 0
         for ax in axes:
             n = len(ax.values)
             centre = (slots[start][2] + slots[start + n - 1][2]) / 2
             if i == 0:
-                p.annotate(ax.name, (centre, hi), xytext=(0, 4), textcoords="offset points", ha="center",
-                           va="bottom", fontsize=7, fontweight="bold")
+                p.annotate(
+                    ax.name,
+                    (centre, hi),
+                    xytext=(0, 4),
+                    textcoords="offset points",
+                    ha="center",
+                    va="bottom",
+                    fontsize=7,
+                    fontweight="bold",
+                )
             if start + n < len(slots):
                 p.axvline(slots[start + n - 1][2] + 0.9, color="0.6", lw=0.6)
             start += n
     others_label = ", ".join(pax.label(v) for v in others)
-    fig.suptitle(f"sweep {sweep.name}: {others_label} / {pax.label(sweep.pair_reference)} per pair, by choice "
-                 f"(below the dashed line the claim holds; triangles: ratios beyond {lo:g} or {hi:g}, with counts)",
-                 fontsize=9)
+    fig.suptitle(
+        f"sweep {sweep.name}: {others_label} / {pax.label(sweep.pair_reference)} per pair, by choice "
+        f"(below the dashed line the claim holds; triangles: ratios beyond {lo:g} or {hi:g}, with counts)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

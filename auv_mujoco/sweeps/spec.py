@@ -13,9 +13,9 @@ A sweep file (``sweeps/*.toml``)::
     workers = 2                        # optional default of --workers
     pair = "controller.kind"           # optional: an axis (not zipped) whose runs are compared in pairs
     pair_reference = "ndsc"            # its reference value (or label); required with pair
-    pair_metrics = ["tau_l2", ...]     # the metrics whose per-pair ratios are tabulated (default: summary_metrics)
+    pair_metrics = ["tau_l2", ...]     # metrics whose per-pair ratios are tabulated (default: summary_metrics)
     pair_exclude = { metric = "tau_peak_N", above = 1e6 }  # optional: pairs where a run blew up get no ratio
-    sample = { n = 64, seed = 1 }      # optional: a seeded random sample of n cells of the other axes' product
+    sample = { n = 64, seed = 1 }      # optional: a seeded random sample of n cells of the other axes
 
     [set]                              # fixed overrides of every run (dotted key paths, quoted)
     "simulation.duration_s" = 20.0
@@ -105,8 +105,8 @@ __all__ = [  # the design and key-path names are re-exported for the callers of 
 ]
 
 TOP_KEYS = ("sweep", "set", "axis")
-SWEEP_KEYS = ("name", "description", "base", "metrics", "summary_metrics", "split_by", "backend", "workers", "pair",
-              "pair_reference", "pair_metrics", "pair_exclude", "sample")
+SWEEP_KEYS = ("name", "description", "base", "metrics", "summary_metrics", "split_by", "backend", "workers",
+              "pair", "pair_reference", "pair_metrics", "pair_exclude", "sample")
 AXIS_KEYS = ("key", "values", "range", "random", "scale", "labels", "name", "zip", "summary")
 MAX_SUMMARY_VALUES = 12
 """An axis with more distinct values is left out of the summary unless it says ``summary = true``."""
@@ -322,7 +322,8 @@ def _parse(data: Mapping[str, Any], source: str, folder: Path, default_name: str
         t = _table(sw["pair_exclude"], "sweep.pair_exclude")
         _unknown(t, ("metric", "above"), "sweep.pair_exclude")
         if "metric" not in t or "above" not in t:
-            raise _Issue("sweep.pair_exclude", 'expected { metric = "<metric of sweep.metrics>", above = <number> }')
+            raise _Issue("sweep.pair_exclude",
+                         'expected { metric = "<metric of sweep.metrics>", above = <number> }')
         em = _names([t["metric"]], "sweep.pair_exclude.metric", metrics, "metric (of sweep.metrics)")[0]
         if not _is_num(t["above"]):
             raise _Issue("sweep.pair_exclude.above", f"expected a number, got {_what(t['above'])}")
@@ -373,8 +374,8 @@ def _pairing(
             raise _Issue("sweep.pair", f"not an axis name {pair!r} ({hint})")
         ax = next(a for a in axes if a.name == pair)
         if ax.zip is not None:
-            raise _Issue("sweep.pair", f"axis {pair!r} is in zip group {ax.zip!r}: its pairs would differ in more "
-                         "than one key")
+            raise _Issue("sweep.pair", f"axis {pair!r} is in zip group {ax.zip!r}: its pairs would differ in "
+                         "more than one key")
         if len(ax.values) < 2:
             raise _Issue("sweep.pair", f"axis {pair!r} has one value: nothing to pair")
         if "pair_reference" not in sw:
@@ -400,7 +401,8 @@ def _pairing(
         for k in ("n", "seed"):
             v = t.get(k)
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "n" else 0):
-                raise _Issue(f"sweep.sample.{k}", f"expected an integer >= {1 if k == 'n' else 0}, got {_what(v)}")
+                low = 1 if k == "n" else 0
+                raise _Issue(f"sweep.sample.{k}", f"expected an integer >= {low}, got {_what(v)}")
         sample = (t["n"], t["seed"])
     return pair, ref, pair_metrics, sample
 
