@@ -140,3 +140,18 @@ def test_bad_initial_values_are_one_line_errors(table, message):
     with pytest.raises(ConfigError) as exc:
         loads_scenario(doc, source="paper.toml")
     assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(native.library() is None, reason="the native core is not built")
+def test_issue_18_table_runs_are_bit_identical_on_the_numpy_path():
+    """The four 20 s runs of the table, numpy loop against native loop (about 25 s of numpy)."""
+    for nd in ("alpha", "zero"):
+        for kind in ("pndsc", "ndsc"):
+            sc = _paper(kind, 20.0, nu_d=nd)
+            with native.override("all"):
+                a = _run(sc).arrays
+            with native.override("off"):
+                b = _run(sc).arrays
+            for key in ("tau", "f_hat", "w_hat_dot_norm", "eta"):
+                assert np.array_equal(a[key], b[key]), (nd, kind, key)
