@@ -25,7 +25,14 @@ from auv_mujoco.scenario.model import (
     RewardSpec,
     SimulationSpec,
 )
-from controllers.gains import ACTIVATIONS, NU_D_INITIAL, NU_HAT_INITIAL, WEIGHTS_INITIAL, InitialState, NeuralConfig
+from controllers.gains import (
+    ACTIVATIONS,
+    NU_D_INITIAL,
+    NU_HAT_INITIAL,
+    WEIGHTS_INITIAL,
+    InitialState,
+    NeuralConfig,
+)
 
 __all__ = ["FieldSpec", "dataclass_table", "field_specs", "labels", "plain"]
 
