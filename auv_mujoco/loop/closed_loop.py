@@ -25,7 +25,7 @@ import numpy as np
 from auv_mujoco import native
 from auv_mujoco.errors import ConfigError, DivergenceError
 from auv_mujoco.loop import budget
-from auv_mujoco.loop.recorder import Prefetch, Recorder, derived_signals, n_samples
+from auv_mujoco.loop.recorder import Recorder, derived_signals
 from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import unknown_dynamics
 from auv_mujoco.plant.scene import build_scene
@@ -186,9 +186,6 @@ class ClosedLoop:
         self.scenario = sc = scenario
         sim = sc.simulation
         budget.check_run(sc)  # refuse what cannot fit in memory before allocating it (exit 2)
-        # the record (the bulk of a run's memory) is allocated in the background while the rest is set up
-        self._record = Prefetch(n_samples(sim.n_control_steps, sc.logging.every), len(sc.followers),
-                                len(sc.leaders))
         self.graph = build_graph(sc.follower_names, sc.leader_names, sc.edges)
         params = [f.vehicle for f in sc.followers]
         self.scene = build_scene(sc.follower_names, sc.leader_names, params, timestep_s=sim.timestep_s,
@@ -252,8 +249,7 @@ class ClosedLoop:
         self.disturbance = GaussMarkov(sc.follower_names, [f.disturbance for f in sc.followers],
                                        dt_s=self.dt_s, seed=sim.seed)
         self.current = Current(sc.current, dt_s=self.dt_s, seed=sim.seed) if sc.current.active else None
-        self.recorder = Recorder(n, m, nl, every=sc.logging.every, prefetch=self._record)
-        self._record = None  # a later start() allocates its own
+        self.recorder = Recorder(n, m, nl, every=sc.logging.every)
         self.leaders = LeadersTable(self.trajectories, n, self.dt_s)  # a window of the table, moved per block
         eta0 = np.array([f.eta0 for f in sc.followers], dtype=float)
         nu0 = np.array([f.nu0 for f in sc.followers], dtype=float)

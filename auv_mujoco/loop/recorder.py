@@ -7,7 +7,6 @@ are the values held over [t_k, t_k+1).
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,61 +36,19 @@ def n_samples(n_steps: int, every: int) -> int:
     return -(-n_steps // every)  # ceil
 
 
-class Prefetch:
-    """A record allocated in a background thread while the caller sets up the rest of the run.
-
-    Filling fresh memory costs about 1 s per GB on the machines measured (the first touch of each page), and
-    numpy's fill releases the GIL, so on two or more cores this work overlaps the scene, plant and native set-up
-    instead of adding to it. ``take()`` waits for it and hands the arrays over once.
-    """
-
-    def __init__(self, n_samples: int, n_followers: int, n_leaders: int) -> None:
-        self.shape = (n_samples, n_followers, n_leaders)
-        self._arrays: dict[str, np.ndarray] | None = None
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="record-prefetch", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        try:
-            self._arrays = allocate(*self.shape)
-        except BaseException as e:  # noqa: BLE001 (re-raised in the caller's thread by take())
-            self._error = e
-
-    def take(self) -> dict[str, np.ndarray]:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        arrays, self._arrays = self._arrays, None
-        if arrays is None:
-            raise RuntimeError("the prefetched record was already taken")
-        return arrays
-
-
 @dataclass
 class Recorder:
-    """Preallocated arrays for n_steps control steps, keeping one in `every`.
-
-    ``prefetch``: a :class:`Prefetch` of the same size whose arrays are used instead of allocating new ones.
-    """
+    """Preallocated arrays for n_steps control steps, keeping one in `every`."""
 
     n_steps: int
     n_followers: int
     n_leaders: int
     every: int = 1
-    prefetch: Prefetch | None = field(default=None, repr=False)
     arrays: dict[str, np.ndarray] = field(init=False)
     count: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        shape = (n_samples(self.n_steps, self.every), self.n_followers, self.n_leaders)
-        if self.prefetch is not None:
-            if self.prefetch.shape != shape:
-                raise ValueError(f"prefetched record {self.prefetch.shape} != needed {shape}")
-            self.arrays = self.prefetch.take()
-            self.prefetch = None
-        else:
-            self.arrays = allocate(*shape)
+        self.arrays = allocate(n_samples(self.n_steps, self.every), self.n_followers, self.n_leaders)
 
     def wants(self, step: int) -> bool:
         return step % self.every == 0
