@@ -10,7 +10,6 @@ import contextlib
 import sys
 import warnings
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +68,7 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
     from auv_mujoco.analysis.summary import compute_summary
     from auv_mujoco.loop.closed_loop import ClosedLoop
     from auv_mujoco.scenario.write import dump_scenario
-    from auv_mujoco.sinks.run_dir import write_run_dir, write_trajectory
+    from auv_mujoco.sinks.run_dir import write_run_dir
 
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
@@ -91,11 +90,6 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
         warnings.simplefilter("default")  # each warning once per place; into the run directory, not the terminal
         result = loop.run(progress=progress, observers=observers)
         stage.keep = True
-        # trajectory.npz (the bulk of the bytes; the kernel's file writes and zlib's crc release the GIL) is
-        # written by a thread while the recording and the summary are computed; it holds only recorded arrays
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trajectory")
-        npz = pool.submit(write_trajectory, result, dest / "trajectory.npz")
-        pool.shutdown(wait=False)
         if result.status == "interrupted" and guard.stopped:
             result.error = f"interrupted by {guard.describe()} at t = {result.simulated_s:.3f} s"
         if rrd_tmp is not None and sink is None:
@@ -116,8 +110,7 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
             f"interrupted by {guard.describe()} while the files were written (all "
             f"{result.simulated_s:g} s were simulated)"
         )
-    npz.result()  # re-raises a failed write here
-    write_run_dir(result, dest, summary=summary, scenario_toml=toml_text, trajectory=False)
+    write_run_dir(result, dest, summary=summary, scenario_toml=toml_text)
     if caught or mj_warnings:
         lines = [f"MuJoCo: {m}" for m in mj_warnings[:100]]
         lines += [f"{w.filename}:{w.lineno}: {w.category.__name__}: {w.message}" for w in caught]

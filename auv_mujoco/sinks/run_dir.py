@@ -67,15 +67,12 @@ def write_trajectory(result: RunResult, path: Path) -> Path:
     return path
 
 
-def write_run_dir(result: RunResult, out_dir: Path, *, summary: dict[str, Any], scenario_toml: str,
-                  trajectory: bool = True) -> Path:
-    """Write trajectory.npz (unless ``trajectory`` is False: the caller wrote it), metrics.json and scenario.toml
-    into out_dir (created if needed)."""
+def write_run_dir(result: RunResult, out_dir: Path, *, summary: dict[str, Any], scenario_toml: str) -> Path:
+    """Write trajectory.npz, metrics.json and scenario.toml into out_dir (created if needed)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "scenario.toml").write_text(scenario_toml)
-    if trajectory:
-        write_trajectory(result, out_dir / "trajectory.npz")
+    write_trajectory(result, out_dir / "trajectory.npz")
     write_json(out_dir / "metrics.json", summary)
     return out_dir
 
