@@ -287,22 +287,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_example1(args: argparse.Namespace) -> int:
     from auv_mujoco.sinks.run_dir import StagedRun
-    from controllers.example1 import Example1Params, run_example1
+    from controllers.example1 import Example1Params
 
     out_dir = Path(args.out) if args.out else Path("runs") / "example1"
     params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
     with StagedRun(out_dir, overwrite=args.overwrite) as stage:  # written whole, like a run directory
-        figs = _example1_files(args, run_example1, params, stage)
+        figs = _example1_files(args, params, stage)
         stage.commit()
     _say(args, f"wrote {out_dir}/" + (f" ({len(figs)} figure)" if figs else ""))
     return EXIT_OK
 
 
-def _example1_files(args: argparse.Namespace, run_example1, params, stage) -> list:
+def _example1_files(args: argparse.Namespace, params, stage) -> list:
     """Example 1 under both laws, its arrays, metrics and figure, into the staging folder; returns the figures."""
     import numpy as np
 
     from auv_mujoco.sinks.run_dir import write_json
+    from controllers.example1 import run_example1
 
     out_dir = stage.path
     res = {kind: run_example1(kind, params) for kind in ("pndsc", "ndsc")}
