@@ -313,7 +313,7 @@ def test_observation_is_what_the_follower_receives() -> None:
     assert obs["t_s"][0] == pytest.approx(0.007)
     seen = make_env(scenario(duration_s=0.05), followers=("F4",), observe_target=True)
     first = seen.reset().observation
-    np.testing.assert_array_equal(first["target_eta"][0], seen.physics.loop.graph.targets(loop.phi_all[0])[3])
+    np.testing.assert_array_equal(first["target_eta"][0], seen.physics.loop.graph.targets(loop.leaders_step(0)[0])[3])
     assert set(seen.observation_spec()) == set(first)
 
 

@@ -225,21 +225,6 @@ class ClosedLoop:
         phi, phi_dot = self.leaders_at(t)
         return t, phi, phi_dot
 
-    @property
-    def t_grid(self) -> np.ndarray:
-        """Every control step's time, s (n,), computed on demand."""
-        return np.arange(self.n_steps) * self.dt_s
-
-    @property
-    def phi_all(self) -> np.ndarray:
-        """(n, L, 3) leaders' poses of every control step, computed on demand (see full_leaders_table)."""
-        return self.full_leaders_table()[1]
-
-    @property
-    def phi_dot_all(self) -> np.ndarray:
-        """(n, L, 3) leaders' pose rates of every control step, computed on demand (see full_leaders_table)."""
-        return self.full_leaders_table()[2]
-
     # ------------------------------------------------------------------ stepping API
     def start(self) -> None:
         """Reset plant, controller, disturbances and recorder to t = 0 (a scenario can be run many times)."""

@@ -18,24 +18,6 @@ PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d",
 """Recorded (K, M, 3) signals."""
 
 
-def allocate(n_samples: int, n_followers: int, n_leaders: int) -> dict[str, np.ndarray]:
-    """The record's arrays for n_samples samples, NaN-filled (what is never written stays NaN)."""
-    k, m, nl = n_samples, n_followers, n_leaders
-    a = {"t_s": np.full(k, np.nan)}
-    for name in PER_FOLLOWER_3:
-        a[name] = np.full((k, m, 3), np.nan)
-    a["w_hat_dot_norm"] = np.full((k, m), np.nan)
-    a["leaders_eta"] = np.full((k, nl, 3), np.nan)
-    a["leaders_eta_dot"] = np.full((k, nl, 3), np.nan)
-    a["current_world"] = np.full((k, 3), np.nan)
-    return a
-
-
-def n_samples(n_steps: int, every: int) -> int:
-    """Samples kept of n_steps control steps, one in `every` (the first step always)."""
-    return -(-n_steps // every)  # ceil
-
-
 @dataclass
 class Recorder:
     """Preallocated arrays for n_steps control steps, keeping one in `every`."""
@@ -48,7 +30,16 @@ class Recorder:
     count: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        self.arrays = allocate(n_samples(self.n_steps, self.every), self.n_followers, self.n_leaders)
+        k = -(-self.n_steps // self.every)  # ceil
+        m, nl = self.n_followers, self.n_leaders
+        a = {"t_s": np.full(k, np.nan)}
+        for name in PER_FOLLOWER_3:
+            a[name] = np.full((k, m, 3), np.nan)
+        a["w_hat_dot_norm"] = np.full((k, m), np.nan)
+        a["leaders_eta"] = np.full((k, nl, 3), np.nan)
+        a["leaders_eta_dot"] = np.full((k, nl, 3), np.nan)
+        a["current_world"] = np.full((k, 3), np.nan)
+        self.arrays = a
 
     def wants(self, step: int) -> bool:
         return step % self.every == 0
