@@ -85,17 +85,10 @@ def _ratio(rec: dict[str, Any], ref: dict[str, Any] | None, m: str) -> float | N
 
 
 def _stats(xs: list[float]) -> dict[str, float]:
+    from auv_mujoco.sweeps.results import five_numbers
+
     a = np.asarray(xs, dtype=float)
-    q = np.quantile(a, [0.0, 0.25, 0.5, 0.75, 1.0])
-    return {
-        "n": int(a.size),
-        "wins": float(np.mean(a < 1.0)),
-        "min": float(q[0]),
-        "q25": float(q[1]),
-        "median": float(q[2]),
-        "q75": float(q[3]),
-        "max": float(q[4]),
-    }
+    return {"n": int(a.size), "wins": float(np.mean(a < 1.0)), **five_numbers(a)}
 
 
 def _summary_axes(sweep: Sweep) -> list[Any]:
@@ -103,9 +96,9 @@ def _summary_axes(sweep: Sweep) -> list[Any]:
 
 
 def _cell(ax: Any, i: int) -> Any:
-    from auv_mujoco.sweeps.results import _param_cell, _param_kind
+    from auv_mujoco.sweeps.results import axis_cell
 
-    return _param_cell(ax.values[i], _param_kind(ax.values))
+    return axis_cell(ax, i)
 
 
 def _main_effects(rows: list[dict[str, Any]], key: str, axes: list[Any]) -> dict[str, dict[str, float]]:

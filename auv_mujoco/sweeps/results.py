@@ -215,20 +215,19 @@ def _csv_cell(v: Any) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- summary
+def five_numbers(xs: Any) -> dict[str, float]:
+    """min, q25, median, q75, max of the values (numpy's default linear quantiles)."""
+    import numpy as np
+
+    q = np.quantile(np.asarray(xs, dtype=float), [0.0, 0.25, 0.5, 0.75, 1.0])
+    return dict(zip(("min", "q25", "median", "q75", "max"), map(float, q), strict=True))
+
+
 def _quantiles(xs: list[float]) -> dict[str, float]:
     import numpy as np
 
     a = np.asarray(xs, dtype=float)
-    q = np.quantile(a, [0.0, 0.25, 0.5, 0.75, 1.0])
-    return {
-        "mean": float(a.mean()),
-        "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
-        "min": float(q[0]),
-        "q25": float(q[1]),
-        "median": float(q[2]),
-        "q75": float(q[3]),
-        "max": float(q[4]),
-    }
+    return {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else 0.0, **five_numbers(a)}
 
 
 def _summary_axes(sweep: Sweep) -> tuple[list[Any], Any]:
@@ -278,9 +277,14 @@ def summarise(sweep: Sweep, records: list[dict[str, Any]]) -> list[dict[str, Any
     return out
 
 
+def axis_cell(ax: Any, i: int) -> Any:
+    """Value i of the axis as the results table stores it."""
+    return _param_cell(ax.values[i], _param_kind(ax.values))
+
+
 def _match(rec: dict[str, Any], ax: Any, i: int) -> bool:
     """Whether a table record has value i of the axis (compared as the table stores it)."""
-    return rec[ax.name] == _param_cell(ax.values[i], _param_kind(ax.values))
+    return rec[ax.name] == axis_cell(ax, i)
 
 
 def _g(x: float) -> str:
