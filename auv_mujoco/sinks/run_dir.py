@@ -152,9 +152,10 @@ def _earlier(path: Path) -> str:
         return "an incomplete run"
     try:
         m = json.loads((path / "metrics.json").read_text())
-        return f"an earlier run (status {m.get('status')}, seed {m.get('seed')})"
-    except (OSError, ValueError, AttributeError):
+        about = ", ".join(f"{k} {m[k]}" for k in ("status", "seed") if m.get(k) is not None)
+    except (OSError, ValueError, AttributeError, TypeError):
         return "an earlier run"
+    return f"an earlier run ({about})" if about else "an earlier run"
 
 
 class StagedRun:
