@@ -134,3 +134,16 @@ def test_fleet_process_measures_a_fresh_run_and_its_memory():
     assert r["process_s"] > r["loop_s"] > 0 and r["ratio"] == pytest.approx(r["process_s"] / r["loop_s"])
     assert 50 < r["peak_rss_mb"] < 2000
     assert "whole process, fresh" in bench.format_fleet_process(r)
+
+
+def test_bench_channels_times_the_ideal_own_and_preset_channels():
+    args = bench.build_args(["paper_acoustic", "--duration", "0.2", "--channels", "--no-startup"])
+    data = bench.run_bench(args)
+    rows = data["channels"]
+    labels = [r["channel"] for r in rows]
+    assert labels[:2] == ["ideal channel", "the scenario's own channel"] and labels[2:] == list(bench.channel_presets())
+    for r in rows:
+        assert r["native"] == "loop" and r["simulated_s"] == pytest.approx(0.2)
+        assert r["ratio_to_ideal"] == pytest.approx(r["per_step_us"] / rows[0]["per_step_us"])
+    text = bench.format_report(data)
+    assert "channel cost" in text and "worst non-ideal channel" in text

@@ -115,12 +115,14 @@ def test_adding_an_edge_leaves_the_other_edges_streams_unchanged() -> None:
     more = base_edges.replace('"F5 <- L2",', '"F5 <- L2", "F3 <- L1",')
     la, a = run(scenario(extra))
     lb, b = run(scenario(extra, edges=more))
-    da = {la.channel.edge_names[d.edge]: [] for d in la.channel.deliveries}
-    for d in la.channel.deliveries:
-        da[la.channel.edge_names[d.edge]].append(d.step)
-    db: dict[str, list[int]] = {}
-    for d in lb.channel.deliveries:
-        db.setdefault(lb.channel.edge_names[d.edge], []).append(d.step)
+    def by_edge(ch: Channel) -> dict[str, list[int]]:
+        d = ch.deliveries()
+        out: dict[str, list[int]] = {}
+        for e, step in zip(d["edge"].tolist(), d["step"].tolist(), strict=True):
+            out.setdefault(ch.edge_names[e], []).append(step)
+        return out
+
+    da, db = by_edge(la.channel), by_edge(lb.channel)
     assert "F3 <- L1" in db and set(da) < set(db)
     assert all(da[name] == db[name] for name in da)
 
@@ -216,3 +218,131 @@ def test_a_loop_run_twice_gives_the_same_run_after_a_topology_switch() -> None:
     loop = cl.ClosedLoop(scenario(extra, duration_s=1.0).with_overrides(controller=law))
     a, b = loop.run(), loop.run()
     assert all(a.arrays[k].tobytes() == b.arrays[k].tobytes() for k in a.arrays)
+
+
+COSTLY = {  # the channels whose every step does something: broadcasts at every control step, reordering, losses
+    "fixed": 'latency = { kind = "fixed", value_s = 0.05 }',
+    "reordering": 'latency = { kind = "uniform", min_s = 0.0, max_s = 0.2 }\nloss = { kind = "bernoulli", p = 0.3 }',
+    "events": ('latency = { kind = "range", processing_s = 0.003 }\nmax_range_m = 60.0\n'
+               'loss = { kind = "gilbert_elliott", p_good_to_bad = 0.2, p_bad_to_good = 0.5 }\n'
+               'quantization = { position_m = 0.05, angle_rad = 0.01, speed_mps = 0.02, rate_radps = 0.01 }\n'
+               '[network.senders.L2]\nbroadcast_period_s = 0.01\nbroadcast_jitter_s = 0.004\n'
+               '[[network.events]]\nt_s = 0.2\nkind = "link_down"\nedge = "F1 <- L1"\n'
+               '[[network.events]]\nt_s = 0.3\nkind = "vehicle_down"\nvehicle = "F3"\n'
+               '[[network.events]]\nt_s = 0.45\nkind = "link_up"\nedge = "F1 <- L1"\n'
+               '[[network.events]]\nt_s = 0.5\nkind = "vehicle_up"\nvehicle = "F3"\n'
+               '[[network.topologies]]\nstart_s = 0.35\nedges = ["F1 <- L1", "F2 <- L2", "F3 <- L3", "F4 <- F1", '
+               '"F4 <- F3", "F5 <- F4", "F5 <- L2"]\n'),
+}
+
+
+def _deliveries(loop) -> list[tuple[int, int, float]]:
+    d = loop.channel.deliveries()
+    return list(zip(d["step"].tolist(), d["edge"].tolist(), d["sent_s"].tolist(), strict=True))
+
+
+@pytest.mark.parametrize("name", list(COSTLY))
+def test_the_native_channel_is_the_python_one_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The C channel (auv_channel_step, inside the native blocks) against Channel.process (the numpy path), with
+    buffers so short that the C loop stops for Channel.service() every few steps (refills of 5-draw stream buffers,
+    on-the-way slots grown from 4 to 64, log drains), on every loop path, and against the default buffers."""
+    sc = scenario('broadcast_period_s = 0.0\n' + COSTLY[name], duration_s=0.6)
+    _, ref = run(sc, native="0")
+    ref_loop = cl.ClosedLoop(sc)  # the same run, kept to read its deliveries
+    os.environ["AUV_MUJOCO_NATIVE"] = "0"
+    try:
+        ref_loop.run()
+    finally:
+        os.environ.pop("AUV_MUJOCO_NATIVE", None)
+    import auv_mujoco.world.channel as channel_mod
+
+    monkeypatch.setattr(channel_mod, "stream_width", lambda n: 5)
+    for native, pv in (("all", False), ("all", True), ("0", False), ("0", True)):
+        loop, r = run(sc, native=native, per_vehicle=pv, monkeypatch=monkeypatch)
+        assert loop.channel.u_width == 5 and loop.native == ("loop" if native == "all" else "none")
+        bad = [k for k in set(ref.arrays) | set(r.arrays) if ref.arrays[k].tobytes() != r.arrays[k].tobytes()]
+        assert bad == [], (native, pv, bad)
+        assert _deliveries(loop) == _deliveries(ref_loop), (native, pv)
+        if native == "all":
+            assert loop.channel.pend_cap >= (64 if name == "fixed" else 8)  # grown while the C loop ran
+    assert r.arrays["edge_delivered"].sum() > 1000  # every step carried messages
+
+
+def test_the_native_loop_leaves_python_only_the_steps_with_events(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cost of a non-ideal channel (issue 15: <= 1.3 x the ideal step) rests on this: with a broadcast at every
+    control step, Python's Channel.process runs only at the steps where an event or a topology switch falls."""
+    calls: list[int] = []
+    real = Channel.process
+
+    def counted(self, k, node):
+        calls.append(k)
+        return real(self, k, node)
+
+    monkeypatch.setattr(Channel, "process", counted)
+    sc = scenario('broadcast_period_s = 0.0\n' + COSTLY["events"], duration_s=0.6)
+    loop, r = run(sc)
+    assert loop.native == "loop" and r.status == "ok"
+    assert sorted(set(calls)) == [200, 300, 350, 450, 500] and len(calls) == 5
+    calls.clear()
+    run(sc, per_vehicle=True, monkeypatch=monkeypatch)
+    assert sorted(set(calls)) == [200, 300, 350, 450, 500] and len(calls) == 5
+
+
+def test_stream_buffers_do_not_change_the_streams() -> None:
+    """Each stream's uniforms are the same sequence whatever the width they are drawn ahead in."""
+    spec = NetworkSpec(channel=ChannelParams(broadcast_jitter_s=0.0005, broadcast_period_s=0.002,
+                                             latency=dataclasses.replace(ChannelParams().latency, kind="uniform",
+                                                                         max_s=0.01),
+                                             loss=LossParams(kind="gilbert_elliott", p_good_to_bad=0.3,
+                                                             p_bad_to_good=0.4)))
+    out = []
+    for width in (3, 7, 4096):
+        ch = Channel(spec, ["F1", "F2"], ["L1"], [("F1", "L1", 1.0), ("F2", "F1", 1.0), ("F2", "L1", 1.0)],
+                     dt_s=0.001, n_steps=3000, seed=11, width=width)
+        node = np.zeros((3, 10))
+        ch.start(node)
+        for k in range(3000):
+            ch.process(k, node + k)
+        d = ch.deliveries()
+        out.append((d["step"].tolist(), d["edge"].tolist(), ch.sent.tolist(), ch.delivered.tolist()))
+    assert out[0] == out[1] == out[2] and len(out[0][0]) > 1000
+
+
+def test_one_native_channel_step_is_process_bit_for_bit() -> None:
+    """auv_channel_step against Channel.process on the same inputs, step by step, where the two could part: ties
+    of the quantiser (numpy rounds half to even), a latency whose ratio to dt lands just above an integer (4.009 s
+    / 1 ms = 4009.000000000001: step_of's 1e-9 keeps it at 4009 steps), a range limit, reordering, bursts."""
+    from auv_mujoco import native
+    from auv_mujoco.native.bindings import ChannelBinding
+    from auv_mujoco.world.network_params import LatencyParams, LinkParams, QuantizationParams
+
+    lib = native.library()
+    assert lib is not None, native.info()
+    spec = NetworkSpec(
+        channel=ChannelParams(broadcast_period_s=0.0, max_range_m=3.0,
+                              latency=LatencyParams(kind="uniform", max_s=0.02),
+                              loss=LossParams(kind="gilbert_elliott", p_good_to_bad=0.2, p_bad_to_good=0.5)),
+        links=(LinkParams("F1", "L1", latency=LatencyParams(kind="fixed", value_s=4.009)),
+               LinkParams("F2", "F1", latency=LatencyParams(kind="range", sound_speed_mps=100.0, processing_s=0.001))),
+        quantization=QuantizationParams(position_m=0.5, angle_rad=0.5, speed_mps=0.5, rate_radps=0.5))
+    assert 4.009 / 0.001 > 4009
+    edges = [("F1", "L1", 1.0), ("F2", "F1", 1.0), ("F2", "L1", 1.0), ("F1", "F2", 1.0)]
+    a, b = (Channel(spec, ["F1", "F2"], ["L1"], edges, dt_s=0.001, n_steps=4200, seed=5, width=4) for _ in "ab")
+    binding = ChannelBinding(lib, b)
+    gen = np.random.default_rng(0)
+    for k in range(4200):
+        node = np.round(gen.uniform(-2.0, 2.0, size=(3, 10)) * 4) / 4  # quarters: x / 0.5 ties at odd quarters
+        node[:, 9] = k * 0.001
+        if k == 0:
+            a.start(node)
+            b.start(node)
+        a.process(k, node)
+        binding.step(k, node)
+        binding.refresh()
+    for name in ("held", "sent", "delivered", "pend_n", "pend_min", "u_pos", "ut_pos", "bad", "next_tx", "tx_n"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    da, db = a.deliveries(), b.deliveries()
+    assert all(np.array_equal(da[key], db[key]) for key in da) and len(da["step"]) > 1000
+    slow = da["edge"] == a.edge_names.index("F1 <- L1")
+    assert set((da["step"][slow] - np.rint(da["sent_s"][slow] / 0.001)).tolist()) == {4009}
+    assert np.any(a.sent < a.sent.max())  # the range limit cut some transmissions

@@ -429,7 +429,8 @@ def _cname(t) -> str:
 def test_the_extension_is_built_from_the_header_field_by_field(lib):
     """The compiled module's structs are the header's (names, order, types); offsets are the compiler's."""
     declared = _declared_structs()
-    assert set(declared) == {"auv_func", "auv_math", "auv_thrusters", "auv_plant", "auv_ctrl", "auv_loop"}
+    assert set(declared) == {"auv_func", "auv_math", "auv_thrusters", "auv_plant", "auv_ctrl", "auv_channel",
+                             "auv_loop"}
     for name, fields in declared.items():
         compiled = lib.ffi.typeof(name).fields
         assert [(f, _cname(ft.type)) for f, ft in compiled] == fields, name
@@ -448,6 +449,12 @@ def test_every_struct_field_is_filled_by_name_by_its_binding(lib, paper5):
     loop.start()
     assert loop.native == "loop"
     assert set(FILLED) == {"auv_plant", "auv_ctrl", "auv_loop"}
+    from auv_mujoco.world.network_params import ChannelParams, NetworkSpec
+
+    lossy = NetworkSpec(channel=ChannelParams(broadcast_period_s=0.01))
+    loop = ClosedLoop(replace(paper5, network=lossy, simulation=replace(paper5.simulation, duration_s=0.05)))
+    loop.start()
+    assert loop.native == "loop" and "auv_channel" in FILLED
     for name, given in FILLED.items():
         fields = {f for f, _ in lib.ffi.typeof(name).fields}
         assert given | OUTPUT_FIELDS[name] == fields, name

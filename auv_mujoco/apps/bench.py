@@ -76,6 +76,66 @@ FLEET_PROCESS_S = 10.0
 a whole process, under 2 GB)."""
 
 
+CHANNEL_RUNS = 3
+"""--channels: each channel runs this many times and the fastest counts (the others carry the machine's noise)."""
+
+CHANNEL_MAX_S = 10.0
+"""--channels: at most this much simulated time per run (the cost per step is steady)."""
+
+CHANNEL_TARGET = 1.3
+"""Issue 15: with a non-ideal channel the paper scenario's control step costs at most this many times the ideal."""
+
+
+def channel_presets() -> dict[str, Any]:
+    """The non-ideal channels --channels times (NetworkSpec each, on the scenario's own edges): the costliest kinds
+    (a broadcast at every control step, messages reordered on the way, losses) and an acoustic modem's rate."""
+    from auv_mujoco.world.network_params import ChannelParams, LatencyParams, LossParams, NetworkSpec
+
+    return {
+        "every control step, fixed 50 ms latency": NetworkSpec(channel=ChannelParams(
+            latency=LatencyParams(kind="fixed", value_s=0.05))),
+        "every control step, U(0, 0.2) s latency, 30 % loss": NetworkSpec(channel=ChannelParams(
+            latency=LatencyParams(kind="uniform", max_s=0.2), loss=LossParams(kind="bernoulli", p=0.3))),
+        "10 Hz + 20 ms jitter, range latency, Gilbert-Elliott": NetworkSpec(channel=ChannelParams(
+            broadcast_period_s=0.1, broadcast_jitter_s=0.02, latency=LatencyParams(kind="range", processing_s=0.01),
+            loss=LossParams(kind="gilbert_elliott", p_good_to_bad=0.2, p_bad_to_good=0.5))),
+    }
+
+
+def channel_cost(base: Scenario) -> list[dict[str, Any]]:
+    """Per-step cost of the scenario over the ideal channel, its own channel (when it has one) and the presets:
+    the fastest of CHANNEL_RUNS runs each, and its ratio to the ideal one."""
+    from auv_mujoco.world.network_params import NetworkSpec
+
+    short = base.with_overrides(duration_s=min(base.simulation.duration_s, CHANNEL_MAX_S))
+    runs = {"ideal channel": NetworkSpec()}
+    if not base.network.ideal:
+        runs["the scenario's own channel"] = base.network
+    runs.update(channel_presets())
+    rows = []
+    for label, spec in runs.items():
+        sc = dataclasses.replace(short, network=spec)
+        best = min((measure(sc) for _ in range(CHANNEL_RUNS)), key=lambda r: r["per_step_us"]["total"])
+        rows.append({"channel": label, "per_step_us": best["per_step_us"]["total"], "native": best["native"],
+                     "simulated_s": best["simulated_s"]})
+    ideal = rows[0]["per_step_us"]
+    for r in rows:
+        r["ratio_to_ideal"] = r["per_step_us"] / ideal
+    return rows
+
+
+def format_channels(rows: list[dict[str, Any]]) -> list[str]:
+    worst = max(r["ratio_to_ideal"] for r in rows[1:])
+    lines = [f"channel cost (native: {rows[0]['native']}, {rows[0]['simulated_s']:g} s simulated, fastest of "
+             f"{CHANNEL_RUNS} runs each; target <= {CHANNEL_TARGET:g} x the ideal channel):"]
+    for r in rows:
+        ratio = "" if r is rows[0] else f"  {r['ratio_to_ideal']:.2f} x"
+        lines.append(f"  {r['channel']:<54s} {r['per_step_us']:7.2f} us per control step{ratio}")
+    lines.append(f"  worst non-ideal channel: {worst:.2f} x the ideal ({'meets' if worst <= CHANNEL_TARGET else 'misses'}"
+                 " the target)")
+    return lines
+
+
 # ---------------------------------------------------------------------------------------------- scenarios
 def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenario:
     """A fleet of `n_followers` with 4 leaders in a square along a sine path and a layered graph.
@@ -430,6 +490,8 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     if args.paths:
         short = base.with_overrides(duration_s=min(base.simulation.duration_s, REFERENCE_PATH_MAX_S))
         out["paths"] = [measure(short, mode="off"), measure(short, mode="forces"), measure(short, mode="all")]
+    if args.channels:
+        out["channels"] = channel_cost(base)
     if args.followers:
         dur = args.duration if args.duration is not None else REFERENCE_PATH_MAX_S
         every = args.every if args.every is not None else FLEET_EVERY
@@ -470,6 +532,8 @@ def format_report(out: dict[str, Any]) -> str:
         lines += ["", *format_main(r), "with the Rerun sink (recording to a temporary .rrd):", summary]
     if "paths" in out:
         lines += ["", *format_paths(out["paths"])]
+    if "channels" in out:
+        lines += ["", *format_channels(out["channels"])]
     if "fleet" in out:
         lines += ["", *format_fleet(out["fleet"])]
     if "fleet_process" in out:
@@ -536,6 +600,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--paths", action="store_true",
                    help=f"also time the Python reference and the forces-only path (at most "
                         f"{REFERENCE_PATH_MAX_S:g} s simulated each): what each native step gains")
+    b.add_argument("--channels", action="store_true",
+                   help=f"also time the scenario over the ideal channel, its own [network] channel and "
+                        f"three costly non-ideal ones (every-step broadcasts, "
+                        f"reordering latencies, losses; at most {CHANNEL_MAX_S:g} s simulated, fastest of "
+                        f"{CHANNEL_RUNS} runs), with each one's cost over the ideal's (target <= {CHANNEL_TARGET:g} x)")
     b.add_argument("--rerun", action="store_true", help="also time the run with the Rerun sink recording a .rrd")
     b.add_argument("--no-startup", action="store_true",
                    help="skip the fresh-process start-up measurements (first step, --help, whole run)")
@@ -543,5 +612,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.set_defaults(func=cmd_bench)
 
 
-__all__ = ["build_args", "fleet_process", "fleet_scenario", "format_report", "measure", "register", "run_bench",
+__all__ = ["build_args", "channel_cost", "channel_presets", "fleet_process", "fleet_scenario", "format_report", "measure", "register", "run_bench",
            "whole_process_s"]

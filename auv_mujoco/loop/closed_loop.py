@@ -407,7 +407,8 @@ class ClosedLoop:
         self._timings["disturbances"] += time.perf_counter() - t3
 
     def _channel_step(self, k: int, eta: np.ndarray, nu: np.ndarray) -> None:
-        """The channel's step k (broadcasts, losses, deliveries) from the fleet's state at step k, before the laws."""
+        """The channel's step k in Python (events, switches, broadcasts, losses, deliveries) from the fleet's state
+        at step k, before the laws. The native loop runs the other steps in C (auv_channel_step)."""
         ch = self.channel
         phi, phi_dot, t_s = self.leaders.at(k)
         changed, reweighted = ch.process(k, broadcasts(t_s, eta, nu, phi, phi_dot))
@@ -474,9 +475,12 @@ class ClosedLoop:
         fast.struct.seq_k0 = k
         self.leaders.ensure(k, k + 1)
         fast.struct.k_base = self.leaders.k_base
-        if self.channel is not None and self.laws is None and k >= self._chan_next:
-            eta, nu = self.plant.state()
-            self._channel_step(k, eta, nu)
+        ch = self.channel
+        if ch is not None and self.laws is None and (tau_fn is not None or ch.python_step(k) == k):
+            fast.skip_channel(k)  # auv_loop_control runs no channel: Python runs this step's
+            if ch.next_step(k) == k:
+                eta, nu = self.plant.state()
+                self._channel_step(k, eta, nu)
         if self.laws is not None:
             status = self._native_law_step(k, tau_fn)
         elif tau_fn is None:
@@ -501,8 +505,12 @@ class ClosedLoop:
         """Control step k with per-vehicle laws: C measures and fills the inboxes, Python runs the laws, C records
         and steps the plant (the block's disturbances are already in fast.tau_w_seq)."""
         fast = self._fast
-        fast.measure(k)
-        if self.channel is not None and k >= self._chan_next:
+        ch = self.channel
+        in_python = ch is not None and ch.python_step(k) == k  # an event or a switch: Python runs the step's channel
+        if in_python:
+            fast.skip_channel(k)
+        fast.measure(k)  # with a channel, C runs its step k (it writes the inboxes of what it keeps)
+        if in_python:
             self._channel_step(k, fast.eta, fast.nu)
         t0 = time.perf_counter()
         t_s = self.leaders.t[k - self.leaders.k_base]
@@ -542,11 +550,13 @@ class ClosedLoop:
         fast, k0 = self._fast, self.k
         assert fast is not None
         k1 = min(self.n_steps, k0 + n_block)
-        if self.channel is not None and self.laws is None:  # the C law reads the held messages: stop at events
-            if k0 >= self._chan_next:
+        ch = self.channel
+        if ch is not None and self.laws is None:  # C runs the channel; Python the steps with events or switches
+            if ch.python_step(k0) == k0:
                 eta, nu = self.plant.state()
                 self._channel_step(k0, eta, nu)
-            k1 = min(k1, max(k0 + 1, self._chan_next))
+                fast.skip_channel(k0)
+            k1 = min(k1, max(k0 + 1, ch.python_step(k0 + 1)))
         b = k1 - k0
         t0 = time.perf_counter()
         fast.tau_w_seq[0] = self.tau_w

@@ -6,6 +6,7 @@
  *   auv_thrusters_step <- auv_mujoco.plant.thrusters.ThrusterBank.step (auv_mujoco.plant.allocation.allocate)
  *   auv_ctrl_step   <- controllers.dsc.NeuralDSC.step with controllers.pndsc / controllers.ndsc._adapt
  *   auv_loop_*      <- auv_mujoco.loop.closed_loop.ClosedLoop.step (leaders, measurement, law, record, plant step)
+ *   auv_channel_*   <- auv_mujoco.world.channel.Channel.process (broadcasts, losses, latencies, arrivals)
  * Sums run in numpy's order (sequential over neighbours, inputs and features; numpy's pairwise sum for the
  * contiguous reductions), the build disables floating-point contraction (-ffp-contract=off), and the
  * transcendental functions are numpy's own float64 inner loops when auv_mujoco.native could validate them
@@ -20,6 +21,7 @@
  * libmujoco the Python bindings loaded. The loader checks mjVERSION_HEADER against mujoco.mj_version().
  */
 
+#include <limits.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -446,6 +448,133 @@ void auv_ar1(const double *a, double *z, double *out, long long T, long long S) 
   }
 }
 
+/* ------------------------------------------------------------------------------------------- channel */
+
+/* Channel.step_of: the first control step at or after t */
+static long long step_of(double t, double dt) { return (long long)ceil(t / dt - 1e-9); }
+
+/* Channel._next_broadcast: step of sender j's broadcast number tx_n[j] (n T + U(0, jitter)); -1: every step */
+static long long next_broadcast(auv_channel *c, int j) {
+  double period = c->period[j];
+  if (period <= 0.0) return -1;
+  double jit = 0.0;
+  if (c->jitter[j] > 0) {
+    jit = 0.0 + c->jitter[j] * c->ut[(long long)j * c->ut_width + c->ut_pos[j]];
+    c->ut_pos[j] += 1;
+  }
+  return step_of((double)c->tx_n[j] * period + jit, c->dt);
+}
+
+static int due_at(const auv_channel *c, int j, long long k) { return c->next_tx[j] < 0 || c->next_tx[j] <= k; }
+
+int auv_channel_ready(const auv_channel *c, long long k) {
+  if (c->log_cap - c->log_n[0] < (long long)c->n_edges * (c->pend_cap + 1)) return 1;
+  for (int j = 0; j < c->n_nodes; j++) {
+    if (!due_at(c, j, k)) continue;
+    if (c->next_tx[j] >= 0 && c->jitter[j] > 0 && c->ut_pos[j] + 1 > c->ut_width) return 1;
+    for (int i = c->out_ptr[j]; i < c->out_ptr[j + 1]; i++) {
+      int e = c->out_edges[i];
+      if (c->u_pos[e] + c->draws[e] > c->u_width || c->pend_n[e] >= c->pend_cap) return 1;
+    }
+  }
+  return 0;
+}
+
+/* Channel._quantised on one message (numpy's round is half to even: rint in the default rounding mode) */
+static void quantise(const double *q, double *x) {
+  static const int which[9] = {0, 0, 1, 2, 2, 3, 2, 2, 3}; /* position x y, angle, speed speed rate, speed speed rate */
+  for (int a = 0; a < 9; a++) {
+    double step = q[which[a]];
+    if (step > 0) x[a] = rint(x[a] / step) * step;
+  }
+}
+
+/* Channel._transmit on edge e: lost or not, and the latency in control steps */
+static int transmit(auv_channel *c, int e, double dist, long long *steps) {
+  const double *u = c->u + (long long)e * c->u_width + c->u_pos[e];
+  c->u_pos[e] += c->draws[e];
+  int col = 0, lost = 0;
+  if (c->loss_kind[e] == 1) {
+    lost = u[0] < c->p[e];
+    col = 1;
+  } else if (c->loss_kind[e] == 2) { /* move the chain, then lose with the state's probability */
+    int bad = c->bad[e] ? !(u[0] < c->p_bg[e]) : (u[0] < c->p_gb[e]);
+    c->bad[e] = (unsigned char)bad;
+    lost = u[1] < (bad ? c->loss_bad[e] : c->loss_good[e]);
+    col = 2;
+  }
+  double lat = 0.0;
+  switch (c->lat_kind[e]) {
+    case 1: lat = c->lat_value[e]; break;
+    case 2: lat = c->lat_min[e] + (c->lat_max[e] - c->lat_min[e]) * u[col]; break;
+    case 3: lat = dist / c->lat_c[e] + c->lat_proc[e]; break;
+    default: break;
+  }
+  *steps = (long long)ceil(lat / c->dt - 1e-9);
+  return lost;
+}
+
+/* Steps 2 and 3 of Channel.process at step k (the caller has checked auv_channel_ready; events and topology
+ * switches are Python's). */
+void auv_channel_step(auv_channel *c, long long k, const double *node) {
+  const double t = (double)k * c->dt;
+  const int cap = c->pend_cap;
+  for (int j = 0; j < c->n_nodes; j++) { /* broadcasts */
+    if (!due_at(c, j, k)) continue;
+    if (c->next_tx[j] >= 0) {
+      c->tx_n[j] += 1;
+      c->next_tx[j] = next_broadcast(c, j);
+    }
+    if (!c->vehicle_up[j]) continue;
+    const double *src = node + 10 * j;
+    for (int i = c->out_ptr[j]; i < c->out_ptr[j + 1]; i++) {
+      int e = c->out_edges[i], r = c->receiver[e];
+      if (!c->link_up[e] || !c->vehicle_up[r]) continue;
+      double dist = hypot(src[0] - node[10 * r], src[1] - node[10 * r + 1]);
+      if (!(dist <= c->max_range[e])) continue;
+      c->sent[e] += 1;
+      long long steps;
+      if (transmit(c, e, dist, &steps)) continue;
+      long long slot = c->pend_n[e]++;
+      double *msg = c->pend_msg + ((long long)e * cap + slot) * 10;
+      memcpy(msg, src, sizeof(double) * 9);
+      quantise(c->quant, msg);
+      msg[9] = t;
+      c->pend_step[(long long)e * cap + slot] = k + steps;
+      if (k + steps < c->pend_min[e]) c->pend_min[e] = k + steps;
+    }
+  }
+  for (int e = 0; e < c->n_edges; e++) { /* arrivals, each edge's in the order sent */
+    if (c->pend_min[e] > k) continue;
+    long long *st = c->pend_step + (long long)e * cap;
+    double *msgs = c->pend_msg + (long long)e * cap * 10, *held = c->held + 10 * (long long)e;
+    long long w = 0, next = LLONG_MAX;
+    for (long long s = 0; s < c->pend_n[e]; s++) {
+      double *msg = msgs + 10 * s;
+      if (st[s] <= k) {
+        c->delivered[e] += 1;
+        if (msg[9] > held[9]) { /* an older message overtaken on the way is not kept */
+          memcpy(held, msg, sizeof(double) * 10);
+          if (c->inbox) memcpy(c->inbox[e], msg, sizeof(double) * 10);
+          long long n = c->log_n[0]++;
+          c->log_step[n] = k;
+          c->log_edge[n] = e;
+          c->log_sent[n] = msg[9];
+        }
+      } else {
+        if (w != s) {
+          st[w] = st[s];
+          memcpy(msgs + 10 * w, msg, sizeof(double) * 10);
+        }
+        if (st[w] < next) next = st[w];
+        w++;
+      }
+    }
+    c->pend_n[e] = w;
+    c->pend_min[e] = next;
+  }
+}
+
 /* ------------------------------------------------------------------------------------------- loop */
 
 /* Pose the mocap leaders at phi (L, 3) (Plant.set_leaders). */
@@ -493,54 +622,79 @@ static void measure(auv_loop *L) {
   }
 }
 
-/* Leaders, measurement and the law at control step k: fills L->eta, L->nu, L->tau_law. */
-void auv_loop_control(auv_loop *L, long long k) {
+static void fill_node(auv_loop *L, const double *phi, const double *phid, double t);
+
+/* Leaders, measurement, the channel's step k when `channel` (broadcasts from this measurement, arrivals before
+ * the law reads them) and the law at control step k: fills L->eta, L->nu, L->tau_law. */
+static void control_step(auv_loop *L, long long k, int channel) {
   double t0 = now_s();
   const long long r = (k - L->k_base) * 3 * L->n_leaders; /* the row of step k in the leaders' window */
   const double *phi = L->phi_tab + r, *phid = L->phi_dot_tab + r;
   set_leaders(L, phi);
   measure(L);
   L->ctrl->t_now = L->t_tab[k - L->k_base];
+  if (channel) {
+    fill_node(L, phi, phid, L->ctrl->t_now);
+    auv_channel_step(L->chan, k, L->node);
+  }
   auv_ctrl_step(L->ctrl, L->eta, L->nu, phi, phid);
   memcpy(L->tau_law, L->ctrl->tau, sizeof(double) * 3 * L->n);
   L->t_control += now_s() - t0;
 }
 
-/* Leaders, measurement and every follower's own buffer and inbox at control step k (per-vehicle laws): the
- * arithmetic of auv_mujoco.loop.fanout.Fanout.update, bit for bit. */
-void auv_loop_measure(auv_loop *L, long long k) {
-  double t0 = now_s();
+/* Leaders, measurement and the law at control step k, without the channel (Python runs it around this call). */
+void auv_loop_control(auv_loop *L, long long k) { control_step(L, k, 0); }
+
+/* What every node broadcasts at step k (auv_mujoco.loop.fanout.broadcasts, bit for bit) into L->node (N, 10),
+ * from the measured followers (L->eta, L->nu) and the leaders' phi, phid at time t. */
+static void fill_node(auv_loop *L, const double *phi, const double *phid, double t) {
   const int n = L->n, nl = L->n_leaders, nn = n + nl;
+  double *node = L->node, *psi = L->node + 10 * nn, *c = psi + nn, *sn = c + nn; /* node: (N, 10) + 3 N trig */
+  for (int j = 0; j < nn; j++) psi[j] = j < n ? L->eta[3 * j + 2] : phi[3 * (j - n) + 2];
+  vapply(&L->math->cos, cos, psi, c, nn);
+  vapply(&L->math->sin, sin, psi, sn, nn);
+  for (int j = 0; j < nn; j++) {
+    double *o = node + 10 * j;
+    if (j < n) {
+      const double *e = L->eta + 3 * j, *v = L->nu + 3 * j;
+      o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
+      o[3] = c[j] * v[0] - sn[j] * v[1];
+      o[4] = sn[j] * v[0] + c[j] * v[1];
+      o[5] = v[2];
+      o[6] = v[0]; o[7] = v[1]; o[8] = v[2];
+    } else {
+      const double *e = phi + 3 * (j - n), *w = phid + 3 * (j - n);
+      o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
+      o[3] = w[0]; o[4] = w[1]; o[5] = w[2];
+      o[6] = c[j] * w[0] + sn[j] * w[1];
+      o[7] = -sn[j] * w[0] + c[j] * w[1];
+      o[8] = w[2];
+    }
+    o[9] = t;
+  }
+}
+
+/* Whether the loop runs the channel's step k here (not Python), and whether it can: 0 no, 1 yes, -1 not ready */
+static int chan_here(const auv_loop *L, long long k) {
+  if (!L->chan || k == L->chan_skip) return 0;
+  return auv_channel_ready(L->chan, k) ? -1 : 1;
+}
+
+/* Leaders, measurement and every follower's own buffer and inbox at control step k (per-vehicle laws): the
+ * arithmetic of auv_mujoco.loop.fanout.Fanout.update, bit for bit; with a channel, its step k writes the inboxes
+ * of the messages kept. Returns 3 (nothing done) when the channel needs Python's service first. */
+int auv_loop_measure(auv_loop *L, long long k) {
+  int here = chan_here(L, k);
+  if (here < 0) return L->status = 3;
+  double t0 = now_s();
+  const int n = L->n, nl = L->n_leaders;
   const long long r = (k - L->k_base) * 3 * nl;
   const double *phi = L->phi_tab + r, *phid = L->phi_dot_tab + r;
   const double t = L->t_tab[k - L->k_base];
   set_leaders(L, phi);
   measure(L);
-  double *node = L->node, *psi = L->node + 10 * nn, *c = psi + nn, *sn = c + nn; /* node: (N, 10) + 3 N trig */
-  for (int j = 0; j < nn; j++) psi[j] = j < n ? L->eta[3 * j + 2] : phi[3 * (j - n) + 2];
-  vapply(&L->math->cos, cos, psi, c, nn);
-  vapply(&L->math->sin, sin, psi, sn, nn);
-  {
-    for (int j = 0; j < nn; j++) {
-      double *o = node + 10 * j;
-      if (j < n) {
-        const double *e = L->eta + 3 * j, *v = L->nu + 3 * j;
-        o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
-        o[3] = c[j] * v[0] - sn[j] * v[1];
-        o[4] = sn[j] * v[0] + c[j] * v[1];
-        o[5] = v[2];
-        o[6] = v[0]; o[7] = v[1]; o[8] = v[2];
-      } else {
-        const double *e = phi + 3 * (j - n), *w = phid + 3 * (j - n);
-        o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
-        o[3] = w[0]; o[4] = w[1]; o[5] = w[2];
-        o[6] = c[j] * w[0] + sn[j] * w[1];
-        o[7] = -sn[j] * w[0] + c[j] * w[1];
-        o[8] = w[2];
-      }
-      o[9] = t;
-    }
-  }
+  fill_node(L, phi, phid, t);
+  if (here) auv_channel_step(L->chan, k, L->node);
   for (int i = 0; i < n; i++) {
     double *o = L->own_buf[i];
     for (int a = 0; a < 3; a++) {
@@ -550,8 +704,9 @@ void auv_loop_measure(auv_loop *L, long long k) {
     }
     o[6] = t;
   }
-  for (int e = 0; e < L->n_edges; e++) memcpy(L->edge_buf[e], node + 10 * L->edge_src[e], sizeof(double) * 10);
+  for (int e = 0; e < L->n_edges; e++) memcpy(L->edge_buf[e], L->node + 10 * L->edge_src[e], sizeof(double) * 10);
   L->t_control += now_s() - t0;
+  return L->status = 0;
 }
 
 static int warning_counts(const mjData *d, int out[3]) {
@@ -664,10 +819,13 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
   return 0;
 }
 
-/* Control steps k0 .. k1 - 1 with the law's own commands; stops at the first failure (see L->status). */
+/* Control steps k0 .. k1 - 1 with the law's own commands; stops at the first failure (see L->status), or before a
+ * step the channel has no room for (status 3). */
 int auv_loop_run(auv_loop *L, long long k0, long long k1) {
   for (long long k = k0; k < k1; k++) {
-    auv_loop_control(L, k);
+    int here = chan_here(L, k);
+    if (here < 0) return L->status = 3; /* steps k0 .. k - 1 are done (k_done = k) */
+    control_step(L, k, here);
     int st = auv_loop_finish(L, k, L->tau_law);
     if (st) return st;
   }

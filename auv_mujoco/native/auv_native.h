@@ -116,6 +116,38 @@ typedef struct {
   double t_now;           /* the time of the step (set by the loop) */
 } auv_ctrl;
 
+/* The acoustic channel's steps 2 and 3 (broadcasts, then arrivals) of one control step (reference:
+ * auv_mujoco.world.channel.Channel.process; every array belongs to that Channel object, which reads and writes the
+ * same state). E edges in CSR order, N nodes (followers, then leaders). */
+typedef struct {
+  int n_nodes, n_edges;
+  const int *sender, *receiver;   /* (E,) node indices */
+  const int *out_ptr, *out_edges; /* (N + 1), (E,): the edges of sender j are out_edges[out_ptr[j] .. out_ptr[j+1]) */
+  const int *lat_kind, *loss_kind, *draws;  /* (E,) 0 none 1 fixed 2 uniform 3 range; 0 none 1 Bernoulli 2 G-E */
+  const double *lat_value, *lat_min, *lat_max, *lat_c, *lat_proc;
+  const double *p, *p_gb, *p_bg, *loss_good, *loss_bad, *max_range;  /* (E,) */
+  const double *period, *jitter;  /* (N,) broadcast period (0: every step) and jitter, s */
+  long long *next_tx, *tx_n;      /* (N,) the step of the next broadcast (-1: every step), its number n */
+  int u_width, ut_width;          /* uniforms drawn ahead per edge and per sender */
+  double *u, *ut;                 /* (E, u_width), (N, ut_width) */
+  long long *u_pos, *ut_pos;      /* (E,), (N,) the next unused draw */
+  unsigned char *bad;             /* (E,) Gilbert-Elliott state */
+  const unsigned char *link_up, *vehicle_up;  /* (E,), (N,) */
+  const double *quant;            /* (4,) quantisation steps: position, angle, speed, rate (0: none) */
+  double *held;                   /* (E, 10) what each receiver holds: [eta, eta_dot, nu, sent_s] */
+  long long *sent, *delivered;    /* (E,) */
+  int pend_cap;                   /* slots per edge */
+  long long *pend_n, *pend_min;   /* (E,) messages on the way, earliest arrival step (LLONG_MAX: none) */
+  long long *pend_step;           /* (E, pend_cap) arrival steps, in the order sent */
+  double *pend_msg;               /* (E, pend_cap, 10) */
+  long long log_cap;
+  long long *log_n;               /* (1,) rows used */
+  long long *log_step, *log_edge; /* (log_cap,) every message kept: arrival step, edge, sent time */
+  double *log_sent;
+  double **inbox;                 /* (E,) or NULL: per-vehicle laws' inbox buffers, each a copy of its held row */
+  double dt;
+} auv_channel;
+
 /* The closed loop around one plant and one law (auv_mujoco/loop/closed_loop.py). */
 typedef struct {
   const mjModel *m;
@@ -152,9 +184,12 @@ typedef struct {
   double **own_buf;       /* (M,) each follower's [eta, nu, t, tau_applied] (10,) */
   double **edge_buf;      /* (E,) each edge's [eta, eta_dot, nu, t_sent] (10,) */
   double *node;           /* (N, 10 + 3) scratch: every node's broadcast, then psi, cos, sin of the N nodes */
+  /* a non-ideal network: the channel runs inside auv_loop_run and auv_loop_measure (NULL: ideal, or in Python) */
+  auv_channel *chan;
+  long long chan_skip;    /* the step whose channel step Python has done (events, topology switches), or -1 */
   /* outcome of the last call */
   long long k_done;       /* control steps completed (the next k) */
-  int status;             /* output: 0 ok, 1 non-finite command, 2 the plant diverged */
+  int status;             /* output: 0 ok, 1 non-finite command, 2 the plant diverged, 3 the channel needs service */
   int bad;                /* output: follower with the non-finite command (status 1) */
   int warned;             /* output: a MuJoCo warning was raised (status 2) */
   double t_before;        /* output: simulated time before the failed plant step (status 2) */
@@ -178,8 +213,12 @@ void auv_ar1(const double *a, double *z, double *out, long long T, long long S);
 long long auv_ctrl_scratch_len(int m, int n_leaders, int n_in, int n_hidden);
 void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const double *lphi, const double *lphid);
 void auv_loop_control(auv_loop *L, long long k);
-void auv_loop_measure(auv_loop *L, long long k);  /* leaders, measurement and the inboxes (ctrl == NULL) */
+int auv_loop_measure(auv_loop *L, long long k);  /* leaders, measurement and the inboxes (ctrl == NULL); 3: see auv_channel_ready */
 int auv_loop_finish(auv_loop *L, long long k, const double *tau);
+/* 0 when the channel has room for step k whatever it does (buffered draws, a free slot per edge, log rows), else 1:
+ * Python's Channel.service() must run first. */
+int auv_channel_ready(const auv_channel *c, long long k);
+void auv_channel_step(auv_channel *c, long long k, const double *node);  /* node: (N, 10) broadcasts */
 int auv_loop_run(auv_loop *L, long long k0, long long k1);
 
 /* ---- cdef end ---- */

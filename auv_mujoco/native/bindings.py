@@ -19,6 +19,7 @@ OUTPUT_FIELDS: dict[str, frozenset[str]] = {
     "auv_plant": frozenset({"forces_s", "n_calls"}),
     "auv_thrusters": frozenset(),
     "auv_ctrl": frozenset(),
+    "auv_channel": frozenset(),
     "auv_loop": frozenset({"status", "bad", "warned", "t_before", "t_control", "t_record", "t_step"}),
 }
 """Fields only the C code writes (zero-initialised by ffi.new); every other field is filled by a binding."""
@@ -26,7 +27,8 @@ OUTPUT_FIELDS: dict[str, frozenset[str]] = {
 FILLED: dict[str, frozenset[str]] = {}
 """The fields :func:`fill_struct` was given, per struct type (tests/test_native.py checks them)."""
 
-_C_TYPES = {"double": np.dtype(np.float64), "int": np.dtype(np.int32), "long long": np.dtype(np.int64)}
+_C_TYPES = {"double": np.dtype(np.float64), "int": np.dtype(np.int32), "long long": np.dtype(np.int64),
+            "unsigned char": np.dtype(np.bool_)}
 
 
 def mujoco_address(obj: Any) -> int:
@@ -239,6 +241,60 @@ class ControllerBinding:
         return self.controller.outputs.tau.copy()
 
 
+class ChannelBinding:
+    """The C view of a Channel (auv_channel): its arrays, read and written in place by auv_channel_step.
+
+    The Channel replaces some arrays when it grows them (Channel.service); :meth:`refresh` then makes the struct
+    anew and points the loop at it.
+    """
+
+    def __init__(self, lib: NativeLibrary, channel: Any, inbox: list[np.ndarray] | None = None) -> None:
+        self.lib, self.channel = lib, channel
+        self._inbox = None
+        self._keep_inbox: list[Any] = []
+        if inbox is not None:
+            ffi = lib.ffi
+            self._keep_inbox = list(inbox)
+            self._inbox = ffi.new("double *[]", [ffi.cast("double *", b.ctypes.data) for b in inbox] or [ffi.NULL])
+        self._seen = -1
+        self.struct: Any = None
+        self.refresh()
+
+    def refresh(self) -> bool:
+        """Make the struct anew if the channel replaced an array since the last call; returns whether it did."""
+        ch = self.channel
+        if ch.reallocated == self._seen:
+            return False
+        self._seen = ch.reallocated
+        self._keep: list[Any] = [ch, self._inbox, *self._keep_inbox]
+        self.struct = fill_struct(self.lib.ffi, "auv_channel", {
+            "n_nodes": len(ch.names), "n_edges": ch.n_edges, "sender": ch.sender_i32, "receiver": ch.receiver_i32,
+            "out_ptr": ch.out_ptr, "out_edges": ch.out_edges, "lat_kind": ch.lat_kind, "loss_kind": ch.loss_kind,
+            "draws": ch.draws, "lat_value": ch.lat_value, "lat_min": ch.lat_min, "lat_max": ch.lat_max,
+            "lat_c": ch.lat_c, "lat_proc": ch.lat_proc, "p": ch.p, "p_gb": ch.p_gb, "p_bg": ch.p_bg,
+            "loss_good": ch.loss_good, "loss_bad": ch.loss_bad, "max_range": ch.max_range_m,
+            "period": ch.period_s, "jitter": ch.jitter_s, "next_tx": ch.next_tx, "tx_n": ch.tx_n,
+            "u_width": ch.u_width, "ut_width": ch.ut_width, "u": ch.u, "ut": ch.ut, "u_pos": ch.u_pos,
+            "ut_pos": ch.ut_pos, "bad": ch.bad, "link_up": ch.link_up, "vehicle_up": ch.vehicle_up,
+            "quant": ch.quant, "held": ch.held, "sent": ch.sent, "delivered": ch.delivered,
+            "pend_cap": ch.pend_cap, "pend_n": ch.pend_n, "pend_min": ch.pend_min, "pend_step": ch.pend_step,
+            "pend_msg": ch.pend_msg, "log_cap": ch.log_cap, "log_n": ch.log_n, "log_step": ch.log_step,
+            "log_edge": ch.log_edge, "log_sent": ch.log_sent, "inbox": self._inbox, "dt": ch.dt_s,
+        }, self._keep)
+        return True
+
+    def ready(self, k: int) -> bool:
+        return not self.lib.lib.auv_channel_ready(self.struct, k)
+
+    def step(self, k: int, node: np.ndarray) -> None:
+        """Channel.process's broadcasts and arrivals at step k in C (no event or switch may fall on k)."""
+        while not self.ready(k):
+            self.channel.service()
+            self.refresh()
+        node = _f64(node)
+        self.lib.lib.auv_channel_step(self.struct, k, self.lib.ffi.from_buffer("double[]", node))
+
+
 RECORDED = {"r_t": "t_s", "r_eta": "eta", "r_nu": "nu", "r_tau": "tau", "r_tau_w": "tau_w", "r_f": "f",
             "r_f_hat": "f_hat", "r_z1": "z1", "r_z2": "z2", "r_nu_d": "nu_d", "r_nu_hat": "nu_hat",
             "r_wnorm": "w_hat_dot_norm", "r_leaders_eta": "leaders_eta", "r_leaders_eta_dot": "leaders_eta_dot",
@@ -275,12 +331,15 @@ class LoopBinding:
             raise ValueError(f"the leaders' window ({table.capacity} steps) is shorter than a block ({max_block})")
         self._keep: list[Any] = [plant.model, plant.data, self.plant, self.ctrl]
         fan = loop.fanout
+        self.node = np.zeros((m + nl) * 13)  # every node's broadcast (and scratch), for the inboxes or the channel
+        self.chan = None
+        if loop.channel is not None:  # the channel runs in C, in the blocks of steps between events and switches
+            self.chan = ChannelBinding(lib, loop.channel, None if fan is None else fan.edge_buffers())
         if fan is not None and loop.channel is not None:  # own buffers only: the channel writes the inboxes
             own = fan.own_buffers()
             self._keep += own
             own_ptr = ffi.new("double *[]", [ffi.cast("double *", b.ctypes.data) for b in own])
             self._keep.append(own_ptr)
-            self.node = np.zeros((m + nl) * 13)
             fanout = {"n_edges": 0, "edge_src": None, "own_buf": own_ptr, "edge_buf": ffi.NULL, "node": self.node}
         elif fan is not None:  # the ideal channel's buffers, filled by auv_loop_measure
             own, edges = fan.own_buffers(), fan.edge_buffers()
@@ -288,11 +347,10 @@ class LoopBinding:
             own_ptr = ffi.new("double *[]", [ffi.cast("double *", b.ctypes.data) for b in own])
             edge_ptr = ffi.new("double *[]", [ffi.cast("double *", b.ctypes.data) for b in edges] or [ffi.NULL])
             self._keep += [own_ptr, edge_ptr]
-            self.node = np.zeros((m + nl) * 13)
             fanout = {"n_edges": len(edges), "edge_src": _i32(fan.edge_sources()), "own_buf": own_ptr,
                       "edge_buf": edge_ptr, "node": self.node}
         else:
-            fanout = {"n_edges": 0, "edge_src": None, "own_buf": ffi.NULL, "edge_buf": ffi.NULL, "node": None}
+            fanout = {"n_edges": 0, "edge_src": None, "own_buf": ffi.NULL, "edge_buf": ffi.NULL, "node": self.node}
         self.struct = fill_struct(ffi, "auv_loop", {
             "m": ffi.cast("mjModel *", mujoco_address(plant.model)),
             "d": ffi.cast("mjData *", mujoco_address(plant.data)),
@@ -309,6 +367,7 @@ class LoopBinding:
             **{field: rec.get(name) for field, name in RECORDED_THRUSTERS.items()},
             "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,
             "scratch": self.scratch, "k_done": loop.k,
+            "chan": self.chan.struct if self.chan is not None else ffi.NULL, "chan_skip": -1,
         }, self._keep)
 
     # thin wrappers (the caller installs the callback)
@@ -316,9 +375,20 @@ class LoopBinding:
         self.ctrl.ensure()
         self.lib.lib.auv_loop_control(self.struct, k)
 
+    def service_channel(self) -> None:
+        """Room for the channel's next step (Channel.service), the loop pointed at its struct if it was remade."""
+        self.chan.channel.service()
+        if self.chan.refresh():
+            self.struct.chan = self.chan.struct
+
+    def skip_channel(self, k: int) -> None:
+        """Python runs the channel's step k (an event or a topology switch falls on it, or a hook is used)."""
+        self.struct.chan_skip = k
+
     def measure(self, k: int) -> None:
-        """Leaders, measurement and the per-vehicle laws' inboxes at step k (no law runs)."""
-        self.lib.lib.auv_loop_measure(self.struct, k)
+        """Leaders, measurement, the channel's step k and the per-vehicle laws' inboxes at step k (no law runs)."""
+        while self.lib.lib.auv_loop_measure(self.struct, k) == 3:
+            self.service_channel()
 
     def finish(self, k: int, tau: np.ndarray) -> int:
         tau = _f64(tau)
@@ -328,7 +398,12 @@ class LoopBinding:
         if self.ctrl is None:
             raise RuntimeError("LoopBinding.run: per-vehicle laws run step by step (measure, laws, finish)")
         self.ctrl.ensure()
-        return int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
+        while True:
+            status = int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
+            if status != 3:
+                return status
+            k0 = int(self.struct.k_done)  # the channel had no room for step k0: make it, go on from there
+            self.service_channel()
 
     def timings(self) -> dict[str, float]:
         s = self.struct

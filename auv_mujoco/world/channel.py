@@ -21,40 +21,44 @@ broadcasts at t = n T_j + U(0, jitter_j), n = 1, 2, ... (T_j = 0: every control 
 Randomness is per stream: each edge's losses and latencies come from a generator seeded by the run's seed and the
 edge's name, each sender's jitter from one seeded by the seed and its name, so adding an edge or a vehicle leaves
 every other stream unchanged.
+
+Two implementations of steps 2 and 3 share this object's state, bit for bit (tests/test_channel.py): `process`
+here, and the native core's `auv_channel_step` (auv_native.c), which the native loop calls inside its blocks of
+control steps. Every piece of state is therefore a flat numpy array the C code reads and writes in place: each
+stream's uniforms are drawn ahead into a buffer (the same stream, in order, whatever the buffer's width), each
+edge holds its messages on the way in slots kept in the order they were sent, and the kept messages go to a
+delivery log. When a buffer runs short the C step stops before the step and `service` refills, grows or drains
+it. Steps 1 (events, topology switches) stay here: the native loop stops at them (`python_step`).
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from auv_mujoco.world.network_params import LatencyParams, LossParams, NetworkSpec
 
-__all__ = ["Channel", "Delivery", "edge_seed"]
+__all__ = ["Channel", "edge_seed"]
 
 _LAT = {"none": 0, "fixed": 1, "uniform": 2, "range": 3}
 _LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
-_BLOCK = 256
-"""Each edge's uniform draws are taken from its generator in blocks of this many (the same stream, in order)."""
+_MAX_DRAWS = 3
+"""The most uniforms one transmission takes (Gilbert-Elliott: transition, loss; uniform latency)."""
+_NEVER = np.iinfo(np.int64).max
+"""pend_min of an edge with nothing on the way."""
+
+
+def stream_width(n_streams: int) -> int:
+    """Uniforms drawn ahead per stream: about 8 MB over all the streams, between 256 and 4096 each."""
+    return int(min(4096, max(256, (1 << 20) // max(1, n_streams))))
 
 
 def edge_seed(seed: int, name: str) -> np.random.SeedSequence:
     """The seed sequence of one stream ("F1 <- L1" for an edge, "tx:F1" for a sender's jitter)."""
     return np.random.SeedSequence([int(seed), 0x15AC, zlib.crc32(name.encode())])
-
-
-@dataclass(frozen=True)
-class Delivery:
-    """One message kept by its receiver."""
-
-    step: int       # control step of arrival
-    edge: int       # CSR edge index
-    sent_s: float   # when it was sent
 
 
 class Channel:
@@ -67,12 +71,14 @@ class Channel:
         weight: (E,) the current topology's a_ij (0 on edges of another topology).
         degree: (M,) the current d_i.
         sent, delivered: (E,) transmissions on each edge (its link up, in range) and messages that arrived.
-        deliveries: every message kept (newer than the one held), in order (for the recorded age of information).
         log: (t_s, text) of every event, topology switch and link change, in order.
+
+    The messages kept (newer than the one held), in order, are :meth:`deliveries`.
     """
 
     def __init__(self, spec: NetworkSpec, follower_names: Sequence[str], leader_names: Sequence[str],
-                 edges: Sequence[tuple[str, str, float]], *, dt_s: float, n_steps: int, seed: int) -> None:
+                 edges: Sequence[tuple[str, str, float]], *, dt_s: float, n_steps: int, seed: int,
+                 width: int | None = None) -> None:
         self.spec = spec
         self.names = tuple(follower_names) + tuple(leader_names)
         self.m = len(follower_names)
@@ -108,30 +114,33 @@ class Channel:
             loss[e] = lk.loss or loss[e]
             if lk.max_range_m is not None:
                 rng_m[e] = lk.max_range_m
-        self._lat: list[LatencyParams] = lat
-        self._loss: list[LossParams] = loss
         self.max_range_m = rng_m
         self._rng = [np.random.default_rng(edge_seed(seed, name)) for name in self.edge_names]
-        self._bad = np.zeros(ne, dtype=bool)  # Gilbert-Elliott state
+        self.bad = np.zeros(ne, dtype=bool)  # Gilbert-Elliott state
         # the same parameters as arrays over the edges (a step's transmissions are handled together)
-        self._lat_kind = np.array([_LAT[x.kind] for x in lat], dtype=np.int64)
-        self._lat_value = np.array([x.value_s for x in lat])
-        self._lat_min = np.array([x.min_s for x in lat])
-        self._lat_max = np.array([x.max_s for x in lat])
-        self._lat_c = np.array([x.sound_speed_mps for x in lat])
-        self._lat_proc = np.array([x.processing_s for x in lat])
-        self._loss_kind = np.array([_LOSS[x.kind] for x in loss], dtype=np.int64)
-        self._p = np.array([x.p for x in loss])
-        self._p_gb = np.array([x.p_good_to_bad for x in loss])
-        self._p_bg = np.array([x.p_bad_to_good for x in loss])
-        self._loss_good = np.array([x.loss_good for x in loss])
-        self._loss_bad = np.array([x.loss_bad for x in loss])
-        self._draws = ((self._loss_kind == 2) * 2 + (self._loss_kind == 1) + (self._lat_kind == 2)).astype(np.int64)
+        self.lat_kind = np.array([_LAT[x.kind] for x in lat], dtype=np.int32)
+        self.lat_value = np.array([x.value_s for x in lat])
+        self.lat_min = np.array([x.min_s for x in lat])
+        self.lat_max = np.array([x.max_s for x in lat])
+        self.lat_c = np.array([x.sound_speed_mps for x in lat])
+        self.lat_proc = np.array([x.processing_s for x in lat])
+        self.loss_kind = np.array([_LOSS[x.kind] for x in loss], dtype=np.int32)
+        self.p = np.array([x.p for x in loss])
+        self.p_gb = np.array([x.p_good_to_bad for x in loss])
+        self.p_bg = np.array([x.p_bad_to_good for x in loss])
+        self.loss_good = np.array([x.loss_good for x in loss])
+        self.loss_bad = np.array([x.loss_bad for x in loss])
+        self.draws = ((self.loss_kind == 2) * 2 + (self.loss_kind == 1) + (self.lat_kind == 2)).astype(np.int32)
         """uniform draws per transmission on each edge, from its own stream, in this order: the Gilbert-Elliott
         transition and loss (or the Bernoulli loss), then the uniform latency (drawn whether lost or not)."""
-        self._u = np.zeros((ne, _BLOCK))
-        self._u_pos = np.full(ne, _BLOCK, dtype=np.int64)  # next unused draw of each edge's block
-        self.out_edges = [np.flatnonzero(self.sender == j) for j in range(n)]
+        self.u_width = int(width or stream_width(ne))
+        self.u = np.zeros((ne, self.u_width))
+        self.u_pos = np.full(ne, self.u_width, dtype=np.int64)  # next unused draw of each edge's buffer
+        # edges by sender (out-edges contiguous, CSR order within a sender)
+        self.out_edges = np.argsort(self.sender, kind="stable").astype(np.int32)
+        self.out_ptr = np.searchsorted(self.sender[self.out_edges], np.arange(n + 1)).astype(np.int32)
+        self.sender_i32 = self.sender.astype(np.int32)
+        self.receiver_i32 = self.receiver.astype(np.int32)
         # broadcasts
         own = dict(spec.senders)
         self.period_s = np.array([own[nm].broadcast_period_s if nm in own and own[nm].broadcast_period_s is not None
@@ -139,8 +148,13 @@ class Channel:
         self.jitter_s = np.array([own[nm].broadcast_jitter_s if nm in own and own[nm].broadcast_jitter_s is not None
                                   else c.broadcast_jitter_s for nm in self.names])
         self._tx_rng = [np.random.default_rng(edge_seed(seed, "tx:" + nm)) for nm in self.names]
-        self._tx_n = np.ones(n, dtype=np.int64)
-        self._next_tx = np.array([self._next_broadcast(j) for j in range(n)], dtype=np.int64)
+        self.ut_width = int(width or stream_width(n))
+        self.ut = np.zeros((n, self.ut_width))
+        self.ut_pos = np.full(n, self.ut_width, dtype=np.int64)
+        self.tx_n = np.ones(n, dtype=np.int64)
+        self.next_tx = np.zeros(n, dtype=np.int64)
+        for j in range(n):
+            self.next_tx[j] = self._next_broadcast(j)
         # events
         self._events = [(self.step_of(ev.t_s), ev) for ev in spec.events]
         self._ev_pos = 0
@@ -148,44 +162,128 @@ class Channel:
         self.link_up = np.ones(ne, dtype=bool)
         self.vehicle_up = np.ones(n, dtype=bool)
         self._q = spec.quantization
+        self.quant = np.array([self._q.position_m, self._q.angle_rad, self._q.speed_mps, self._q.rate_radps])
         self.held = np.zeros((ne, 10))
         self.sent = np.zeros(ne, dtype=np.int64)
         self.delivered = np.zeros(ne, dtype=np.int64)
-        self.deliveries: list[Delivery] = []
+        # the messages on the way: per edge, pend_n slots in the order sent (arrival step, message)
+        self.pend_cap = 0
+        self.pend_n = np.zeros(ne, dtype=np.int64)
+        self.pend_min = np.full(ne, _NEVER, dtype=np.int64)
+        self.pend_step = np.zeros((ne, 0), dtype=np.int64)
+        self.pend_msg = np.zeros((ne, 0, 10))
+        self._grow_pending(4)
+        # the delivery log: rows log_n[0] .. are free; full logs move to _log_chunks
+        self.log_cap = 0
+        self.log_n = np.zeros(1, dtype=np.int64)
+        self._log_chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._size_log()
         self.log: list[tuple[float, str]] = []
         self.states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = [
             (0, self.link_up.copy(), self.vehicle_up.copy(), self.weight.copy())]
         """(step, link_up (E,), modem up (N,), weight (E,)) from step 0 on: one entry per step at which an event or
         a topology switch took effect (what the recorded link_up, topology and the isolation intervals are from)."""
-        self._due: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # arrival step -> (edges, payloads) sent
-        self._due_steps: list[int] = []  # a heap of the keys of _due
-        self._order = np.argsort(self.sender, kind="stable")  # edges by sender (out-edges contiguous)
-        self._out_ptr = np.searchsorted(self.sender[self._order], np.arange(n + 1))
+        self.reallocated = 0
+        """How many times service() replaced an array (a native view must then be made anew)."""
+
+    # ------------------------------------------------------------------ buffers
+    def _grow_pending(self, cap: int) -> None:
+        old = self.pend_cap
+        step = np.zeros((self.n_edges, cap), dtype=np.int64)
+        msg = np.zeros((self.n_edges, cap, 10))
+        step[:, :old] = self.pend_step
+        msg[:, :old] = self.pend_msg
+        self.pend_step, self.pend_msg, self.pend_cap = step, msg, cap
+
+    def _log_room(self) -> int:
+        """Free log rows one step needs at most: every message on the way and one new one per edge."""
+        return self.n_edges * (self.pend_cap + 1)
+
+    def _size_log(self) -> None:
+        """A log of at least 4 steps' worth of room (the one in use is drained first)."""
+        self._drain_log()
+        cap = max(1024, 4 * self._log_room())
+        if cap > self.log_cap:
+            self.log_cap = cap
+            self.log_step = np.zeros(cap, dtype=np.int64)
+            self.log_edge = np.zeros(cap, dtype=np.int64)
+            self.log_sent = np.zeros(cap)
+
+    def _drain_log(self) -> None:
+        n = int(self.log_n[0])
+        if n:
+            self._log_chunks.append((self.log_step[:n].copy(), self.log_edge[:n].copy(), self.log_sent[:n].copy()))
+            self.log_n[0] = 0
+
+    def _refill(self, buf: np.ndarray, pos: np.ndarray, rngs: list[np.random.Generator], i: int) -> None:
+        """Stream i's buffer: its unused draws first, then the stream's next ones (the stream stays in order)."""
+        rest = buf[i, pos[i]:].copy()
+        buf[i, :len(rest)] = rest
+        buf[i, len(rest):] = rngs[i].random(buf.shape[1] - len(rest))
+        pos[i] = 0
+
+    def service(self) -> bool:
+        """Room for the next step whatever it does: every stream's buffer holds a transmission's draws, every edge
+        a free slot, the log a step's deliveries. Returns whether an array was replaced (see reallocated)."""
+        for e in np.flatnonzero(self.u_pos + self.draws > self.u_width):
+            self._refill(self.u, self.u_pos, self._rng, int(e))
+        for j in np.flatnonzero((self.jitter_s > 0) & (self.ut_pos + 1 > self.ut_width)):
+            self._refill(self.ut, self.ut_pos, self._tx_rng, int(j))
+        replaced = False
+        if self.n_edges and int(self.pend_n.max()) >= self.pend_cap:
+            self._grow_pending(2 * self.pend_cap)
+            replaced = True
+        cap = self.log_cap
+        if self.log_cap - int(self.log_n[0]) < self._log_room():
+            self._size_log()
+        replaced |= self.log_cap != cap
+        self.reallocated += replaced
+        return replaced
+
+    def deliveries(self) -> dict[str, np.ndarray]:
+        """Every message kept so far, in order: its arrival step, CSR edge and sent time [s] ((D,) arrays)."""
+        self._drain_log()
+        if len(self._log_chunks) > 1:
+            self._log_chunks = [tuple(np.concatenate(x) for x in zip(*self._log_chunks, strict=True))]
+        if not self._log_chunks:
+            return {"step": np.zeros(0, dtype=np.int64), "edge": np.zeros(0, dtype=np.int64), "sent_s": np.zeros(0)}
+        step, edge, sent = self._log_chunks[0]
+        return {"step": step, "edge": edge, "sent_s": sent}
 
     # ------------------------------------------------------------------ schedule
     def step_of(self, t_s: float) -> int:
         return int(math.ceil(t_s / self.dt_s - 1e-9))
 
     def _next_broadcast(self, j: int) -> int:
-        """Step of sender j's next broadcast (n T + jitter), n = self._tx_n[j]; a huge number when it never does."""
+        """Step of sender j's next broadcast (n T + jitter), n = self.tx_n[j]; -1 when it sends at every step."""
         period = self.period_s[j]
         if period <= 0.0:
             return -1  # every step
-        jit = self._tx_rng[j].uniform(0.0, self.jitter_s[j]) if self.jitter_s[j] > 0 else 0.0
-        return self.step_of(self._tx_n[j] * period + jit)
+        jit = 0.0
+        if self.jitter_s[j] > 0:  # U(0, jitter): numpy's uniform(0, jitter) is 0 + jitter * random()
+            if self.ut_pos[j] >= self.ut_width:
+                self._refill(self.ut, self.ut_pos, self._tx_rng, j)
+            jit = 0.0 + self.jitter_s[j] * self.ut[j, self.ut_pos[j]]
+            self.ut_pos[j] += 1
+        return self.step_of(self.tx_n[j] * period + jit)
 
-    def next_step(self, k: int) -> int:
-        """The first step >= k at which the channel does anything (n_steps when nothing is left)."""
+    def python_step(self, k: int) -> int:
+        """The first step >= k with a scheduled event or topology switch (n_steps when none is left): step 1 of
+        the module docstring, which only `process` does."""
         cand = [self.n_steps]
-        if np.any(self._next_tx < 0):
-            return k
-        cand.append(int(self._next_tx.min()))
-        if self._due_steps:
-            cand.append(self._due_steps[0])
         if self._ev_pos < len(self._events):
             cand.append(self._events[self._ev_pos][0])
         if self._top_pos < len(self.top_steps):
             cand.append(self.top_steps[self._top_pos])
+        return max(k, min(cand))
+
+    def next_step(self, k: int) -> int:
+        """The first step >= k at which the channel does anything (n_steps when nothing is left)."""
+        if np.any(self.next_tx < 0):
+            return k
+        cand = [self.python_step(k), int(self.next_tx.min())]
+        if self.n_edges:
+            cand.append(int(min(self.pend_min.min(), self.n_steps)))
         return max(k, min(cand))
 
     # ------------------------------------------------------------------ state
@@ -214,44 +312,39 @@ class Channel:
         out = np.zeros((len(edges), width))
         if width == 0:
             return out
-        low = np.flatnonzero(self._u_pos[edges] + count > _BLOCK)
-        for i in low:  # refill: the rest of the block, then the stream's next block (its draws stay in order)
-            e = edges[i]
-            rest = self._u[e, self._u_pos[e]:].copy()
-            self._u[e, :len(rest)] = rest
-            self._u[e, len(rest):] = self._rng[e].random(_BLOCK - len(rest))
-            self._u_pos[e] = 0
-        cols = self._u_pos[edges][:, None] + np.arange(width)[None, :]
-        out[...] = self._u[edges[:, None], np.minimum(cols, _BLOCK - 1)]
-        self._u_pos[edges] += count
+        for i in np.flatnonzero(self.u_pos[edges] + count > self.u_width):
+            self._refill(self.u, self.u_pos, self._rng, int(edges[i]))
+        cols = self.u_pos[edges][:, None] + np.arange(width)[None, :]
+        out[...] = self.u[edges[:, None], np.minimum(cols, self.u_width - 1)]
+        self.u_pos[edges] += count
         return out
 
     def _transmit(self, edges: np.ndarray, dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Losses and latencies of one transmission on each of the (distinct) edges: (kept mask, latency steps)."""
-        u = self._uniforms(edges, self._draws[edges])
-        kind = self._loss_kind[edges]
+        u = self._uniforms(edges, self.draws[edges])
+        kind = self.loss_kind[edges]
         col = np.zeros(len(edges), dtype=np.int64)
         lost = np.zeros(len(edges), dtype=bool)
         ber = kind == 1
         if ber.any():
-            lost[ber] = u[ber, 0] < self._p[edges[ber]]
+            lost[ber] = u[ber, 0] < self.p[edges[ber]]
             col[ber] = 1
         ge = kind == 2
         if ge.any():  # move the chain, then lose with the state's probability
             e = edges[ge]
-            bad = np.where(self._bad[e], ~(u[ge, 0] < self._p_bg[e]), u[ge, 0] < self._p_gb[e])
-            self._bad[e] = bad
-            lost[ge] = u[ge, 1] < np.where(bad, self._loss_bad[e], self._loss_good[e])
+            bad = np.where(self.bad[e], ~(u[ge, 0] < self.p_bg[e]), u[ge, 0] < self.p_gb[e])
+            self.bad[e] = bad
+            lost[ge] = u[ge, 1] < np.where(bad, self.loss_bad[e], self.loss_good[e])
             col[ge] = 2
-        lk = self._lat_kind[edges]
+        lk = self.lat_kind[edges]
         lat = np.zeros(len(edges))
-        lat = np.where(lk == 1, self._lat_value[edges], lat)
+        lat = np.where(lk == 1, self.lat_value[edges], lat)
         uni = lk == 2
         if uni.any():
-            lo, hi = self._lat_min[edges[uni]], self._lat_max[edges[uni]]
+            lo, hi = self.lat_min[edges[uni]], self.lat_max[edges[uni]]
             lat[uni] = lo + (hi - lo) * u[np.flatnonzero(uni), col[uni]]
         rng = lk == 3
-        lat[rng] = dist_m[rng] / self._lat_c[edges[rng]] + self._lat_proc[edges[rng]]
+        lat[rng] = dist_m[rng] / self.lat_c[edges[rng]] + self.lat_proc[edges[rng]]
         steps = np.ceil(lat / self.dt_s - 1e-9).astype(np.int64)
         return ~lost, steps
 
@@ -288,32 +381,26 @@ class Channel:
                 self.states[-1] = snap
             else:
                 self.states.append(snap)
-        every = self._next_tx < 0
-        due = np.flatnonzero(every | ((self._next_tx >= 0) & (self._next_tx <= k)))
+        every = self.next_tx < 0
+        due = np.flatnonzero(every | ((self.next_tx >= 0) & (self.next_tx <= k)))
         if due.size:
             timed = due[~every[due]]
             if timed.size:
-                self._tx_n[timed] += 1
+                self.tx_n[timed] += 1
                 for j in timed:
-                    self._next_tx[j] = self._next_broadcast(int(j))
+                    self.next_tx[j] = self._next_broadcast(int(j))
             senders = due[self.vehicle_up[due]]
             if senders.size:
                 self._broadcast(k, t, node, senders)
-        changed: list[np.ndarray] = []
-        while self._due_steps and self._due_steps[0] <= k:
-            step = heapq.heappop(self._due_steps)
-            for edges, payload in self._due.pop(step):
-                changed.append(self._arrive(k, edges, payload))
-        out = np.unique(np.concatenate(changed)) if changed else np.zeros(0, dtype=np.intp)
-        return out.astype(np.intp), weights_changed
+        return self._arrive(k), weights_changed
 
     def _broadcast(self, k: int, t: float, node: np.ndarray, senders: np.ndarray) -> None:
         """Every out-edge of the senders: the checks, the losses, the latencies; what survives is on its way."""
-        starts, stops = self._out_ptr[senders], self._out_ptr[senders + 1]
+        ptr = self.out_ptr
         if len(senders) == len(self.names):
-            edges = self._order
+            edges = self.out_edges.astype(np.intp)
         else:
-            edges = self._order[np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])]
+            edges = self.out_edges[np.concatenate([np.arange(ptr[j], ptr[j + 1]) for j in senders])].astype(np.intp)
         if edges.size == 0:
             return
         snd, rcv = self.sender[edges], self.receiver[edges]
@@ -328,38 +415,74 @@ class Channel:
         edges, steps, snd = edges[kept], steps[kept], snd[kept]
         if edges.size == 0:
             return
+        if int(self.pend_n[edges].max()) >= self.pend_cap:
+            self._grow_pending(2 * self.pend_cap)
         payload = self._quantised(node[snd].copy())
         payload[:, 9] = t
-        for st in np.unique(steps):
-            sel = steps == st
-            arrival = k + int(st)
-            if arrival not in self._due:
-                self._due[arrival] = []
-                heapq.heappush(self._due_steps, arrival)
-            self._due[arrival].append((edges[sel], payload[sel]))
+        slot = self.pend_n[edges]  # one message per edge per step: distinct edges
+        self.pend_step[edges, slot] = k + steps
+        self.pend_msg[edges, slot] = payload
+        self.pend_n[edges] += 1
+        self.pend_min[edges] = np.minimum(self.pend_min[edges], k + steps)
 
-    def _arrive(self, k: int, edges: np.ndarray, payload: np.ndarray) -> np.ndarray:
-        """Messages arriving at step k (distinct edges): each kept if newer than the one held. The changed edges."""
-        np.add.at(self.delivered, edges, 1)
-        newer = payload[:, 9] > self.held[edges, 9]  # an older message overtaken on the way is not kept
-        e = edges[newer]
-        self.held[e] = payload[newer]
-        for ei, sent in zip(e.tolist(), payload[newer, 9].tolist(), strict=True):
-            self.deliveries.append(Delivery(k, ei, sent))
-        return e
+    def _arrive(self, k: int) -> np.ndarray:
+        """The messages due at step k arrive, on each edge in the order sent; each is kept if newer than the one
+        held (an older message overtaken on the way is not). The edges whose held message changed."""
+        edges = np.flatnonzero(self.pend_min <= k)
+        if edges.size == 0:
+            return np.zeros(0, dtype=np.intp)
+        width = int(self.pend_n[edges].max())
+        slots = np.arange(width)[None, :]
+        valid = slots < self.pend_n[edges][:, None]
+        due = valid & (self.pend_step[edges, :width] <= k)
+        kept_e, kept_slot, kept_sent = [], [], []
+        for c in range(width):  # slot by slot: each edge's messages in the order they were sent
+            rows = np.flatnonzero(due[:, c])
+            if rows.size == 0:
+                continue
+            e = edges[rows]
+            msg = self.pend_msg[e, c]
+            self.delivered[e] += 1
+            newer = msg[:, 9] > self.held[e, 9]
+            self.held[e[newer]] = msg[newer]
+            kept_e.append(e[newer])
+            kept_slot.append(np.full(int(newer.sum()), c))
+            kept_sent.append(msg[newer, 9])
+        ke, ks, kt = np.concatenate(kept_e), np.concatenate(kept_slot), np.concatenate(kept_sent)
+        order = np.lexsort((ks, ke))  # the log in the native step's order: by edge, then as sent
+        n = int(self.log_n[0])
+        if self.log_cap - n < len(order):
+            self._size_log()
+            n = 0
+        self.log_step[n:n + len(order)] = k
+        self.log_edge[n:n + len(order)] = ke[order]
+        self.log_sent[n:n + len(order)] = kt[order]
+        self.log_n[0] = n + len(order)
+        # what stays on the way keeps its order (a stable sort puts the arrived slots last)
+        keep = valid & ~due
+        perm = np.argsort(~keep, axis=1, kind="stable")
+        self.pend_step[edges, :width] = np.take_along_axis(self.pend_step[edges, :width], perm, axis=1)
+        self.pend_msg[edges, :width] = np.take_along_axis(self.pend_msg[edges, :width], perm[:, :, None], axis=1)
+        left = keep.sum(axis=1)
+        self.pend_n[edges] = left
+        steps_left = np.where(slots < left[:, None], self.pend_step[edges, :width], _NEVER)
+        self.pend_min[edges] = steps_left.min(axis=1)
+        return np.unique(ke).astype(np.intp)
 
     # ------------------------------------------------------------------ after the run
     def ages(self, t_s: np.ndarray) -> np.ndarray:
         """(K, E) the age of the message each receiver held at the recorded times t_s [s] (after the step's
         arrivals): t - sent_s of the newest message received up to then (0 at t = 0)."""
-        steps = np.rint(np.asarray(t_s) / self.dt_s).astype(np.int64)
+        t_s = np.asarray(t_s)
+        steps = np.rint(t_s / self.dt_s).astype(np.int64)
         out = np.empty((len(steps), self.n_edges))
-        by_edge: list[list[Delivery]] = [[] for _ in range(self.n_edges)]
-        for d in self.deliveries:
-            by_edge[d.edge].append(d)
-        for e, ds in enumerate(by_edge):
-            arr = np.array([0] + [d.step for d in ds], dtype=np.int64)
-            sent = np.maximum.accumulate(np.array([0.0] + [d.sent_s for d in ds]))
+        d = self.deliveries()
+        order = np.argsort(d["edge"], kind="stable")  # per edge, in the order kept
+        bounds = np.searchsorted(d["edge"][order], np.arange(self.n_edges + 1))
+        for e in range(self.n_edges):
+            sel = order[bounds[e]:bounds[e + 1]]
+            arr = np.concatenate([[0], d["step"][sel]])
+            sent = np.maximum.accumulate(np.concatenate([[0.0], d["sent_s"][sel]]))
             i = np.searchsorted(arr, steps, side="right") - 1
-            out[:, e] = np.asarray(t_s) - sent[i]
+            out[:, e] = t_s - sent[i]
         return out
