@@ -436,11 +436,8 @@ class Channel:
         valid = slots < self.pend_n[edges][:, None]
         due = valid & (self.pend_step[edges, :width] <= k)
         kept_e, kept_slot, kept_sent = [], [], []
-        for c in range(width):  # slot by slot: each edge's messages in the order they were sent
-            rows = np.flatnonzero(due[:, c])
-            if rows.size == 0:
-                continue
-            e = edges[rows]
+        for c in np.flatnonzero(due.any(axis=0)).tolist():  # slot by slot: each edge's messages in the order sent
+            e = edges[due[:, c]]
             msg = self.pend_msg[e, c]
             self.delivered[e] += 1
             newer = msg[:, 9] > self.held[e, 9]
@@ -460,9 +457,10 @@ class Channel:
         self.log_n[0] = n + len(order)
         # what stays on the way keeps its order (a stable sort puts the arrived slots last)
         keep = valid & ~due
-        perm = np.argsort(~keep, axis=1, kind="stable")
-        self.pend_step[edges, :width] = np.take_along_axis(self.pend_step[edges, :width], perm, axis=1)
-        self.pend_msg[edges, :width] = np.take_along_axis(self.pend_msg[edges, :width], perm[:, :, None], axis=1)
+        rows, cols = np.nonzero(keep)  # row-major: each edge's slots in order
+        dest = (np.cumsum(keep, axis=1) - 1)[rows, cols]
+        self.pend_step[edges[rows], dest] = self.pend_step[edges[rows], cols]
+        self.pend_msg[edges[rows], dest] = self.pend_msg[edges[rows], cols]
         left = keep.sum(axis=1)
         self.pend_n[edges] = left
         steps_left = np.where(slots < left[:, None], self.pend_step[edges, :width], _NEVER)
