@@ -346,3 +346,16 @@ def test_one_native_channel_step_is_process_bit_for_bit() -> None:
     slow = da["edge"] == a.edge_names.index("F1 <- L1")
     assert set((da["step"][slow] - np.rint(da["sent_s"][slow] / 0.001)).tolist()) == {4009}
     assert np.any(a.sent < a.sent.max())  # the range limit cut some transmissions
+
+
+@pytest.mark.parametrize("native", ["all", "0"])
+def test_a_lossless_channel_at_the_control_rate_is_the_ideal_network_bit_for_bit(native: str) -> None:
+    """Broadcasting every control period (1 ms) with no latency or loss, every receiver holds its neighbours' state
+    of the same step: the channel's machinery (held messages, C channel in the blocks, CSR weights) must give the
+    ideal network's run exactly."""
+    _, ideal = run(scenario("", duration_s=1.0), native=native)
+    loop, r = run(scenario("broadcast_period_s = 0.001", duration_s=1.0), native=native)
+    assert loop.channel is not None and r.arrays["edge_delivered"].min() == 999  # steps 1 .. 999 (0: held at start)
+    common = set(ideal.arrays) & set(r.arrays)
+    assert {"eta", "tau", "z1", "f_hat"} <= common
+    assert [k for k in common if ideal.arrays[k].tobytes() != r.arrays[k].tobytes()] == []
