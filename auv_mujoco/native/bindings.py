@@ -288,9 +288,11 @@ class ChannelBinding:
 
     def step(self, k: int, node: np.ndarray) -> None:
         """Channel.process's broadcasts and arrivals at step k in C (no event or switch may fall on k)."""
-        while not self.ready(k):
+        if not self.ready(k):
             self.channel.service()
             self.refresh()
+            if not self.ready(k):
+                raise RuntimeError(f"the native channel still has no room for step {k} after Channel.service()")
         node = _f64(node)
         self.lib.lib.auv_channel_step(self.struct, k, self.lib.ffi.from_buffer("double[]", node))
 
@@ -387,8 +389,10 @@ class LoopBinding:
 
     def measure(self, k: int) -> None:
         """Leaders, measurement, the channel's step k and the per-vehicle laws' inboxes at step k (no law runs)."""
-        while self.lib.lib.auv_loop_measure(self.struct, k) == 3:
+        if self.lib.lib.auv_loop_measure(self.struct, k) == 3:
             self.service_channel()
+            if self.lib.lib.auv_loop_measure(self.struct, k) == 3:
+                raise RuntimeError(f"the native channel still has no room for step {k} after Channel.service()")
 
     def finish(self, k: int, tau: np.ndarray) -> int:
         tau = _f64(tau)
@@ -398,11 +402,15 @@ class LoopBinding:
         if self.ctrl is None:
             raise RuntimeError("LoopBinding.run: per-vehicle laws run step by step (measure, laws, finish)")
         self.ctrl.ensure()
+        stuck = -1
         while True:
             status = int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
             if status != 3:
                 return status
             k0 = int(self.struct.k_done)  # the channel had no room for step k0: make it, go on from there
+            if k0 == stuck:
+                raise RuntimeError(f"the native channel still has no room for step {k0} after Channel.service()")
+            stuck = k0
             self.service_channel()
 
     def timings(self) -> dict[str, float]:

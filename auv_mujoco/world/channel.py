@@ -133,6 +133,8 @@ class Channel:
         self.draws = ((self.loss_kind == 2) * 2 + (self.loss_kind == 1) + (self.lat_kind == 2)).astype(np.int32)
         """uniform draws per transmission on each edge, from its own stream, in this order: the Gilbert-Elliott
         transition and loss (or the Bernoulli loss), then the uniform latency (drawn whether lost or not)."""
+        if width is not None and width < _MAX_DRAWS:
+            raise ValueError(f"Channel: width must hold one transmission's {_MAX_DRAWS} draws, got {width}")
         self.u_width = int(width or stream_width(ne))
         self.u = np.zeros((ne, self.u_width))
         self.u_pos = np.full(ne, self.u_width, dtype=np.int64)  # next unused draw of each edge's buffer
