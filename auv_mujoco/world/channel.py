@@ -73,7 +73,8 @@ class Channel:
         sent, delivered: (E,) transmissions on each edge (its link up, in range) and messages that arrived.
         log: (t_s, text) of every event, topology switch and link change, in order.
 
-    The messages kept (newer than the one held), in order, are :meth:`deliveries`.
+    The messages kept (newer than the one held), in order, are :meth:`deliveries`. ``width`` sets how many
+    uniforms each stream draws ahead (default: stream_width; the streams are the same whatever it is).
     """
 
     def __init__(self, spec: NetworkSpec, follower_names: Sequence[str], leader_names: Sequence[str],
