@@ -28,7 +28,8 @@ import numpy as np
 
 from controllers.interface import LawError, Measurement, Message
 
-__all__ = ["containment_error", "in_degree", "rotate_to_body", "virtual_velocity", "wrap_angle"]
+__all__ = ["containment_error", "in_degree", "pose_error_sum", "rate_sum", "rotate_to_body", "virtual_velocity",
+           "wrap_angle"]
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -77,6 +78,11 @@ def containment_error(own: Measurement, inbox: Sequence[Message]) -> np.ndarray:
     Returns:
         (3,) z1 [m, m, rad] (a fresh array); yaw differences wrapped to (-pi, pi] before they are summed.
     """
+    return rotate_to_body(own.eta[2].item(), *pose_error_sum(own, inbox))
+
+
+def pose_error_sum(own: Measurement, inbox: Sequence[Message]) -> tuple[float, float, float]:
+    """sum_j a_ij (eta_i - eta_j), world frame, in inbox order (the yaw differences wrapped to (-pi, pi] first)."""
     xi, yi, psi = own.eta.tolist()  # Python floats: ~10x cheaper arithmetic than numpy scalars, same IEEE results
     sx = sy = sp = 0.0
     for msg in inbox:
@@ -85,7 +91,19 @@ def containment_error(own: Measurement, inbox: Sequence[Message]) -> np.ndarray:
         sx += w * (xi - xj)
         sy += w * (yi - yj)
         sp += w * wrap_angle(psi - pj)
-    return rotate_to_body(psi, sx, sy, sp)
+    return sx, sy, sp
+
+
+def rate_sum(inbox: Sequence[Message]) -> tuple[float, float, float]:
+    """sum_j a_ij eta_dot_j, world frame, in inbox order."""
+    fx = fy = fp = 0.0
+    for msg in inbox:
+        w = msg.weight
+        vx, vy, vp = msg.eta_dot.tolist()
+        fx += w * vx
+        fy += w * vy
+        fp += w * vp
+    return fx, fy, fp
 
 
 def virtual_velocity(own: Measurement, inbox: Sequence[Message], z1: np.ndarray,
@@ -108,14 +126,7 @@ def virtual_velocity(own: Measurement, inbox: Sequence[Message], z1: np.ndarray,
         LawError: the inbox is empty (d_i = 0), which breaks Assumption 1.
     """
     d = in_degree(inbox)
-    fx = fy = fp = 0.0
-    for msg in inbox:
-        w = msg.weight
-        vx, vy, vp = msg.eta_dot.tolist()
-        fx += w * vx
-        fy += w * vy
-        fp += w * vp
-    bx, by, bp = _to_body(own.eta[2].item(), fx, fy, fp)
+    bx, by, bp = _to_body(own.eta[2].item(), *rate_sum(inbox))
     (kx, ky, kp), (zx, zy, zp) = _floats(k1), _floats(z1)
     # elementwise as controllers.dsc.virtual_control: (-k1 * z1 + feed) / d
     return np.array(((-kx * zx + bx) / d, (-ky * zy + by) / d, (-kp * zp + bp) / d))

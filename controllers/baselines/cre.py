@@ -19,7 +19,7 @@ import numpy as np
 from controllers.baselines.model_terms import coriolis_damping, transport
 from controllers.gains import check_axes, check_scalar
 from controllers.interface import Law, LawContext, LawError, Measurement, Message, Signal
-from controllers.surface import in_degree, rotate_to_body, wrap_angle
+from controllers.surface import in_degree, pose_error_sum, rate_sum, rotate_to_body
 
 __all__ = ["MODELS", "CaoRenEgerstedt"]
 
@@ -122,22 +122,12 @@ class CaoRenEgerstedt(Law):
 
     def step(self, own: Measurement, inbox: Sequence[Message]) -> np.ndarray:
         d = in_degree(inbox)
-        xi, yi, psi = own.eta.tolist()
+        psi = own.eta[2].item()
         nu = own.nu
         c, sn = math.cos(psi), math.sin(psi)
         u, v, r = nu.tolist()
-        ex = ey = ep = 0.0  # (C1)
-        fx = fy = fp = 0.0  # sum_j a_ij eta_dot_j
-        for msg in inbox:
-            w = msg.weight
-            xj, yj, pj = msg.eta.tolist()
-            ex += w * (xi - xj)
-            ey += w * (yi - yj)
-            ep += w * wrap_angle(psi - pj)
-            vx, vy, vp = msg.eta_dot.tolist()
-            fx += w * vx
-            fy += w * vy
-            fp += w * vp
+        ex, ey, ep = pose_error_sum(own, inbox)  # (C1)
+        fx, fy, fp = rate_sum(inbox)  # sum_j a_ij eta_dot_j
         e = np.array((ex, ey, ep))
         e_dot = np.array((d * (c * u - sn * v) - fx, d * (sn * u + c * v) - fy, d * r - fp))  # (C2)
         s = self._gamma * e + e_dot  # (C3)
