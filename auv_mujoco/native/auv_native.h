@@ -121,7 +121,7 @@ typedef struct {
  * same state). E edges in CSR order, N nodes (followers, then leaders). */
 typedef struct {
   int n_nodes, n_edges;
-  const int *sender, *receiver;   /* (E,) node indices */
+  const int *receiver;            /* (E,) node index of each edge's receiver */
   const int *out_ptr, *out_edges; /* (N + 1), (E,): the edges of sender j are out_edges[out_ptr[j] .. out_ptr[j+1]) */
   const int *lat_kind, *loss_kind, *draws;  /* (E,) 0 none 1 fixed 2 uniform 3 range; 0 none 1 Bernoulli 2 G-E */
   const double *lat_value, *lat_min, *lat_max, *lat_c, *lat_proc;

@@ -256,6 +256,7 @@ class ChannelBinding:
             ffi = lib.ffi
             self._keep_inbox = list(inbox)
             self._inbox = ffi.new("double *[]", [ffi.cast("double *", b.ctypes.data) for b in inbox] or [ffi.NULL])
+        self._receiver = _i32(channel.receiver)  # the channel's is intp
         self._seen = -1
         self.struct: Any = None
         self.refresh()
@@ -268,7 +269,7 @@ class ChannelBinding:
         self._seen = ch.reallocated
         self._keep: list[Any] = [ch, self._inbox, *self._keep_inbox]
         self.struct = fill_struct(self.lib.ffi, "auv_channel", {
-            "n_nodes": len(ch.names), "n_edges": ch.n_edges, "sender": ch.sender_i32, "receiver": ch.receiver_i32,
+            "n_nodes": len(ch.names), "n_edges": ch.n_edges, "receiver": self._receiver,
             "out_ptr": ch.out_ptr, "out_edges": ch.out_edges, "lat_kind": ch.lat_kind, "loss_kind": ch.loss_kind,
             "draws": ch.draws, "lat_value": ch.lat_value, "lat_min": ch.lat_min, "lat_max": ch.lat_max,
             "lat_c": ch.lat_c, "lat_proc": ch.lat_proc, "p": ch.p, "p_gb": ch.p_gb, "p_bg": ch.p_bg,

@@ -142,8 +142,6 @@ class Channel:
         # edges by sender (out-edges contiguous, CSR order within a sender)
         self.out_edges = np.argsort(self.sender, kind="stable").astype(np.int32)
         self.out_ptr = np.searchsorted(self.sender[self.out_edges], np.arange(n + 1)).astype(np.int32)
-        self.sender_i32 = self.sender.astype(np.int32)
-        self.receiver_i32 = self.receiver.astype(np.int32)
         # broadcasts
         own = dict(spec.senders)
         self.period_s = np.array([own[nm].broadcast_period_s if nm in own and own[nm].broadcast_period_s is not None
