@@ -113,8 +113,8 @@ def test_adding_an_edge_leaves_the_other_edges_streams_unchanged() -> None:
     extra = 'broadcast_period_s = 0.05\nloss = { kind = "bernoulli", p = 0.4 }\nlatency = { kind = "fixed", value_s = 0.02 }'
     base_edges = PAPER[PAPER.index("edges = ["):PAPER.index("]\n", PAPER.index("edges = [")) + 2]
     more = base_edges.replace('"F5 <- L2",', '"F5 <- L2", "F3 <- L1",')
-    la, a = run(scenario(extra))
-    lb, b = run(scenario(extra, edges=more))
+    la, _ = run(scenario(extra))
+    lb, _ = run(scenario(extra, edges=more))
     def by_edge(ch: Channel) -> dict[str, list[int]]:
         d = ch.deliveries()
         out: dict[str, list[int]] = {}

@@ -126,8 +126,9 @@ def channel_cost(base: Scenario) -> list[dict[str, Any]]:
 
 def format_channels(rows: list[dict[str, Any]]) -> list[str]:
     worst = max(r["ratio_to_ideal"] for r in rows[1:])
-    lines = [f"channel cost (native: {rows[0]['native']}, {rows[0]['simulated_s']:g} s simulated, fastest of "
-             f"{CHANNEL_RUNS} runs each; target <= {CHANNEL_TARGET:g} x the ideal channel):"]
+    head = (f"channel cost (native: {rows[0]['native']}, {rows[0]['simulated_s']:g} s simulated, fastest of "
+            f"{CHANNEL_RUNS} runs each; target <= {CHANNEL_TARGET:g} x the ideal channel):")
+    lines = [head]
     for r in rows:
         ratio = "" if r is rows[0] else f"  {r['ratio_to_ideal']:.2f} x"
         lines.append(f"  {r['channel']:<54s} {r['per_step_us']:7.2f} us per control step{ratio}")

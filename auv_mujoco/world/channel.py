@@ -39,7 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from auv_mujoco.world.network_params import LatencyParams, LossParams, NetworkSpec
+from auv_mujoco.world.network_params import NetworkSpec
 
 __all__ = ["Channel", "edge_seed"]
 
