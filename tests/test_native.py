@@ -391,7 +391,15 @@ def test_a_build_for_other_mujoco_headers_is_refused_once(monkeypatch, fresh_loa
     real = mujoco.mj_version()
     monkeypatch.setattr(native.loader.mujoco, "mj_version", lambda: real + 1)
     sc = replace(paper5, simulation=replace(paper5.simulation, duration_s=0.3))
-    _fallback_runs_the_reference_with_one_warning(sc, r"built with the headers of MuJoCo 4\.0\.1, but MuJoCo")
+
+    def text(v: int) -> str:  # mjVERSION_HEADER is major * 1e6 + minor * 1e3 + patch
+        return f"{v // 1000000}.{v // 1000 % 1000}.{v % 1000}"
+
+    # both versions, read at run time: the headers' (the real one) and the library's (one patch release on)
+    _fallback_runs_the_reference_with_one_warning(
+        sc, rf"built with the headers of MuJoCo {re.escape(text(real))} \(mjVERSION_HEADER = {real}\), but the "
+            rf"library loaded is MuJoCo {re.escape(text(real + 1))} \(mj_version\(\) = {real + 1}, from the "
+            rf"Python package mujoco {re.escape(mujoco.__version__)}\).*--no-build-isolation")
 
 
 @needs_native
@@ -491,7 +499,7 @@ def test_the_extension_lives_in_the_package_and_uses_the_bindings_libmujoco(lib)
     assert lib.mujoco_header_version == mujoco.mj_version()
     assert lib.mujoco.library.parent == Path(mujoco.__file__).resolve().parent
     info = native.info()
-    assert info["available"] and info["path"] == str(lib.path) and info["mujoco_headers"] == mujoco.__version__
+    assert info["available"] and info["path"] == str(lib.path) and info["mujoco_headers"] == native.loader._version_text(mujoco.mj_version())
 
 
 # ------------------------------------------------------------------------------------------- no planted code

@@ -22,6 +22,7 @@ import importlib.util
 import re
 from pathlib import Path
 
+import numpy
 from cffi import FFI
 
 HERE = Path(__file__).resolve().parent
@@ -60,8 +61,6 @@ def cdef_text(header: str) -> str:
 
 def numpy_include() -> Path:
     """numpy's C headers (numpy is installed with mujoco, a build requirement)."""
-    import numpy
-
     return Path(numpy.get_include())
 
 
@@ -76,16 +75,28 @@ def mujoco_include() -> Path:
     return inc
 
 
+def build_inputs(mujoco_inc: Path) -> str:
+    """A C comment naming the versions of the headers the build reads (MuJoCo's and numpy's).
+
+    It goes into the generated ``_core.c``, so a build tree left from another MuJoCo or numpy (setuptools
+    reuses ``build/`` when the generated source is unchanged) is compiled again instead of reused.
+    """
+    m = re.search(r"#define\s+mjVERSION_HEADER\s+(\d+)", (mujoco_inc / "mujoco" / "mujoco.h").read_text())
+    version = m.group(1) if m else "unknown"
+    return f"/* mjVERSION_HEADER {version}; numpy {numpy.__version__} */\n"
+
+
 def make_builder() -> FFI:
     """The FFI builder of the extension (cffi calls it at build time)."""
     ffi = FFI()
     ffi.cdef(MUJOCO_TYPES + cdef_text(HEADER.read_text()))
     rel = Path(__file__).resolve().parents[2]  # the project root: setuptools wants relative source paths
+    mujoco_inc, numpy_inc = mujoco_include(), numpy_include()
     ffi.set_source(
         MODULE,
-        '#include "auv_native.h"\n',
+        build_inputs(mujoco_inc) + '#include "auv_native.h"\n',
         sources=[str(SOURCE.relative_to(rel)), str(NUMPY_SOURCE.relative_to(rel))],
-        include_dirs=[str(HERE.relative_to(rel)), str(mujoco_include()), str(numpy_include())],
+        include_dirs=[str(HERE.relative_to(rel)), str(mujoco_inc), str(numpy_inc)],
         define_macros=[("AUV_SOURCE_SHA256", f'"{source_sha256()}"')],
         extra_compile_args=list(FLAGS),
         libraries=["m"],

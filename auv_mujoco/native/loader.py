@@ -83,6 +83,17 @@ def _version_text(v: int) -> str:
     return f"{v // 1000000}.{v // 1000 % 1000}.{v % 1000}"
 
 
+def _header_mismatch(header: int, runtime: int, package: str) -> str:
+    """Why a core built against other MuJoCo headers is refused: both versions, as numbers and as text."""
+    loaded = f"MuJoCo {_version_text(runtime)} (mj_version() = {runtime}"
+    if package != _version_text(runtime):
+        loaded += f", from the Python package mujoco {package}"
+    return (f"the native core was built with the headers of MuJoCo {_version_text(header)} "
+            f"(mjVERSION_HEADER = {header}), but the library loaded is {loaded}); mjData's layout may differ. "
+            "Rebuild it against the MuJoCo in use: `pip install --force-reinstall --no-deps --no-build-isolation .` "
+            "from the source tree, with setuptools and cffi installed")
+
+
 def _check_sources(ffi: Any, lib: Any) -> None:
     if not all(p.is_file() for p in SOURCES):
         return  # an installed wheel: built together with this Python code
@@ -190,8 +201,7 @@ def _load() -> NativeLibrary:
     _check_sources(ffi, lib)
     header = int(lib.auv_mujoco_header_version())
     if header != mujoco.mj_version():
-        raise NativeUnavailable(f"the native core was built with the headers of MuJoCo {_version_text(header)}, "
-                                f"but MuJoCo {mujoco.__version__} is in use; reinstall auv-mujoco to rebuild it")
+        raise NativeUnavailable(_header_mismatch(header, mujoco.mj_version(), mujoco.__version__))
     entry = _mujoco_entry_points()
     math, used = _numpy_math(ffi, lib)
     forces = _CALLBACK(int(ffi.cast("uintptr_t", ffi.addressof(lib, "auv_forces"))))
