@@ -9,7 +9,7 @@
 A backend yields one row per task as each finishes (any order); a KeyboardInterrupt stops the workers and
 propagates, so the caller keeps the rows it already has.
 
-Why not ``mujoco.batch`` lock-step (measured on this project's 2-core machine, paper scene, MuJoCo 4.0.1):
+Why not ``mujoco.batch`` lock-step (measured on this project's 2-core machine, paper scene):
 
 * ``Batch.step`` refuses a Python ``mjcb_control`` (ValueError "a batch accepts only C callbacks"); the
   native loop's C callback finds its plant (tau, tau_w, masses) through one thread-local pointer, while a
