@@ -300,12 +300,17 @@ class NativeBuild:
             shutil.copy2(self.keep / f.name, f)
 
 
-def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict) -> tuple[str, str]:
-    """(status, one line) of the mapped tests on the scratch tree as it is now."""
+def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict, *,
+              first_failure: bool = True) -> tuple[str, str]:
+    """(status, what failed) of the mapped tests on the scratch tree as it is now.
+
+    With ``first_failure`` pytest stops at the first failing test (-x: a mutant needs one); without it every
+    failing test is named (the baseline, where each one is a thing to fix before mutants mean anything).
+    """
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-rfE", *tests]
     try:
-        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               "-m", "not slow", *tests], cwd=scratch, env=env, capture_output=True, text=True,
-                              timeout=timeout, check=False)
+        proc = subprocess.run(cmd[:3] + (["-x"] if first_failure else []) + cmd[3:], cwd=scratch, env=env,
+                              capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired:
         return "killed", "timeout"
     status = "survived" if proc.returncode == 0 else ("error" if proc.returncode in (4, 5) else "killed")
@@ -313,9 +318,12 @@ def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict) -> tuple
     if proc.returncode < 0:  # e.g. SIGSEGV / SIGFPE in a mutated C loop
         name = signal.Signals(-proc.returncode).name if -proc.returncode in signal.valid_signals() else "?"
         tail = f"pytest crashed ({name})"
-    elif status == "killed":
+    elif status != "survived":
         failed = [ln for ln in proc.stdout.splitlines() if ln.startswith(("FAILED", "ERROR"))]
-        tail = failed[0] if failed else tail
+        if failed:
+            tail = failed[0] if first_failure else "; ".join(failed)
+        elif status == "error":  # collection or usage error: pytest's own words
+            tail = " | ".join((proc.stdout + proc.stderr).strip().splitlines()[-3:])
     return status, tail
 
 
@@ -381,7 +389,10 @@ def main() -> int:
     try:
         shutil.copytree(root, scratch, ignore=shutil.ignore_patterns(
             ".git", ".venv", "__pycache__", "runs", "*.egg-info", "build", ".pytest_cache", *BUILT))
-        env = {**os.environ, "PYTHONPATH": str(scratch), "MUJOCO_GL": "disable", "PYTHONDONTWRITEBYTECODE": "1"}
+        # CI=true: a test that cannot run (no native core, no browser) fails instead of skipping, so a mutant
+        # is never counted as survived by tests that did not run
+        env = {**os.environ, "PYTHONPATH": str(scratch), "MUJOCO_GL": "disable", "PYTHONDONTWRITEBYTECODE": "1",
+               "CI": "true"}
         t0 = time.time()
         native = NativeBuild(scratch, scratch_parent / "core-unmutated", env, cfg["timeout_s"])
         print(f"native core built in the scratch tree ({time.time() - t0:.1f} s): "
@@ -389,13 +400,14 @@ def main() -> int:
         if not args.no_baseline:
             for tests in dict.fromkeys(tuple(t["tests"]) for _, t in pool):
                 t0 = time.time()
-                status, tail = run_tests(scratch, list(tests), cfg["timeout_s"], env)
+                status, tail = run_tests(scratch, list(tests), cfg["timeout_s"], env, first_failure=False)
                 baseline.append((tests, status, time.time() - t0, tail))
                 print(f"[baseline] {'passed' if status == 'survived' else status:8s} {time.time() - t0:5.1f}s "
                       f"{' '.join(tests)} :: {tail}", file=sys.stderr, flush=True)
                 if status != "survived":
-                    print(f"mutate.py: the unmutated tree fails its mapped tests ({' '.join(tests)}: {tail}); "
-                          "fix that first", file=sys.stderr)
+                    print(f"mutate.py: the unmutated tree fails its mapped tests ({' '.join(tests)}); fix "
+                          f"these first (a mutant they 'kill' proves nothing):\n  " + tail.replace("; ", "\n  "),
+                          file=sys.stderr)
                     return 2
         for n, (m, t) in enumerate(pool, start=1):
             src = (root / m.path).read_text()
