@@ -66,6 +66,9 @@ def test_tables_have_the_structure_of_the_bench_json(perf_page):
 
     assert [r[0] for r in t["Measurements"][1:]] == ["a", "b"]
     assert t["Measurements"][1][1] == "`auv-mujoco bench paper --channels`"
+    docs["a"]["env"] = {"AUV_MUJOCO_NATIVE": "0"}
+    assert _tables(perf_page.render(docs))["Measurements"][1][1] == "`AUV_MUJOCO_NATIVE=0 auv-mujoco bench paper --channels`"
+    del docs["a"]["env"]
 
     main = t["Cost per control step"]
     assert main[0] == ["measurement", "scenario", "law", "followers", "native", "simulated s", "us / control step",
@@ -89,7 +92,14 @@ def test_tables_have_the_structure_of_the_bench_json(perf_page):
     assert len(lp) == 1 + 3
     assert [r[4] for r in lp[1:]] == [f"{320 / 320:.1f}", f"{320 / 160:.1f}", f"{320 / 16:.1f}"]  # speed-up
 
+    assert "Per-vehicle laws" not in t  # no document ran per-vehicle laws (law time 0)
     assert "Fresh processes" not in t  # neither document measured start-up
+
+    per_vehicle = {"c": _doc({}, ["examples/custom_law/paper_pd.toml"])}
+    per_vehicle["c"]["bench"]["main"]["per_step_us"].update(law=40.0, total=60.0)
+    laws = _tables(perf_page.render(per_vehicle))["Per-vehicle laws"]
+    # the loop around the laws: total 60 - laws 40 - forces 1 - MuJoCo 8 (the parts _result sets)
+    assert laws[1][3:] == ["40.00", f"{60.0 - 40.0 - 1.0 - 8.0:.2f}"]
 
 
 def test_sections_follow_what_was_measured(perf_page):
@@ -112,8 +122,8 @@ def test_the_committed_page_is_the_generator_output_of_the_committed_json(perf_p
 
 
 def test_each_committed_measurement_is_one_of_the_generator_commands(perf_page):
-    commands = dict(perf_page.MEASUREMENTS)
+    commands = {name: (args, env) for name, args, env in perf_page.MEASUREMENTS}
     for name, doc in perf_page.load().items():
         assert name in commands, f"docs/perf/{name}.json is not a measurement of tools/perf_page.py"
-        assert tuple(doc["command"]) == commands[name], name
+        assert (tuple(doc["command"]), doc.get("env", {})) == commands[name], name
         assert {"main", "python", "mujoco", "numpy"} <= set(doc["bench"]), name

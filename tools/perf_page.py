@@ -5,8 +5,8 @@ Two steps:
     python tools/perf_page.py --measure      # run the bench commands below, write docs/perf/<name>.json
     python tools/perf_page.py                # render docs/performance.md from docs/perf/*.json
 
-Each ``docs/perf/<name>.json`` is ``{"command": [...], "host": {...}, "bench": <bench --json output>}``: the
-bench command's arguments, the machine it ran on (CPUs, load average before the run, UTC time) and every number
+Each ``docs/perf/<name>.json`` is ``{"command": [...], "env": {...}, "host": {...}, "bench": <bench --json
+output>}``: the bench command's arguments and environment variables, the machine it ran on (CPUs, load average before the run, UTC time) and every number
 bench measured. ``render`` is a pure function of those documents, and ``tests/test_perf_page.py`` checks both the
 tables it makes and that the committed page is what it makes of the committed JSON.
 """
@@ -29,13 +29,16 @@ ROOT = Path(__file__).resolve().parents[1]
 PERF_DIR = ROOT / "docs" / "perf"
 PAGE = ROOT / "docs" / "performance.md"
 
-MEASUREMENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("paper", ("paper", "--duration", "10", "--paths", "--rerun")),
-    ("paper_channels", ("paper", "--channels", "--no-startup", "--duration", "5")),
-    ("custom_law", ("examples/custom_law/paper_pd.toml", "--duration", "5", "--no-startup")),
-    ("swarm", ("swarm", "--followers", "100", "1000", "--duration", "1", "--no-startup")),
+MEASUREMENTS: tuple[tuple[str, tuple[str, ...], dict[str, str]], ...] = (
+    ("paper", ("paper", "--duration", "10", "--paths", "--rerun"), {}),
+    ("paper_channels", ("paper", "--channels", "--no-startup", "--duration", "5"), {}),
+    ("paper_channels_numpy", ("paper", "--channels", "--no-startup", "--duration", "0.5"), {"AUV_MUJOCO_NATIVE": "0"}),
+    ("custom_law", ("examples/custom_law/paper_pd.toml", "--duration", "5", "--no-startup"), {}),
+    ("custom_law_channels", ("examples/custom_law/paper_pd.toml", "--channels", "--no-startup", "--duration", "2"), {}),
+    ("swarm", ("swarm", "--followers", "100", "1000", "--duration", "1", "--no-startup"), {}),
 )
-"""(name, bench arguments) of each measurement: short runs, so that a shared machine is not held for long."""
+"""(name, bench arguments, environment) of each measurement: short runs, so that a shared machine is not held for
+long."""
 
 SPLIT = (("forces", "forces"), ("controller", "controller"), ("law", "laws"), ("mujoco", "MuJoCo"),
          ("recording", "recording"), ("disturbances", "disturbances"))
@@ -43,6 +46,7 @@ SPLIT = (("forces", "forces"), ("controller", "controller"), ("law", "laws"), ("
 
 MAIN_COLUMNS = ("measurement", "scenario", "law", "followers", "native", "simulated s", "us / control step",
                 *(title for _, title in SPLIT), "bare mj_step us", "x bare", "real-time factor", "peak MB")
+LAW_COLUMNS = ("measurement", "law", "followers", "laws us / control step", "loop around them us / control step")
 PATH_COLUMNS = ("measurement", "loop implementation", "us / control step", "x bare", "speed-up", "simulated s")
 CHANNEL_COLUMNS = ("measurement", "channel", "us / control step", "x ideal")
 FLEET_COLUMNS = ("measurement", "followers", "us / control step", "us per follower", "x first", "x bare",
@@ -63,7 +67,8 @@ def _table(columns: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str
 
 
 def _command(doc: Mapping[str, Any]) -> str:
-    return "`auv-mujoco bench " + " ".join(doc["command"]) + "`"
+    env = "".join(f"{k}={v} " for k, v in sorted(doc.get("env", {}).items()))
+    return f"`{env}auv-mujoco bench " + " ".join(doc["command"]) + "`"
 
 
 def law_label(kind: str) -> str:
@@ -115,6 +120,19 @@ def render(docs: Mapping[str, Mapping[str, Any]]) -> str:
         if "rerun" in b:
             rows.append(main_row(f"{n}, Rerun sink on", b["rerun"]))
     out += _table(MAIN_COLUMNS, rows)
+
+    laws = [(n, docs[n]["bench"]["main"]) for n in names if docs[n]["bench"]["main"]["per_step_us"].get("law", 0.0) > 0]
+    if laws:
+        out += ["", "## Per-vehicle laws", "",
+                "Fleets that run one Python `Law` object per follower: the laws' own `step()` time, and the loop",
+                "around them (the total minus the laws and the plant: measurement, inboxes, recording, disturbances,",
+                "the driver), per control step.", ""]
+        rows = []
+        for n, r in laws:
+            p = r["per_step_us"]
+            around = p["total"] - p["law"] - p["forces"] - p["mujoco"]
+            rows.append([n, law_label(r["controller"]), str(r["followers"]), f"{p['law']:.2f}", f"{around:.2f}"])
+        out += _table(LAW_COLUMNS, rows)
 
     paths = [(n, docs[n]["bench"]["paths"]) for n in names if "paths" in docs[n]["bench"]]
     if paths:
@@ -179,19 +197,19 @@ def load(perf_dir: Path = PERF_DIR) -> dict[str, dict[str, Any]]:
     return {p.stem: json.loads(p.read_text()) for p in sorted(perf_dir.glob("*.json"))}
 
 
-def measure(name: str, args: Sequence[str], perf_dir: Path = PERF_DIR) -> Path:
-    """Run ``auv-mujoco bench ARGS --json`` in a fresh process and store its output with the command and host."""
+def measure(name: str, args: Sequence[str], env: Mapping[str, str], perf_dir: Path = PERF_DIR) -> Path:
+    """Run ``ENV auv-mujoco bench ARGS --json`` in a fresh process; store its output with the command and host."""
     cli = Path(sys.executable).with_name("auv-mujoco")
     host = {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0], "machine": platform.machine(),
             "utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M")}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.json"
         subprocess.run([str(cli), "bench", *args, "--json", str(out)], check=True, cwd=ROOT,
-                       env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "disable")})
+                       env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "disable"), **env})
         bench = json.loads(out.read_text())
     perf_dir.mkdir(parents=True, exist_ok=True)
     path = perf_dir / f"{name}.json"
-    path.write_text(json.dumps({"command": list(args), "host": host, "bench": bench}, indent=2) + "\n")
+    path.write_text(json.dumps({"command": list(args), "env": dict(env), "host": host, "bench": bench}, indent=2) + "\n")
     return path
 
 
@@ -202,10 +220,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=PAGE, help="the page to write (default docs/performance.md)")
     a = ap.parse_args(argv)
     if a.measure:
-        for name, args in MEASUREMENTS:
+        for name, args, env in MEASUREMENTS:
             if a.only is None or name in a.only:
-                print(f"perf_page: measuring {name}: auv-mujoco bench {' '.join(args)}", flush=True)
-                measure(name, args)
+                print(f"perf_page: measuring {name}: auv-mujoco bench {' '.join(args)} {env or ''}", flush=True)
+                measure(name, args, env)
     docs = load()
     if not docs:
         print(f"perf_page: no measurements in {PERF_DIR}; run with --measure", file=sys.stderr)
