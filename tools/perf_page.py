@@ -206,7 +206,7 @@ def measure(name: str, args: Sequence[str], env: Mapping[str, str], perf_dir: Pa
         out = Path(tmp) / "bench.json"
         subprocess.run([str(cli), "bench", *args, "--json", str(out)], check=True, cwd=ROOT,
                        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "disable"), **env})
-        bench = json.loads(out.read_text())
+        bench = json.loads(out.read_text().replace(json.dumps(str(ROOT))[1:-1], "."))  # paths relative to the repo
     perf_dir.mkdir(parents=True, exist_ok=True)
     path = perf_dir / f"{name}.json"
     path.write_text(json.dumps({"command": list(args), "env": dict(env), "host": host, "bench": bench}, indent=2) + "\n")
