@@ -228,6 +228,9 @@ def c_mutants(path: str, source: str) -> list[Mutant]:
 def load_config(path: Path) -> dict:
     cfg = tomllib.loads(path.read_text())
     cfg.setdefault("timeout_s", 240)
+    cfg.setdefault("baseline_timeout_s", 3600)
+    for t in cfg["target"]:  # the pytest arguments of a target: its test files (or node ids) and its -k filter
+        t["args"] = tuple(t["tests"]) + (("-k", t["k"]) if t.get("k") else ())
     return cfg
 
 
@@ -312,7 +315,7 @@ def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict, *,
         proc = subprocess.run(cmd[:3] + (["-x"] if first_failure else []) + cmd[3:], cwd=scratch, env=env,
                               capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired:
-        return "killed", "timeout"
+        return "killed", f"timeout ({timeout} s)"
     status = "survived" if proc.returncode == 0 else ("error" if proc.returncode in (4, 5) else "killed")
     tail = (proc.stdout.strip().splitlines() or [""])[-1]
     if proc.returncode < 0:  # e.g. SIGSEGV / SIGFPE in a mutated C loop
@@ -397,10 +400,13 @@ def main() -> int:
         native = NativeBuild(scratch, scratch_parent / "core-unmutated", env, cfg["timeout_s"])
         print(f"native core built in the scratch tree ({time.time() - t0:.1f} s): "
               f"{', '.join(f.name for f in native.files)}", file=sys.stderr, flush=True)
+        limit = {}  # per set of mapped tests: a mutant's timeout (timeout_s, or 3x the baseline's time)
         if not args.no_baseline:
-            for tests in dict.fromkeys(tuple(t["tests"]) for _, t in pool):
+            for tests in dict.fromkeys(t["args"] for _, t in pool):
                 t0 = time.time()
-                status, tail = run_tests(scratch, list(tests), cfg["timeout_s"], env, first_failure=False)
+                status, tail = run_tests(scratch, list(tests), cfg["baseline_timeout_s"], env,
+                                         first_failure=False)
+                limit[tests] = max(cfg["timeout_s"], round(3 * (time.time() - t0)))
                 baseline.append((tests, status, time.time() - t0, tail))
                 print(f"[baseline] {'passed' if status == 'survived' else status:8s} {time.time() - t0:5.1f}s "
                       f"{' '.join(tests)} :: {tail}", file=sys.stderr, flush=True)
@@ -411,7 +417,8 @@ def main() -> int:
                     return 2
         for n, (m, t) in enumerate(pool, start=1):
             src = (root / m.path).read_text()
-            status, dt, tail = run_one(m, scratch, t["tests"], cfg["timeout_s"], env,
+            timeout = limit.get(t["args"], cfg["timeout_s"])
+            status, dt, tail = run_one(m, scratch, list(t["args"]), timeout, env,
                                        native if t.get("native", False) else None)
             results.append((m, status, dt, tail, m.describe(src)))
             print(f"[{n}/{len(pool)}] {status:8s} {dt:5.1f}s {m.describe(src)} :: {tail}", file=sys.stderr,
