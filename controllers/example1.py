@@ -4,7 +4,7 @@ Plant (eq. 56), with the unknown f entering with a plus sign:
 
     x1_dot = x2,    x2_dot = f(x1, x2, t) + u,    f = x2^2 + x1 x2 + sin(t) cos^2(0.5 t)
 
-Both laws share the DSC part (NOTES.md section 5):
+Both laws share the DSC part (docs/equations.md, Example 1):
 
     alpha = -k1 x1,   gamma x2d_dot = alpha - x2d,   z2 = x2 - x2d,
     u = -k2 z2 + x2d_dot - What^T phi(xi)

@@ -6,7 +6,7 @@ random hidden layer is drawn by :class:`controllers.neural.FeatureMap` from ``Ne
 
 References are to Peng, Wang, Wang, Liu, "Containment control of networked autonomous underwater
 vehicles: A predictor-based neural DSC design", ISA Transactions (2015), and to the project's
-``NOTES.md`` which restates eqs. (58)-(65) with corrected signs.
+``docs/equations.md``, which states eqs. (58)-(65) with their signs.
 """
 
 from __future__ import annotations
@@ -266,7 +266,7 @@ class NeuralConfig:
 class InitialState:
     """The initial internal states of the laws at t = 0, which the paper leaves open (**reconstructed**).
 
-    The defaults are the shipped choices (NOTES.md section 3, Remark 2); every alternative is what another
+    The defaults are the shipped choices (docs/equations.md, Remark 2); every alternative is what another
     reading of the paper would do.
 
     Attributes:

@@ -1,4 +1,4 @@
-"""Neural DSC (NDSC) containment baseline: the paper's comparison law ([32]; NOTES.md section 3).
+"""Neural DSC (NDSC) containment baseline: the paper's comparison law ([32]; docs/equations.md).
 
 The same control law (58)-(63) as PNDSC without a predictor; the weights are driven by the velocity
 tracking error z2 = nu - nu_d:

@@ -1,4 +1,4 @@
-"""Predictor-based neural DSC (PNDSC) containment law, eqs. (58)-(65) (NOTES.md section 3).
+"""Predictor-based neural DSC (PNDSC) containment law, eqs. (58)-(65) (docs/equations.md).
 
 On top of the shared law (:class:`controllers.dsc.NeuralDSC`, eqs. 58-63) every follower runs a
 state predictor of its own velocity and trains the network on the prediction error instead of the

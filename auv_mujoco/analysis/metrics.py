@@ -1,4 +1,4 @@
-"""Metrics of recorded runs: pure functions of logged arrays (NOTES.md section 4).
+"""Metrics of recorded runs: pure functions of logged arrays (docs/run-directory.md lists them).
 
 Shapes follow the log: K samples, M followers, L leaders. Poses are eta = [x north m, y east m,
 psi rad]; planar quantities use only x and y.
@@ -369,7 +369,7 @@ def thruster_axis_speed(nu: np.ndarray, position_m: np.ndarray, angle_rad: np.nd
 
 
 def thrust_energy(thrust_N: np.ndarray, axis_speed: np.ndarray, t_s: np.ndarray) -> float:
-    """Sum over thrusters of int |T(t) v_axis(t)| dt, J: the mechanical work of the thrust (issue 16's energy),
+    """Sum over thrusters of int |T(t) v_axis(t)| dt, J: the mechanical work of the thrust (the thrusters' energy),
     left rectangle rule over the zero-order-held samples (as l2_norm). 0.0 for K < 2."""
     p = np.abs(np.asarray(thrust_N, dtype=float) * axis_speed)
     t = _check_time("thrust_energy", t_s, p.shape[0])

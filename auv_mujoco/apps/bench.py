@@ -72,7 +72,7 @@ FLEET_EVERY = 10
 every step would record 2.8 GB."""
 
 FLEET_PROCESS_S = 10.0
-"""--followers: simulated time of the fresh-process run of the largest fleet (issue 15: at most 2 x its loop time as
+"""--followers: simulated time of the fresh-process run of the largest fleet (at most 2 x its loop time as
 a whole process, under 2 GB)."""
 
 
@@ -83,7 +83,7 @@ CHANNEL_MAX_S = 10.0
 """--channels: at most this much simulated time per run (the cost per step is steady)."""
 
 CHANNEL_TARGET = 1.3
-"""Issue 15: with a non-ideal channel the paper scenario's control step costs at most this many times the ideal."""
+"""With a non-ideal channel the paper scenario's control step costs at most this many times the ideal."""
 
 
 def channel_presets() -> dict[str, Any]:

@@ -18,7 +18,7 @@ leaders' mocap poses, and the other followers' laws, disturbances and current be
 ``control.Environment`` calls ``task.before_step`` -> ``physics.step(n_sub_steps)`` -> ``task.after_step``;
 a ``before_step`` that wrote a force into ``qfrc_applied`` followed by dm_control's stock ``Physics.step``
 would hold that force over the step (zero-order hold of the *force*, first order in time, about 1e-3 m
-after 20 s instead of 1e-12 m, MUJOCO-RERUN-BRIEF.md section 3.4) and would skip the laws and disturbances.
+after 20 s instead of 1e-12 m; docs/equations.md, MuJoCo as the integrator) and would skip the laws and disturbances.
 So the task sets the action with ``physics.set_control`` and :meth:`FleetPhysics.step` runs
 ``n_sub_steps / substeps`` whole control periods of ``ClosedLoop.step`` (``n_sub_steps`` is dm_control's
 count of physics timesteps per agent step, as for every dm_control task).

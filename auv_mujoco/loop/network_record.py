@@ -1,5 +1,5 @@
 """What a run's channel did, from its logs after the run (nothing per step): the arrays trajectory.npz gains and the
-network section of metrics.json (issue 15).
+network section of metrics.json.
 
 Arrays (K samples, E edges in the channel's CSR order, named by ``edge_names``):
     msg_age_s (K, E): age of the message each receiver holds on each edge, t - sent_s [s];

@@ -13,12 +13,12 @@ M = diag(m11, m22, m33). At every evaluation of the dynamics (each of RK4's four
 The scene gives MuJoCo's body the rigid-body mass and inertia (``rigid_mass_kg``, ``rigid_inertia_kgm2``), so
 MuJoCo itself integrates M_RB nu_dot + C_RB(nu) nu, and that wrench is exactly "the rest" of eq. (3) in
 Fossen's split: thrust - disturbance - (M_A nu_dot_r + C_A(nu_r) nu_r + D(nu_r) nu_r) with nu_dot_r =
-nu_dot + S(r) nu_c (added-mass reaction, added-mass Coriolis, damping, current; HYDRO-NOTES.md).
+nu_dot + S(r) nu_c (added-mass reaction, added-mass Coriolis, damping, current; docs/equations.md).
 It is computed as m_mj (nu_dot + S(r) nu) with nu_dot from eq. (3), the same arithmetic as before the wrench
 moved from ``qfrc_applied`` to ``xfrc_applied``: MuJoCo maps it onto the x, y, yaw dofs with Jacobian entries
 of exactly 1 and 0 (the CoM is on the yaw axis), so the trajectories are bit for bit what they were.
 
-So MuJoCo's trajectory *is* the solution of eq. (3), independent of m_mj (HYDRO-NOTES.md; not the
+So MuJoCo's trajectory *is* the solution of eq. (3), independent of m_mj (docs/equations.md; not the
 previous-step-acceleration scheme, which is unstable when the added mass exceeds m_mj). tau and tau_w are
 held over each call of `step` (zero-order hold, as a digital controller and a sampled disturbance are).
 

@@ -3,7 +3,7 @@
     M nu_dot = -C(nu) nu - D(nu) nu - g(eta) - tau_w + tau,   g = 0 in the horizontal plane.
 
 With an irrotational ocean current V_c (world frame, held constant over a step), nu_c = R(psi)^T V_c and
-nu_r = nu - nu_c, Fossen's split M = M_RB + M_A gives (HYDRO-NOTES.md):
+nu_r = nu - nu_c, Fossen's split M = M_RB + M_A gives (docs/equations.md):
 
     M nu_dot = tau - tau_w - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r - M_A S(r) nu_c,
 

@@ -1,4 +1,4 @@
-"""The forces on each vehicle in the Rerun recording (issue 16): the parts of the xfrc wrench as arrows in the plan
+"""The forces on each vehicle in the Rerun recording: the parts of the xfrc wrench as arrows in the plan
 view, each thruster's thrust at its mount, and the fraction of time each thruster is saturated.
 
 Entities (only when the run records its forces, ``[logging] forces``; with thrusters by default):

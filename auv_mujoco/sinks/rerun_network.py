@@ -1,4 +1,4 @@
-"""The acoustic channel in a run's Rerun recording (issue 15): links in the plan view, age of information.
+"""The acoustic channel in a run's Rerun recording: links in the plan view, age of information.
 
 Only a run with a non-ideal channel (``scenario.network.ideal`` False; its ``result.arrays`` hold ``msg_age_s``,
 ``link_up``, ``topology``; see :mod:`auv_mujoco.loop.network_record`) logs these; a run without one records

@@ -1,4 +1,4 @@
-"""The network margins figure of a campaign (``[sweep] figure = "margins"``, issue 15): containment quality over
+"""The network margins figure of a campaign (``[sweep] figure = "margins"``): containment quality over
 the channel's latency, broadcast period and loss rate, per law, with the boundary where containment is lost.
 
 The campaign's axes are found by their keys: ``network.latency.value_s`` (rows of each map),

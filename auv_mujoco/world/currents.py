@@ -1,5 +1,5 @@
 """Ocean current (beyond the paper): a uniform, irrotational world-frame current V_c acting on every vehicle
-through its relative velocity nu_r = nu - R(psi)^T V_c (HYDRO-NOTES.md).
+through its relative velocity nu_r = nu - R(psi)^T V_c (docs/equations.md).
 
 Speed and direction are each either constant or a Gauss-Markov process (exact discretisation, seeded stream
 "current"), held constant over each control step: the impulse M_A dV_c of a step change is neglected, which

@@ -1,4 +1,4 @@
-"""The acoustic channel's parameters: the scenario's [network] table beyond its edges (issue 15).
+"""The acoustic channel's parameters: the scenario's [network] table beyond its edges.
 
 Every value is validated in ``__post_init__`` with a ConfigError whose message starts with the field name, which
 the scenario loader moves to the key path (``network.latency.value_s: must be >= 0``). The defaults are the ideal

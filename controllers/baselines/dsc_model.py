@@ -3,7 +3,7 @@ neural network, the no-learning, model-based reference for PNDSC and NDSC.
 
 Source: Peng, Wang, Wang, Liu, "Containment control of networked autonomous underwater vehicles: A
 predictor-based neural DSC design", ISA Transactions (2015), Section 4, eqs. (58)-(63), signs as in the
-project's NOTES.md section 3; docs/baselines.md states the law and its parameters.
+project's docs/equations.md; docs/baselines.md states the law and its parameters.
 """
 
 from __future__ import annotations

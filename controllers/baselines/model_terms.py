@@ -1,6 +1,6 @@
 """The follower's own rigid-body, added-mass and damping terms of eq. (3), for model-based laws.
 
-Eq. (3) of Peng et al. (2015), NOTES.md section 1 (g = 0 in the horizontal plane):
+Eq. (3) of Peng et al. (2015), docs/equations.md (g = 0 in the horizontal plane):
 
     M nu_dot = -C(nu) nu - D(nu) nu - tau_w + tau,      M = diag(m11, m22, m33)
     C(nu) nu = [-m22 v r,  m11 u r,  (m22 - m11) u v]
