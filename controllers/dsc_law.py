@@ -61,6 +61,8 @@ class DSCLaw(Law):
     """The vectorised implementation of the same law (what the testbed batches followers into)."""
     batchable: ClassVar[bool] = True
     """Whether the testbed may batch a fleet of it into ``fleet_class`` (its step takes only the messages)."""
+    native_kind: ClassVar[int | None] = None
+    """The batched form's law in the native core (``auv_ctrl.kind`` of auv_native.h), or None: no native form."""
     Extra: ClassVar[type] = NoParams
     """The variant's own parameters, from [controller.params] (PNDSC and NDSC have none)."""
 
@@ -122,6 +124,7 @@ class PNDSCLaw(DSCLaw):
     """Predictor-based neural DSC (Peng et al. 2015, eqs. 58-65)."""
 
     fleet_class = PNDSC
+    native_kind = 0
     description = "predictor-based neural DSC, Peng et al. 2015 eqs. (58)-(65)"
 
 
@@ -164,4 +167,5 @@ class NDSCLaw(DSCLaw):
     """Neural DSC trained on the tracking error (the paper's baseline)."""
 
     fleet_class = NDSC
+    native_kind = 1
     description = "neural DSC with tracking-error adaptation (the paper's baseline)"

@@ -10,6 +10,11 @@ Four forms, tried in this order:
 
 Errors are :class:`controllers.interface.LawError` whose message starts with ``controller.kind`` (or the key
 given), in one line.
+
+:data:`BUILTIN` is the one list of the shipped laws. What else a law offers is declared by its class and read
+here: :func:`batched_form` (the vectorised fleet implementation the testbed may run instead of one object per
+follower: ``fleet_class`` when ``batchable``) and :func:`native_kind` (that fleet implementation's law in the
+native core: ``native_kind``, built-in laws only, since the native core is part of the testbed).
 """
 
 from __future__ import annotations
@@ -29,8 +34,8 @@ from typing import Any
 
 from controllers.interface import Law, LawError
 
-__all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "LawInfo", "available", "is_file_kind", "make_params",
-           "normalise_kind", "resolve"]
+__all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "LawInfo", "available", "batched_form", "is_file_kind", "make_params",
+           "native_kind", "normalise_kind", "resolve"]
 
 ENTRY_POINT_GROUP = "auv_mujoco.controllers"
 
@@ -184,6 +189,27 @@ def resolve(kind: Any, *, base_dir: Path | None = None, key: str = "controller.k
     known = sorted(set(BUILTIN) | set(eps))
     raise LawError(f"{key}: unknown controller {kind!r}; expected one of {', '.join(known)}, "
                    "'package.module:Class' or 'file.py:Class'")
+
+
+def batched_form(cls: type[Law]) -> type | None:
+    """The vectorised implementation a fleet running law ``cls`` may be batched into (its class attribute
+    ``fleet_class``, when ``batchable``), or None: one ``cls`` object per follower."""
+    fleet = getattr(cls, "fleet_class", None)
+    return fleet if fleet is not None and getattr(cls, "batchable", False) else None
+
+
+def native_kind(fleet_class: type) -> int | None:
+    """The native core's law (``auv_ctrl.kind``) that computes what ``fleet_class`` objects compute, or None.
+
+    Only a built-in law's batched form can have one: the first :data:`BUILTIN` law whose :func:`batched_form`
+    is exactly ``fleet_class`` and that declares a ``native_kind``.
+    """
+    for name, target in BUILTIN.items():
+        law = _import_path(target, name, "controller.kind")
+        kind = getattr(law, "native_kind", None)
+        if kind is not None and batched_form(law) is fleet_class:
+            return int(kind)
+    return None
 
 
 def make_params(cls: type[Law], table: Mapping[str, Any] | None, *, key: str = "controller.params",

@@ -22,10 +22,16 @@ from controllers import (
     Messages,
     NeuralConfig,
     build_xi,
-    make_controller,
 )
+from controllers.interface import LawError
+from controllers.registry import BUILTIN, batched_form, native_kind, resolve
 
 M_TABLE1 = np.array([200.0, 250.0, 80.0])  # m11, m22, m33 of Table 1 [kg, kg, kg m^2]
+
+
+def make_controller(kind, **kwargs):
+    """The batched (fleet) form of the registry's law ``kind``."""
+    return batched_form(resolve(kind))(**kwargs)
 
 
 # ----------------------------------------------------------------------------------------- validation
@@ -92,12 +98,25 @@ def test_neural_config_rejects_bad_values_naming_the_field(field: str, value: ob
         NeuralConfig(**{field: value})
 
 
-def test_make_controller_dispatch_and_unknown_kind() -> None:
+def test_registry_dispatch_to_the_batched_form_and_unknown_kind() -> None:
     kw = dict(gains=Gains(), neural=NeuralConfig(), M_bar=np.tile(M_TABLE1, (2, 1)), dt_s=0.01, n_followers=2)
     assert type(make_controller("pndsc", **kw)) is PNDSC
     assert type(make_controller("NDSC", **kw)) is NDSC
-    with pytest.raises(GainError, match="'lqr'"):
+    with pytest.raises(LawError, match="'lqr'"):
         make_controller("lqr", **kw)
+
+
+def test_the_registry_declares_which_laws_are_batched_and_native() -> None:
+    """Exactly PNDSC and NDSC run batched, and in C with the kinds auv_native.h gives them (0 PNDSC, 1 NDSC);
+    the saturation-aware variants need each vehicle's applied force, the baselines are per-vehicle only."""
+    batched = {name: batched_form(resolve(name)) for name in BUILTIN}
+    assert {name for name, fleet in batched.items() if fleet is not None} == {"pndsc", "ndsc"}
+    assert batched["pndsc"] is PNDSC and batched["ndsc"] is NDSC
+    assert native_kind(PNDSC) == 0 and native_kind(NDSC) == 1
+    from controllers.saturation_aware import SaturationAwareNDSC, SaturationAwarePNDSC
+
+    assert native_kind(SaturationAwarePNDSC) is None and native_kind(SaturationAwareNDSC) is None
+    assert native_kind(FeatureMap) is None
 
 
 def test_controller_rejects_bad_construction() -> None:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.native.loader import NativeLibrary
+from controllers.registry import native_kind
 
 OUTPUT_FIELDS: dict[str, frozenset[str]] = {
     "auv_plant": frozenset({"forces_s", "n_calls"}),
@@ -154,15 +155,13 @@ class ThrusterBinding:
         return self.bank.tau
 
 
-_KINDS = {"PNDSC": 0, "NDSC": 1}
 _ACTIVATIONS = {"sigmoid": 0, "tanh": 1, "rbf": 2}
 
 
 def controller_unsupported(controller: Any) -> str | None:
-    """Why the C law cannot stand in for this controller object, or None when it can."""
-    from controllers import NDSC, PNDSC
-
-    if type(controller) not in (PNDSC, NDSC):
+    """Why the C law cannot stand in for this controller object, or None when it can (the registry says which
+    batched laws have a native form: controllers.registry.native_kind)."""
+    if native_kind(type(controller)) is None:
         return f"{type(controller).__name__} has no native implementation"
     fm = controller.features
     if fm.config.activation not in _ACTIVATIONS:
@@ -209,7 +208,7 @@ class ControllerBinding:
         k1, k2, kappa = (np.asarray(v, dtype=np.float64) for v in (g.k1, g.k2, g.kappa))
         self.struct = fill_struct(lib.ffi, "auv_ctrl", {
             "math": lib.math, "m": m, "n_leaders": n_leaders, "n_in": fm.n_inputs, "n_hidden": cfg.n_hidden,
-            "n_feat": p, "activation": _ACTIVATIONS[cfg.activation], "kind": _KINDS[type(c).__name__],
+            "n_feat": p, "activation": _ACTIVATIONS[cfg.activation], "kind": native_kind(type(c)),
             "n_delay": c.n_delay,
             "nb_ptr": np.cumsum(nb_ptr).astype(np.int32), "nb_idx": cols.astype(np.int32),
             "nb_w": nb_w, "deg": deg, **edge,

@@ -22,11 +22,6 @@ from controllers.gains import Gains, InitialState, NeuralConfig
 FORCES_LOGGING = ("auto", "on", "off")
 """logging.forces: record the wrench's parts always, never, or when the followers have thrusters."""
 
-CONTROLLER_KINDS = ("pndsc", "ndsc")
-"""The built-in neural DSC laws (their parameters are [controller.gains], .neural and .initial); any other law
-(controllers.registry) takes [controller.params]."""
-
-
 @dataclass(frozen=True)
 class FollowerSpec:
     """One follower AUV: its name, initial state and true parameters (Table 1 unless overridden)."""

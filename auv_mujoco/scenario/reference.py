@@ -20,7 +20,6 @@ from auv_mujoco.scenario.load import OFFSET_KEYS
 from auv_mujoco.world.network_params import ChannelParams, LatencyParams, LossParams, QuantizationParams
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
-    CONTROLLER_KINDS,
     LEADER_PATH_KEYS,
     TOP_TABLES,
     AgentSpec,
@@ -37,6 +36,7 @@ from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
 from controllers.gains import Gains, InitialState, NeuralConfig
+from controllers.registry import BUILTIN
 
 __all__ = ["Row", "Section", "reference_table", "sections"]
 
@@ -247,7 +247,7 @@ def sections() -> tuple[Section, ...]:
         if name == "kind":
             crows.append(
                 dataclasses.replace(
-                    _row(f), type="string: " + " | ".join(f"`{inline_value(k)}`" for k in CONTROLLER_KINDS)
+                    _row(f), type="string: " + " | ".join(f"`{inline_value(k)}`" for k in BUILTIN)
                     + " | a law name"
                 )
             )
