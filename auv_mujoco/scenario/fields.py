@@ -2,6 +2,11 @@
 default, its allowed strings, and its meaning and unit (the field's ``metadata``,
 ``{"doc": ..., "unit": ...}``).
 
+Two more metadata keys say how a dataclass maps onto its TOML table when the two differ: ``"key"``, the file
+key of a field whose name is not its key (None: the field is not a key of this table, e.g. where the scenario
+was read from), and ``"inline": True``, a dataclass-valued field whose own keys sit in the enclosing table
+(the default channel's keys are keys of [network] itself). :func:`table_fields` applies both.
+
 The loader coerces values with it, the writer turns dataclasses back into plain TOML-ready values with it,
 and the reference generator documents every key from it, so the three cannot drift apart.
 """
@@ -28,7 +33,16 @@ from auv_mujoco.scenario.model import (
     RewardSpec,
     SimulationSpec,
 )
-from auv_mujoco.world.network_params import LATENCY_KINDS, LOSS_KINDS, LatencyParams, LossParams
+from auv_mujoco.world.network_params import (
+    EVENT_KINDS,
+    HOLD_KINDS,
+    LATENCY_KINDS,
+    LOSS_KINDS,
+    LatencyParams,
+    LossParams,
+    NetworkEvent,
+    NetworkSpec,
+)
 from controllers.gains import (
     ACTIVATIONS,
     NU_D_INITIAL,
@@ -38,11 +52,14 @@ from controllers.gains import (
     NeuralConfig,
 )
 
-__all__ = ["FieldSpec", "dataclass_table", "field_specs", "labels", "plain"]
+__all__ = ["FieldSpec", "dataclass_table", "field_specs", "file_keys", "labels", "plain", "table_fields"]
 
 DOC, UNIT = "doc", "unit"
 """The metadata keys of a documented field: its meaning (one or more sentences) and its unit (SI, per axis
 for a vector, e.g. "N s/m, N s/m, N m s/rad"; absent for a dimensionless value, a string or a table)."""
+KEY, INLINE = "key", "inline"
+"""The metadata keys of a field whose file form differs from its name: its file key (None: not a key of the
+table), and whether a dataclass-valued field's keys are keys of the enclosing table."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,9 +67,11 @@ class FieldSpec:
     """One init field of a dataclass, as a scenario-file key.
 
     Attributes:
-        name: the field name (the key, unless the loader renames it).
+        name: the field name.
         kind: "float", "int", "bool", "str", "vec" (n numbers), "points" ([x, y] pairs), "floats" (an array of
-            numbers) or "object" (a table or anything else the loader handles itself).
+            numbers), "table" (a dataclass), "tables" (an array of them), "named" (a table of them by name),
+            "edges" (an array of "receiver <- sender" edges) or "object" (anything else the loader handles
+            itself).
         n: the length of a "vec".
         optional: whether None ("absent") is allowed.
         required: whether the field has no default.
@@ -60,6 +79,9 @@ class FieldSpec:
         choices: the allowed strings of a "str" field (empty: any string).
         doc: the field's meaning ("" when undocumented).
         unit: the field's unit ("" when dimensionless or not a number).
+        key: the file key (the name unless its metadata says otherwise; None: not a key of the table).
+        table: the dataclass of a "table", "tables" or "named" field (None otherwise).
+        inline: whether the keys of ``table`` are keys of the enclosing table.
     """
 
     name: str
@@ -71,6 +93,9 @@ class FieldSpec:
     choices: tuple[str, ...] = ()
     doc: str = ""
     unit: str = ""
+    key: str | None = None
+    table: type | None = None
+    inline: bool = False
 
 
 CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
@@ -86,6 +111,8 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (LoggingSpec, "forces"): FORCES_LOGGING,
     (LatencyParams, "kind"): LATENCY_KINDS,
     (LossParams, "kind"): LOSS_KINDS,
+    (NetworkSpec, "hold"): HOLD_KINDS,
+    (NetworkEvent, "kind"): EVENT_KINDS,
 }
 """The string fields limited to a set of names, with the constant that defines the set."""
 
@@ -107,20 +134,35 @@ def labels(name: str, n: int) -> str:
     return LABELS.get(name, {2: "[x, y]", 3: "[u, v, r]"}.get(n, f"of {n}"))
 
 
-def _hint_kind(hint: Any) -> tuple[str, int, bool]:
+def _dataclass(hint: Any) -> bool:
+    return isinstance(hint, type) and dataclasses.is_dataclass(hint)
+
+
+def _hint_kind(hint: Any) -> tuple[str, int, bool, type | None]:
+    """(kind, length of a vector, optional, the dataclass of a table kind) of a type hint."""
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     if origin in (types.UnionType, typing.Union) and type(None) in args:
         inner = [a for a in args if a is not type(None)]
-        kind, n, _ = _hint_kind(inner[0]) if len(inner) == 1 else ("object", 0, False)
-        return kind, n, True
+        kind, n, _, table = _hint_kind(inner[0]) if len(inner) == 1 else ("object", 0, False, None)
+        return kind, n, True, table
     simple = {float: "float", int: "int", bool: "bool", str: "str"}
     if hint in simple:
-        return simple[hint], 0, False
+        return simple[hint], 0, False, None
+    if _dataclass(hint):
+        return "table", 0, False, hint
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        item, item_args = args[0], typing.get_args(args[0])
+        if _dataclass(item):
+            return "tables", 0, False, item
+        if typing.get_origin(item) is tuple and len(item_args) == 2 and item_args[0] is str and _dataclass(item_args[1]):
+            return "named", 0, False, item_args[1]
+        if item_args == (str, str, float):
+            return "edges", 0, False, None
     if origin is tuple and args and all(a is float for a in args):
-        return "vec", len(args), False
+        return "vec", len(args), False, None
     if hint is np.ndarray:
-        return "array", 0, False
-    return "object", 0, False
+        return "array", 0, False, None
+    return "object", 0, False, None
 
 
 @functools.cache
@@ -131,7 +173,7 @@ def field_specs(cls: type) -> dict[str, FieldSpec]:
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
-        kind, n, optional = _hint_kind(hints[f.name])
+        kind, n, optional, table = _hint_kind(hints[f.name])
         if kind == "array":
             kind = "points" if f.name == "waypoints" else "floats"
         if f.default is not dataclasses.MISSING:
@@ -141,17 +183,40 @@ def field_specs(cls: type) -> dict[str, FieldSpec]:
         else:
             default, required = None, True
         out[f.name] = FieldSpec(
-            f.name,
-            kind,
-            n,
-            optional,
-            required,
-            default,
-            CHOICES.get((cls, f.name), ()),
-            str(f.metadata.get(DOC, "")),
-            str(f.metadata.get(UNIT, "")),
+            name=f.name,
+            kind=kind,
+            n=n,
+            optional=optional,
+            required=required,
+            default=default,
+            choices=CHOICES.get((cls, f.name), ()),
+            doc=str(f.metadata.get(DOC, "")),
+            unit=str(f.metadata.get(UNIT, "")),
+            key=f.metadata.get(KEY, f.name),
+            table=table,
+            inline=bool(f.metadata.get(INLINE, False)),
         )
     return out
+
+
+@functools.cache
+def table_fields(cls: type) -> dict[str, FieldSpec]:
+    """The keys of the TOML table a dataclass is read from, in field order: each field under its file key
+    (a key shared by several fields, e.g. an edge's receiver and sender, under the first), the keys of an
+    inline field in its place, and no entry for a field that is not a key."""
+    out: dict[str, FieldSpec] = {}
+    for f in field_specs(cls).values():
+        if f.inline and f.table is not None:
+            for key, g in table_fields(f.table).items():
+                out.setdefault(key, g)
+        elif f.key is not None:
+            out.setdefault(f.key, f)
+    return out
+
+
+def file_keys(cls: type) -> tuple[str, ...]:
+    """The keys of the TOML table a dataclass is read from (:func:`table_fields`)."""
+    return tuple(table_fields(cls))
 
 
 def plain(v: Any) -> Any:

@@ -47,9 +47,10 @@ from auv_mujoco.plant.scene import check_name
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.resources import find_shipped, shipped
 from auv_mujoco.scenario import limits
-from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain
+from auv_mujoco.scenario.fields import FieldSpec, field_specs, file_keys, labels, plain
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
+    TOP_TABLES,
     AgentSpec,
     ControllerSpec,
     FollowerSpec,
@@ -75,16 +76,10 @@ from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
 from auv_mujoco.world.connectivity import unreachable
 from auv_mujoco.world.network_params import (
-    EVENT_KINDS,
-    HOLD_KINDS,
     ChannelParams,
-    LatencyParams,
     LinkParams,
-    LossParams,
     NetworkEvent,
     NetworkSpec,
-    QuantizationParams,
-    SenderParams,
     TopologySpec,
 )
 from controllers.dsc_law import DSCLaw
@@ -100,34 +95,19 @@ __all__ = [
     "validate_document",
 ]
 
-TOP_KEYS = (
-    "name",
-    "description",
-    "simulation",
-    "vehicle",
-    "disturbance",
-    "current",
-    "followers",
-    "paths",
-    "leaders",
-    "network",
-    "controller",
-    "logging",
-    "metrics",
-    "checks",
-    "agent",
-)
-FOLLOWER_KEYS = ("name", "eta0", "nu0", "vehicle", "disturbance", "controller")
-SHARED_LEADER_KEYS = ("name", "path", "offset", "offset_end", "morph_start_s", "morph_duration_s", "heading")
-"""Keys of a leader on a shared path; they map onto :class:`Offset` (offset -> offset_body, offset_end ->
-offset_end_body, the others by name)."""
-OFFSET_KEYS = {"offset_body": "offset", "offset_end_body": "offset_end"}
-CONTROLLER_KEYS = ("kind", "params", "nominal_mass_scale", "gains", "neural", "initial")
-NETWORK_KEYS = ("edges", "broadcast_period_s", "broadcast_jitter_s", "max_range_m", "latency", "loss", "quantization",
-                "senders", "links", "events", "topologies", "dwell_s", "hold")
-LINK_KEYS = ("edge", "latency", "loss", "max_range_m")
-EVENT_KEYS = ("t_s", "kind", "edge", "vehicle")
-TOPOLOGY_KEYS = ("start_s", "edges")
+TOP_KEYS = tuple(dict.fromkeys((*file_keys(Scenario), *TOP_TABLES)))
+"""The top-level keys: the Scenario fields read from the top level, then the tables that are not one."""
+FOLLOWER_KEYS = file_keys(FollowerSpec)
+SHARED_LEADER_KEYS = ("name", *file_keys(Offset))
+"""Keys of a leader on a shared path: its name and the keys of :class:`Offset` (``path`` is its base)."""
+OFFSET_KEYS = {name: f.key for name, f in field_specs(Offset).items() if f.key not in (None, name)}
+"""The Offset fields read from a key of another name (offset_body -> offset, ...)."""
+CONTROLLER_KEYS = file_keys(ControllerSpec)
+NETWORK_KEYS = ("edges", *file_keys(NetworkSpec))
+"""[network]: the edges in force from t = 0 (Scenario.edges), then the channel's keys."""
+LINK_KEYS = file_keys(LinkParams)
+EVENT_KEYS = file_keys(NetworkEvent)
+TOPOLOGY_KEYS = file_keys(TopologySpec)
 
 
 # ---------------------------------------------------------------------------------------------- public API
@@ -379,7 +359,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
     name = _str(data["name"], "name")
     if not name.strip():
         raise Issue("name", "must not be empty")
-    description = _str(data.get("description", ""), "description")
+    description = _str(data.get("description", field_specs(Scenario)["description"].default), "description")
     simulation = _section(SimulationSpec, data.get("simulation"), "simulation", ("simulation.",))
 
     vbase = _coerce_table(VehicleParams, _table(data.get("vehicle"), "vehicle"), "vehicle")
@@ -540,7 +520,7 @@ def _leader(
     for fname, f in ospec.items():
         if fname == "base":
             continue
-        key = OFFSET_KEYS.get(fname, fname)
+        key = f.key
         kp = f"{path}.{key}"
         if key in t:
             value = _vec(t[key], kp, 2, labels(key, 2)) if f.kind == "vec" else _coerce(t[key], f, kp)
@@ -617,34 +597,41 @@ def _edge_list(raw: Any, path: str, followers: list[str], leaders: list[str]) ->
 
 def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: tuple[tuple[str, str, float], ...],
                   duration_s: float) -> NetworkSpec:
-    """The [network] table's channel keys (everything but `edges`), validated; the defaults are the ideal channel."""
+    """The [network] table's channel keys (everything but `edges`), validated; the defaults are the ideal channel.
+
+    Keys, kinds and defaults are :class:`NetworkSpec`'s and its parts' fields (``field_specs``); what is checked
+    here is what ties them to the rest of the scenario (vehicles, edges, times, Assumption 1)."""
     t = _table(value, "network")
     p = "network"
     nodes = followers + leaders
-    ch = {k: t[k] for k in ("broadcast_period_s", "broadcast_jitter_s", "max_range_m") if k in t}
-    for k in list(ch):
-        ch[k] = _float_or_inf(ch[k], f"{p}.{k}")
-    latency = _section(LatencyParams, t.get("latency"), f"{p}.latency")
-    loss = _section(LossParams, t.get("loss"), f"{p}.loss")
-    channel = _construct(ChannelParams, {**ch, "latency": latency, "loss": loss}, p)
-    quant = _section(QuantizationParams, t.get("quantization"), f"{p}.quantization")
+    net, chan = field_specs(NetworkSpec), field_specs(ChannelParams)
+    ch: dict[str, Any] = {}
+    for k, f in chan.items():  # the default channel's numbers, then its models (sub-tables)
+        if f.table is None and k in t:
+            ch[k] = _coerce(t[k], f, f"{p}.{k}")
+    for k, f in chan.items():
+        if f.table is not None:
+            ch[k] = _section(f.table, t.get(k), f"{p}.{k}")
+    channel = _construct(ChannelParams, ch, p)
+    quant = _section(net["quantization"].table, t.get("quantization"), f"{p}.quantization")
     senders = []
     for name, sub in _table(t.get("senders"), f"{p}.senders").items():
         sp = f"{p}.senders.{name}"
         if name not in nodes:
             raise Issue(sp, f"unknown vehicle {name!r} (vehicles: {', '.join(nodes)})")
-        senders.append((name, _section(SenderParams, sub, sp)))
+        senders.append((name, _section(net["senders"].table, sub, sp)))
     tops: list[TopologySpec] = []
+    tspec = field_specs(TopologySpec)
     raw_tops = _tables_in(t, "topologies", p)
     last = 0.0
     for k, tt in enumerate(raw_tops):
         q = f"{p}.topologies[{k}]"
         tt = _table(tt, q)
         _unknown_keys(tt, TOPOLOGY_KEYS, q)
-        for key in TOPOLOGY_KEYS:
+        for key in _required(TopologySpec):
             if key not in tt:
                 raise Issue(f"{q}.{key}", "required key missing")
-        start = _float(tt["start_s"], f"{q}.start_s")
+        start = _coerce(tt["start_s"], tspec["start_s"], f"{q}.start_s")
         if not last < start <= duration_s:
             raise Issue(f"{q}.start_s", f"topologies must start in time order after 0 and within the run "
                         f"({last:g} < start_s <= {duration_s:g} s), got {start:g}")
@@ -655,7 +642,7 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
         if lonely:
             raise Issue(f"{q}.edges", f"follower {lonely[0]!r} has no in-neighbour (d_i = 0: the laws divide by it)")
         tops.append(TopologySpec(start, es))
-    dwell = _float(t.get("dwell_s", 1.0), f"{p}.dwell_s")
+    dwell = _coerce(t["dwell_s"], net["dwell_s"], f"{p}.dwell_s") if "dwell_s" in t else net["dwell_s"].default
     if dwell < 0:
         raise Issue(f"{p}.dwell_s", f"must be >= 0, got {dwell}")
     index = {nm: i for i, nm in enumerate(nodes)}
@@ -673,6 +660,7 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
                         f"= {dwell:g} s)")
     union = {(r, snd) for r, snd, _ in edges} | {(r, snd) for top in tops for r, snd, _ in top.edges}
     links = []
+    lspec = field_specs(LinkParams)
     raw_links = _tables_in(t, "links", p)
     for k, lt in enumerate(raw_links):
         q = f"{p}.links[{k}]"
@@ -683,25 +671,25 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
         r, snd, _ = _edge(lt["edge"], f"{q}.edge", nodes, leaders)
         if (r, snd) not in union:
             raise Issue(f"{q}.edge", f"'{r} <- {snd}' is not an edge of any topology")
-        rng = _float_or_inf(lt["max_range_m"], f"{q}.max_range_m") if "max_range_m" in lt else None
+        rng = _coerce(lt["max_range_m"], lspec["max_range_m"], f"{q}.max_range_m") if "max_range_m" in lt else None
         if rng is not None and not rng > 0:
             raise Issue(f"{q}.max_range_m", f"must be > 0, got {rng}")
-        links.append(LinkParams(r, snd, _section(LatencyParams, lt["latency"], f"{q}.latency") if "latency" in lt
-                                else None, _section(LossParams, lt["loss"], f"{q}.loss") if "loss" in lt else None,
-                                rng))
+        models = {k: _section(lspec[k].table, lt[k], f"{q}.{k}") if k in lt else None for k in ("latency", "loss")}
+        links.append(LinkParams(r, snd, max_range_m=rng, **models))
     events = []
+    espec = field_specs(NetworkEvent)
     raw_ev = _tables_in(t, "events", p)
     for k, et in enumerate(raw_ev):
         q = f"{p}.events[{k}]"
         et = _table(et, q)
         _unknown_keys(et, EVENT_KEYS, q)
-        for key in ("t_s", "kind"):
+        for key in _required(NetworkEvent):
             if key not in et:
                 raise Issue(f"{q}.{key}", "required key missing")
-        ts = _float(et["t_s"], f"{q}.t_s")
+        ts = _coerce(et["t_s"], espec["t_s"], f"{q}.t_s")
         if not 0.0 <= ts <= duration_s:
             raise Issue(f"{q}.t_s", f"must be within the run (0 <= t_s <= {duration_s:g} s), got {ts:g}")
-        kind = _choice(et["kind"], EVENT_KINDS, f"{q}.kind", "event kind")
+        kind = _choice(et["kind"], espec["kind"].choices, f"{q}.kind", "event kind")
         if kind.startswith("link"):
             if "edge" not in et or "vehicle" in et:
                 raise Issue(q, f"a {kind} event names an `edge` (and no `vehicle`)")
@@ -718,10 +706,15 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
                 hint = f"did you mean {close[0]!r}?" if close else f"vehicles: {', '.join(nodes)}"
                 raise Issue(f"{q}.vehicle", f"unknown vehicle {v!r} ({hint})")
             events.append(NetworkEvent(ts, kind, vehicle=v))
-    hold = _choice(t.get("hold", "zoh"), HOLD_KINDS, f"{p}.hold", "hold")
+    hold = _coerce(t["hold"], net["hold"], f"{p}.hold") if "hold" in t else net["hold"].default
     return NetworkSpec(channel=channel, links=tuple(links), senders=tuple(senders), quantization=quant,
                        events=tuple(sorted(events, key=lambda e: e.t_s)), topologies=tuple(tops), dwell_s=dwell,
                        hold=hold)
+
+
+def _required(cls: type) -> list[str]:
+    """The file keys of the fields of cls without a default."""
+    return list(dict.fromkeys(f.key for f in field_specs(cls).values() if f.required and f.key is not None))
 
 
 def _tables_in(t: Mapping[str, Any], key: str, p: str) -> list[Any]:
@@ -730,12 +723,6 @@ def _tables_in(t: Mapping[str, Any], key: str, p: str) -> list[Any]:
     if not isinstance(v, (list, tuple)):
         raise Issue(f"{p}.{key}", f"expected an array of tables ([[{p}.{key}]]), got {_what(v)}")
     return list(v)
-
-
-def _float_or_inf(v: Any, path: str) -> float:
-    if isinstance(v, float) and math.isinf(v) and v > 0:
-        return v
-    return _float(v, path)
 
 
 def _controller(value: Any, p: str = "controller", base_dir: Path | None = None) -> ControllerSpec:

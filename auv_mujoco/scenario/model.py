@@ -105,18 +105,18 @@ class ControllerSpec:
             "ndsc (which take [controller.gains], [controller.neural] and [controller.initial]).",
         },
     )
+    nominal_mass_scale: tuple[float, float, float] = field(
+        default=(1.0, 1.0, 1.0),
+        metadata={
+            "doc": "The controller's nominal mass is scale * diag(M) of each follower (1: exact), > 0.",
+        },
+    )
     gains: Gains = field(
         default_factory=Gains, metadata={"doc": "Gains of eqs. (58)-(65) (paper Section 5 values)."}
     )
     neural: NeuralConfig = field(
         default_factory=NeuralConfig,
         metadata={"doc": "The single-hidden-layer network (reconstructed defaults: the paper gives none)."},
-    )
-    nominal_mass_scale: tuple[float, float, float] = field(
-        default=(1.0, 1.0, 1.0),
-        metadata={
-            "doc": "The controller's nominal mass is scale * diag(M) of each follower (1: exact), > 0.",
-        },
     )
     initial: InitialState = field(
         default_factory=InitialState,
@@ -470,6 +470,7 @@ class Scenario:
     )
     edges: tuple[tuple[str, str, float], ...] = field(
         metadata={
+            "key": None,  # read from [network] edges
             "doc": "Communication edges \"receiver <- sender\" (weight 1), or [receiver, sender, weight] "
             "with a weight > 0. Every follower needs a directed path from a leader (Assumption 1); leaders "
             "receive from nobody.",
@@ -499,7 +500,8 @@ class Scenario:
         },
     )
     source: str | None = field(
-        default=None, compare=False, metadata={"doc": "Where the scenario was read from (not a file key)."}
+        default=None, compare=False,
+        metadata={"key": None, "doc": "Where the scenario was read from (not a file key)."},
     )
     agent: AgentSpec = field(
         default_factory=AgentSpec,

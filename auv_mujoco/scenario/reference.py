@@ -10,14 +10,22 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
+import math
 from typing import Any
 
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.thrusters import ThrusterParams
-from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain
-from auv_mujoco.scenario.load import OFFSET_KEYS
-from auv_mujoco.world.network_params import ChannelParams, LatencyParams, LossParams, QuantizationParams
+from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain, table_fields
+from auv_mujoco.world.network_params import (
+    LatencyParams,
+    LinkParams,
+    LossParams,
+    NetworkEvent,
+    NetworkSpec,
+    QuantizationParams,
+    SenderParams,
+    TopologySpec,
+)
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
     LEADER_PATH_KEYS,
@@ -75,9 +83,13 @@ def inline_value(v: Any) -> str:
 
     For what a default can be (strings, booleans, integers, finite floats and arrays of them) the JSON
     text ``json`` writes is also the TOML text (floats by their shortest repr, so they read back exactly);
-    tomli-w would spread an array over several lines, which a table cell cannot hold.
+    tomli-w would spread an array over several lines, which a table cell cannot hold. An infinite float is
+    TOML's ``inf``.
     """
-    return json.dumps(plain(v), ensure_ascii=False)
+    v = plain(v)
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return json.dumps(v, ensure_ascii=False)
 
 
 def _type_text(f: FieldSpec, key: str) -> str:
@@ -91,6 +103,9 @@ def _type_text(f: FieldSpec, key: str) -> str:
         "vec": f"{f.n} numbers {labels(key, f.n)}",
         "points": "array of [x, y]",
         "floats": "array of numbers",
+        "tables": "array of tables",
+        "named": "table of tables",
+        "edges": "array of edges",
     }.get(f.kind, "table")
     return f"{text} ({f.unit})" if f.unit else text
 
@@ -100,20 +115,19 @@ def _default_text(f: FieldSpec) -> str:
         return "required"
     if f.default is None:
         return "absent"
+    if f.kind in ("table", "named"):  # every key of it at its default
+        return "`{}`"
     return f"`{inline_value(f.default)}`"
 
 
 def _row(f: FieldSpec, key: str | None = None) -> Row:
-    key = key or f.name
+    key = key or f.key or f.name
     return Row(key, _type_text(f, key), _default_text(f), f.doc)
 
 
-def _rows(
-    cls: type, *, rename: Mapping[str, str] | None = None, skip: tuple[str, ...] = ()
-) -> tuple[Row, ...]:
-    return tuple(
-        _row(f, (rename or {}).get(name, name)) for name, f in field_specs(cls).items() if name not in skip
-    )
+def _rows(cls: type, *, skip: tuple[str, ...] = ()) -> tuple[Row, ...]:
+    """The rows of the keys of the table cls is read from (:func:`table_fields`), but the keys in skip."""
+    return tuple(_row(f, key) for key, f in table_fields(cls).items() if key not in skip)
 
 
 def sections() -> tuple[Section, ...]:
@@ -175,7 +189,7 @@ def sections() -> tuple[Section, ...]:
         )
     offset_rows = tuple(
         dataclasses.replace(r, default="required with `path`") if r.default == "required" else r
-        for r in _rows(Offset, rename=OFFSET_KEYS, skip=("base",))
+        for r in _rows(Offset, skip=("path",))
     )
     lrows = (
         _row(field_specs(LeaderSpec)["name"]),
@@ -190,23 +204,7 @@ def sections() -> tuple[Section, ...]:
             "`[network]`",
             TOP_TABLES["network"] + " The other keys are the acoustic channel (docs/network.md); all absent: the "
             "ideal network (every message delivered at once at every control step), today's runs bit for bit.",
-            (Row("edges", "array", "required", sc["edges"].doc),
-             *(_row(f) for name, f in field_specs(ChannelParams).items() if name not in ("latency", "loss")),
-             Row("latency", "inline table", "`{}` (none)", "The default latency model: `[network.latency]` below."),
-             Row("loss", "inline table", "`{}` (none)", "The default loss model: `[network.loss]` below."),
-             Row("quantization", "inline table", "`{}` (off)", "Quantisation of what is sent: `[network.quantization]`."),
-             Row("senders", "table of inline tables", "`{}`", "Per-sender broadcast overrides, `senders.F1 = "
-                 "{ broadcast_period_s = 1.0 }`: `[network.senders.<name>]` below."),
-             Row("links", "array of tables", "`[]`", "Per-edge channel overrides: `[[network.links]]` below."),
-             Row("events", "array of tables", "`[]`", "Scheduled link and modem changes: `[[network.events]]` below."),
-             Row("topologies", "array of tables", "`[]`", "Switching topologies after t = 0 (`edges` is the one in "
-                 "force from 0): `[[network.topologies]]` below."),
-             Row("dwell_s", "number", "`1.0`", "Every topology in force for longer than this must satisfy "
-                 "Assumption 1 (refused otherwise); shorter ones may cut followers off, which the run reports "
-                 "(metrics.json network.isolated and a warning). >= 0.", ),
-             Row("hold", "string: `\"zoh\"` \\| `\"dead_reckoning\"`", "`\"zoh\"`", "How PNDSC/NDSC use a "
-                 "neighbour's last message: as received (zero-order hold, the paper's law) or its pose moved on by "
-                 "its last rate times the message's age. Per-vehicle laws get the raw messages.")),
+            (_row(sc["edges"], "edges"), *_rows(NetworkSpec)),
         )
     )
     out.append(Section("network.latency", "`[network.latency]` (also in `[[network.links]]`)",
@@ -216,30 +214,12 @@ def sections() -> tuple[Section, ...]:
     out.append(Section("network.quantization", "`[network.quantization]`",
                        "Each transmitted value is rounded to a multiple of its step.", _rows(QuantizationParams)))
     out.append(Section("network.senders.<name>", "`[network.senders.<name>]`",
-                       "One vehicle's broadcasts (a follower or a leader), overriding [network].",
-                       (Row("broadcast_period_s", "number (s)", "the [network] value", "Time between its broadcasts, "
-                            ">= 0 (0: every control step)."),
-                        Row("broadcast_jitter_s", "number (s)", "the [network] value", "Each broadcast delayed by "
-                            "a uniform random time in [0, jitter], >= 0."))))
-    out.append(Section("network.links", "`[[network.links]]`", "One edge's own channel.",
-                       (Row("edge", "string", "required", "The edge, \"receiver <- sender\", of any topology."),
-                        Row("latency", "inline table", "the default", "Its latency model (keys of [network.latency])."),
-                        Row("loss", "inline table", "the default", "Its loss model (keys of [network.loss])."),
-                        Row("max_range_m", "number (m)", "the default", "Its range limit, > 0."))))
+                       "One vehicle's broadcasts (a follower or a leader), overriding [network].", _rows(SenderParams)))
+    out.append(Section("network.links", "`[[network.links]]`", "One edge's own channel.", _rows(LinkParams)))
     out.append(Section("network.events", "`[[network.events]]`", "A scheduled change, in force from the control "
-                       "step at or after t_s.",
-                       (Row("t_s", "number (s)", "required", "When, within the run."),
-                        Row("kind", "string: `\"link_down\"` \\| `\"link_up\"` \\| `\"vehicle_down\"` \\| "
-                            "`\"vehicle_up\"`", "required", "A link, or a vehicle's modem (it neither sends nor "
-                            "receives while down)."),
-                        Row("edge", "string", "with link_*", "The edge \"receiver <- sender\"."),
-                        Row("vehicle", "string", "with vehicle_*", "A follower or a leader."))))
+                       "step at or after t_s.", _rows(NetworkEvent)))
     out.append(Section("network.topologies", "`[[network.topologies]]`", "A graph in force from start_s until the "
-                       "next one; in time order.",
-                       (Row("start_s", "number (s)", "required", "When it takes over (> the previous one's, within "
-                            "the run)."),
-                        Row("edges", "array", "required", "Its edges, as network.edges; every follower needs an "
-                            "in-neighbour."))))
+                       "next one; in time order.", _rows(TopologySpec)))
     crows = []
     for name, f in ctl.items():
         if name in ("gains", "neural", "initial"):

@@ -139,8 +139,8 @@ def _edge_str(r: str, snd: str, w: float = 1.0) -> Any:
 
 
 def _network_table(n: NetworkSpec) -> dict[str, Any]:
-    """The [network] keys besides `edges` (none for the ideal channel, so such scenarios read as before)."""
-    if n.ideal and n.hold == "zoh" and n.dwell_s == 1.0:
+    """The [network] keys besides `edges` (none when every one is at its default: the ideal channel)."""
+    if n == NetworkSpec():
         return {}
     c = n.channel
     out: dict[str, Any] = {"broadcast_period_s": c.broadcast_period_s, "broadcast_jitter_s": c.broadcast_jitter_s}

@@ -419,9 +419,12 @@ class Offset(Trajectory):
         heading: fixed yaw in rad, or None for the base's yaw.
     """
 
-    base: Trajectory = field(metadata={"doc": "The trajectory whose body frame carries the offset."})
+    base: Trajectory = field(
+        metadata={"key": "path", "doc": "The trajectory whose body frame carries the offset."}
+    )
     offset_body: tuple[float, float] = field(
         metadata={
+            "key": "offset",
             "doc": "Body-frame offset [dx forward, dy starboard] from the shared path; the formation turns "
             "with the path.",
             "unit": "m",
@@ -430,6 +433,7 @@ class Offset(Trajectory):
     offset_end_body: tuple[float, float] | None = field(
         default=None,
         metadata={
+            "key": "offset_end",
             "doc": "Morph the offset smoothly (quintic smoothstep, C2) to this one; absent: constant.",
             "unit": "m",
         },

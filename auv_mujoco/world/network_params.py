@@ -109,9 +109,11 @@ class SenderParams:
     """When one vehicle broadcasts (overrides of [network] for that sender)."""
 
     broadcast_period_s: float | None = field(default=None, metadata={
-        "doc": "Time between broadcasts, >= 0 (0: every control step).", "unit": "s"})
+        "doc": "Time between its broadcasts, >= 0 (0: every control step); absent: the [network] value.",
+        "unit": "s"})
     broadcast_jitter_s: float | None = field(default=None, metadata={
-        "doc": "Each broadcast is delayed by a uniform random time in [0, jitter], >= 0.", "unit": "s"})
+        "doc": "Each broadcast delayed by a uniform random time in [0, jitter], >= 0; absent: the [network] value.",
+        "unit": "s"})
 
     def __post_init__(self) -> None:
         for name in ("broadcast_period_s", "broadcast_jitter_s"):
@@ -132,8 +134,10 @@ class ChannelParams:
     max_range_m: float = field(default=math.inf, metadata={
         "doc": "A link is down while its two vehicles are farther apart than this, > 0 (inf: no limit).",
         "unit": "m"})
-    latency: LatencyParams = field(default_factory=LatencyParams, metadata={"doc": "The latency model."})
-    loss: LossParams = field(default_factory=LossParams, metadata={"doc": "The loss model."})
+    latency: LatencyParams = field(default_factory=LatencyParams, metadata={
+        "doc": "The default latency model: `[network.latency]` below."})
+    loss: LossParams = field(default_factory=LossParams, metadata={
+        "doc": "The default loss model: `[network.loss]` below."})
 
     def __post_init__(self) -> None:
         for name in ("broadcast_period_s", "broadcast_jitter_s"):
@@ -144,46 +148,70 @@ class ChannelParams:
 
 @dataclass(frozen=True)
 class LinkParams:
-    """One edge's own channel (overrides of the default's latency, loss or range)."""
+    """One edge's own channel (overrides of the default's latency, loss or range); in a scenario file the
+    receiver and the sender are one key, ``edge = "receiver <- sender"``."""
 
-    receiver: str
-    sender: str
-    latency: LatencyParams | None = None
-    loss: LossParams | None = None
-    max_range_m: float | None = None
+    receiver: str = field(metadata={"key": "edge", "doc": "The edge, \"receiver <- sender\", of any topology."})
+    sender: str = field(metadata={"key": "edge", "doc": "The sender of the edge."})
+    latency: LatencyParams | None = field(default=None, metadata={
+        "doc": "Its latency model (keys of [network.latency]); absent: [network.latency]."})
+    loss: LossParams | None = field(default=None, metadata={
+        "doc": "Its loss model (keys of [network.loss]); absent: [network.loss]."})
+    max_range_m: float | None = field(default=None, metadata={
+        "doc": "Its range limit, > 0; absent: the [network] value.", "unit": "m"})
 
 
 @dataclass(frozen=True)
 class NetworkEvent:
-    """A scheduled change: an edge or a vehicle's modem going down or up at a time."""
+    """A scheduled change: an edge or a vehicle's modem going down or up at a time (in a scenario file the
+    edge's receiver and sender are one key, ``edge = "receiver <- sender"``)."""
 
-    t_s: float
-    kind: str
-    receiver: str | None = None
-    sender: str | None = None
-    vehicle: str | None = None
+    t_s: float = field(metadata={"doc": "When, within the run.", "unit": "s"})
+    kind: str = field(metadata={"doc": "A link, or a vehicle's modem (it neither sends nor receives while down)."})
+    receiver: str | None = field(default=None, metadata={
+        "key": "edge", "doc": "The edge \"receiver <- sender\": required by a link_* event, refused by a vehicle_* one."})
+    sender: str | None = field(default=None, metadata={"key": "edge", "doc": "The sender of the edge."})
+    vehicle: str | None = field(default=None, metadata={
+        "doc": "A follower or a leader: required by a vehicle_* event, refused by a link_* one."})
 
 
 @dataclass(frozen=True)
 class TopologySpec:
     """A graph in force from start_s until the next one starts."""
 
-    start_s: float
-    edges: tuple[tuple[str, str, float], ...]
+    start_s: float = field(metadata={"doc": "When it takes over (> the previous one's, within the run).",
+                                     "unit": "s"})
+    edges: tuple[tuple[str, str, float], ...] = field(metadata={
+        "doc": "Its edges, as network.edges; every follower needs an in-neighbour."})
 
 
 @dataclass(frozen=True)
 class NetworkSpec:
-    """The whole channel: defaults, per-edge and per-sender overrides, events, switching topologies, hold."""
+    """The whole channel: defaults, per-edge and per-sender overrides, events, switching topologies, hold (the
+    scenario's [network] table besides `edges`; the default channel's keys are keys of [network] itself)."""
 
-    channel: ChannelParams = field(default_factory=ChannelParams)
-    links: tuple[LinkParams, ...] = ()
-    senders: tuple[tuple[str, SenderParams], ...] = ()
-    quantization: QuantizationParams = field(default_factory=QuantizationParams)
-    events: tuple[NetworkEvent, ...] = ()
-    topologies: tuple[TopologySpec, ...] = ()
-    dwell_s: float = 1.0
-    hold: str = "zoh"
+    channel: ChannelParams = field(default_factory=ChannelParams, metadata={
+        "inline": True, "doc": "The default channel of every edge (its keys are keys of [network])."})
+    quantization: QuantizationParams = field(default_factory=QuantizationParams, metadata={
+        "doc": "Quantisation of what is sent: `[network.quantization]`."})
+    senders: tuple[tuple[str, SenderParams], ...] = field(default=(), metadata={
+        "doc": "Per-sender broadcast overrides, `senders.F1 = { broadcast_period_s = 1.0 }`: "
+               "`[network.senders.<name>]` below."})
+    links: tuple[LinkParams, ...] = field(default=(), metadata={
+        "doc": "Per-edge channel overrides: `[[network.links]]` below."})
+    events: tuple[NetworkEvent, ...] = field(default=(), metadata={
+        "doc": "Scheduled link and modem changes: `[[network.events]]` below."})
+    topologies: tuple[TopologySpec, ...] = field(default=(), metadata={
+        "doc": "Switching topologies after t = 0 (`edges` is the one in force from 0): `[[network.topologies]]` "
+               "below."})
+    dwell_s: float = field(default=1.0, metadata={
+        "doc": "Every topology in force for longer than this must satisfy Assumption 1 (refused otherwise); "
+               "shorter ones may cut followers off, which the run reports (metrics.json network.isolated and a "
+               "warning). >= 0.", "unit": "s"})
+    hold: str = field(default="zoh", metadata={
+        "doc": "How PNDSC/NDSC use a neighbour's last message: as received (zero-order hold, the paper's law) or "
+               "its pose moved on by its last rate times the message's age. Per-vehicle laws get the raw "
+               "messages."})
 
     @property
     def ideal(self) -> bool:
