@@ -2,7 +2,10 @@
 
 import dataclasses
 import re
+import tomllib
 from pathlib import Path
+
+import numpy as np
 
 import pytest
 
@@ -26,6 +29,17 @@ from auv_mujoco.scenario.reference import reference_table, sections
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbances import GaussMarkovParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
+from auv_mujoco.world.network_params import (
+    ChannelParams,
+    LatencyParams,
+    LinkParams,
+    LossParams,
+    NetworkEvent,
+    NetworkSpec,
+    QuantizationParams,
+    SenderParams,
+    TopologySpec,
+)
 from controllers.gains import Gains, InitialState, NeuralConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,6 +133,9 @@ def test_every_key_the_loader_accepts_has_a_meaning_and_no_other_key_is_document
         assert intros.get(name, "").strip(), f"[{table}] has no section"
 
 
+NETWORK_CLASSES = [NetworkSpec, ChannelParams, LatencyParams, LossParams, QuantizationParams, SenderParams, LinkParams,
+                   NetworkEvent, TopologySpec]
+
 DOCUMENTED_CLASSES = [
     Scenario,
     FollowerSpec,
@@ -127,6 +144,7 @@ DOCUMENTED_CLASSES = [
     Offset,
     *TRAJECTORY_KINDS.values(),
     *SECTION_TABLES.values(),
+    *NETWORK_CLASSES,
 ]
 
 
@@ -138,6 +156,103 @@ def test_every_scenario_field_carries_its_meaning_beside_it(cls):
             continue
         assert isinstance(f.metadata.get("doc"), str) and f.metadata["doc"].strip(), f"{cls.__name__}.{f.name}"
         assert isinstance(f.metadata.get("unit", ""), str), f"{cls.__name__}.{f.name}"
+
+
+PAGE_SECTIONS = [
+    ("Top level", Scenario, ("followers", "leaders", "current", "controller", "network", "simulation", "logging",
+                             "metrics", "checks", "agent")),
+    ("`[simulation]`", SimulationSpec, ()),
+    ("`[vehicle]`", VehicleParams, ()),
+    ("`[[vehicle.thrusters]]`", ThrusterParams, ()),
+    ("`[disturbance]`", GaussMarkovParams, ()),
+    ("`[current]`", CurrentParams, ()),
+    ("`[[followers]]`", FollowerSpec, ()),
+    *((f'Path kind `"{kind}"`', cls, ()) for kind, cls in TRAJECTORY_KINDS.items()),
+    ("`[[leaders]]`", Offset, ()),
+    ("`[network]`", NetworkSpec, ()),
+    ("`[network.latency]` (also in `[[network.links]]`)", LatencyParams, ()),
+    ("`[network.loss]` (also in `[[network.links]]`)", LossParams, ()),
+    ("`[network.quantization]`", QuantizationParams, ()),
+    ("`[network.senders.<name>]`", SenderParams, ()),
+    ("`[[network.links]]`", LinkParams, ()),
+    ("`[[network.events]]`", NetworkEvent, ()),
+    ("`[[network.topologies]]`", TopologySpec, ()),
+    ("`[controller]`", ControllerSpec, ("gains", "neural", "initial")),
+    ("`[controller.gains]`", Gains, ()),
+    ("`[controller.neural]`", NeuralConfig, ()),
+    ("`[controller.initial]`", InitialState, ()),
+    ("`[agent]`", AgentSpec, ("reward",)),
+    ("`[agent.reward]`", RewardSpec, ()),
+    ("`[logging]`", LoggingSpec, ()),
+    ("`[metrics]`", MetricsSpec, ()),
+]
+"""Each table of the reference page (its heading) and the dataclass whose fields are its keys, but the fields
+that are tables of their own (their sections are checked on their own)."""
+
+
+def _page_defaults() -> dict[str, dict[str, str]]:
+    """heading -> key -> the default cell, read off docs/scenario-reference.md."""
+    out: dict[str, dict[str, str]] = {}
+    heading = None
+    for line in (ROOT / "docs" / "scenario-reference.md").read_text().splitlines():
+        if line.startswith("#### "):
+            heading = line[5:]
+            out[heading] = {}
+        elif line.startswith("| `") and heading is not None:
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            out[heading][cells[0].strip("`")] = cells[2]
+    return out
+
+
+def _file_fields(cls):
+    """(file key, field) of cls's table, read off the dataclass fields' metadata (key, inline)."""
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        if f.metadata.get("inline"):
+            yield from _file_fields(f.default_factory)
+        elif f.metadata.get("key", f.name) is not None:
+            yield f.metadata.get("key", f.name), f
+
+
+def _toml_form(v):
+    if dataclasses.is_dataclass(v):
+        return {}  # a sub-table: every key at its own default (an empty table)
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if isinstance(v, (list, tuple)):
+        return [_toml_form(x) for x in v]
+    return v
+
+
+def test_every_default_on_the_reference_page_is_the_dataclass_default():
+    """The default column states what the dataclass field defaults to: "required" for a field without one,
+    "absent" for None, else a TOML value (read back with tomllib) equal to the default; an empty array may be
+    written as an empty table (a table of named entries, e.g. network.senders)."""
+    page = _page_defaults()
+    others = {"`[[leaders]]`": {"name", "kind"}, "`[network]`": {"edges"}}  # keys that are not the class's fields
+    for heading, cls, tables in PAGE_SECTIONS:
+        rows = page[heading]
+        checked = {key for key, _ in _file_fields(cls) if key not in tables}
+        assert set(rows) == checked | others.get(heading, set()), heading  # every row is checked below
+        for key, f in _file_fields(cls):
+            if key in tables:
+                continue
+            cell = rows[key]
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                assert cell.startswith("required"), (heading, key, cell)
+                continue
+            want = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            if want is None:
+                assert cell == "absent", (heading, key, cell)
+                continue
+            m = re.match(r"`([^`]*)`", cell)
+            assert m, (heading, key, cell)
+            got = tomllib.loads(f"v = {m.group(1)}")["v"]
+            want = _toml_form(want)
+            assert got == want or (want == [] and got == {}), (heading, key, cell, want)
+            assert type(got) is type(want) or (want == [] and got == {}), (heading, key, cell, want)
+    assert page["`[network]`"]["edges"] == "required"  # Scenario.edges, read from [network]
 
 
 def test_units_appear_in_the_reference():
