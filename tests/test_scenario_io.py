@@ -662,3 +662,35 @@ def test_shipped_scenario_loads_and_round_trips(name: str) -> None:
     sc = load_scenario(name)
     assert loads_scenario(dump_scenario(sc)) == sc
     assert all(math.isfinite(v) for v in sc.checks.values())
+
+
+def test_the_tables_derived_from_the_dataclasses_accept_the_file_format_keys():
+    """The key lists the loader derives from the dataclasses (field names, renamed or inlined through their
+    metadata) are the keys of the file format, stated here by hand."""
+    from auv_mujoco.scenario import load
+
+    assert set(load.TOP_KEYS) == {"name", "description", "simulation", "vehicle", "disturbance", "current",
+                                  "followers", "paths", "leaders", "network", "controller", "logging", "metrics",
+                                  "checks", "agent"}
+    assert load.FOLLOWER_KEYS == ("name", "eta0", "nu0", "vehicle", "disturbance", "controller")
+    assert load.SHARED_LEADER_KEYS == ("name", "path", "offset", "offset_end", "morph_start_s", "morph_duration_s",
+                                       "heading")
+    assert load.CONTROLLER_KEYS == ("kind", "params", "nominal_mass_scale", "gains", "neural", "initial")
+    assert load.NETWORK_KEYS == ("edges", "broadcast_period_s", "broadcast_jitter_s", "max_range_m", "latency", "loss",
+                                 "quantization", "senders", "links", "events", "topologies", "dwell_s", "hold")
+    assert load.LINK_KEYS == ("edge", "latency", "loss", "max_range_m")
+    assert load.EVENT_KEYS == ("t_s", "kind", "edge", "vehicle")
+    assert load.TOPOLOGY_KEYS == ("start_s", "edges")
+
+
+def test_an_absent_network_key_takes_the_dataclass_default():
+    """dwell_s and hold absent from [network] are NetworkSpec's defaults; given, they are read as given."""
+    from auv_mujoco.world.network_params import NetworkSpec
+
+    d = tomllib.loads(BASE)
+    sc = parse_scenario(d, source="x.toml")
+    assert sc.network == NetworkSpec()
+    d["network"].update(dwell_s=2.5, hold="dead_reckoning")
+    sc = parse_scenario(d, source="x.toml")
+    assert (sc.network.dwell_s, sc.network.hold) == (2.5, "dead_reckoning")
+    assert dataclasses.replace(sc.network, dwell_s=1.0, hold="zoh") == NetworkSpec()
