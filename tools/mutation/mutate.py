@@ -234,9 +234,20 @@ def load_config(path: Path) -> dict:
     return cfg
 
 
+_SOURCES: dict[str, str] = {}
+
+
+def scratch_source(root: Path, rel: str) -> str:
+    """A target's text as first read: the mutants' offsets and descriptions stay those of the copied tree even
+    when the checkout is edited while a run goes on."""
+    if rel not in _SOURCES:
+        _SOURCES[rel] = (root / rel).read_text()
+    return _SOURCES[rel]
+
+
 def mutants_of(root: Path, target: dict) -> list[Mutant]:
     rel = target["path"]
-    src = (root / rel).read_text()
+    src = scratch_source(root, rel)
     ms = c_mutants(rel, src) if rel.endswith(".c") else python_mutants(rel, src)
     lines = src.splitlines()
     skip_lines = set()
@@ -371,7 +382,7 @@ def main() -> int:
     pool = [(m, t) for t in targets for m in mutants_of(root, t)]
     if args.grep:
         pat = re.compile(args.grep)
-        pool = [(m, t) for m, t in pool if pat.search(m.describe((root / m.path).read_text()))]
+        pool = [(m, t) for m, t in pool if pat.search(m.describe(scratch_source(root, m.path)))]
     print(f"{len(pool)} mutants in {len(targets)} files", file=sys.stderr)
     rng = random.Random(args.seed)
     if args.sample and args.sample < len(pool):
@@ -384,7 +395,7 @@ def main() -> int:
         pool = chosen
     if args.list:
         for m, _ in pool:
-            print(m.describe((root / m.path).read_text()))
+            print(m.describe(scratch_source(root, m.path)))
         return 0
     scratch_parent = Path(tempfile.mkdtemp(prefix="mutation-"))
     scratch = scratch_parent / "tree"
@@ -392,6 +403,8 @@ def main() -> int:
     try:
         shutil.copytree(root, scratch, ignore=shutil.ignore_patterns(
             ".git", ".venv", "__pycache__", "runs", "*.egg-info", "build", ".pytest_cache", *BUILT))
+        for rel, text in _SOURCES.items():  # the targets exactly as their mutants were made
+            (scratch / rel).write_text(text)
         # CI=true: a test that cannot run (no native core, no browser) fails instead of skipping, so a mutant
         # is never counted as survived by tests that did not run
         env = {**os.environ, "PYTHONPATH": str(scratch), "MUJOCO_GL": "disable", "PYTHONDONTWRITEBYTECODE": "1",
@@ -416,7 +429,7 @@ def main() -> int:
                           file=sys.stderr)
                     return 2
         for n, (m, t) in enumerate(pool, start=1):
-            src = (root / m.path).read_text()
+            src = scratch_source(root, m.path)
             timeout = limit.get(t["args"], cfg["timeout_s"])
             status, dt, tail = run_one(m, scratch, list(t["args"]), timeout, env,
                                        native if t.get("native", False) else None)
