@@ -233,6 +233,17 @@ def test_leaders_are_posed_where_they_are_told(mode):
     assert np.all(plant.data.mocap_pos[:, 2] == 0.0)
 
 
+@pytest.mark.parametrize("mode", MODES)
+def test_a_leader_heading_zero_or_pi_has_the_exact_quaternion(mode):
+    """q = (cos(psi/2), 0, 0, sin(psi/2)) at psi = 0 and pi: the identity and the half turn about z, finite."""
+    with native.override(mode):
+        plant = Plant(build_scene(["A"], ["L1", "L2"]), [VehicleParams()])
+    plant.reset([[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], np.array([[1.0, 2.0, 0.0], [3.0, 4.0, np.pi]]))
+    q = plant.data.mocap_quat[plant.scene.leader_mocap]
+    np.testing.assert_allclose(q, [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]], atol=1e-15)
+    np.testing.assert_allclose(plant.leaders_pose()[:, 2], [0.0, np.pi], atol=1e-12)
+
+
 @pytest.mark.parametrize("cls", [PNDSC, NDSC])
 def test_a_law_refuses_to_step_before_reset(cls):
     ctrl = cls(gains=Gains(), neural=NeuralConfig(), M_bar=(200.0, 250.0, 80.0), dt_s=0.001, n_followers=1)
