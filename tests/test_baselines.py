@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.graphs import random_graph
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.loop.laws import RESERVED
 from auv_mujoco.scenario.load import load_scenario
-from auv_mujoco.world.graph import build_graph, random_graph
+from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import evaluate_all
 from controllers.baselines import CaoRenEgerstedt, DSCModel
 from controllers.baselines.model_terms import coriolis_damping

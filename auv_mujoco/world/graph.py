@@ -29,7 +29,7 @@ import numpy as np
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
 
-__all__ = ["Graph", "build_graph", "layered_graph", "random_graph", "ring_graph", "sparse_graph"]
+__all__ = ["Graph", "build_graph", "layered_graph"]
 
 _ARROW = "<-"
 
@@ -469,113 +469,6 @@ def _default_names(n_followers: int, n_leaders: int) -> tuple[tuple[str, ...], t
         tuple(f"F{i + 1}" for i in range(n_followers)),
         tuple(f"L{i + 1}" for i in range(n_leaders)),
     )
-
-
-def random_graph(
-    n_followers: int,
-    n_leaders: int,
-    rng: np.random.Generator,
-    p_edge: float = 0.3,
-    weight_range: tuple[float, float] = (1.0, 1.0),
-) -> Graph:
-    """A random directed graph that always satisfies Assumption 1 (names F1.., L1..).
-
-    Followers are visited in a random order; each first receives from one node drawn uniformly from
-    the leaders and the followers visited before it (a random spanning forest rooted at leaders, so
-    every follower has a path from a leader). Every other possible edge (follower receiver, any
-    other node sender) is then added with probability ``p_edge``, cycles included.
-
-    Args:
-        n_followers: M >= 1.
-        n_leaders: L >= 1.
-        rng: the random source.
-        p_edge: probability of each extra edge, in [0, 1].
-        weight_range: (low, high) of uniform edge weights, 0 < low <= high; (1, 1) gives a_ij = 1.
-
-    Returns:
-        The graph.
-
-    Raises:
-        ConfigError: for counts < 1, p_edge outside [0, 1] or a bad weight range.
-    """
-    followers, leaders = _default_names(n_followers, n_leaders)
-    if not 0.0 <= p_edge <= 1.0:
-        raise ConfigError(f"graph: p_edge must be in [0, 1], got {p_edge}")
-    lo, hi = (float(x) for x in weight_range)
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
-        raise ConfigError(f"graph: weight_range must satisfy 0 < low <= high (finite), got {weight_range}")
-    m, n = n_followers, n_followers + n_leaders
-    linked = np.zeros((m, n), dtype=bool)
-    order = rng.permutation(m)
-    for q, i in enumerate(order):
-        candidates = np.concatenate([np.arange(m, n), order[:q]])
-        linked[i, rng.choice(candidates)] = True
-    extra = rng.random((m, n)) < p_edge
-    extra[np.arange(m), np.arange(m)] = False
-    linked |= extra
-    weights = rng.uniform(lo, hi, size=(m, n)) if hi > lo else np.full((m, n), lo)
-    return Graph(followers, leaders, np.where(linked, weights, 0.0))
-
-
-def sparse_graph(n_followers: int, n_leaders: int, rng: np.random.Generator) -> Graph:
-    """A random sparse graph, each follower with 1 or 2 in-neighbours (for 20-100 followers).
-
-    Followers are visited in a random order. The first ``min(M, L)`` of them each receive from a
-    different leader (so, when M >= L, every leader is heard); each later one receives from a node
-    drawn uniformly from the leaders and the followers visited before it, which guarantees
-    Assumption 1. Then every follower gets, with probability 1/2, a second in-neighbour drawn
-    uniformly from all other nodes; these edges close cycles and mix the leaders' influence.
-    Weights are 1.
-
-    Args:
-        n_followers: M >= 1.
-        n_leaders: L >= 1.
-        rng: the random source.
-
-    Returns:
-        The graph (names F1.., L1..).
-    """
-    followers, leaders = _default_names(n_followers, n_leaders)
-    m, n = n_followers, n_followers + n_leaders
-    adjacency = np.zeros((m, n))
-    order = rng.permutation(m)
-    for q, i in enumerate(order):
-        if q < n_leaders:
-            j = m + q
-        else:
-            j = rng.choice(np.concatenate([np.arange(m, n), order[:q]]))
-        adjacency[i, j] = 1.0
-    for i in range(m):
-        if rng.random() < 0.5:
-            free = np.flatnonzero(adjacency[i] == 0.0)
-            free = free[free != i]
-            if free.size:
-                adjacency[i, rng.choice(free)] = 1.0
-    return Graph(followers, leaders, adjacency)
-
-
-def ring_graph(n_followers: int, n_leaders: int) -> Graph:
-    """A deterministic directed ring: F(i+1) <- F(i), F1 <- FM, and leader l -> F(1 + l*M // L).
-
-    With L <= M every follower has 1 or 2 in-neighbours and the leaders feed evenly spaced points
-    of the ring, so each follower's target mixes all leaders. With M = 1 the single follower hears
-    every leader.
-
-    Args:
-        n_followers: M >= 1.
-        n_leaders: L >= 1.
-
-    Returns:
-        The graph (names F1.., L1..), unit weights.
-    """
-    followers, leaders = _default_names(n_followers, n_leaders)
-    m = n_followers
-    adjacency = np.zeros((m, m + n_leaders))
-    if m > 1:
-        adjacency[np.arange(m), np.roll(np.arange(m), 1)] = 1.0
-    for k in range(n_leaders):
-        adjacency[(k * m) // n_leaders, m + k] = 1.0
-    return Graph(followers, leaders, adjacency)
 
 
 def layered_graph(n_followers: int, n_leaders: int, rng: np.random.Generator, *, max_in_degree: int = 3,
