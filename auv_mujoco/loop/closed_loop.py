@@ -304,16 +304,6 @@ class ClosedLoop:
         return native.LoopBinding(lib, self, max_block=_BLOCK_MAX)
 
     @property
-    def t_ctrl(self) -> float:
-        """Wall time in the controller so far, s (timings()["controller"])."""
-        return self.timings()["controller"]
-
-    @property
-    def t_plant(self) -> float:
-        """Wall time in the plant step so far, s (timings()["plant"])."""
-        return self.timings()["plant"]
-
-    @property
     def native(self) -> str:
         """What runs in C: "loop" (law, record and plant), "forces" (the force callback only) or "none"."""
         if self._fast is not None:

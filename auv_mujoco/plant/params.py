@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -109,10 +109,6 @@ class VehicleParams:
     def rigid_diag(self) -> np.ndarray:
         """diag(M_RB) = [m, m, Iz] (3,)."""
         return np.array([self.rigid_mass_kg, self.rigid_mass_kg, self.rigid_inertia_kgm2])
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
 
 
 @dataclass(frozen=True)
