@@ -11,6 +11,8 @@ otherwise, when ``python -m pytest`` from the checkout would shadow an installed
 """
 
 import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -59,6 +61,95 @@ def native_lib():
             pytest.fail(f"CI=true and the native core cannot be loaded: {reason}", pytrace=False)
         pytest.skip(f"{SKIP_TAG}: {reason}")
     return native.load()
+
+
+class Cli:
+    """The ``auv-mujoco`` command as a subprocess: the console script next to this interpreter when it is installed
+    there, else ``python -m auv_mujoco.apps.cli``.
+
+    ``cli(*args)`` runs it to the end and returns the CompletedProcess (text, stdout and stderr captured, never
+    raising on a non-zero exit); ``cli.popen(*args)`` starts it and returns the Popen (stdout and stderr piped
+    unless given), which is stopped after the test if it is still running; ``cli.argv`` is the command itself.
+    The environment is this process's with ``MUJOCO_GL=disable``, updated with ``env``.
+    """
+
+    def __init__(self) -> None:
+        script = Path(sys.executable).parent / "auv-mujoco"
+        self.argv: list[str] = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
+
+    @staticmethod
+    def env(env: dict[str, str] | None = None) -> dict[str, str]:
+        return {**os.environ, "MUJOCO_GL": "disable", **(env or {})}
+
+    def __call__(self, *args: object, cwd: Path | str | None = None, env: dict[str, str] | None = None,
+                 prefix: tuple[str, ...] | list[str] = (), timeout: float = 600) -> subprocess.CompletedProcess:
+        return subprocess.run([*prefix, *self.argv, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                              env=self.env(env), timeout=timeout, check=False)
+
+    def popen(self, *args: object, cwd: Path | str | None = None, env: dict[str, str] | None = None,
+              **kwargs) -> subprocess.Popen:
+        kwargs = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, **kwargs}
+        proc = subprocess.Popen([*self.argv, *map(str, args)], cwd=cwd, env=self.env(env), **kwargs)
+        _STARTED.append(proc)
+        return proc
+
+
+_STARTED: list[subprocess.Popen] = []
+"""Every process ``cli.popen`` started during the current test."""
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (children first found through /proc's parent ids; empty where there is no
+    /proc)."""
+    parents: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        parents.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        kids = parents.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Ctrl-C, then (after 10 s) SIGKILL for ``proc`` and whatever it started (a server in its own session)."""
+    below = _descendants(proc.pid)
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=10)
+    for pid in below:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+@pytest.fixture(autouse=True)
+def _stop_started_processes():
+    """After each test, stop every ``cli.popen`` process still running (a test that failed half-way) and close
+    its pipes."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            _stop(proc)
+        for pipe in (proc.stdin, proc.stdout, proc.stderr):
+            if pipe is not None:
+                pipe.close()
+
+
+@pytest.fixture(scope="session")
+def cli() -> Cli:
+    """The ``auv-mujoco`` command (see :class:`Cli`)."""
+    return Cli()
 
 
 def pytest_report_header(config):

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +13,6 @@ from auv_mujoco.apps import bench
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.world.graph import build_graph
-
-
-def _bench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "auv_mujoco.apps.cli", "bench", *args], capture_output=True,
-                          text=True, timeout=600, check=False, env={**os.environ, "MUJOCO_GL": "disable", **(env or {})})
 
 
 def _check_row(r: dict, *, steps: int) -> None:
@@ -42,9 +34,9 @@ def _check_row(r: dict, *, steps: int) -> None:
     assert r["peak_rss_mb"] > 10 and r["recorded_mb"] > 0 and r["bare_mj_step_us"] > 0
 
 
-def test_bench_output_is_complete_and_adds_up(tmp_path):
+def test_bench_output_is_complete_and_adds_up(tmp_path, cli):
     out = tmp_path / "b.json"
-    proc = _bench("--duration", "0.5", "--json", str(out))
+    proc = cli("bench", "--duration", "0.5", "--json", str(out))
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
     parts = [k for k in bench.PARTS if k not in ("observers", "law")]  # with a sink (--rerun), per-vehicle laws
@@ -83,8 +75,8 @@ def test_bench_paths_fleet_and_rerun_sink():
     assert "fleet scaling" in text and "implementations of the loop" in text and "Rerun sink" in text
 
 
-def test_bench_works_with_native_code_off():
-    proc = _bench("--duration", "0.1", "--no-startup", env={"AUV_MUJOCO_NATIVE": "0"})
+def test_bench_works_with_native_code_off(cli):
+    proc = cli("bench", "--duration", "0.1", "--no-startup", env={"AUV_MUJOCO_NATIVE": "0"})
     assert proc.returncode == 0, proc.stderr
     assert "native code: off" in proc.stdout and "[native: none]" in proc.stdout
 
@@ -94,15 +86,15 @@ def test_bench_works_with_native_code_off():
     (("--followers", "0", "--duration", "0.1"), "--followers"),
     (("no-such-scenario",), "no-such-scenario"),
 ])
-def test_bad_bench_input_is_one_line_and_exit_2(args, message):
-    proc = _bench(*args, "--no-startup")
+def test_bad_bench_input_is_one_line_and_exit_2(args, message, cli):
+    proc = cli("bench", *args, "--no-startup")
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_bench_help():
-    proc = _bench("--help")
+def test_bench_help(cli):
+    proc = cli("bench", "--help")
     assert proc.returncode == 0 and "--followers" in proc.stdout and "AUV_MUJOCO_NATIVE" in proc.stdout
 
 

@@ -1,12 +1,9 @@
 """The `auv-mujoco` command line through its real entry point: every subcommand and every exit code."""
 
 import json
-import os
 import re
 import shutil
 import signal
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -17,17 +14,6 @@ from auv_mujoco.apps.cli import main
 from auv_mujoco.resources import scenarios_dir
 
 PAPER = (scenarios_dir() / "paper.toml").read_text()
-
-
-def _exe() -> list[str]:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-
-
-def cli(*args, cwd=None, timeout=300):
-    env = {**os.environ, "MUJOCO_GL": "disable"}
-    return subprocess.run([*_exe(), *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env,
-                          timeout=timeout)
 
 
 def variant(tmp_path: Path, name: str, *replacements: tuple[str, str]) -> Path:
@@ -48,21 +34,21 @@ def no_traceback(proc):
 # ------------------------------------------------------------------------------------------------- help
 @pytest.mark.parametrize("sub", [None, "run", "check", "compare", "example1", "replay", "scenarios", "bench",
                                  "sweep"])
-def test_help_at_every_level(sub):
+def test_help_at_every_level(sub, cli):
     proc = cli(*([sub] if sub else []), "--help")
     assert proc.returncode == 0, proc.stderr
     assert "usage: auv-mujoco" in proc.stdout
     assert len(proc.stdout.splitlines()) >= 5
 
 
-def test_no_command_prints_help_and_exits_2():
+def test_no_command_prints_help_and_exits_2(cli):
     proc = cli()
     assert proc.returncode == 2 and "usage: auv-mujoco" in proc.stdout
 
 
 # ------------------------------------------------------------------------------------------------- run
 @pytest.fixture(scope="module")
-def short_runs(tmp_path_factory):
+def short_runs(tmp_path_factory, cli):
     d = tmp_path_factory.mktemp("runs")
     out = {}
     for label, seed in (("a", 3), ("b", 3), ("c", 4)):
@@ -98,7 +84,7 @@ def test_run_writes_the_documented_run_directory(short_runs):
     assert "peak ||tau||" in proc.stdout  # the summary table
 
 
-def test_resolved_scenario_reproduces_the_run(short_runs, tmp_path):
+def test_resolved_scenario_reproduces_the_run(short_runs, tmp_path, cli):
     run_dir, _ = short_runs["a"]
     proc = cli("run", run_dir / "scenario.toml", "--no-rrd", "--out", tmp_path / "again", "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -120,7 +106,7 @@ def test_same_seed_gives_identical_arrays_and_another_seed_changes_only_the_dist
     assert not np.array_equal(a["eta"][-1], c["eta"][-1])
 
 
-def test_run_without_scenario_runs_paper(tmp_path):
+def test_run_without_scenario_runs_paper(tmp_path, cli):
     proc = cli("run", "--duration", "0.05", "--no-rrd", "--out", tmp_path / "r", "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert 'name = "paper"' in (tmp_path / "r" / "scenario.toml").read_text()
@@ -128,7 +114,7 @@ def test_run_without_scenario_runs_paper(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------- check
-def test_check_fails_with_exit_1_on_a_bound_that_is_too_tight(tmp_path):
+def test_check_fails_with_exit_1_on_a_bound_that_is_too_tight(tmp_path, cli):
     sc = variant(tmp_path, "tight", ("max_z1_norm = 0.02", "max_z1_norm = 1e-9"),
                  ("settle_time_s = 10.0", "settle_time_s = 100.0"))
     junit = tmp_path / "report.xml"
@@ -143,7 +129,7 @@ def test_check_fails_with_exit_1_on_a_bound_that_is_too_tight(tmp_path):
     assert "max_z1_norm" in failed
 
 
-def test_check_passes_with_exit_0_when_every_bound_holds(tmp_path):
+def test_check_passes_with_exit_0_when_every_bound_holds(tmp_path, cli):
     sc = variant(tmp_path, "loose", ("settle_time_s = 10.0", "settle_time_s = 2.0"),
                  ("transient_s = 10.0", "transient_s = 2.0"), ("max_z1_norm = 0.02", "max_z1_norm = 0.05"))
     proc = cli("check", sc, "--duration", "3", "--no-rrd", "--out", tmp_path / "c")
@@ -151,7 +137,7 @@ def test_check_passes_with_exit_0_when_every_bound_holds(tmp_path):
     assert "4 passed, 0 failed" in proc.stdout
 
 
-def test_check_without_bounds_is_bad_input(tmp_path):
+def test_check_without_bounds_is_bad_input(tmp_path, cli):
     text = PAPER[: PAPER.index("[checks]")]
     path = tmp_path / "nochecks.toml"
     path.write_text(text)
@@ -203,7 +189,7 @@ def test_malformed_scenario_is_one_line_exit_2_naming_the_key(label, edit, key, 
     assert not (tmp_path / "o").exists()  # validated before any simulation
 
 
-def test_bad_input_through_the_real_entry_point(tmp_path):
+def test_bad_input_through_the_real_entry_point(tmp_path, cli):
     path = variant(tmp_path, "bad", ("k1 = [5.0, 5.0, 5.0]", "k1 = [5.0, 0.0, 5.0]"))
     proc = cli("run", path, "--duration", "0.1")
     assert proc.returncode == 2
@@ -218,7 +204,7 @@ def test_bad_input_through_the_real_entry_point(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------- divergence
-def test_diverging_run_exits_3_and_keeps_what_it_recorded(tmp_path):
+def test_diverging_run_exits_3_and_keeps_what_it_recorded(tmp_path, cli):
     # NDSC's Euler weight update is unstable at a 10 ms control period with Gamma = 1e4 (see controllers/ndsc.py)
     path = variant(tmp_path, "unstable", ("timestep_s = 0.001", "timestep_s = 0.01"),
                    ("control_period_s = 0.001", "control_period_s = 0.01"), ('kind = "pndsc"', 'kind = "ndsc"'))
@@ -235,15 +221,12 @@ def test_diverging_run_exits_3_and_keeps_what_it_recorded(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------- Ctrl-C
-def test_sigint_leaves_a_readable_run_directory(tmp_path):
+def test_sigint_leaves_a_readable_run_directory(tmp_path, cli):
     out = tmp_path / "i"
-    env = {**os.environ, "MUJOCO_GL": "disable"}
     # long enough (3600 s simulated, about a minute of wall time, kept at 10 Hz) that the run cannot end before
     # the signal, which is sent once the first progress line shows the loop is stepping (not after a fixed
     # sleep: on a loaded host start-up alone can take seconds)
-    proc = subprocess.Popen([*_exe(), "run", "paper", "--duration", "3600", "--every", "100", "--no-rrd",
-                             "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = cli.popen("run", "paper", "--duration", "3600", "--every", "100", "--no-rrd", "--out", out)
     head = []
     for line in proc.stderr:
         head.append(line)
@@ -262,7 +245,7 @@ def test_sigint_leaves_a_readable_run_directory(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------- others
-def test_example1_writes_its_outputs(tmp_path):
+def test_example1_writes_its_outputs(tmp_path, cli):
     proc = cli("example1", "--duration", "5", "--out", tmp_path / "e")
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((tmp_path / "e" / "metrics.json").read_text())
@@ -271,7 +254,7 @@ def test_example1_writes_its_outputs(tmp_path):
     assert "pndsc" in proc.stdout and "ndsc" in proc.stdout
 
 
-def test_scenarios_lists_every_shipped_scenario():
+def test_scenarios_lists_every_shipped_scenario(cli):
     proc = cli("scenarios")
     assert proc.returncode == 0
     for path in scenarios_dir().glob("*.toml"):
@@ -280,13 +263,13 @@ def test_scenarios_lists_every_shipped_scenario():
     assert ref.returncode == 0 and "controller.gains" in ref.stdout
 
 
-def test_replay_of_a_missing_file_is_bad_input(tmp_path):
+def test_replay_of_a_missing_file_is_bad_input(tmp_path, cli):
     proc = cli("replay", tmp_path / "nope.rrd")
     assert proc.returncode == 2 and "nope.rrd" in proc.stderr
     no_traceback(proc)
 
 
-def test_out_directory_that_is_a_file_is_reported(tmp_path):
+def test_out_directory_that_is_a_file_is_reported(tmp_path, cli):
     f = tmp_path / "file"
     f.write_text("x")
     proc = cli("run", "paper", "--duration", "0.01", "--no-rrd", "--out", f)

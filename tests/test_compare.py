@@ -12,8 +12,6 @@ import dataclasses
 import json
 import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib.figure
@@ -359,11 +357,8 @@ def test_ratio_and_documents():
         comparison_document([("a", "a")], {}, "z")
 
 
-def test_help_explains_the_options_with_an_example():
-    exe = Path(sys.executable).parent / "auv-mujoco"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-    proc = subprocess.run([*cmd, "compare", "--help"], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, "MUJOCO_GL": "disable"}, check=False)
+def test_help_explains_the_options_with_an_example(cli):
+    proc = cli("compare", "--help", timeout=60)
     assert proc.returncode == 0
     for words in ("--controllers LAW", "--reference LAW", "my_pkg.laws:MyLaw", "comparison.json",
                   "auv-mujoco compare paper --controllers"):

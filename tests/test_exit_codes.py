@@ -10,9 +10,6 @@ console script is exercised for every code of `check` and `compare` once at the 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -168,22 +165,15 @@ def test_exit_130_for_a_ctrl_c_outside_the_loop(cmd, tmp_path, monkeypatch):
     assert call(cmd, loose(tmp_path), tmp_path) == 130
 
 
-def _exe() -> list[str]:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-
-
 @pytest.mark.parametrize("cmd", ["check", "compare"])
-def test_console_script_returns_the_same_codes(cmd, tmp_path):
+def test_console_script_returns_the_same_codes(cmd, tmp_path, cli):
     """The installed entry point: 0, 1 (check) or 0 (compare), 2 and 3 as process exit statuses."""
-    env = {**os.environ, "MUJOCO_GL": "disable"}
     cases = [(loose(tmp_path), "1", 0), (tight(tmp_path), "0.3", 1 if cmd == "check" else 0),
              (variant(tmp_path, "bad", ("Gamma = 10000.0", "Gamma = nan")), "0.3", 2),
              (unstable(tmp_path), "20", 3)]
     extra = ["--no-figures"] if cmd == "compare" else []
     for i, (path, duration, code) in enumerate(cases):
-        proc = subprocess.run([*_exe(), cmd, str(path), "--duration", duration, "--no-rrd", "--quiet", "--out",
-                               str(tmp_path / f"o{i}"), *extra], capture_output=True, text=True, env=env,
-                              timeout=300, check=False)
+        proc = cli(cmd, path, "--duration", duration, "--no-rrd", "--quiet", "--out", tmp_path / f"o{i}", *extra,
+                   timeout=300)
         assert proc.returncode == code, (path.name, proc.stdout, proc.stderr)
         assert "Traceback" not in proc.stderr

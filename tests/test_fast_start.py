@@ -79,9 +79,8 @@ def test_the_top_level_help_is_the_same_without_the_registered_modules():
     assert run["run"].format_help() == build_parser(None)._subparsers._group_actions[0].choices["run"].format_help()
 
 
-def test_a_core_command_still_lists_every_command_when_mistyped(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "auv_mujoco.apps.cli", "rnu"], capture_output=True, text=True,
-                          timeout=120, check=False, env=ENV, cwd=tmp_path)
+def test_a_core_command_still_lists_every_command_when_mistyped(tmp_path, cli):
+    proc = cli("rnu", cwd=tmp_path, env=ENV, timeout=120)
     assert proc.returncode == 2
     assert "'bench'" in proc.stderr and "'sweep'" in proc.stderr and "'run'" in proc.stderr
 

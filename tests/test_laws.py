@@ -10,8 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -28,16 +26,6 @@ from controllers.registry import make_params, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "custom_law" / "paper_pd.toml"
-
-
-def _exe() -> list[str]:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-
-
-def cli(*args: object, cwd: Path | None = None, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    e = {**os.environ, "MUJOCO_GL": "disable", **(env or {})}
-    return subprocess.run([*_exe(), *map(str, args)], capture_output=True, text=True, cwd=cwd, env=e, timeout=600)
 
 
 def _short(sc, duration_s: float):
@@ -140,7 +128,7 @@ def test_params_are_validated_with_the_key_named() -> None:
         make_params(cls, {"gain": 1.0})
 
 
-def test_bad_law_input_is_exit_2_with_one_line(tmp_path: Path) -> None:
+def test_bad_law_input_is_exit_2_with_one_line(tmp_path: Path, cli) -> None:
     text = EXAMPLE.read_text().replace('kind = "pd_containment.py:PDContainment"',
                                        f'kind = "{EXAMPLE.parent / "pd_containment.py"}:PDContainment"')
     bad = tmp_path / "bad.toml"
@@ -152,7 +140,7 @@ def test_bad_law_input_is_exit_2_with_one_line(tmp_path: Path) -> None:
     assert r.returncode == 2 and "cannot import 'no_such_module'" in r.stderr
 
 
-def test_a_law_that_raises_is_reported_with_its_traceback_and_the_record_kept(tmp_path: Path) -> None:
+def test_a_law_that_raises_is_reported_with_its_traceback_and_the_record_kept(tmp_path: Path, cli) -> None:
     (tmp_path / "flaky.py").write_text(textwrap.dedent("""
         import numpy as np
         from controllers.interface import Law
@@ -201,7 +189,7 @@ edges = ["F1 <- L1", "F1 <- F2", "F2 <- L2", "F2 <- F1"]
 """
 
 
-def test_mixed_fleet_records_each_laws_signals_and_round_trips(tmp_path: Path) -> None:
+def test_mixed_fleet_records_each_laws_signals_and_round_trips(tmp_path: Path, cli) -> None:
     law = f"{EXAMPLE.parent / 'pd_containment.py'}:PDContainment"
     path = tmp_path / "mixed.toml"
     path.write_text(MIXED.format(law=law))
@@ -232,7 +220,7 @@ def test_a_follower_override_keeps_the_fleets_params_only_for_the_same_kind() ->
         loads_scenario(other.replace('{ kind = "pndsc" }', '{ kind = "pndsc", params = { x = 1 } }'))
 
 
-def test_the_example_law_through_run_check_sweep_and_the_recording(tmp_path: Path) -> None:
+def test_the_example_law_through_run_check_sweep_and_the_recording(tmp_path: Path, cli) -> None:
     """The worked example end to end (12 s: the settle time and the steady window after transient_s = 10 s)."""
     out = tmp_path / "run"
     r = cli("run", EXAMPLE, "--duration", "12", "--out", out)
@@ -278,7 +266,7 @@ def test_law_objects_see_only_their_context() -> None:
     assert isinstance(loop.fanout.own[0], Measurement) and all(isinstance(m, Message) for m in loop.fanout.inbox[0])
 
 
-def test_compare_runs_a_user_law_beside_the_built_ins(tmp_path: Path) -> None:
+def test_compare_runs_a_user_law_beside_the_built_ins(tmp_path: Path, cli) -> None:
     law = f"{EXAMPLE.parent / 'pd_containment.py'}:PDContainment"
     out = tmp_path / "cmp"
     r = cli("compare", "paper", "--controllers", "ndsc", "pndsc", law, "--reference", "pndsc", "--duration", "2",

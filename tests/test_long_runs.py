@@ -9,11 +9,6 @@ alone now runs.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -22,11 +17,6 @@ from auv_mujoco.loop.closed_loop import TABLE_CHUNK, ClosedLoop, LeadersTable
 from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.world import leaders as leaders_mod
 from auv_mujoco.world.leaders import evaluate_all
-
-
-def _exe() -> list[str]:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
 
 
 def test_chunk_sizes_keep_the_one_pass_evaluation_and_the_native_blocks():
@@ -120,7 +110,7 @@ def test_the_table_estimate_no_longer_grows_with_the_duration(monkeypatch):
     assert "control_period_s" not in str(err.value)
 
 
-def test_a_long_run_that_fits_only_thinned_runs(tmp_path):
+def test_a_long_run_that_fits_only_thinned_runs(tmp_path, cli):
     """Through the CLI: a limit the old whole-run table would exceed, which the thinned record fits, now runs."""
     sc = load_scenario("paper")
     duration, every = 40.0, 100  # 40000 steps: the old table held 40000 rows, the window holds 8192
@@ -130,16 +120,14 @@ def test_a_long_run_that_fits_only_thinned_runs(tmp_path):
     full = budget.estimate_run(sc.with_overrides(duration_s=duration)).total
     limit = (thin.total + old_total) / 2
     assert thin.total < limit < old_total < full  # refused before by the table alone; all samples do not fit
-    env = {**os.environ, "MUJOCO_GL": "disable", "AUV_MUJOCO_MEMORY_LIMIT": str(int(limit))}
-    run = [*_exe(), "run", "paper", "--duration", str(duration), "--no-rrd", "--quiet"]
-    ok = subprocess.run([*run, "--every", str(every), "--out", str(tmp_path / "thin")], capture_output=True,
-                        text=True, env=env, timeout=300, check=False)
+    env = {"AUV_MUJOCO_MEMORY_LIMIT": str(int(limit))}
+    run = ["run", "paper", "--duration", duration, "--no-rrd", "--quiet"]
+    ok = cli(*run, "--every", every, "--out", tmp_path / "thin", env=env, timeout=300)
     assert ok.returncode == 0, ok.stderr
     with np.load(tmp_path / "thin" / "trajectory.npz") as z:
         assert z["t_s"].shape == (n // every,)
         assert z["t_s"][-1] == (n - every) * sc.simulation.control_period_s
-    refused = subprocess.run([*run, "--out", str(tmp_path / "full")], capture_output=True, text=True, env=env,
-                             timeout=300, check=False)
+    refused = cli(*run, "--out", tmp_path / "full", env=env, timeout=300)
     assert refused.returncode == 2
     lines = [ln for ln in refused.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "--every" in lines[0] and "simulation.duration_s" in lines[0], refused.stderr
@@ -147,12 +135,9 @@ def test_a_long_run_that_fits_only_thinned_runs(tmp_path):
     assert not (tmp_path / "full").exists()
 
 
-def test_more_steps_than_float64_counts_is_refused_with_the_key(tmp_path):
+def test_more_steps_than_float64_counts_is_refused_with_the_key(tmp_path, cli):
     """The memory no longer bounds a thinned run's length; 1e16 steps (> 2^53) are refused up front (exit 2)."""
-    env = {**os.environ, "MUJOCO_GL": "disable"}
-    proc = subprocess.run([*_exe(), "run", "paper", "--duration", "1e13", "--every", str(10**15), "--no-rrd",
-                           "--out", str(tmp_path / "m")], capture_output=True, text=True, env=env, timeout=60,
-                          check=False)
+    proc = cli("run", "paper", "--duration", "1e13", "--every", 10**15, "--no-rrd", "--out", tmp_path / "m", timeout=60)
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "simulation.duration_s" in lines[0] and "2^53" in lines[0], proc.stderr

@@ -6,10 +6,6 @@ in scenarios/paper.toml ([checks] settle_time_s = 10 s) and the settle criterion
 """
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,12 +34,9 @@ MEASURED = {
 
 
 @pytest.fixture(scope="module")
-def compare_dir(tmp_path_factory):
+def compare_dir(tmp_path_factory, cli):
     out = tmp_path_factory.mktemp("compare") / "paper"
-    script = Path(sys.executable).parent / "auv-mujoco"
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-    proc = subprocess.run([*exe, "compare", "paper", "--no-rrd", "--out", str(out)], capture_output=True,
-                          text=True, env={**os.environ, "MUJOCO_GL": "disable"}, timeout=1800)
+    proc = cli("compare", "paper", "--no-rrd", "--out", out, timeout=1800)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return out
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +9,7 @@ import numpy as np
 from auv_mujoco.sinks.rrd_read import summarize_rrd
 
 
-def cli(*args: object) -> subprocess.CompletedProcess:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-    return subprocess.run([*exe, *map(str, args)], capture_output=True, text=True, timeout=600,
-                          env={**os.environ, "MUJOCO_GL": "disable"})
-
-
-def test_thruster_runs_record_and_draw_their_forces(tmp_path: Path) -> None:
+def test_thruster_runs_record_and_draw_their_forces(tmp_path: Path, cli) -> None:
     r = cli("run", "paper_thrusters", "--duration", "0.5", "--out", tmp_path / "t")
     assert r.returncode == 0, r.stderr
     a = np.load(tmp_path / "t" / "trajectory.npz")
@@ -32,7 +22,7 @@ def test_thruster_runs_record_and_draw_their_forces(tmp_path: Path) -> None:
     assert "/thrusters/saturated/F1/port" in summary
 
 
-def test_without_thrusters_no_forces_unless_asked(tmp_path: Path) -> None:
+def test_without_thrusters_no_forces_unless_asked(tmp_path: Path, cli) -> None:
     r = cli("run", "paper", "--duration", "0.3", "--out", tmp_path / "p")
     assert r.returncode == 0, r.stderr
     assert not any(k.startswith("force_") for k in np.load(tmp_path / "p" / "trajectory.npz").files)

@@ -26,21 +26,6 @@ PAPER = (scenarios_dir() / "paper.toml").read_text()
 ENV = {**os.environ, "MUJOCO_GL": "disable"}
 
 
-def _exe() -> list[str]:
-    script = Path(sys.executable).parent / "auv-mujoco"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
-
-
-def cli(*args, cwd=None, prefix=(), env=None, timeout=300):
-    return subprocess.run([*prefix, *_exe(), *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          env=env or ENV, timeout=timeout, check=False)
-
-
-def popen(*args, cwd=None):
-    return subprocess.Popen([*_exe(), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=cwd, env=ENV)
-
-
 def variant(tmp_path: Path, name: str, *replacements: tuple[str, str], append: str = "") -> Path:
     text = PAPER
     for old, new in replacements:
@@ -84,10 +69,10 @@ def complete_run(out: Path) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ lock
-def test_a_second_run_into_the_same_out_is_refused_while_the_first_goes_on(tmp_path):
+def test_a_second_run_into_the_same_out_is_refused_while_the_first_goes_on(tmp_path, cli):
     out = tmp_path / "same"
     # 150 s kept at 10 Hz: a few seconds of stepping, long enough for the second process to start
-    first = popen("run", "paper", "--duration", "150", "--every", "100", "--out", out)
+    first = cli.popen("run", "paper", "--duration", "150", "--every", "100", "--out", out)
     head = []
     for line in first.stderr:
         head.append(line)
@@ -107,7 +92,7 @@ def test_a_second_run_into_the_same_out_is_refused_while_the_first_goes_on(tmp_p
 
 
 # ---------------------------------------------------------------------------------- existing run policy
-def test_an_earlier_run_is_refused_without_overwrite_and_replaced_whole_with_it(tmp_path):
+def test_an_earlier_run_is_refused_without_overwrite_and_replaced_whole_with_it(tmp_path, cli):
     out = tmp_path / "o"
     assert cli("run", "paper", "--duration", "0.5", "--out", out, "--quiet").returncode == 0
     assert (out / "recording.rrd").exists()
@@ -123,7 +108,7 @@ def test_an_earlier_run_is_refused_without_overwrite_and_replaced_whole_with_it(
     assert sorted(p.name for p in tmp_path.iterdir()) == [".o.lock", "o"]
 
 
-def test_a_folder_of_other_files_is_never_replaced(tmp_path):
+def test_a_folder_of_other_files_is_never_replaced(tmp_path, cli):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
@@ -134,10 +119,10 @@ def test_a_folder_of_other_files_is_never_replaced(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------- kill -9
-def test_kill_9_during_the_final_write_leaves_the_earlier_run_whole(tmp_path):
+def test_kill_9_during_the_final_write_leaves_the_earlier_run_whole(tmp_path, cli):
     out = tmp_path / "k"
     assert cli("run", "paper", "--duration", "0.5", "--no-rrd", "--out", out, "--quiet").returncode == 0
-    proc = popen("run", "paper", "--duration", "3", "--seed", "2", "--out", out, "--overwrite", "--quiet")
+    proc = cli.popen("run", "paper", "--duration", "3", "--seed", "2", "--out", out, "--overwrite", "--quiet")
     # the recording file appears in the staging folder once the loop is over: the final write has begun
     wait_for(lambda: any((s / "recording.rrd").exists() for s in staging(out)) or proc.poll() is not None,
              what="the final write")
@@ -150,9 +135,9 @@ def test_kill_9_during_the_final_write_leaves_the_earlier_run_whole(tmp_path):
     assert "incomplete" in (left / "INCOMPLETE").read_text()
 
 
-def test_kill_9_mid_run_of_a_new_folder_leaves_only_a_marked_folder(tmp_path):
+def test_kill_9_mid_run_of_a_new_folder_leaves_only_a_marked_folder(tmp_path, cli):
     out = tmp_path / "new"
-    proc = popen("run", "paper", "--duration", "600", "--every", "100", "--no-rrd", "--out", out)
+    proc = cli.popen("run", "paper", "--duration", "600", "--every", "100", "--no-rrd", "--out", out)
     for line in proc.stderr:
         if " s sim " in line:  # the loop is stepping
             break
@@ -165,9 +150,9 @@ def test_kill_9_mid_run_of_a_new_folder_leaves_only_a_marked_folder(tmp_path):
 
 # -------------------------------------------------------------------------------------------- signals
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
-def test_a_signal_mid_run_leaves_an_interrupted_run_directory(tmp_path, sig, code):
+def test_a_signal_mid_run_leaves_an_interrupted_run_directory(tmp_path, sig, code, cli):
     out = tmp_path / "s"
-    proc = popen("run", "paper", "--duration", "600", "--every", "100", "--out", out)
+    proc = cli.popen("run", "paper", "--duration", "600", "--every", "100", "--out", out)
     head = []
     for line in proc.stderr:
         head.append(line)
@@ -185,9 +170,9 @@ def test_a_signal_mid_run_leaves_an_interrupted_run_directory(tmp_path, sig, cod
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_during_the_final_write_keeps_the_finished_run(tmp_path, sig, code):
+def test_a_signal_during_the_final_write_keeps_the_finished_run(tmp_path, sig, code, cli):
     out = tmp_path / "w"
-    proc = popen("run", "paper", "--duration", "3", "--out", out, "--quiet")
+    proc = cli.popen("run", "paper", "--duration", "3", "--out", out, "--quiet")
     wait_for(lambda: any((s / "recording.rrd").exists() for s in staging(out)) or proc.poll() is not None,
              what="the final write")
     assert proc.poll() is None, "the run ended before the signal could be sent"
@@ -244,7 +229,7 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_at_once(tmp_path, args, key)
     assert not (tmp_path / "m").exists() and not staging(tmp_path / "m")
 
 
-def test_a_microsecond_timestep_is_refused_with_the_key(tmp_path):
+def test_a_microsecond_timestep_is_refused_with_the_key(tmp_path, cli):
     sc = variant(tmp_path, "us", ("timestep_s = 0.001", "timestep_s = 1e-6"),
                  ("control_period_s = 0.001", "control_period_s = 1e-6"))
     proc = cli("run", sc, "--no-rrd", "--out", tmp_path / "m")
@@ -283,7 +268,7 @@ def test_the_estimate_bounds_the_measured_memory(tmp_path):
     assert grown <= 1.2 * predicted and predicted <= 3 * max(grown, 1.0), (grown, predicted)
 
 
-def test_a_sweep_of_a_million_seeds_is_refused_before_any_run_is_built(tmp_path):
+def test_a_sweep_of_a_million_seeds_is_refused_before_any_run_is_built(tmp_path, cli):
     sw = tmp_path / "big.toml"
     sw.write_text('[sweep]\nbase = "paper"\n[set]\n"simulation.duration_s" = 0.1\n'
                   '[[axis]]\nkey = "simulation.seed"\nrange = { start = 1, stop = 1000001 }\n')
@@ -320,7 +305,7 @@ def test_an_environment_episode_that_cannot_fit_is_refused():
     ("deep", ("", ""), "\n[extra]\nx = " + "[" * 3000 + "]" * 3000 + "\n", "nested too deep", True),
     ("deeptab", ("", ""), "\n[" + ".".join(["a"] * 100) + "]\n", "nested deeper than", False),
 ])
-def test_absurd_numbers_and_nesting_are_bad_input_naming_the_key(tmp_path, capsys, name, repl, append, key, sub):
+def test_absurd_numbers_and_nesting_are_bad_input_naming_the_key(tmp_path, capsys, name, repl, append, key, sub, cli):
     sc = variant(tmp_path, name, repl, append=append)
     args = ("run", sc, "--no-rrd", "--out", tmp_path / "o")
     if sub:
@@ -336,9 +321,9 @@ def test_absurd_numbers_and_nesting_are_bad_input_naming_the_key(tmp_path, capsy
     assert not (tmp_path / "o").exists()
 
 
-def test_a_divergence_prints_one_line_and_keeps_the_details(tmp_path):
+def test_a_divergence_prints_one_line_and_keeps_the_details(tmp_path, cli):
     sc = variant(tmp_path, "div", ("Gamma = 10000.0", "Gamma = 1e150"))
-    env = {**ENV, "AUV_MUJOCO_NATIVE": "0"}  # the numpy reference: the path that warned most
+    env = {"AUV_MUJOCO_NATIVE": "0"}  # the numpy reference: the path that warned most
     proc = cli("run", sc, "--duration", "0.5", "--no-rrd", "--out", tmp_path / "o", "--quiet", env=env)
     assert proc.returncode == 3
     one_error_line(proc, "diverged")
@@ -373,7 +358,7 @@ def _refused_at_once(proc, t0, *needles):
     assert time.monotonic() - t0 < 10  # the 30 s run is not simulated first (it takes ~20 s)
 
 
-def test_out_that_is_a_file_or_under_a_file_is_refused_at_once(tmp_path):
+def test_out_that_is_a_file_or_under_a_file_is_refused_at_once(tmp_path, cli):
     f = tmp_path / "file"
     f.write_text("x")
     for out in (f, f / "sub"):
@@ -383,7 +368,7 @@ def test_out_that_is_a_file_or_under_a_file_is_refused_at_once(tmp_path):
     assert f.read_text() == "x"
 
 
-def test_read_only_out_rrd_and_junit_are_refused_at_once(tmp_path, read_only):
+def test_read_only_out_rrd_and_junit_are_refused_at_once(tmp_path, read_only, cli):
     pre = _unprivileged()
     probe = subprocess.run([*pre, sys.executable, "-c", f"open({str(read_only / 'x')!r}, 'w')"],
                            capture_output=True, check=False)
@@ -402,7 +387,7 @@ def test_read_only_out_rrd_and_junit_are_refused_at_once(tmp_path, read_only):
     _refused_at_once(proc, t0, "--junit")
 
 
-def test_rrd_elsewhere_is_written_whole_and_never_replaced_silently(tmp_path):
+def test_rrd_elsewhere_is_written_whole_and_never_replaced_silently(tmp_path, cli):
     rrd = tmp_path / "rec" / "x.rrd"
     proc = cli("run", "paper", "--duration", "0.3", "--rrd", rrd, "--out", tmp_path / "o", "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -415,7 +400,7 @@ def test_rrd_elsewhere_is_written_whole_and_never_replaced_silently(tmp_path):
 
 
 @pytest.mark.parametrize("name, inside", [("../../x", "x"), ("/tmp/abs", "tmp_abs")])
-def test_a_scenario_name_cannot_place_output_outside_runs(tmp_path, name, inside):
+def test_a_scenario_name_cannot_place_output_outside_runs(tmp_path, name, inside, cli):
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
     sc = variant(tmp_path, "n", ('name = "paper"', f"name = {json.dumps(name)}"))
@@ -426,7 +411,7 @@ def test_a_scenario_name_cannot_place_output_outside_runs(tmp_path, name, inside
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "n.toml"]
 
 
-def test_control_characters_in_a_name_are_refused_and_not_printed_raw(tmp_path):
+def test_control_characters_in_a_name_are_refused_and_not_printed_raw(tmp_path, cli):
     sc = variant(tmp_path, "esc", ('name = "paper"', 'name = "pa\\u001b[2Jper\\u0007"'))
     proc = cli("run", sc, "--duration", "0.1", "--no-rrd", cwd=tmp_path)
     assert proc.returncode == 2
@@ -435,7 +420,7 @@ def test_control_characters_in_a_name_are_refused_and_not_printed_raw(tmp_path):
     assert not (tmp_path / "runs").exists()
 
 
-def test_control_characters_in_the_file_name_are_escaped_on_the_terminal(tmp_path):
+def test_control_characters_in_the_file_name_are_escaped_on_the_terminal(tmp_path, cli):
     bad = tmp_path / "x\x1b[31m.toml"
     proc = cli("run", bad, "--no-rrd")
     assert proc.returncode == 2
@@ -443,7 +428,7 @@ def test_control_characters_in_the_file_name_are_escaped_on_the_terminal(tmp_pat
 
 
 # ------------------------------------------------------------------------------------ sweeps and env
-def test_a_sweep_in_which_every_run_fails_exits_1_with_a_summary(tmp_path):
+def test_a_sweep_in_which_every_run_fails_exits_1_with_a_summary(tmp_path, cli):
     sw = tmp_path / "bad.toml"
     sw.write_text('[sweep]\nbase = "paper"\n[set]\n"simulation.duration_s" = 0.05\n'
                   '[[axis]]\nkey = "simulation.timestep_s"\nvalues = [0.0007, 0.0003]\n')
@@ -465,7 +450,7 @@ def test_the_environment_refuses_complex_and_object_actions(action):
         env.step(action)
 
 
-def test_example1_folders_are_written_whole_and_never_replaced_silently(tmp_path):
+def test_example1_folders_are_written_whole_and_never_replaced_silently(tmp_path, cli):
     """example1 writes its folder like a run directory: into a staging folder swapped into place, refused over
     an earlier one without --overwrite (exit 2, one line), replaced whole with it."""
     out = tmp_path / "ex1"

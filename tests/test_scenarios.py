@@ -9,7 +9,6 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,15 +79,12 @@ def test_shipped_scenario_runs_briefly(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_scenario_passes_its_checks_at_full_length(name, tmp_path):
+def test_shipped_scenario_passes_its_checks_at_full_length(name, tmp_path, cli):
     sc = load_scenario(name)
     assert sc.checks, f"{name} has no [checks]"
-    script = Path(sys.executable).parent / "auv-mujoco"
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "auv_mujoco.apps.cli"]
     target = str(scenarios_dir() / f"{name}.toml") if name == "paper" else name
     junit = tmp_path / "junit.xml"
-    proc = subprocess.run([*exe, "check", target, "--no-rrd", "--out", str(tmp_path / "run"), "--junit", str(junit)],
-                          capture_output=True, text=True, env={**os.environ, "MUJOCO_GL": "disable"}, timeout=1800)
+    proc = cli("check", target, "--no-rrd", "--out", tmp_path / "run", "--junit", junit, timeout=1800)
     print(proc.stdout)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     suite = ET.parse(junit).getroot()

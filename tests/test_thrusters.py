@@ -4,8 +4,6 @@ dynamics, the recorded achieved force, and the C loop against the numpy referenc
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -121,11 +119,10 @@ def test_missing_thruster_key_and_wrong_shape():
         loads_scenario(PAPER.replace("[disturbance]", "[vehicle.thrusters]\nmax_forward_N = 1.0\n\n[disturbance]"))
 
 
-def test_bad_thrusters_exit_2_on_the_command_line(tmp_path):
+def test_bad_thrusters_exit_2_on_the_command_line(tmp_path, cli):
     bad = tmp_path / "bad.toml"
     bad.write_text(with_thrusters().replace("time_constant_s = 0.15", "time_constant_s = 0.0", 1))
-    r = subprocess.run([sys.executable, "-m", "auv_mujoco.apps.cli", "run", str(bad), "--no-rrd", "--out",
-                        str(tmp_path / "out")], check=False, capture_output=True, text=True, cwd=ROOT)
+    r = cli("run", bad, "--no-rrd", "--out", tmp_path / "out", cwd=ROOT)
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "vehicle.thrusters[0].time_constant_s: must be > 0" in lines[0], r.stderr

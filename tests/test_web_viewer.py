@@ -8,18 +8,16 @@ runs for us, through sockets and the command line.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from auv_mujoco.apps import cli
+from auv_mujoco.apps.cli import main
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.sinks.replay_target import recording_path
 from auv_mujoco.sinks.web_viewer import PortInUse, serve
@@ -42,7 +40,7 @@ def _accepts(host: str, port: int) -> bool:
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("web") / "run"
-    assert cli.main(["run", "paper", "--duration", "0.5", "--out", str(out), "--quiet"]) == 0
+    assert main(["run", "paper", "--duration", "0.5", "--out", str(out), "--quiet"]) == 0
     return out
 
 
@@ -90,7 +88,7 @@ def test_a_port_in_use(run_dir):
 
 @pytest.mark.parametrize("host", ["no-such-host.invalid", "192.0.2.1"])  # unresolvable; not this machine's
 def test_a_host_one_cannot_listen_on(run_dir, host, capsys):
-    assert cli.main(["replay", str(run_dir), "--web", "--host", host]) == 2
+    assert main(["replay", str(run_dir), "--web", "--host", host]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--host: cannot listen on {host!r} here" in err
 
@@ -100,15 +98,15 @@ def test_cli_port_in_use_is_exit_2_one_line(run_dir, capsys):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        assert cli.main(["replay", str(run_dir / "recording.rrd"), "--web", "--port", str(port)]) == 2
+        assert main(["replay", str(run_dir / "recording.rrd"), "--web", "--port", str(port)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "already in use" in err
 
 
-def _start_cli(args: list[str]) -> tuple[subprocess.Popen[str], list[str]]:
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1]), "MUJOCO_GL": "disable"}
-    proc = subprocess.Popen([sys.executable, "-m", "auv_mujoco.apps.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=env)
+def _start_cli(cli, args: list[str]) -> tuple[subprocess.Popen[str], list[str]]:
+    """Starts ``auv-mujoco *args`` and reads its output up to the "press Ctrl-C" line (the cli fixture stops the
+    process after the test if it still runs)."""
+    proc = cli.popen(*args, stderr=subprocess.STDOUT, env={"PYTHONPATH": str(Path(__file__).resolve().parents[1])})
     lines: list[str] = []
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -118,13 +116,12 @@ def _start_cli(args: list[str]) -> tuple[subprocess.Popen[str], list[str]]:
         lines.append(line.rstrip())
         if line.startswith("press Ctrl-C") and any("finished run" in x or "rrd in Rerun" in x for x in lines):
             return proc, lines
-    proc.kill()
     raise AssertionError("no 'press Ctrl-C' line:\n" + "\n".join(lines))
 
 
-def test_replay_web_stops_cleanly_on_ctrl_c(run_dir):
+def test_replay_web_stops_cleanly_on_ctrl_c(run_dir, cli):
     web, grpc = _free_port(), _free_port()
-    proc, lines = _start_cli(["replay", str(run_dir), "--web", "--port", str(web), "--grpc-port", str(grpc)])
+    proc, lines = _start_cli(cli, ["replay", str(run_dir), "--web", "--port", str(web), "--grpc-port", str(grpc)])
     assert lines[0].startswith(f"serving {run_dir / 'recording.rrd'} in Rerun's web viewer: open "
                                f"http://localhost:{web}/?url=")
     assert lines[1].startswith(f"from another machine: ssh -N -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc} ")
@@ -136,10 +133,10 @@ def test_replay_web_stops_cleanly_on_ctrl_c(run_dir):
     assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)  # the server went with it
 
 
-def test_run_serve_streams_then_serves_until_ctrl_c(tmp_path):
+def test_run_serve_streams_then_serves_until_ctrl_c(tmp_path, cli):
     web, grpc = _free_port(), _free_port()
     out_dir = tmp_path / "live"
-    proc, lines = _start_cli(["run", "paper", "--duration", "0.3", "--out", str(out_dir), "--quiet", "--serve",
+    proc, lines = _start_cli(cli, ["run", "paper", "--duration", "0.3", "--out", str(out_dir), "--quiet", "--serve",
                               "--port", str(web), "--grpc-port", str(grpc)])
     assert lines[0].startswith("serving the run live in Rerun's web viewer: open http://localhost:")
     assert (out_dir / "recording.rrd").is_file() and (out_dir / "trajectory.npz").is_file()
@@ -201,7 +198,7 @@ def test_sweep_record_failures_keeps_the_capped_failures_and_replay_opens_one(tm
                                         + ("\n[" + rest[1] if len(rest) > 1 else ""))
     (tmp_path / "rec.toml").write_text(RECORD_SWEEP)
     out = tmp_path / "out"
-    code = cli.main(["sweep", str(tmp_path / "rec.toml"), "--out", str(out), "--workers", "1",
+    code = main(["sweep", str(tmp_path / "rec.toml"), "--out", str(out), "--workers", "1",
                      "--record-failures", "1", "--no-plot"])
     text = capsys.readouterr().out
     assert code == 0
@@ -219,10 +216,10 @@ def test_sweep_record_failures_keeps_the_capped_failures_and_replay_opens_one(tm
     assert f"recorded failures (1, at most 1; open one with: auv-mujoco replay {out} RUN_ID [--web]):" in text
     assert f"  {run_id}  checks failed: max_tau_norm_N" in text
     assert f"  {run_id}  checks failed" in (out / "summary.txt").read_text()
-    assert cli.main(["replay", str(out), run_id]) == 0  # headless: the summary of that recording
+    assert main(["replay", str(out), run_id]) == 0  # headless: the summary of that recording
     shown = capsys.readouterr().out
     assert "/events" in shown and "/world/followers/" in shown
-    assert cli.main(["replay", str(out), "--run-id", run_id]) == 0
+    assert main(["replay", str(out), "--run-id", run_id]) == 0
     capsys.readouterr()
     from test_rerun_log import read_rrd
 
@@ -253,7 +250,7 @@ def test_sweep_records_a_diverged_run(tmp_path, capsys):
     (tmp_path / "div.toml").write_text(DIVERGE_SWEEP)
     out = tmp_path / "out"
     # its only run diverged, so the sweep exits 1 ("no run ended ok"), and that run is kept for replay
-    assert cli.main(["sweep", str(tmp_path / "div.toml"), "--out", str(out), "--workers", "1",
+    assert main(["sweep", str(tmp_path / "div.toml"), "--out", str(out), "--workers", "1",
                      "--record-failures", "--no-plot", "--quiet"]) == 1
     (row,) = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
     assert row["status"] == "diverged" and row["failure"] == "diverged"
