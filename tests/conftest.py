@@ -152,6 +152,40 @@ def cli() -> Cli:
     return Cli()
 
 
+@pytest.fixture(scope="session")
+def expanded_sweep():
+    """``expanded_sweep(name)``: the shipped sweep ``name`` loaded and its runs() expanded, once per session (the
+    192 runs of claims_robustness take seconds to expand; two test modules check them)."""
+    from functools import cache
+
+    from auv_mujoco.sweeps.spec import load_sweep
+
+    @cache
+    def expand(name: str):
+        sweep = load_sweep(name)
+        return sweep, tuple(sweep.runs())
+
+    return expand
+
+
+@pytest.fixture(scope="session")
+def twenty_period_run():
+    """``twenty_period_run(name)``: shipped scenario ``name`` shortened to 20 control periods, and its
+    ``ClosedLoop(...).run()``, once per session (the environment tests of two modules compare against it)."""
+    from functools import cache
+
+    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.scenario.load import load_scenario
+
+    @cache
+    def run(name: str):
+        sc = load_scenario(name)
+        sc = sc.with_overrides(duration_s=20 * sc.simulation.control_period_s)
+        return sc, ClosedLoop(sc).run()
+
+    return run
+
+
 def pytest_report_header(config):
     import auv_mujoco
 

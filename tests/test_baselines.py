@@ -327,6 +327,7 @@ MEASURED = {
 HULL_MARGIN_M = 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, law", [("dsc-model", DSCModel), ("cre", CaoRenEgerstedt)])
 def test_law_contains_the_paper_fleet(name, law):
     """Each law, default parameters, contains the paper fleet in the independent harness (about 5 s wall)."""

@@ -53,6 +53,7 @@ def _near(img: np.ndarray, rgb: tuple[int, ...]) -> int:
     return int(np.sum(np.all(np.abs(img[..., :3].astype(int) - np.array(rgb[:3])) <= TOL, axis=-1)))
 
 
+@pytest.mark.slow
 def test_web_viewer_shows_the_recording(tmp_path):
     why = _missing()
     if why:

@@ -247,13 +247,7 @@ def test_the_native_channel_is_the_python_one_bit_for_bit(monkeypatch: pytest.Mo
     buffers so short that the C loop stops for Channel.service() every few steps (refills of 5-draw stream buffers,
     on-the-way slots grown from 4 to 64, log drains), on every loop path, and against the default buffers."""
     sc = scenario('broadcast_period_s = 0.0\n' + COSTLY[name], duration_s=0.6)
-    _, ref = run(sc, native="0")
-    ref_loop = cl.ClosedLoop(sc)  # the same run, kept to read its deliveries
-    os.environ["AUV_MUJOCO_NATIVE"] = "0"
-    try:
-        ref_loop.run()
-    finally:
-        os.environ.pop("AUV_MUJOCO_NATIVE", None)
+    ref_loop, ref = run(sc, native="0")  # the loop is kept to read its deliveries
     import auv_mujoco.world.channel as channel_mod
 
     monkeypatch.setattr(channel_mod, "stream_width", lambda n: 5)

@@ -260,10 +260,9 @@ def test_zero_residual_reproduces_run_bit_for_bit(
 
 
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_every_shipped_scenario(name: str) -> None:
+def test_every_shipped_scenario(name: str, twenty_period_run) -> None:
     """Any scenario file: the spec holds, and a zero residual on every follower is `run` (20 periods)."""
-    sc = load_scenario(name)
-    sc = sc.with_overrides(duration_s=20 * sc.simulation.control_period_s)
+    sc, ref = twenty_period_run(name)
     env = make_env(sc, mode="residual", followers=None)
     spec = env.observation_spec()
     steps = rollout(env, [np.zeros(env.action_spec().shape)] * 100)
@@ -271,7 +270,6 @@ def test_every_shipped_scenario(name: str) -> None:
     for ts in steps:
         for k, s in spec.items():
             s.validate(ts.observation[k])
-    ref = ClosedLoop(sc).run()
     for k, a in ref.arrays.items():
         assert env.episode_result().arrays[k].tobytes() == a.tobytes(), k
 

@@ -220,6 +220,7 @@ def test_a_follower_override_keeps_the_fleets_params_only_for_the_same_kind() ->
         loads_scenario(other.replace('{ kind = "pndsc" }', '{ kind = "pndsc", params = { x = 1 } }'))
 
 
+@pytest.mark.slow
 def test_the_example_law_through_run_check_sweep_and_the_recording(tmp_path: Path, cli) -> None:
     """The worked example end to end (12 s: the settle time and the steady window after transient_s = 10 s)."""
     out = tmp_path / "run"

@@ -294,15 +294,13 @@ def test_the_docs_example_runs(capsys) -> None:
 
 @NEEDS_PZ
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_every_shipped_scenario(name: str) -> None:
+def test_every_shipped_scenario(name: str, twenty_period_run) -> None:
     """Any scenario file: observations lie in their spaces, and zero residuals on every follower are `run`."""
-    sc = load_scenario(name)
-    sc = sc.with_overrides(duration_s=20 * sc.simulation.control_period_s)
+    sc, ref = twenty_period_run(name)
     env = make_parallel_env(sc, mode="residual")
     steps = rollout(env, zeros)
     assert len(steps) == 21 and all(steps[-1][3].values())
     assert all(env.observation_space(a).contains(o) for s in steps for a, o in s[0].items())
-    ref = ClosedLoop(sc).run()
     for key, arr in ref.arrays.items():
         assert env.episode_result().arrays[key].tobytes() == arr.tobytes(), key
 

@@ -71,6 +71,7 @@ def test_without_saturation_it_is_pndsc_bit_for_bit():
         assert np.array_equal(a[k], b[k]), k
 
 
+@pytest.mark.slow
 def test_the_network_does_not_learn_the_clipped_part():
     """3 s of paper_thrusters: PNDSC's weights wind up on the clipped command (measured max |What| 3.4e4 at
     6 s), the variant's stay of the order of the ideal-actuator run's (measured 20); the command peak falls from

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -266,6 +265,7 @@ def test_same_sweep_same_metrics_whatever_the_worker_count(sweep_file, reference
             assert json.loads((run_dir / "metrics.json").read_text())["tau_l2"] == r["tau_l2"]
 
 
+@pytest.mark.slow
 def test_ray_gives_the_same_rows_as_local(sweep_file, reference, tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install 'auv-mujoco[ray]')")
     ref_out, _ = reference
@@ -276,22 +276,9 @@ def test_ray_gives_the_same_rows_as_local(sweep_file, reference, tmp_path):
     assert _comparable(tmp_path).equals(_comparable(ref_out))
 
 
-def _cli_sweep(sweep_file: Path, out: Path, *extra: str) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    cmd = [
-        sys.executable,
-        "-m",
-        "auv_mujoco.apps.cli",
-        "sweep",
-        str(sweep_file),
-        "--out",
-        str(out),
-        "--workers",
-        "1",
-        "--quiet",
-        *extra,
-    ]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _cli_sweep(cli, sweep_file: Path, out: Path, *extra: str) -> subprocess.Popen:
+    return cli.popen("sweep", sweep_file, "--out", out, "--workers", "1", "--quiet", *extra,
+                     env={"PYTHONUNBUFFERED": "1"})
 
 
 def _lines(path: Path) -> int:
@@ -299,9 +286,9 @@ def _lines(path: Path) -> int:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["sigint", "sigkill"])
-def test_killed_sweep_resumes_to_the_uninterrupted_table(sig, sweep_file, reference, tmp_path):
+def test_killed_sweep_resumes_to_the_uninterrupted_table(sig, sweep_file, reference, tmp_path, cli):
     ref_out, _ = reference
-    proc = _cli_sweep(sweep_file, tmp_path)
+    proc = _cli_sweep(cli, sweep_file, tmp_path)
     rows = tmp_path / "rows.jsonl"
     deadline = time.monotonic() + 60
     while _lines(rows) < 1 and proc.poll() is None and time.monotonic() < deadline:
@@ -450,7 +437,6 @@ def test_unknown_sweep_name_and_help(capsys):
 
 
 @pytest.mark.parametrize("name", shipped_sweeps())
-def test_every_shipped_sweep_loads_and_expands(name):
-    s = load_sweep(name)
-    runs = s.runs()
+def test_every_shipped_sweep_loads_and_expands(name, expanded_sweep):
+    s, runs = expanded_sweep(name)
     assert s.n_runs >= 1 and len({r.run_id for r in runs}) == len(runs) == s.n_runs

@@ -14,7 +14,7 @@ from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.scenario.load import parse_scenario
 from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.sweeps.pairs import pair_summary
-from auv_mujoco.sweeps.spec import load_sweep, loads_sweep
+from auv_mujoco.sweeps.spec import loads_sweep
 
 TINY = """
 [sweep]
@@ -158,8 +158,7 @@ def test_zipped_pair_axis_and_missing_reference_are_refused():
         loads_sweep(zipped)
 
 
-def test_the_shipped_claims_campaign_loads_with_its_size():
-    sweep = load_sweep("claims_robustness")
+def test_the_shipped_claims_campaign_loads_with_its_size(expanded_sweep):
+    sweep, runs = expanded_sweep("claims_robustness")
     assert sweep.n_runs == 192 and sweep.pair == "controller.kind"
-    runs = sweep.runs()
     assert len(runs) == 192 and len({r.pair_id for r in runs}) == 96
