@@ -76,7 +76,7 @@ def test_window_equals_the_one_pass_table_bit_for_bit(scenario):
         table.ensure(n - 1, n + 1)
 
 
-@pytest.mark.parametrize("mode", ["all", "off"])
+@pytest.mark.parametrize("mode", ["all", pytest.param("off", marks=pytest.mark.slow)])  # off: 9 s on numpy
 def test_recorded_leaders_and_time_are_the_one_pass_table(mode):
     """A run longer than the window records exactly the one-pass table (native loop and numpy reference)."""
     from auv_mujoco import native

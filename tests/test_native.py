@@ -237,6 +237,7 @@ def test_numpy_and_native_steps_can_be_mixed():
 
 # ------------------------------------------------------------------------------------------- loop
 @needs_native
+@pytest.mark.slow
 def test_native_loop_reproduces_the_reference_loop(paper5):
     """Paper scenario, 5 s: native loop, forces-only and Python reference give the same recorded arrays."""
     ref, what_ref = run_arrays(paper5, "off")

@@ -436,7 +436,8 @@ def test_unknown_sweep_name_and_help(capsys):
         assert option in text
 
 
-@pytest.mark.parametrize("name", shipped_sweeps())
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "claims_robustness" else n
+                                  for n in shipped_sweeps()])  # the full campaign: 192 runs to expand
 def test_every_shipped_sweep_loads_and_expands(name, expanded_sweep):
     s, runs = expanded_sweep(name)
     assert s.n_runs >= 1 and len({r.run_id for r in runs}) == len(runs) == s.n_runs

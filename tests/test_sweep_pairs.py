@@ -158,6 +158,7 @@ def test_zipped_pair_axis_and_missing_reference_are_refused():
         loads_sweep(zipped)
 
 
+@pytest.mark.slow
 def test_the_shipped_claims_campaign_loads_with_its_size(expanded_sweep):
     sweep, runs = expanded_sweep("claims_robustness")
     assert sweep.n_runs == 192 and sweep.pair == "controller.kind"
