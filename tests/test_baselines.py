@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.graphs import random_graph
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.loop.laws import RESERVED
 from auv_mujoco.scenario.load import load_scenario
-from auv_mujoco.world.graph import build_graph, random_graph
+from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import evaluate_all
 from controllers.baselines import CaoRenEgerstedt, DSCModel
 from controllers.baselines.model_terms import coriolis_damping
@@ -326,6 +327,7 @@ MEASURED = {
 HULL_MARGIN_M = 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, law", [("dsc-model", DSCModel), ("cre", CaoRenEgerstedt)])
 def test_law_contains_the_paper_fleet(name, law):
     """Each law, default parameters, contains the paper fleet in the independent harness (about 5 s wall)."""
