@@ -271,6 +271,9 @@ def test_ci_runs_exactly_the_readme_test_command():
     setup, _, test = command.rpartition("&& ")
     assert test.strip() in ci, f"{test!r} not in .ci/run"
     assert "pip install" in setup and "pip install" in ci
+    slow = re.search(r"second test command:\n+```bash\n(.+?)\n```", readme, re.DOTALL)
+    assert slow, "README.md must show the slow tests' command in a bash block after 'the second test command:'"
+    assert "-m slow" in slow.group(1) and slow.group(1).strip() in ci, f"{slow.group(1)!r} not in .ci/run"
 
 
 def test_readme_images_exist():
