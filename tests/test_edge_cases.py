@@ -3,6 +3,8 @@ and the feature map, and the documented default tolerance of is_inside_hull."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -46,6 +48,15 @@ def test_feature_map_input_scale_must_be_positive_but_may_be_below_one():
     for bad in ([1.0, 0.0, 1.0], [1.0, -2.0, 1.0], [1.0, float("nan"), 1.0], [1.0]):
         with pytest.raises(GainError, match="input_scale"):
             FeatureMap(NeuralConfig(n_hidden=3), input_scale=bad)
+
+
+@pytest.mark.parametrize("shape", [(3,), (2, 4), (2, 3, 1)])
+def test_feature_map_refuses_a_regressor_of_the_wrong_shape(shape):
+    """xi must be (M, n): a 1-D vector, a wrong width and an extra axis are each refused by name."""
+    fm = FeatureMap(NeuralConfig(n_hidden=3), input_scale=[1.0, 0.5, 2.0])
+    assert fm(np.ones((2, 3))).shape == (2, 4)
+    with pytest.raises(ValueError, match=rf"xi: expected shape \(M, 3\), got {re.escape(str(shape))}"):
+        fm(np.ones(shape))
 
 
 def test_is_inside_hull_default_tolerance_is_1e_9_m():

@@ -587,9 +587,10 @@ def test_no_library_is_ever_loaded_from_a_cache_temp_or_home_folder(tmp_path):
 
 
 @needs_native
-@pytest.mark.parametrize("name", ["current", "large"])
+@pytest.mark.parametrize("name", ["current", "large", "paper_thrusters"])
 def test_other_shipped_scenarios_agree_run_step_and_reference(name):
-    """An ocean current (drawn per step) and a reduced logging rate, through run(), step() and the reference."""
+    """An ocean current (drawn per step), a reduced logging rate and a thruster bank on every follower (the C
+    bank steps vehicle after vehicle over one flat array), through run(), step() and the reference."""
     sc = load_scenario(name).with_overrides(duration_s=0.5)
     ran, what = run_arrays(sc, "all")
     ref, _ = run_arrays(sc, "off")
