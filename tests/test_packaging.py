@@ -2,7 +2,7 @@
 loaded from the installed wheel (not from a checkout).
 
 The wheel is built without build isolation when this environment has the build requirements of pyproject.toml
-(setuptools >= 70.1, cffi, mujoco: the `test` extra and the runtime dependencies), else with it (pip fetches
+(setuptools at its declared floor, cffi, mujoco: the `test` extra and the runtime dependencies), else with it (pip fetches
 them). With CI=true a wheel without the native core fails, elsewhere it is skipped loudly (tests/conftest.py).
 """
 
@@ -10,9 +10,11 @@ import configparser
 import importlib.metadata
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -22,12 +24,19 @@ from conftest import IN_CI, SKIP_TAG
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _release(version: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in re.findall(r"\d+", version)[:3])
+
+
 def _has_build_requirements() -> bool:
+    """setuptools at least the floor pyproject.toml's build requirements declare, cffi and mujoco."""
+    requires = tomllib.loads((ROOT / "pyproject.toml").read_text())["build-system"]["requires"]
+    floor = next(r.split(">=", 1)[1] for r in requires if r.startswith("setuptools>="))
     try:
-        major, minor = (int(x) for x in importlib.metadata.version("setuptools").split(".")[:2])
-    except (importlib.metadata.PackageNotFoundError, ValueError):
+        have = importlib.metadata.version("setuptools")
+    except importlib.metadata.PackageNotFoundError:
         return False
-    return (major, minor) >= (70, 1) and all(importlib.util.find_spec(m) for m in ("cffi", "mujoco"))
+    return _release(have) >= _release(floor) and all(importlib.util.find_spec(m) for m in ("cffi", "mujoco"))
 
 
 _TOP_LEVEL_JUNK = {".git", ".venv", "venv", "build", "dist", "runs", ".pytest_cache", ".ruff_cache"}
