@@ -12,7 +12,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MessageError", "Messages"]
+__all__ = ["HOLD_POLICIES", "MessageError", "Messages", "held_pose"]
+
+HOLD_POLICIES = ("zoh", "dead_reckoning")
+"""How a receiver uses a neighbour's last message (the scenario's network.hold): :func:`held_pose`."""
+
+
+def held_pose(eta: np.ndarray, eta_dot: np.ndarray, age_s: np.ndarray | float, hold: str) -> np.ndarray:
+    """The pose a receiver uses for a held message: the one place the hold policy is written.
+
+    Args:
+        eta: (..., 3) the pose the message carries [m, m, rad] (world).
+        eta_dot: (..., 3) the world-frame rate it carries [m/s, m/s, rad/s].
+        age_s: the message's age t - sent_s [s], broadcastable against eta (e.g. (E, 1)).
+        hold: "zoh" (the pose as sent: the paper's law) or "dead_reckoning" (moved on by the rate over the age,
+            eta + eta_dot * age_s).
+
+    Returns:
+        eta itself for "zoh", a fresh array for "dead_reckoning".
+    """
+    if hold == "dead_reckoning":
+        return eta + eta_dot * age_s
+    if hold == "zoh":
+        return eta
+    raise MessageError(f"hold: expected one of {HOLD_POLICIES}, got {hold!r}")
 
 
 class MessageError(ValueError):

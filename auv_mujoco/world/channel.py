@@ -40,6 +40,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.world.network_params import NetworkSpec
+from controllers.messages import held_pose
 
 __all__ = ["Channel", "edge_seed"]
 
@@ -467,6 +468,13 @@ class Channel:
         steps_left = np.where(slots < left[:, None], self.pend_step[edges, :width], _NEVER)
         self.pend_min[edges] = steps_left.min(axis=1)
         return np.unique(ke).astype(np.intp)
+
+    def held_view(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """What the receivers use of their held messages at time t_s: (E, 3) the poses under the hold policy
+        (spec.hold, :func:`controllers.messages.held_pose` over each message's age) and (E, 3) the world-frame
+        rates (a view of :attr:`held`)."""
+        h = self.held
+        return held_pose(h[:, 0:3], h[:, 3:6], t_s - h[:, 9:10], self.spec.hold), h[:, 3:6]
 
     # ------------------------------------------------------------------ after the run
     def ages(self, t_s: np.ndarray) -> np.ndarray:
