@@ -21,7 +21,7 @@ import numpy as np
 from controllers.dsc import NeuralDSC
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.interface import Law, LawContext, Measurement, Message, NoParams, Signal
-from controllers.messages import Messages
+from controllers.messages import Messages, held_pose
 from controllers.ndsc import NDSC
 from controllers.pndsc import PNDSC
 from controllers.saturation_aware import SaturationAwareNDSC, SaturationAwarePNDSC
@@ -74,11 +74,15 @@ class DSCLaw(Law):
     def _messages(self, t_s: float, inbox: Sequence[Message]) -> Messages:
         """This follower's row: its in-neighbours are the nodes, and it holds their last messages."""
         held = np.empty((1, len(inbox), 6))
+        sent = np.empty((len(inbox), 1))
         for k, msg in enumerate(inbox):
             held[0, k, 0:3] = msg.eta
             held[0, k, 3:6] = msg.eta_dot
-            if self.params.hold == "dead_reckoning":  # the neighbour's pose extrapolated from its last rate
-                held[0, k, 0:3] += msg.eta_dot * (t_s - msg.sent_s)
+            sent[k, 0] = msg.sent_s
+        pose = held[0, :, 0:3]
+        used = held_pose(pose, held[0, :, 3:6], t_s - sent, self.params.hold)  # the network.hold policy
+        if used is not pose:
+            pose[...] = used
         lead = self._leaders
         n_f = int(np.count_nonzero(~lead))
         return Messages(np.array([[m.weight for m in inbox]]), held[0, :n_f, 0:3], held[0, :n_f, 3:6],
