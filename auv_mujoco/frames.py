@@ -9,8 +9,8 @@ off); plots show north up and east right. This is the one place where that conve
 
 from __future__ import annotations
 
-# The controllers (which must not depend on this package) own the vectorised rotations and the yaw wrap; the
-# plant uses the very same functions.
-from controllers.dsc import body_to_world, world_to_body, wrap_angle
+# The rotations and the yaw wrap are written once, in the planar maths module the laws use too (the laws must not
+# depend on this package, so it lives beside them).
+from controllers.planar import body_to_world, world_to_body, wrap_angle
 
 __all__ = ["body_to_world", "world_to_body", "wrap_angle"]

@@ -12,8 +12,9 @@ d_i = sum of row i of the adjacency matrix (NOTES.md section 3):
 
 with the yaw entry of every pose difference wrapped to (-pi, pi] before summing. The laws differ only in
 how What adapts (:mod:`controllers.pndsc`: predictor eqs. 64-65; :mod:`controllers.ndsc`: tracking
-error). Everything is vectorised over the followers (arrays of shape (M, 3)); the neighbour sums are
-masked by ``a_ij != 0`` so row i uses only its in-neighbours' broadcasts (distributed by construction).
+error). Everything is vectorised over the followers (arrays of shape (M, 3)); the neighbour sums
+run over the in-edges (``a_ij != 0``) only, so row i uses only its in-neighbours' broadcasts (distributed by
+construction; :func:`controllers.planar.edge_sum`, the one kernel of these sums).
 
 This module never imports mujoco or auv_mujoco: it maps measurements and messages to commands.
 """
@@ -29,6 +30,7 @@ import numpy as np
 from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.messages import MessageError, Messages
 from controllers.neural import FeatureMap, build_xi
+from controllers.planar import body_to_world, edge_sum, pose_error_terms, world_to_body, wrap_angle
 
 __all__ = [
     "DSCOutputs",
@@ -42,46 +44,13 @@ __all__ = [
 ]
 
 
-def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to (-pi, pi] [rad], elementwise, any shape."""
-    a = np.asarray(angle_rad, dtype=float)
-    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # [-pi, pi)
-    return np.where(w == -np.pi, np.pi, w)
+def _edges(adjacency: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The in-edges of the adjacency matrix, CSR order: receiver i, sender j (node order), weight a_ij != 0.
 
-
-def body_to_world(psi_rad: np.ndarray, v_body: np.ndarray) -> np.ndarray:
-    """R(psi) v, R = [[c, -s, 0], [s, c, 0], [0, 0, 1]] of eq. (3); psi (M,), v_body (M, 3) -> (M, 3)."""
-    c, s = np.cos(psi_rad), np.sin(psi_rad)
-    out = np.empty(np.shape(v_body))
-    out[..., 0] = c * v_body[..., 0] - s * v_body[..., 1]
-    out[..., 1] = s * v_body[..., 0] + c * v_body[..., 1]
-    out[..., 2] = v_body[..., 2]
-    return out
-
-
-def world_to_body(psi_rad: np.ndarray, v_world: np.ndarray) -> np.ndarray:
-    """R(psi)^T v; psi (M,), v_world (M, 3) -> (M, 3)."""
-    c, s = np.cos(psi_rad), np.sin(psi_rad)
-    out = np.empty(np.shape(v_world))
-    out[..., 0] = c * v_world[..., 0] + s * v_world[..., 1]
-    out[..., 1] = -s * v_world[..., 0] + c * v_world[..., 1]
-    out[..., 2] = v_world[..., 2]
-    return out
-
-
-def _masked_sum(adjacency: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """sum_j a_ij values_ij over nodes j with a_ij != 0 only.
-
-    Args:
-        adjacency: (M, N) weights.
-        values: (M, N, 3) per-pair values (may be non-finite where a_ij = 0).
-
-    Returns:
-        (M, 3). Masked pairs contribute an exact 0.0, so the result of row i does not depend, bit for
-        bit, on data of nodes that are not in-neighbours of i.
-    """
-    mask = (adjacency != 0.0)[:, :, None]
-    return np.where(mask, adjacency[:, :, None] * values, 0.0).sum(axis=1)
+    Only these pairs are read, so row i's result does not depend on data of nodes that are not in-neighbours
+    of i (not even on non-finite values)."""
+    rows, cols = np.nonzero(adjacency)
+    return rows, cols, adjacency[rows, cols]
 
 
 def _check_state(name: str, value: np.ndarray, m: int) -> np.ndarray:
@@ -103,14 +72,14 @@ def coordinate_error(eta: np.ndarray, messages: Messages) -> np.ndarray:
     """
     m = messages.n_receivers
     eta = _check_state("eta", eta, m)
-    a = messages.adjacency
+    rows, cols, w = _edges(messages.adjacency)
     if messages.held is None:
-        nodes = np.concatenate((messages.follower_eta, messages.leader_phi), axis=0)[None, :, :]  # (1, N, 3)
+        nodes = np.concatenate((messages.follower_eta, messages.leader_phi), axis=0)  # (N, 3)
+        sender = nodes[cols]
     else:
-        nodes = messages.held[..., 0:3]  # (M, N, 3): what each receiver holds
-    diff = eta[:, None, :] - nodes  # (M, N, 3): eta_i - eta_j
-    diff[..., 2] = wrap_angle(diff[..., 2])
-    return world_to_body(eta[:, 2], _masked_sum(a, diff))
+        sender = messages.held[rows, cols, 0:3]  # what each receiver holds
+    terms = pose_error_terms(eta[rows], sender, w)  # a_ij (eta_i - eta_j), yaw wrapped
+    return world_to_body(eta[:, 2], edge_sum(rows, terms, m))
 
 
 def virtual_control(z1: np.ndarray, eta: np.ndarray, messages: Messages, k1: np.ndarray) -> np.ndarray:
@@ -138,14 +107,15 @@ def virtual_control(z1: np.ndarray, eta: np.ndarray, messages: Messages, k1: np.
             f"messages.adjacency: follower {i} has no in-neighbour (d_{i} = 0); Assumption 1 needs a "
             "directed path from a leader to every follower"
         )
+    rows, cols, w = _edges(a)
     if messages.held is None:
         rates = np.concatenate(
             (body_to_world(messages.follower_eta[:, 2], messages.follower_nu), messages.leader_phi_dot), axis=0
         )  # (N, 3) world-frame rates of every node
-        rates_b = np.broadcast_to(rates[None, :, :], (a.shape[0],) + rates.shape)
+        rate = rates[cols]
     else:
-        rates_b = messages.held[..., 3:6]
-    feed = world_to_body(np.asarray(eta, dtype=float)[:, 2], _masked_sum(a, rates_b))
+        rate = messages.held[rows, cols, 3:6]
+    feed = world_to_body(np.asarray(eta, dtype=float)[:, 2], edge_sum(rows, w[:, None] * rate, a.shape[0]))
     return (-np.asarray(k1) * z1 + feed) / d[:, None]
 
 

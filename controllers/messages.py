@@ -12,7 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HOLD_POLICIES", "MessageError", "Messages", "held_pose"]
+__all__ = ["HOLD_POLICIES", "MSG_ETA", "MSG_ETA_DOT", "MSG_NU", "MSG_SENT", "MSG_SIZE", "MessageError", "Messages",
+           "held_pose"]
+
+MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT = 0, 3, 6, 9
+"""Offsets in a broadcast message: its pose eta (3), world-frame rate eta_dot (3), body velocity nu (3) and the
+time it was sent, sent_s (AUV_MSG_* in auv_native.h)."""
+MSG_SIZE = 10
+"""Doubles per broadcast message (a row of Channel.held, of the node table, of an inbox buffer)."""
 
 HOLD_POLICIES = ("zoh", "dead_reckoning")
 """How a receiver uses a neighbour's last message (the scenario's network.hold): :func:`held_pose`."""

@@ -140,8 +140,6 @@ def thruster_summary(result: RunResult) -> dict[str, Any]:
         axis); tau_cmd_peak_N, tau_cmd_l2: peak and L2 of the law's command ||tau_cmd|| (tau_peak_N, tau_l2 are
         the achieved force's).
     """
-    from auv_mujoco.plant.thrusters import thruster_labels
-
     sc, a = result.scenario, result.arrays
     t = a["t_s"]
     n = a["thrust_N"].shape[2]
@@ -155,8 +153,8 @@ def thruster_summary(result: RunResult) -> dict[str, Any]:
     overall, per = metrics.saturation_fraction(a["thrust_saturated"], present)
     speed = metrics.thruster_axis_speed(a["nu"], pos, ang)
     tau_cmd_n = metrics.norm_per_sample(a["tau_cmd"])
-    per_named = {f"{f.name}/{label}": float(per[i, j])
-                 for i, f in enumerate(sc.followers) for j, label in enumerate(thruster_labels(f.vehicle.thrusters))}
+    per_named = {f"{f.name}/{th.label(j)}": float(per[i, j])
+                 for i, f in enumerate(sc.followers) for j, th in enumerate(f.vehicle.thrusters)}
     return {
         "thrust_saturation_fraction": overall,
         "thrust_saturation_per_thruster": per_named,

@@ -14,9 +14,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from auv_mujoco.frames import body_to_world, world_to_body
 from auv_mujoco.world.graph import Graph
-from controllers.dsc import body_to_world, world_to_body
 from controllers.interface import Measurement, Message
+from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
+from controllers.planar import DOF
 
 __all__ = ["Fanout", "broadcasts"]
 
@@ -60,7 +62,7 @@ class Fanout:
         self._edges: Sequence[Message] = msgs_all
         self._own_bufs = [o.buffer() for o in self.own]
         self._edge_bufs = [e.buffer() for e in msgs_all]
-        self._node = np.empty((m + graph.n_leaders, 10))  # eta, eta_dot, nu, t per node
+        self._node = np.empty((m + graph.n_leaders, MSG_SIZE))  # eta, eta_dot, nu, t per node
         self._own = np.zeros((m, 10))
 
     def load_held(self, held: np.ndarray, changed: np.ndarray) -> None:
@@ -122,12 +124,13 @@ def broadcasts(t_s: float, eta: np.ndarray, nu: np.ndarray, phi: np.ndarray, phi
         phi, phi_dot: (L, 3) the leaders' poses and world-frame rates.
     """
     m = len(eta)
-    node = np.empty((m + len(phi), 10)) if out is None else out
-    node[:m, 0:3] = eta
-    node[:m, 3:6] = body_to_world(eta[:, 2], nu)
-    node[:m, 6:9] = nu
-    node[m:, 0:3] = phi
-    node[m:, 3:6] = phi_dot
-    node[m:, 6:9] = world_to_body(np.asarray(phi)[:, 2], phi_dot)
-    node[:, 9] = t_s
+    e, r, v = slice(MSG_ETA, MSG_ETA + DOF), slice(MSG_ETA_DOT, MSG_ETA_DOT + DOF), slice(MSG_NU, MSG_NU + DOF)
+    node = np.empty((m + len(phi), MSG_SIZE)) if out is None else out
+    node[:m, e] = eta
+    node[:m, r] = body_to_world(eta[:, 2], nu)
+    node[:m, v] = nu
+    node[m:, e] = phi
+    node[m:, r] = phi_dot
+    node[m:, v] = world_to_body(np.asarray(phi)[:, 2], phi_dot)
+    node[:, MSG_SENT] = t_s
     return node

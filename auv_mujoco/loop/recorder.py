@@ -21,9 +21,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auv_mujoco.analysis import metrics
+from auv_mujoco.frames import world_to_body
 from auv_mujoco.plant.hydrodynamics import wrench_components
 from auv_mujoco.plant.params import FleetParams
 from auv_mujoco.world.graph import Graph
+from controllers.planar import edge_rank, edge_sum, pose_error_terms
 
 PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d", "nu_hat")
 """Recorded (K, M, 3) signals of the batched DSC laws (the default layout)."""
@@ -126,38 +128,25 @@ def containment_error_record(eta: np.ndarray, leaders_eta: np.ndarray, adjacency
                              *, chunk: int = 4096) -> np.ndarray:
     """z1 of eq. (58) at every recorded sample, from the true states: (K, M, 3) [m, m, rad], body frame.
 
-    The arithmetic of controllers.dsc.coordinate_error (yaw differences wrapped, then the weighted sum over the
-    in-neighbours in node order, then R(psi_i)^T), but over the edges only: O(K edges), not O(K M N). Each
-    follower's sum adds its neighbours one after the other in node order, as the dense masked sum does (whose
-    extra terms are exact zeros), so the values are the same.
+    The terms and the sum of controllers.dsc.coordinate_error (:func:`controllers.planar.pose_error_terms`,
+    :func:`controllers.planar.edge_sum`) over the in-edges, for a chunk of samples at once: O(K edges).
     """
-    from controllers.dsc import wrap_angle, world_to_body
-
     k, m = eta.shape[:2]
     out = np.empty((k, m, 3))
     a = np.asarray(adjacency, dtype=float)
-    rows, cols = np.nonzero(a)  # row-major: each follower's neighbours in node order
-    w = a[rows, cols][:, None]
-    rank = np.arange(len(rows)) - np.searchsorted(rows, rows)  # position of each edge in its row
+    rows, cols = np.nonzero(a)  # CSR order: each follower's neighbours in node order
+    w, rank = a[rows, cols], edge_rank(rows)
     for s0 in range(0, k, chunk):
         e = eta[s0:s0 + chunk]
         nodes = np.concatenate((e, leaders_eta[s0:s0 + chunk]), axis=1)  # (B, N, 3)
-        acc = np.zeros((len(e), m, 3))
-        for r in range(int(rank.max()) + 1 if len(rank) else 0):
-            sel = rank == r
-            ri, ci = rows[sel], cols[sel]
-            diff = e[:, ri, :] - nodes[:, ci, :]  # (B, E_r, 3): eta_i - eta_j
-            diff[..., 2] = wrap_angle(diff[..., 2])
-            acc[:, ri, :] += w[sel] * diff
-        out[s0:s0 + chunk] = world_to_body(e[..., 2], acc)
+        terms = pose_error_terms(e[:, rows, :], nodes[:, cols, :], w)
+        out[s0:s0 + chunk] = world_to_body(e[..., 2], edge_sum(rows, terms, m, rank))
     return out
 
 
 def force_arrays(arrays: dict[str, np.ndarray], fleet: FleetParams) -> dict[str, np.ndarray]:
     """The parts of each vehicle's wrench at every sample, ``force_<part>`` (K, M, 3), body frame [N, N, N m]
     (auv_mujoco.plant.hydrodynamics.wrench_components), from the recorded state, force, disturbance and current."""
-    from controllers.dsc import world_to_body
-
     nu, eta = arrays["nu"], arrays["eta"]
     cur = arrays["current_world"]
     nu_c = None

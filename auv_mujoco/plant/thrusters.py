@@ -81,6 +81,10 @@ class ThrusterParams:
                          "quadratic (T = T_max n|n|, the lag acts on the normalised command n)."},
     )
 
+    def label(self, index: int) -> str:
+        """The thruster's name in metrics and plots: its own, or T<index + 1> (index: its place on the vehicle)."""
+        return self.name or f"T{index + 1}"
+
     def __post_init__(self) -> None:
         _number("max_forward_N", self.max_forward_N)
         _number("max_reverse_N", self.max_reverse_N)
@@ -136,11 +140,6 @@ def allocation_matrix_of(thrusters: Sequence[ThrusterParams]) -> np.ndarray:
     """B (3, n) of a vehicle's thrusters."""
     return allocation.allocation_matrix(np.array([t.position_m for t in thrusters], dtype=float).reshape(-1, 2),
                                         np.array([t.angle_rad for t in thrusters], dtype=float))
-
-
-def thruster_labels(thrusters: Sequence[ThrusterParams]) -> list[str]:
-    """The names of a vehicle's thrusters (T1, T2, ... where not given)."""
-    return [t.name or f"T{j + 1}" for j, t in enumerate(thrusters)]
 
 
 class ThrusterBank:

@@ -40,7 +40,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.world.network_params import NetworkSpec
-from controllers.messages import held_pose
+from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_SENT, held_pose
+from controllers.planar import DOF
 
 __all__ = ["Channel", "edge_seed"]
 
@@ -474,7 +475,8 @@ class Channel:
         (spec.hold, :func:`controllers.messages.held_pose` over each message's age) and (E, 3) the world-frame
         rates (a view of :attr:`held`)."""
         h = self.held
-        return held_pose(h[:, 0:3], h[:, 3:6], t_s - h[:, 9:10], self.spec.hold), h[:, 3:6]
+        pose, rate = h[:, MSG_ETA:MSG_ETA + DOF], h[:, MSG_ETA_DOT:MSG_ETA_DOT + DOF]
+        return held_pose(pose, rate, t_s - h[:, MSG_SENT:MSG_SENT + 1], self.spec.hold), rate
 
     # ------------------------------------------------------------------ after the run
     def ages(self, t_s: np.ndarray) -> np.ndarray:
