@@ -322,12 +322,12 @@ void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const doubl
       const double *rj = rates + 3 * j;
       double dr[3];
       if (c->edge_msg) { /* the message this receiver holds on edge e (controllers.dsc with Messages.held) */
-        const double *h = c->edge_msg + 10 * e;
-        rj = h + 3;
+        const double *h = c->edge_msg + AUV_MSG_SIZE * e;
+        rj = h + AUV_MSG_ETA_DOT;
         node = h;
         if (c->dead_reckon) {
-          double age = c->t_now - h[9];
-          for (int q = 0; q < 3; q++) dr[q] = h[q] + h[3 + q] * age;
+          double age = c->t_now - h[AUV_MSG_SENT];
+          for (int q = 0; q < AUV_DOF; q++) dr[q] = h[AUV_MSG_ETA + q] + h[AUV_MSG_ETA_DOT + q] * age;
           node = dr;
         }
       }
@@ -526,20 +526,20 @@ void auv_channel_step(auv_channel *c, long long k, const double *node) {
       c->next_tx[j] = next_broadcast(c, j);
     }
     if (!c->vehicle_up[j]) continue;
-    const double *src = node + 10 * j;
+    const double *src = node + AUV_MSG_SIZE * j;
     for (int i = c->out_ptr[j]; i < c->out_ptr[j + 1]; i++) {
       int e = c->out_edges[i], r = c->receiver[e];
       if (!c->link_up[e] || !c->vehicle_up[r]) continue;
-      double dist = hypot(src[0] - node[10 * r], src[1] - node[10 * r + 1]);
+      double dist = hypot(src[0] - node[AUV_MSG_SIZE * r], src[1] - node[AUV_MSG_SIZE * r + 1]);
       if (!(dist <= c->max_range[e])) continue;
       c->sent[e] += 1;
       long long steps;
       if (transmit(c, e, dist, &steps)) continue;
       long long slot = c->pend_n[e]++;
-      double *msg = c->pend_msg + ((long long)e * cap + slot) * 10;
-      memcpy(msg, src, sizeof(double) * 9);
+      double *msg = c->pend_msg + ((long long)e * cap + slot) * AUV_MSG_SIZE;
+      memcpy(msg, src, sizeof(double) * AUV_MSG_SENT);
       quantise(c->quant, msg);
-      msg[9] = t;
+      msg[AUV_MSG_SENT] = t;
       c->pend_step[(long long)e * cap + slot] = k + steps;
       if (k + steps < c->pend_min[e]) c->pend_min[e] = k + steps;
     }
@@ -547,24 +547,24 @@ void auv_channel_step(auv_channel *c, long long k, const double *node) {
   for (int e = 0; e < c->n_edges; e++) { /* arrivals, each edge's in the order sent */
     if (c->pend_min[e] > k) continue;
     long long *st = c->pend_step + (long long)e * cap;
-    double *msgs = c->pend_msg + (long long)e * cap * 10, *held = c->held + 10 * (long long)e;
+    double *msgs = c->pend_msg + (long long)e * cap * AUV_MSG_SIZE, *held = c->held + AUV_MSG_SIZE * (long long)e;
     long long w = 0, next = LLONG_MAX;
     for (long long s = 0; s < c->pend_n[e]; s++) {
-      double *msg = msgs + 10 * s;
+      double *msg = msgs + AUV_MSG_SIZE * s;
       if (st[s] <= k) {
         c->delivered[e] += 1;
-        if (msg[9] > held[9]) { /* an older message overtaken on the way is not kept */
-          memcpy(held, msg, sizeof(double) * 10);
-          if (c->inbox) memcpy(c->inbox[e], msg, sizeof(double) * 10);
+        if (msg[AUV_MSG_SENT] > held[AUV_MSG_SENT]) { /* an older message overtaken on the way is not kept */
+          memcpy(held, msg, sizeof(double) * AUV_MSG_SIZE);
+          if (c->inbox) memcpy(c->inbox[e], msg, sizeof(double) * AUV_MSG_SIZE);
           long long n = c->log_n[0]++;
           c->log_step[n] = k;
           c->log_edge[n] = e;
-          c->log_sent[n] = msg[9];
+          c->log_sent[n] = msg[AUV_MSG_SENT];
         }
       } else {
         if (w != s) {
           st[w] = st[s];
-          memcpy(msgs + 10 * w, msg, sizeof(double) * 10);
+          memcpy(msgs + AUV_MSG_SIZE * w, msg, sizeof(double) * AUV_MSG_SIZE);
         }
         if (st[w] < next) next = st[w];
         w++;
@@ -649,12 +649,12 @@ void auv_loop_control(auv_loop *L, long long k) { control_step(L, k, 0); }
  * from the measured followers (L->eta, L->nu) and the leaders' phi, phid at time t. */
 static void fill_node(auv_loop *L, const double *phi, const double *phid, double t) {
   const int n = L->n, nl = L->n_leaders, nn = n + nl;
-  double *node = L->node, *psi = L->node + 10 * nn, *c = psi + nn, *sn = c + nn; /* node: (N, 10) + 3 N trig */
+  double *node = L->node, *psi = L->node + AUV_MSG_SIZE * nn, *c = psi + nn, *sn = c + nn; /* node: (N, 10) + 3 N trig */
   for (int j = 0; j < nn; j++) psi[j] = j < n ? L->eta[3 * j + 2] : phi[3 * (j - n) + 2];
   vapply(&L->math->cos, cos, psi, c, nn);
   vapply(&L->math->sin, sin, psi, sn, nn);
   for (int j = 0; j < nn; j++) {
-    double *o = node + 10 * j;
+    double *o = node + AUV_MSG_SIZE * j;
     if (j < n) {
       const double *e = L->eta + 3 * j, *v = L->nu + 3 * j;
       o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
@@ -670,7 +670,7 @@ static void fill_node(auv_loop *L, const double *phi, const double *phid, double
       o[7] = -sn[j] * w[0] + c[j] * w[1];
       o[8] = w[2];
     }
-    o[9] = t;
+    o[AUV_MSG_SENT] = t;
   }
 }
 
@@ -704,7 +704,7 @@ int auv_loop_measure(auv_loop *L, long long k) {
     }
     o[6] = t;
   }
-  for (int e = 0; e < L->n_edges; e++) memcpy(L->edge_buf[e], L->node + 10 * L->edge_src[e], sizeof(double) * 10);
+  for (int e = 0; e < L->n_edges; e++) memcpy(L->edge_buf[e], L->node + AUV_MSG_SIZE * L->edge_src[e], sizeof(double) * AUV_MSG_SIZE);
   L->t_control += now_s() - t0;
   return L->status = 0;
 }

@@ -17,6 +17,17 @@
 
 /* ---- cdef begin ---- */
 
+/* Layouts shared with Python, named once on each side (tests/test_layout.py checks that they agree):
+ * AUV_DOF doubles per planar vector, eta = [x, y, psi], nu = [u, v, r], tau (controllers.planar.DOF);
+ * a broadcast message (controllers.messages.MSG_*): the pose eta at AUV_MSG_ETA, the world-frame rate eta_dot
+ * at AUV_MSG_ETA_DOT, the body velocity nu at AUV_MSG_NU, the time sent at AUV_MSG_SENT; AUV_MSG_SIZE doubles. */
+#define AUV_DOF 3
+#define AUV_MSG_ETA 0
+#define AUV_MSG_ETA_DOT 3
+#define AUV_MSG_NU 6
+#define AUV_MSG_SENT 9
+#define AUV_MSG_SIZE 10
+
 typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
 
 /* MuJoCo's mj_step, passed in at run time from the libmujoco the Python bindings loaded (never linked). */

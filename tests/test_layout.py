@@ -1,0 +1,44 @@
+"""The layout of the planar state and of a broadcast message: named once in Python (controllers.planar.DOF,
+controllers.messages.MSG_*) and once in C (AUV_DOF, AUV_MSG_* in auv_native.h); the two must be the same
+numbers, and the arrays the testbed makes must have that layout."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv_mujoco.loop.fanout import broadcasts
+from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.network_params import NetworkSpec
+from controllers.interface import Message
+from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
+from controllers.planar import DOF
+
+
+def test_the_c_header_defines_the_python_layout(native_lib) -> None:
+    c = native_lib.lib
+    assert (c.AUV_DOF, c.AUV_MSG_ETA, c.AUV_MSG_ETA_DOT, c.AUV_MSG_NU, c.AUV_MSG_SENT, c.AUV_MSG_SIZE) == (
+        DOF, MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE)
+
+
+def test_the_message_fields_tile_the_message() -> None:
+    fields = sorted([(MSG_ETA, DOF), (MSG_ETA_DOT, DOF), (MSG_NU, DOF), (MSG_SENT, 1)])
+    assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in zip(fields, fields[1:], strict=False))
+    assert fields[-1][0] + fields[-1][1] == MSG_SIZE
+
+
+def test_broadcasts_the_channel_and_the_inboxes_use_the_layout() -> None:
+    eta, nu = np.array([[1.0, 2.0, 0.5]]), np.array([[0.3, -0.1, 0.02]])
+    phi, phi_dot = np.array([[4.0, 5.0, -0.2]]), np.array([[0.5, 0.0, 0.0]])
+    node = broadcasts(7.5, eta, nu, phi, phi_dot)
+    assert node.shape == (2, MSG_SIZE)
+    assert node[0, MSG_ETA:MSG_ETA + DOF].tolist() == eta[0].tolist()
+    assert node[0, MSG_NU:MSG_NU + DOF].tolist() == nu[0].tolist()
+    assert node[1, MSG_ETA_DOT:MSG_ETA_DOT + DOF].tolist() == phi_dot[0].tolist()
+    assert node[:, MSG_SENT].tolist() == [7.5, 7.5]
+    ch = Channel(NetworkSpec(hold="dead_reckoning"), ["F1"], ["L1"], [("F1", "L1", 1.0)], dt_s=0.01, n_steps=10,
+                 seed=1)
+    assert ch.held.shape == (1, MSG_SIZE)
+    msg = Message("L1", leader=True, weight=1.0)
+    assert msg.buffer().shape == (MSG_SIZE,)
+    msg.buffer()[...] = node[1]
+    assert msg.eta.tolist() == phi[0].tolist() and msg.sent_s == 7.5
