@@ -2,9 +2,9 @@
 
 Each object runs the fleet implementation (:class:`controllers.dsc.NeuralDSC`) on a single row, whose
 nodes are its in-neighbours as the inbox lists them (followers first, then leaders, the graph's node order),
-so eqs. (58)-(65) are computed by the same code as the fleet's; the neighbour sums run over the same nodes in
-the same order, without the fleet's masked zeros, which changes nothing but the sign of an all-zero sum
-(tests/test_laws.py compares the two bit for bit). When every follower runs the same DSC law with the same
+so eqs. (58)-(65) are computed by the same code as the fleet's; the neighbour sums run over the same edges in
+the same order (:func:`controllers.planar.edge_sum`; tests/test_laws.py compares the two bit for bit). The
+hold policy is :func:`controllers.messages.held_pose`, as in the channel's view the batched law is given. When every follower runs the same DSC law with the same
 gains, the testbed batches them instead (the vectorised numpy law, or its C implementation): same numbers,
 faster.
 """
