@@ -4,6 +4,8 @@ numbers, and the arrays the testbed makes must have that layout."""
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 
 from auv_mujoco.loop.fanout import broadcasts
@@ -22,7 +24,7 @@ def test_the_c_header_defines_the_python_layout(native_lib) -> None:
 
 def test_the_message_fields_tile_the_message() -> None:
     fields = sorted([(MSG_ETA, DOF), (MSG_ETA_DOT, DOF), (MSG_NU, DOF), (MSG_SENT, 1)])
-    assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in zip(fields, fields[1:], strict=False))
+    assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in pairwise(fields))
     assert fields[-1][0] + fields[-1][1] == MSG_SIZE
 
 
