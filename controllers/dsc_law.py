@@ -2,9 +2,9 @@
 
 Each object runs the fleet implementation (:class:`controllers.dsc.NeuralDSC`) on a single row, whose
 nodes are its in-neighbours as the inbox lists them (followers first, then leaders, the graph's node order),
-so eqs. (58)-(65) are computed by the same code as the fleet's; the neighbour sums run over the same nodes in
-the same order, without the fleet's masked zeros, which changes nothing but the sign of an all-zero sum
-(tests/test_laws.py compares the two bit for bit). When every follower runs the same DSC law with the same
+so eqs. (58)-(65) are computed by the same code as the fleet's; the neighbour sums run over the same edges in
+the same order (:func:`controllers.planar.edge_sum`; tests/test_laws.py compares the two bit for bit). The
+hold policy is :func:`controllers.messages.held_pose`, as in the channel's view the batched law is given. When every follower runs the same DSC law with the same
 gains, the testbed batches them instead (the vectorised numpy law, or its C implementation): same numbers,
 faster.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from controllers.dsc import NeuralDSC
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.interface import Law, LawContext, Measurement, Message, NoParams, Signal
-from controllers.messages import Messages
+from controllers.messages import Messages, held_pose
 from controllers.ndsc import NDSC
 from controllers.pndsc import PNDSC
 from controllers.saturation_aware import SaturationAwareNDSC, SaturationAwarePNDSC
@@ -76,11 +76,15 @@ class DSCLaw(Law):
     def _messages(self, t_s: float, inbox: Sequence[Message]) -> Messages:
         """This follower's row: its in-neighbours are the nodes, and it holds their last messages."""
         held = np.empty((1, len(inbox), 6))
+        sent = np.empty((len(inbox), 1))
         for k, msg in enumerate(inbox):
             held[0, k, 0:3] = msg.eta
             held[0, k, 3:6] = msg.eta_dot
-            if self.params.hold == "dead_reckoning":  # the neighbour's pose extrapolated from its last rate
-                held[0, k, 0:3] += msg.eta_dot * (t_s - msg.sent_s)
+            sent[k, 0] = msg.sent_s
+        pose = held[0, :, 0:3]
+        used = held_pose(pose, held[0, :, 3:6], t_s - sent, self.params.hold)  # the network.hold policy
+        if used is not pose:
+            pose[...] = used
         lead = self._leaders
         n_f = int(np.count_nonzero(~lead))
         return Messages(np.array([[m.weight for m in inbox]]), held[0, :n_f, 0:3], held[0, :n_f, 3:6],
