@@ -1,0 +1,77 @@
+"""Small contracts that the larger runs do not reach: each stated here with an independent expectation.
+
+* the per-vehicle yaw wrap maps -pi to pi like the fleet one, on the awkward cases;
+* an inbox's own message carries tau_applied = 0 until thrusters report one;
+* a channel that has delivered nothing reports three empty arrays;
+* a thruster position must be exactly two numbers;
+* a reverse-only thruster adds only its reverse direction to the attainable forces;
+* the saturation-aware law's documented default decay rate.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop.fanout import Fanout
+from auv_mujoco.plant import allocation
+from auv_mujoco.plant.thrusters import ThrusterParams
+from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.graph import build_graph
+from auv_mujoco.world.network_params import NetworkSpec
+from controllers import planar, surface
+from controllers.dsc_law import SaturationParams
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_per_vehicle_wrap_is_the_fleet_wrap_on_the_awkward_angles():
+    cases = [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 2 * math.pi, 1e-300, -1e15,
+             math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, -4.0), 0.5, -2.5]
+    fleet = planar.wrap_angle(np.array(cases))
+    for a, want in zip(cases, fleet, strict=True):
+        got = surface.wrap_angle(a)
+        assert np.float64(got).view(np.uint64) == np.float64(want).view(np.uint64), (a, got, want)
+    assert surface.wrap_angle(-math.pi) == math.pi  # (-pi, pi]: -pi itself is pi
+
+
+def test_an_inbox_own_message_has_no_applied_force_until_one_is_reported():
+    fan = Fanout(build_graph(["F"], ["L"], ["F <- L"]))
+    fan.update_own(0.25, np.array([[1.0, 2.0, 0.3]]), np.array([[0.4, 0.5, 0.6]]))
+    own = np.asarray(fan.own_buffers()[0])
+    np.testing.assert_array_equal(own[:7], [1.0, 2.0, 0.3, 0.4, 0.5, 0.6, 0.25])
+    np.testing.assert_array_equal(own[7:10], [0.0, 0.0, 0.0])
+    fan.update_own(0.5, np.zeros((1, 3)), np.zeros((1, 3)), np.array([[7.0, -8.0, 9.0]]))
+    np.testing.assert_array_equal(np.asarray(fan.own_buffers()[0])[7:10], [7.0, -8.0, 9.0])
+
+
+def test_a_channel_that_delivered_nothing_reports_empty_arrays():
+    ch = Channel(NetworkSpec(), ["F1"], ["L1"], [("F1", "L1", 1.0)], dt_s=0.001, n_steps=10, seed=1)
+    got = ch.deliveries()
+    assert set(got) == {"step", "edge", "sent_s"}
+    assert all(len(v) == 0 for v in got.values()), {k: len(v) for k, v in got.items()}
+
+
+@pytest.mark.parametrize("pos", [(1.0,), (1.0, 2.0, 3.0), "ab", 4.0])
+def test_a_thruster_position_must_be_two_numbers(pos):
+    with pytest.raises(ConfigError, match=re.escape(f"position_m: must be 2 numbers [x, y], got {pos!r}")):
+        ThrusterParams(max_forward_N=100.0, max_reverse_N=50.0, time_constant_s=0.2, position_m=pos)
+
+
+def test_a_reverse_only_thruster_cannot_push_forward():
+    """Three orthogonal thrusters; the third can only pull (max forward 0): no force along +z is attainable."""
+    B = np.eye(3)
+    ok, reason = allocation.spans_every_direction(B, np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 0.0]))
+    assert not ok and reason
+    assert allocation.spans_every_direction(B, np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0]))[0]
+
+
+def test_the_saturation_aware_decay_rate_default_is_the_documented_one():
+    """docs/thrusters.md states the figures were measured with K_e = 5 /s, the default."""
+    assert SaturationParams().K_e == (5.0, 5.0, 5.0)
+    assert "`K_e = 5 /s`" in (ROOT / "docs" / "thrusters.md").read_text()
