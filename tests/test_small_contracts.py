@@ -5,7 +5,8 @@
 * a channel that has delivered nothing reports three empty arrays;
 * a thruster position must be exactly two numbers;
 * a reverse-only thruster adds only its reverse direction to the attainable forces;
-* the saturation-aware law's documented default decay rate.
+* the saturation-aware law's documented default decay rate;
+* a signal of fewer than two finite samples has no turning point.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.plant import allocation
@@ -75,3 +77,9 @@ def test_the_saturation_aware_decay_rate_default_is_the_documented_one():
     """docs/thrusters.md states the figures were measured with K_e = 5 /s, the default."""
     assert SaturationParams().K_e == (5.0, 5.0, 5.0)
     assert "`K_e = 5 /s`" in (ROOT / "docs" / "thrusters.md").read_text()
+
+
+@pytest.mark.parametrize("x", [[], [3.0], [np.nan, 2.0, np.nan], [np.nan, np.nan]])
+def test_a_signal_of_fewer_than_two_samples_has_no_turning_point(x):
+    """Fewer than two finite samples cannot reverse, whatever the band."""
+    assert metrics.turning_points(np.array(x, dtype=float), band=1e-9) == 0
