@@ -6,7 +6,8 @@
 * a thruster position must be exactly two numbers;
 * a reverse-only thruster adds only its reverse direction to the attainable forces;
 * the saturation-aware law's documented default decay rate;
-* a signal of fewer than two finite samples has no turning point.
+* a signal of fewer than two finite samples has no turning point;
+* the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals).
 """
 
 from __future__ import annotations
@@ -20,13 +21,16 @@ import pytest
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.plant import allocation
 from auv_mujoco.plant.thrusters import ThrusterParams
+from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers import planar, surface
+from controllers.baselines import CaoRenEgerstedt
 from controllers.dsc_law import SaturationParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,3 +87,17 @@ def test_the_saturation_aware_decay_rate_default_is_the_documented_one():
 def test_a_signal_of_fewer_than_two_samples_has_no_turning_point(x):
     """Fewer than two finite samples cannot reverse, whatever the band."""
     assert metrics.turning_points(np.array(x, dtype=float), band=1e-9) == 0
+
+
+def test_the_cre_robust_term_saturates_at_beta():
+    """(C4) recomputed from the recorded e and s of a CRE run (default gains): a_des = -k_p e - k_p alpha (s -
+    gamma e) - beta sat(s / epsilon), with sat clipped to [-1, 1]; the run has samples on both sides of the
+    boundary layer, so a wrong clip limit or slope shows."""
+    p = CaoRenEgerstedt.Params()
+    r = ClosedLoop(load_scenario("paper").with_overrides(controller="cre", duration_s=0.5)).run().arrays
+    e, s, a_des = (np.asarray(r[k], dtype=float) for k in ("e", "s", "a_des"))
+    kp, kv = np.array(p.k_p), np.array(p.k_p) * np.array(p.alpha_s)
+    ratio = s / np.array(p.epsilon)
+    assert (np.abs(ratio) > 1.5).any() and (np.abs(ratio) < 0.5).any()
+    want = -kp * e - kv * (s - np.array(p.gamma) * e) - np.array(p.beta) * np.clip(ratio, -1.0, 1.0)
+    np.testing.assert_allclose(a_des, want, rtol=1e-9, atol=1e-9 * float(np.abs(want).max()))
