@@ -7,7 +7,8 @@
 * a reverse-only thruster adds only its reverse direction to the attainable forces;
 * the saturation-aware law's documented default decay rate;
 * a signal of fewer than two finite samples has no turning point;
-* the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals).
+* the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals);
+* a thruster off the centre line feels the yaw rate in its axis speed.
 """
 
 from __future__ import annotations
@@ -101,3 +102,12 @@ def test_the_cre_robust_term_saturates_at_beta():
     assert (np.abs(ratio) > 1.5).any() and (np.abs(ratio) < 0.5).any()
     want = -kp * e - kv * (s - np.array(p.gamma) * e) - np.array(p.beta) * np.clip(ratio, -1.0, 1.0)
     np.testing.assert_allclose(a_des, want, rtol=1e-9, atol=1e-9 * float(np.abs(want).max()))
+
+
+def test_a_bow_thruster_axis_speed_includes_the_yaw_rate_lever():
+    """A point at (x, y) = (1.5, -0.4) m moves at (u - r y, v + r x); along a 90-degree axis that is v + r x."""
+    nu = np.array([[[0.3, -0.2, 0.5]]])  # (K, M, 3)
+    pos = np.array([[[1.5, -0.4], [1.5, -0.4]]])  # (M, n, 2)
+    ang = np.array([[math.pi / 2, 0.0]])  # (M, n): sideways, then along the surge axis
+    got = metrics.thruster_axis_speed(nu, pos, ang)
+    np.testing.assert_allclose(got[0, 0], [-0.2 + 0.5 * 1.5, 0.3 + 0.5 * 0.4], atol=1e-15)
