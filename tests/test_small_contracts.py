@@ -8,7 +8,8 @@
 * the saturation-aware law's documented default decay rate;
 * a signal of fewer than two finite samples has no turning point;
 * the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals);
-* a thruster off the centre line feels the yaw rate in its axis speed.
+* a thruster off the centre line feels the yaw rate in its axis speed;
+* a sweep's --duration override reaches every run when no axis varies the duration.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.plant import allocation
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario.load import load_scenario
+from auv_mujoco.sweeps.spec import load_sweep
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.network_params import NetworkSpec
@@ -111,3 +113,9 @@ def test_a_bow_thruster_axis_speed_includes_the_yaw_rate_lever():
     ang = np.array([[math.pi / 2, 0.0]])  # (M, n): sideways, then along the surge axis
     got = metrics.thruster_axis_speed(nu, pos, ang)
     np.testing.assert_allclose(got[0, 0], [-0.2 + 0.5 * 1.5, 0.3 + 0.5 * 0.4], atol=1e-15)
+
+
+def test_a_duration_override_applies_to_a_sweep_whose_axes_are_elsewhere():
+    """--duration sets every run's duration unless an axis varies it (smoke's axes are the seed and the law)."""
+    runs = load_sweep("smoke").runs(duration_s=0.25)
+    assert runs and all(r.data["simulation"]["duration_s"] == 0.25 for r in runs)
