@@ -353,6 +353,10 @@ BAD = {
         "zip group 'z' has axes of different lengths",
     ),
     "unknown sweep key": ('key = "simulation.seed"\nvalues = [1]\n[sweep.extra]', "sweep.extra: unknown key"),
+    "negative num": ('key = "simulation.seed"\nrange = { start = 1, stop = 3, num = -1 }',
+                     "axis[0].range.num: expected an integer >= 0, got the integer -1"),
+    "negative seed": ('key = "simulation.seed"\nrandom = { dist = "integers", low = 1, high = 9, n = 2, seed = -1 }',
+                      "axis[0].random.seed: expected an integer >= 0, got the integer -1"),
 }
 
 
