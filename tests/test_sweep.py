@@ -357,6 +357,10 @@ BAD = {
                      "axis[0].range.num: expected an integer >= 0, got the integer -1"),
     "integers that do not fit": ('key = "simulation.seed"\nrandom = { dist = "integers", low = 10, high = 12, n = 5 }',
                                  "axis[0].random.n: 5 distinct integers do not fit in [10, 12)"),
+    "boolean num": ('key = "simulation.seed"\nrange = { start = 1, stop = 3, num = true }',
+                    "axis[0].range.num: expected an integer >= 0, got"),
+    "boolean seed": ('key = "simulation.seed"\nrandom = { dist = "integers", low = 1, high = 9, n = 2, seed = true }',
+                     "axis[0].random.seed: expected an integer >= 0, got"),
     "negative seed": ('key = "simulation.seed"\nrandom = { dist = "integers", low = 1, high = 9, n = 2, seed = -1 }',
                       "axis[0].random.seed: expected an integer >= 0, got the integer -1"),
 }
