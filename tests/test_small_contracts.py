@@ -9,7 +9,8 @@
 * a signal of fewer than two finite samples has no turning point;
 * the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals);
 * a thruster off the centre line feels the yaw rate in its axis speed;
-* a sweep's --duration override reaches every run when no axis varies the duration.
+* a sweep's --duration override reaches every run when no axis varies the duration;
+* leaders on one line away from the origin contain only their segment.
 """
 
 from __future__ import annotations
@@ -119,3 +120,10 @@ def test_a_duration_override_applies_to_a_sweep_whose_axes_are_elsewhere():
     """--duration sets every run's duration unless an axis varies it (smoke's axes are the seed and the law)."""
     runs = load_sweep("smoke").runs(duration_s=0.25)
     assert runs and all(r.data["simulation"]["duration_s"] == 0.25 for r in runs)
+
+
+def test_a_collinear_hull_away_from_the_origin_is_a_segment():
+    """Leaders on one line (1, 1)-(3, 3): a point on that line beyond the end is sqrt(8) away, not inside."""
+    d = metrics.hull_distance(np.array([[5.0, 5.0], [2.5, 2.5], [0.0, 1.0]]),
+                              np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]))
+    np.testing.assert_allclose(d, [math.sqrt(8.0), 0.0, 1.0], atol=1e-15)
