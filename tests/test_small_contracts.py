@@ -10,7 +10,8 @@
 * the CRE baseline's robust term saturates at beta (eq. C4 recomputed from the recorded signals);
 * a thruster off the centre line feels the yaw rate in its axis speed;
 * a sweep's --duration override reaches every run when no axis varies the duration;
-* leaders on one line away from the origin contain only their segment.
+* leaders on one line away from the origin contain only their segment;
+* a leader's message carries nu = R(psi)^T phi_dot on the native and the reference path.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auv_mujoco import native
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop
@@ -127,3 +129,44 @@ def test_a_collinear_hull_away_from_the_origin_is_a_segment():
     d = metrics.hull_distance(np.array([[5.0, 5.0], [2.5, 2.5], [0.0, 1.0]]),
                               np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]))
     np.testing.assert_allclose(d, [math.sqrt(8.0), 0.0, 1.0], atol=1e-15)
+
+
+PROBE_LAW = '''
+import numpy as np
+from controllers.interface import Law, Signal
+
+
+class Probe(Law):
+    """Zero command; records how far each leader message's nu is from R(psi)^T eta_dot."""
+
+    signals = (Signal("leader_nu_gap", (3,), "m/s, m/s, rad/s", "max |nu - R^T eta_dot| over leader messages"),
+               Signal("leaders_heard", (3,), "1", "leader messages in the inbox"),)
+
+    def step(self, own, inbox):
+        self.gap, n = np.zeros(3), 0
+        for msg in inbox:
+            if msg.leader:
+                c, s = np.cos(msg.eta[2]), np.sin(msg.eta[2])
+                want = np.array([c * msg.eta_dot[0] + s * msg.eta_dot[1], -s * msg.eta_dot[0] + c * msg.eta_dot[1],
+                                 msg.eta_dot[2]])
+                self.gap = np.maximum(self.gap, np.abs(np.asarray(msg.nu) - want))
+                n += 1
+        self.n = np.full(3, float(n))
+        return np.zeros(3)
+
+    def signals_now(self):
+        return {"leader_nu_gap": self.gap, "leaders_heard": self.n}
+'''
+
+
+@pytest.mark.parametrize("mode", ["all", "off"])
+def test_a_leader_message_carries_its_body_velocity_on_every_path(mode, tmp_path):
+    """Through the acoustic channel (C broadcasts on the native path, Python on the reference one), a leader's
+    message has nu = R(psi)^T phi_dot for its own psi and phi_dot, while the leaders turn."""
+    law = tmp_path / "probe.py"
+    law.write_text(PROBE_LAW)
+    sc = load_scenario("paper_acoustic").with_overrides(controller=f"{law}:Probe", duration_s=1.5)
+    with native.override(mode):
+        r = ClosedLoop(sc).run().arrays
+    assert np.asarray(r["leaders_heard"]).max() >= 1
+    assert float(np.nanmax(np.asarray(r["leader_nu_gap"]))) <= 1e-12
