@@ -8,9 +8,11 @@ runs for us, through sockets and the command line.
 from __future__ import annotations
 
 import json
+import queue
 import signal
 import socket
 import subprocess
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -103,20 +105,42 @@ def test_cli_port_in_use_is_exit_2_one_line(run_dir, capsys):
     assert err.count("\n") == 1 and "already in use" in err
 
 
+def _rest(proc: subprocess.Popen[str], got: queue.Queue[str | None], timeout: float) -> str:
+    proc.wait(timeout=timeout)
+    out = []
+    while (line := got.get(timeout=timeout)) is not None:
+        out.append(line)
+    return "".join(out)
+
+
 def _start_cli(cli, args: list[str]) -> tuple[subprocess.Popen[str], list[str]]:
     """Starts ``auv-mujoco *args`` and reads its output up to the "press Ctrl-C" line (the cli fixture stops the
     process after the test if it still runs)."""
-    proc = cli.popen(*args, stderr=subprocess.STDOUT, env={"PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    # PYTHONUNBUFFERED unset: the command itself must flush what it prints before it blocks
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PYTHONUNBUFFERED": ""}
+    proc = cli.popen(*args, stderr=subprocess.STDOUT, env=env)
     lines: list[str] = []
+    got: queue.Queue[str | None] = queue.Queue()
+
+    def read() -> None:  # readline blocks: the deadline below must not depend on the command printing
+        for x in iter(proc.stdout.readline, ""):
+            got.put(x)
+        got.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    proc.rest = lambda timeout: _rest(proc, got, timeout)  # what it prints after these lines, once it ended
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
+        try:
+            line = got.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        if line is None:
             break
         lines.append(line.rstrip())
         if line.startswith("press Ctrl-C") and any("finished run" in x or "rrd in Rerun" in x for x in lines):
             return proc, lines
-    raise AssertionError("no 'press Ctrl-C' line:\n" + "\n".join(lines))
+    raise AssertionError("no 'press Ctrl-C' line within 60 s:\n" + "\n".join(lines))
 
 
 def test_replay_web_stops_cleanly_on_ctrl_c(run_dir, cli):
@@ -127,7 +151,7 @@ def test_replay_web_stops_cleanly_on_ctrl_c(run_dir, cli):
     assert lines[1].startswith(f"from another machine: ssh -N -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc} ")
     assert _accepts("127.0.0.1", web)
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=20)
+    out = proc.rest(20)
     assert proc.returncode == 0, out
     assert "stopped serving" in out and "Traceback" not in out
     assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)  # the server went with it
@@ -142,7 +166,7 @@ def test_run_serve_streams_then_serves_until_ctrl_c(tmp_path, cli):
     assert (out_dir / "recording.rrd").is_file() and (out_dir / "trajectory.npz").is_file()
     assert _accepts("127.0.0.1", web)
     proc.send_signal(signal.SIGINT)
-    text, _ = proc.communicate(timeout=20)
+    text = proc.rest(20)
     assert proc.returncode == 0, text
     assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)
 

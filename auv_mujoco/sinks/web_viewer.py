@@ -294,7 +294,12 @@ def announce(viewer: WebViewer, what: str) -> str:
     return "\n".join(lines)
 
 
-def serve_until_interrupted(viewer: WebViewer, what: str, *, say=print) -> int:
+def _say_now(text: str) -> None:
+    """Print and flush: the URL must reach a pipe (``| tee``, a test, a CI log) before serving blocks."""
+    print(text, flush=True)
+
+
+def serve_until_interrupted(viewer: WebViewer, what: str, *, say=_say_now) -> int:
     """Print where the viewer is, then block until Ctrl-C (or the server exits); always stops the server.
 
     Returns:
