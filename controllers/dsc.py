@@ -1,7 +1,7 @@
 """Distributed neural dynamic-surface containment control: the part PNDSC and NDSC share (eqs. 58-63).
 
 Every follower i = 0..M-1 runs, with a_ij its in-neighbour weights (followers j, leaders l) and
-d_i = sum of row i of the adjacency matrix (NOTES.md section 3):
+d_i = sum of row i of the adjacency matrix (docs/equations.md, The containment law):
 
     z1_i     = R(psi_i)^T [ sum_j a_ij (eta_i - eta_j) + sum_l a_il (eta_i - phi_l) ]          (58)
     alpha_i  = (1/d_i) { -k1 z1_i + sum_j a_ij R(psi_i)^T R(psi_j) nu_j

@@ -154,14 +154,14 @@ class _SaturationAware(DSCLaw):
 
 
 class SaturationAwarePNDSCLaw(_SaturationAware):
-    """PNDSC with an anti-windup auxiliary system and a predictor driven by the applied force (issue 16)."""
+    """PNDSC with an anti-windup auxiliary system and a predictor driven by the applied force."""
 
     fleet_class = SaturationAwarePNDSC
     description = "saturation-aware PNDSC: auxiliary system on the saturation error (Chen, Ge, Ren 2011)"
 
 
 class SaturationAwareNDSCLaw(_SaturationAware):
-    """NDSC with the anti-windup auxiliary system; its weights learn from the compensated error (issue 16)."""
+    """NDSC with the anti-windup auxiliary system; its weights learn from the compensated error."""
 
     fleet_class = SaturationAwareNDSC
     description = "saturation-aware NDSC: the same auxiliary system, weights on the compensated error"

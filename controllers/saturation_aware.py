@@ -1,4 +1,4 @@
-"""A saturation-aware PNDSC (issue 16 item 5): PNDSC (eqs. 58-65) with an auxiliary system that feeds the
+"""A saturation-aware PNDSC: PNDSC (eqs. 58-65) with an auxiliary system that feeds the
 saturation error back into the dynamic surface, and a predictor driven by the force actually applied, so that
 the network does not learn the clipped part of the command as unknown dynamics. Pure numpy, not yet wired
 into the scenario keys or the per-vehicle law interface (the lead wires it).

@@ -1,4 +1,4 @@
-"""The acoustic channel: who hears whom, when, and what is lost (issue 15). Per edge, O(edges) state.
+"""The acoustic channel: who hears whom, when, and what is lost. Per edge, O(edges) state.
 
 The channel runs over the union of the scenario's topologies. Edges are numbered in CSR order (receivers in
 order, then their senders in node order: followers first, then leaders), the order of every per-edge array here,

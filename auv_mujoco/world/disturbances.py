@@ -2,7 +2,7 @@
 
     tau_w_dot + gamma_w tau_w = w   (w white noise)
 
-is sampled exactly on a grid of step h (HYDRO-NOTES.md):
+is sampled exactly on a grid of step h (docs/equations.md, Disturbances):
 
     x_{k+1} = mu + a (x_k - mu) + sigma sqrt(1 - a^2) n_k,   a = exp(-gamma_w h),   n_k ~ N(0, 1),
 

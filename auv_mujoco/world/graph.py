@@ -1,4 +1,4 @@
-"""Communication graph of the fleet: adjacency, Laplacian and containment targets (NOTES.md section 2).
+"""Communication graph of the fleet: adjacency, Laplacian and containment targets (docs/equations.md, The graph).
 
 Nodes are the M followers (indices 0..M-1) followed by the L leaders (indices M..M+L-1), so every
 node-indexed array in this module has its columns in the order ``follower_names + leader_names``.
