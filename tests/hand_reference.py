@@ -1,4 +1,4 @@
-"""Independent hand computations of eq. (3) (Table 1, with the current terms of HYDRO-NOTES.md) and of the
+"""Independent hand computations of eq. (3) (Table 1, with the current terms of docs/equations.md) and of the
 containment law eqs. (58)-(65), written per vehicle with scalars and explicit loops, sharing no code with the
 package (only FeatureMap's random hidden-layer draw V / centres is read, because it is a seeded draw, not a
 formula). Also an oracle that replays a recorded run step by step against the scenario it came from.
@@ -78,7 +78,7 @@ def accel(nu, tau, tau_w, veh: dict, nu_c=None) -> np.ndarray:
 
 
 def f_unknown(nu, tau, tau_w, veh: dict, mbar, nu_c=None) -> np.ndarray:
-    """f of eq. (5): Mbar nu_dot = -f + tau. Without a current, NOTES.md's form
+    """f of eq. (5): Mbar nu_dot = -f + tau. Without a current, docs/equations.md's form
     f = Mbar M^-1 (C nu + D nu + tau_w) + (I - Mbar M^-1) tau is used literally."""
     if nu_c is not None:
         return np.asarray(tau, float) - np.asarray(mbar, float) * accel(nu, tau, tau_w, veh, nu_c)
@@ -138,7 +138,7 @@ def adjacency_from_edges(scenario) -> np.ndarray:
 
 
 class HandLaw:
-    """PNDSC (eqs. 58-65) or NDSC for M followers, one follower at a time, written from NOTES.md section 3."""
+    """PNDSC (eqs. 58-65) or NDSC for M followers, one follower at a time, written from docs/equations.md."""
 
     def __init__(self, *, kind, gains, neural, mbar, dt, adjacency, feature_map, initial=None):
         self.kind = kind

@@ -183,7 +183,7 @@ def _contexts(sc, *, dt_s: float) -> list[LawContext]:
 
 
 def _rates(eta, nu, tau, tau_w, mass, d_lin, d_quad):
-    """(eta_dot, nu_dot) of eq. (3) for the fleet (M, 3), written out term by term from NOTES.md section 1."""
+    """(eta_dot, nu_dot) of eq. (3) for the fleet (M, 3), written out term by term from docs/equations.md."""
     psi = eta[:, 2]
     c, s = np.cos(psi), np.sin(psi)
     u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]

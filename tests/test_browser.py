@@ -1,4 +1,4 @@
-"""A real browser opens a served recording (issue 17): Rerun's web viewer in headless Chromium.
+"""A real browser opens a served recording: Rerun's web viewer in headless Chromium.
 
 One test (the software-rendered viewer needs 30-45 s on 2 cores): a short run is recorded, served with
 ``serve`` (what ``replay --web`` does), opened in the system Chromium through Playwright, and the screenshot

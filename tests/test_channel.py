@@ -1,4 +1,4 @@
-"""The acoustic channel (issue 15): ages, cuts, losses, seeds, every loop path, the ideal default.
+"""The acoustic channel: ages, cuts, losses, seeds, every loop path, the ideal default.
 
 Expected values are computed here from the channel's definition (auv_mujoco/world/channel.py docstring), not from
 the channel's own output: e.g. a fixed latency L with broadcasts every T gives, at step k, the newest broadcast
@@ -263,7 +263,7 @@ def test_the_native_channel_is_the_python_one_bit_for_bit(monkeypatch: pytest.Mo
 
 
 def test_the_native_loop_leaves_python_only_the_steps_with_events(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The cost of a non-ideal channel (issue 15: <= 1.3 x the ideal step) rests on this: with a broadcast at every
+    """The cost of a non-ideal channel (<= 1.3 x the ideal step) rests on this: with a broadcast at every
     control step, Python's Channel.process runs only at the steps where an event or a topology switch falls."""
     calls: list[int] = []
     real = Channel.process

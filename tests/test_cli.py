@@ -273,8 +273,7 @@ def test_out_directory_that_is_a_file_is_reported(tmp_path, cli):
     f = tmp_path / "file"
     f.write_text("x")
     proc = cli("run", "paper", "--duration", "0.01", "--no-rrd", "--out", f)
-    # a user mistake should exit 2 naming --out; today it is 4 (internal error: FileExistsError), which issue 12
-    # fixes, so only "not 0, no traceback" is asserted here (tests/test_exit_codes.py asserts the exact codes)
+    # a user mistake: only "not 0, no traceback" is asserted here (tests/test_exit_codes.py asserts the exact code)
     assert proc.returncode != 0
     no_traceback(proc)
     shutil.rmtree(tmp_path, ignore_errors=True)

@@ -1,4 +1,4 @@
-"""`auv-mujoco compare` over any number of laws (issue 14, item 6): the layout, comparison.json, the ratios to
+"""`auv-mujoco compare` over any number of laws: the layout, comparison.json, the ratios to
 the reference, the figures with one curve per law, and the one-line errors of --controllers / --reference.
 
 Only two laws are built in today, so the N-way path is exercised with `--controllers pndsc ndsc` in both

@@ -80,7 +80,7 @@ def test_hull_polygon_of_collinear_points_is_the_segment_between_the_extremes():
 
 
 def test_gauss_markov_defaults_are_the_documented_reconstruction():
-    """Tens of newtons (paper.toml and NOTES.md): mean (20, 10, 5), sigma (20, 20, 5), gamma_w 0.5 1/s."""
+    """Tens of newtons (paper.toml and docs/equations.md): mean (20, 10, 5), sigma (20, 20, 5), gamma_w 0.5 1/s."""
     from auv_mujoco.world.disturbances import GaussMarkovParams
 
     p = GaussMarkovParams()

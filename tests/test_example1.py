@@ -1,6 +1,6 @@
 """Example 1 of the paper (Section 3): both laws regulate the scalar system; PNDSC's input is smoother.
 
-The parameters are the reconstructed ones of NOTES.md section 5 (``Example1Params()``); see
+The parameters are the reconstructed ones of docs/equations.md (``Example1Params()``); see
 controllers/example1.py for why x2d(0) = 0 and what changes with x2d(0) = alpha(0).
 """
 

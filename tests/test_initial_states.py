@@ -1,6 +1,6 @@
 """The laws' initial states are scenario keys ([controller.initial]) and decide the paper's comparison.
 
-Issue 18's table (paper scenario, first 20 s, PNDSC / NDSC ratios) is reproduced from the keys on the native
+The initial-state table of docs/claims-robustness.md (paper scenario, first 20 s, PNDSC / NDSC ratios) is reproduced from the keys on the native
 path, and the numpy reference path gives the same trajectories bit for bit on every new key (a short run: the
 numpy loop is ~20x slower).
 """
@@ -48,7 +48,7 @@ def test_issue_18_table_from_the_keys_on_the_native_path():
     assert native.native_mode() == "all"
     shipped = _ratios()  # nu_d(0) = alpha(0)
     zero = _ratios(nu_d="zero")
-    # measured (issue 18 and this testbed, numpy and native alike): shipped 0.204 / 0.310 / 0.078 / 0.056,
+    # measured (this testbed, numpy and native alike): shipped 0.204 / 0.310 / 0.078 / 0.056,
     # zero 1.000 / 0.908 / 0.656 / 0.710. Tolerance 0.01 absolute on every ratio: far below the gaps the
     # claim is about (the smallest change between the columns is 0.6), far above run-to-run noise (none:
     # the runs are deterministic; the margin is for a libm or MuJoCo update)

@@ -1,4 +1,4 @@
-"""Long runs that fit thanks to ``[logging] every`` (issue 12 item 3): the leaders' table is held per window.
+"""Long runs that fit thanks to ``[logging] every``: the leaders' table is held per window.
 
 ClosedLoop used to evaluate phi, phi_dot and t for every control step at start (n (6 L + 1) floats, 23 GB for
 1e5 s at 1 ms with 4 leaders), whatever ``[logging] every`` kept. It now holds a window of two chunks

@@ -1,4 +1,4 @@
-"""Graph module: Lemma 2, Assumption 1 and every refusal (NOTES.md section 2)."""
+"""Graph module: Lemma 2, Assumption 1 and every refusal (docs/equations.md)."""
 
 from __future__ import annotations
 
@@ -181,7 +181,7 @@ def test_random_graph_is_deterministic_given_seed() -> None:
     assert a == b
 
 
-# ---------------------------------------------------------------------------- scale (issue 15 item 6)
+# ---------------------------------------------------------------------------- scale
 def dense_reference(adjacency: np.ndarray, m: int) -> np.ndarray:
     """The dense elimination the graph module used before its sparse one (a copy: the reference to match)."""
     w = np.array(adjacency, dtype=float)

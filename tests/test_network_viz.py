@@ -1,4 +1,4 @@
-"""The acoustic channel in the Rerun recording (issue 15): links coloured by age, age of information per follower,
+"""The acoustic channel in the Rerun recording: links coloured by age, age of information per follower,
 the channel's events and isolation warnings in /events, and nothing new for a run without a channel.
 
 Every test reads the .rrd back with ``rerun.chunk.RrdReader`` (via tests/test_rerun_log.read_rrd).

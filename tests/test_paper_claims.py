@@ -1,4 +1,4 @@
-"""Issue 3 and the paper's claims, measured on the full Section 5 example (80 s, both laws, same seed).
+"""The paper's claims, measured on the full Section 5 example (80 s, both laws, same seed).
 
 One `auv-mujoco compare paper` run (the real entry point) feeds every test here. The settling time is stated
 in scenarios/paper.toml ([checks] settle_time_s = 10 s) and the settle criterion is a 100x fall of ||z1||

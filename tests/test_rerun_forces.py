@@ -1,4 +1,4 @@
-"""The forces on each vehicle in trajectory.npz and the Rerun recording (issue 16 item 4)."""
+"""The forces on each vehicle in trajectory.npz and the Rerun recording."""
 
 from __future__ import annotations
 

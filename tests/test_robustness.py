@@ -1,4 +1,4 @@
-"""Issue 12 through the real entry point: run directories written whole, locks, signals, memory and output
+"""Through the real entry point: run directories written whole, locks, signals, memory and output
 checks, limits of the scenario file, divergence output, sweeps and the environment's actions.
 
 Every test runs `auv-mujoco ...` as a subprocess (real signals, real concurrent processes, real file

@@ -1,4 +1,4 @@
-"""The shipped swarm scenario (issue 15 item 6): 1000 followers, in-degree 1-3, 10 s logged every 10 steps."""
+"""The shipped swarm scenario: 1000 followers, in-degree 1-3, 10 s logged every 10 steps."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps (issue 7).
+"""Monte Carlo sweeps.
 
 The sweep file, the run list, local vs Ray rows, resume after a kill, failed rows, bad files, determinism.
 

@@ -1,4 +1,4 @@
-"""Thrusters (issue 16, docs/thrusters.md): scenario keys and their validation, allocation, exact first-order
+"""Thrusters (docs/thrusters.md): scenario keys and their validation, allocation, exact first-order
 dynamics, the recorded achieved force, and the C loop against the numpy reference (bit for bit)."""
 
 from __future__ import annotations
@@ -327,7 +327,7 @@ def test_without_thrusters_nothing_changes():
 
 @pytest.mark.parametrize("duration_s", [2.0, pytest.param(20.0, marks=pytest.mark.slow)])
 def test_twenty_seconds_of_thrusters_and_plant_against_the_independent_reference(duration_s):
-    """Issue 16's bound: from the recorded commands alone, the hand thrusters (thruster_reference) and the hand
+    """The bound: from the recorded commands alone, the hand thrusters (thruster_reference) and the hand
     integration of eq. (3) (hand_reference.plant_step, free-running, never reset to the recording) stay within
     1e-6 m of the recorded 20 s trajectory. Measured: ~1e-13 m (round-off of a damped, open-loop replay)."""
     from hand_reference import plant_step, vehicle_dict

@@ -1,4 +1,4 @@
-"""Serving recordings to a browser (issue 17): replay --web, run --serve, ports, Ctrl-C; replay by run id;
+"""Serving recordings to a browser: replay --web, run --serve, ports, Ctrl-C; replay by run id;
 sweep --record-failures.
 
 No browser here (tests/test_browser.py opens the page in Chromium): these check the server Rerun's CLI
