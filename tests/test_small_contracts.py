@@ -11,7 +11,8 @@
 * a thruster off the centre line feels the yaw rate in its axis speed;
 * a sweep's --duration override reaches every run when no axis varies the duration;
 * leaders on one line away from the origin contain only their segment;
-* a leader's message carries nu = R(psi)^T phi_dot on the native and the reference path.
+* a leader's message carries nu = R(psi)^T phi_dot on the native and the reference path;
+* a latency just above whole control steps rounds by the stated tolerance.
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ from auv_mujoco.plant import allocation
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario.load import load_scenario
 from auv_mujoco.sweeps.spec import load_sweep
-from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.channel import STEP_TOL, Channel
 from auv_mujoco.world.graph import build_graph
-from auv_mujoco.world.network_params import NetworkSpec
+from auv_mujoco.world.network_params import ChannelParams, LatencyParams, NetworkSpec
 from controllers import planar, surface
 from controllers.baselines import CaoRenEgerstedt
 from controllers.dsc_law import SaturationParams
@@ -170,3 +171,23 @@ def test_a_leader_message_carries_its_body_velocity_on_every_path(mode, tmp_path
         r = ClosedLoop(sc).run().arrays
     assert np.asarray(r["leaders_heard"]).max() >= 1
     assert float(np.nanmax(np.asarray(r["leader_nu_gap"]))) <= 1e-12
+
+
+@pytest.mark.parametrize("above, steps", [(0.95e-9, 4), (1.05e-9, 5)])
+def test_a_latency_just_above_whole_steps_rounds_by_the_stated_tolerance(above, steps):
+    """STEP_TOL = 1e-9 steps: a fixed latency of (4 + 0.95e-9) control periods arrives after 4 steps (round-off),
+    one of (4 + 1.05e-9) after 5 (a real excess); Channel.step_of rounds times the same way."""
+    dt = 0.001
+    assert STEP_TOL == 1e-9
+    spec = NetworkSpec(channel=ChannelParams(broadcast_period_s=0.0,
+                                             latency=LatencyParams(kind="fixed", value_s=dt * (4 + above))))
+    ch = Channel(spec, ["F1"], ["L1"], [("F1", "L1", 1.0)], dt_s=dt, n_steps=40, seed=1)
+    node = np.zeros((2, 10))
+    ch.start(node)
+    for k in range(1, 40):
+        node[:, 9] = k * dt
+        ch.process(k, node)
+    got = ch.deliveries()
+    assert len(got["step"]) > 20
+    assert set((got["step"] - np.rint(got["sent_s"] / dt)).tolist()) == {steps}
+    assert ch.step_of(dt * (4 + above)) == steps

@@ -49,6 +49,11 @@ _LAT = {"none": 0, "fixed": 1, "uniform": 2, "range": 3}
 _LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
 _MAX_DRAWS = 3
 """The most uniforms one transmission takes (Gilbert-Elliott: transition, loss; uniform latency)."""
+STEP_TOL = 1e-9
+"""A time or latency within STEP_TOL control steps above a whole number of steps counts as that many steps. The
+ratio t / dt carries round-off of about 1e-12 for runs below 1e6 steps (4.009 s / 1 ms = 4009.000000000001), far
+below it; a real latency is never that close above a step boundary. C's ``step_of`` uses the same 1e-9."""
+
 _NEVER = np.iinfo(np.int64).max
 """pend_min of an edge with nothing on the way."""
 
@@ -255,7 +260,7 @@ class Channel:
 
     # ------------------------------------------------------------------ schedule
     def step_of(self, t_s: float) -> int:
-        return int(math.ceil(t_s / self.dt_s - 1e-9))
+        return int(math.ceil(t_s / self.dt_s - STEP_TOL))
 
     def _next_broadcast(self, j: int) -> int:
         """Step of sender j's next broadcast (n T + jitter), n = self.tx_n[j]; -1 when it sends at every step."""
@@ -348,7 +353,7 @@ class Channel:
             lat[uni] = lo + (hi - lo) * u[np.flatnonzero(uni), col[uni]]
         rng = lk == 3
         lat[rng] = dist_m[rng] / self.lat_c[edges[rng]] + self.lat_proc[edges[rng]]
-        steps = np.ceil(lat / self.dt_s - 1e-9).astype(np.int64)
+        steps = np.ceil(lat / self.dt_s - STEP_TOL).astype(np.int64)
         return ~lost, steps
 
     def process(self, k: int, node: np.ndarray) -> tuple[np.ndarray, bool]:
