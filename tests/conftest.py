@@ -11,6 +11,7 @@ otherwise, when ``python -m pytest`` from the checkout would shadow an installed
 """
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -41,6 +42,14 @@ if _installed_copy_shadowed_by_the_checkout():
 
 IN_CI = os.environ.get("CI", "").strip().lower() == "true"
 SKIP_TAG = "NATIVE CORE NOT TESTED"
+
+
+def release(version: str) -> tuple[int, ...]:
+    """A version's release numbers for comparing floors: "1.0" and "1.0.0" are equal, "84.2.1.post1" is (84, 2, 1)."""
+    parts = [int(x) for x in re.findall(r"\d+", version)[:3]]
+    while parts and parts[-1] == 0:
+        parts.pop()
+    return tuple(parts)
 
 
 def native_reason() -> str | None:

@@ -62,8 +62,9 @@ per-vehicle law."""
 SCENARIOS = tuple(dict.fromkeys(c.scenario for c in CASES))
 
 
-def run_arrays(case: Case, *, full: bool = False) -> dict[str, np.ndarray]:
-    """The result arrays of one case, as float64 (what trajectory.npz holds)."""
+def run_arrays(case: Case, *, full: bool = False, edit=None) -> dict[str, np.ndarray]:
+    """The result arrays of one case, as float64 (what trajectory.npz holds); ``edit`` maps the case's scenario
+    to the one to run (a deliberately changed one, in the tests)."""
     from auv_mujoco import native
     from auv_mujoco.loop.closed_loop import ClosedLoop
     from auv_mujoco.scenario.load import load_scenario
@@ -71,6 +72,8 @@ def run_arrays(case: Case, *, full: bool = False) -> dict[str, np.ndarray]:
     sc = load_scenario(case.scenario)
     if not full:
         sc = sc.with_overrides(duration_s=case.duration_s)
+    if edit is not None:
+        sc = edit(sc)
     with native.override("all" if case.native else "off"):
         loop = ClosedLoop(sc)
         if case.native and not loop.native:

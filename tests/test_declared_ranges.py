@@ -9,6 +9,8 @@ import re
 import tomllib
 from pathlib import Path
 
+from conftest import release
+
 ROOT = Path(__file__).resolve().parents[1]
 FLOOR = re.compile(r"^\s*([A-Za-z0-9_.\-]+)(?:\[[^\]]*\])?\s*(?:>=\s*([0-9][0-9.]*)|==\s*([0-9][0-9.]*)\.\*)")
 TESTED_EXTRAS = ("gym", "pettingzoo")
@@ -44,17 +46,9 @@ def _pins() -> dict[str, str]:
     return pins
 
 
-def _release(version: str) -> tuple[int, ...]:
-    """1.0 and 1.0.0 are the same release."""
-    parts = [int(x) for x in version.split(".")]
-    while parts and parts[-1] == 0:
-        parts.pop()
-    return tuple(parts)
-
-
 def test_every_declared_floor_is_pinned_in_the_lowest_constraints():
     floors, pins = _floors(), _pins()
-    missing = {n: f for n, f in floors.items() if n not in pins or _release(pins[n]) != _release(f)}
+    missing = {n: f for n, f in floors.items() if n not in pins or release(pins[n]) != release(f)}
     assert not missing, f"constraints/lowest.txt must pin these floors of pyproject.toml: {missing} (has {pins})"
 
 

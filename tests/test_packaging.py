@@ -10,7 +10,6 @@ import configparser
 import importlib.metadata
 import importlib.util
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -19,13 +18,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import IN_CI, SKIP_TAG
+from conftest import IN_CI, SKIP_TAG, release
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _release(version: str) -> tuple[int, ...]:
-    return tuple(int(x) for x in re.findall(r"\d+", version)[:3])
 
 
 def _has_build_requirements() -> bool:
@@ -36,7 +31,7 @@ def _has_build_requirements() -> bool:
         have = importlib.metadata.version("setuptools")
     except importlib.metadata.PackageNotFoundError:
         return False
-    return _release(have) >= _release(floor) and all(importlib.util.find_spec(m) for m in ("cffi", "mujoco"))
+    return release(have) >= release(floor) and all(importlib.util.find_spec(m) for m in ("cffi", "mujoco"))
 
 
 _TOP_LEVEL_JUNK = {".git", ".venv", "venv", "build", "dist", "runs", ".pytest_cache", ".ruff_cache"}

@@ -38,7 +38,6 @@ from release_reference import (
     versions,
 )
 
-from auv_mujoco import native
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.scenario.load import load_scenario
 
@@ -112,11 +111,12 @@ def test_a_change_in_the_physics_is_beyond_the_tolerance(reference):
     """1e-6 of one follower's surge mass: compare() reports the poses as changed beyond REL_TOL."""
     case = Case("paper", 4.0, True)
     assert case in CASES
-    sc = _paper(case.duration_s)
-    f0 = sc.followers[0]
-    heavier = replace(f0, vehicle=replace(f0.vehicle, m11_kg=f0.vehicle.m11_kg * (1 + 1e-6)))
-    with native.override("all"):
-        result = ClosedLoop(replace(sc, followers=(heavier, *sc.followers[1:]))).run()
-    arrays = {k: np.asarray(v, dtype=float) for k, v in result.arrays.items()}
+
+    def heavier(sc):
+        f0 = sc.followers[0]
+        f0 = replace(f0, vehicle=replace(f0.vehicle, m11_kg=f0.vehicle.m11_kg * (1 + 1e-6)))
+        return replace(sc, followers=(f0, *sc.followers[1:]))
+
+    arrays = run_arrays(case, edit=heavier)
     eta = {c.key: c for c in compare(case, reference, arrays)}["eta"]
     assert eta.what == "values" and eta.max_rel > 10 * REL_TOL, eta
