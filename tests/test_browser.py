@@ -1,6 +1,6 @@
 """A real browser opens a served recording: Rerun's web viewer in headless Chromium.
 
-One test (the software-rendered viewer needs 30-45 s on 2 cores): a short run is recorded, served with
+One test (the software-rendered viewer needs 30-45 s on 2 cores; the test stops as soon as it has drawn): a short run is recorded, served with
 ``serve`` (what ``replay --web`` does), opened in the system Chromium through Playwright, and the screenshot
 is checked for what the recording draws, not for the viewer's chrome:
 
@@ -32,8 +32,10 @@ from auv_mujoco.apps.screenshots import chromium_path, launch_browser, open_view
 from auv_mujoco.sinks.rerun_layout import _PALETTE, GREEN
 from auv_mujoco.sinks.web_viewer import serve
 
-WAIT_S = 45.0
-"""Wall time given to the viewer to load and draw, s (30-45 s measured with SwiftShader on 2 cores)."""
+WAIT_S = 120.0
+"""Longest wall time given to the viewer to load and draw, s (30-45 s measured with SwiftShader on 2 cores,
+more when the other core is busy); the test looks every POLL_S and stops as soon as the recording is drawn."""
+POLL_S = 3.0
 MIN_STD = 24.0
 MIN_PIXELS = 30
 TOL = 40
@@ -71,16 +73,21 @@ def test_web_viewer_shows_the_recording(tmp_path):
     shot = tmp_path / "viewer.png"
     t0 = time.monotonic()
     with serve(run / "recording.rrd", web_port=None, grpc_port=None) as viewer, launch_browser() as browser:
-        page = open_viewer(browser, viewer.url, wait_s=WAIT_S, console=console)
-        page.screenshot(path=str(shot))
+        page = open_viewer(browser, viewer.url, wait_s=POLL_S, console=console)
+        while True:  # until the recording is drawn, or WAIT_S: the last screenshot is the one judged
+            page.screenshot(path=str(shot))
+            img = np.asarray(Image.open(shot).convert("RGB"))
+            grey = img.mean(axis=-1)
+            plan = img[40:, : img.shape[1] // 2]
+            n_green, n_trail = _near(plan, GREEN), _near(plan, _PALETTE[1])
+            drawn = grey.std() > MIN_STD and n_green >= MIN_PIXELS and n_trail >= MIN_PIXELS
+            if drawn or time.monotonic() - t0 > WAIT_S:
+                break
+            page.wait_for_timeout(POLL_S * 1000)
     elapsed = time.monotonic() - t0
     text = "\n".join(console)
     assert "App started" in text, text[-2000:]  # the WebAssembly viewer ran
-    img = np.asarray(Image.open(shot).convert("RGB"))
-    grey = img.mean(axis=-1)
-    assert grey.std() > MIN_STD, f"blank screenshot: std {grey.std():.1f}"
-    plan = img[40:, : img.shape[1] // 2]
-    n_green, n_trail = _near(plan, GREEN), _near(plan, _PALETTE[1])
+    assert grey.std() > MIN_STD, f"blank screenshot after {elapsed:.0f} s: std {grey.std():.1f}"
     assert n_green >= MIN_PIXELS and n_trail >= MIN_PIXELS, (n_green, n_trail, f"see {shot}")
     print(f"browser test: {elapsed:.1f} s, grey std {grey.std():.1f}, green px {n_green}, trail px {n_trail}")
     Path(shot).unlink()

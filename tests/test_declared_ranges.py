@@ -52,8 +52,29 @@ def test_every_declared_floor_is_pinned_in_the_lowest_constraints():
     assert not missing, f"constraints/lowest.txt must pin these floors of pyproject.toml: {missing} (has {pins})"
 
 
+TEST_RUNNER = ("pytest", "pytest-xdist")
+"""The test runner the lowest-versions pass installs beside the project (pinned at the test extra's floors)."""
+
+
+def _test_extra_floors() -> dict[str, str]:
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    out = {}
+    for r in meta["project"]["optional-dependencies"]["test"]:
+        m = FLOOR.match(r)
+        if m and _norm(m.group(1)) in TEST_RUNNER:
+            out[_norm(m.group(1))] = m.group(2) or f"{m.group(3)}.0"
+    return out
+
+
+def test_the_test_runner_is_pinned_at_the_test_extras_floors():
+    floors, pins = _test_extra_floors(), _pins()
+    assert set(floors) == set(TEST_RUNNER), f"pyproject.toml [test] must give floors for {TEST_RUNNER}: {floors}"
+    wrong = {n: (f, pins.get(n)) for n, f in floors.items() if n not in pins or release(pins[n]) != release(f)}
+    assert not wrong, f"constraints/lowest.txt must pin the test runner at the [test] floors (floor, pin): {wrong}"
+
+
 def test_the_lowest_constraints_pin_only_declared_packages_and_pytest():
-    extra = set(_pins()) - set(_floors()) - {"pytest"}
+    extra = set(_pins()) - set(_floors()) - set(TEST_RUNNER)
     assert not extra, f"constraints/lowest.txt pins packages pyproject.toml does not declare: {sorted(extra)}"
 
 

@@ -44,7 +44,7 @@ def _ratios(**initial) -> dict[str, float]:
 
 
 @pytest.mark.skipif(native.library() is None, reason="the native core is not built")
-def test_issue_18_table_from_the_keys_on_the_native_path():
+def test_the_initial_state_table_from_the_keys_on_the_native_path():
     assert native.native_mode() == "all"
     shipped = _ratios()  # nu_d(0) = alpha(0)
     zero = _ratios(nu_d="zero")
@@ -144,14 +144,14 @@ def test_bad_initial_values_are_one_line_errors(table, message):
 
 @pytest.mark.slow
 @pytest.mark.skipif(native.library() is None, reason="the native core is not built")
-def test_issue_18_table_runs_are_bit_identical_on_the_numpy_path():
-    """The four 20 s runs of the table, numpy loop against native loop (about 25 s of numpy)."""
-    for nd in ("alpha", "zero"):
-        for kind in ("pndsc", "ndsc"):
-            sc = _paper(kind, 20.0, nu_d=nd)
-            with native.override("all"):
-                a = _run(sc).arrays
-            with native.override("off"):
-                b = _run(sc).arrays
-            for key in ("tau", "f_hat", "w_hat_dot_norm", "eta"):
-                assert np.array_equal(a[key], b[key]), (nd, kind, key)
+@pytest.mark.parametrize("kind", ["pndsc", "ndsc"])
+@pytest.mark.parametrize("nu_d", ["alpha", "zero"])
+def test_the_initial_state_table_runs_are_bit_identical_on_the_numpy_path(nu_d, kind):
+    """Each 20 s run of the table, numpy loop against native loop (about 20 s of numpy each)."""
+    sc = _paper(kind, 20.0, nu_d=nu_d)
+    with native.override("all"):
+        a = _run(sc).arrays
+    with native.override("off"):
+        b = _run(sc).arrays
+    for key in ("tau", "f_hat", "w_hat_dot_norm", "eta"):
+        assert np.array_equal(a[key], b[key]), key

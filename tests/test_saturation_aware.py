@@ -83,14 +83,16 @@ def test_the_network_does_not_learn_the_clipped_part():
 
 
 @pytest.mark.slow
-def test_with_thrusters_the_variant_contains_and_pndsc_does_not():
+@pytest.mark.parametrize("aware", [True, False], ids=["variant-contains", "pndsc-does-not"])
+def test_with_thrusters_the_variant_contains_and_pndsc_does_not(aware):
     """20 s of paper_thrusters (measured: ||z1|| 8.0 -> 0.044 and every follower inside the hull at 20 s with
-    the variant; PNDSC ends at ||z1|| = 3.9, 0.41 m outside)."""
-    plain = run("paper_thrusters", 20.0, aware=False)
-    aware = run("paper_thrusters", 20.0, aware=True, K_e=5.0)
-    z = {k: np.linalg.norm(v["z1"][-1]) for k, v in (("plain", plain), ("aware", aware))}
-    assert z["aware"] < 0.1 and z["plain"] > 2.0
-    assert aware["hull"][-1].max() == 0.0 < plain["hull"][-1].max()
+    the variant; PNDSC ends at ||z1|| = 3.9, 0.41 m outside). One run per case, so the two run side by side."""
+    r = run("paper_thrusters", 20.0, aware=aware, **({"K_e": 5.0} if aware else {}))
+    z1 = np.linalg.norm(r["z1"][-1])
+    if aware:
+        assert z1 < 0.1 and r["hull"][-1].max() == 0.0, (z1, r["hull"][-1])
+    else:
+        assert z1 > 2.0 and r["hull"][-1].max() > 0.0, (z1, r["hull"][-1])
 
 
 def test_chen_term_step_and_validation():

@@ -321,7 +321,8 @@ def run_tests(scratch: Path, tests: list[str], timeout: int, env: dict, *,
     With ``first_failure`` pytest stops at the first failing test (-x: a mutant needs one); without it every
     failing test is named (the baseline, where each one is a thing to fix before mutants mean anything).
     """
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-rfE", *tests]
+    # -n 0: one process (the mapped tests are few; worker start-up would dominate and blur the timeouts)
+    cmd = [sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", "-m", "not slow", "-rfE", *tests]
     try:
         proc = subprocess.run(cmd[:3] + (["-x"] if first_failure else []) + cmd[3:], cwd=scratch, env=env,
                               capture_output=True, text=True, timeout=timeout, check=False)
