@@ -6,17 +6,17 @@ import pytest
 from scipy.signal import lfilter
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.disturbances import (
     AXES,
     GaussMarkov,
-    GaussMarkovParams,
     NoDisturbance,
     _ar1_filter_lfilter_order,
     ar1_filter,
     stream,
 )
 
-P = GaussMarkovParams(mean=(20.0, -10.0, 5.0), sigma=(15.0, 30.0, 4.0), gamma_w=(0.5, 2.0, 0.1))
+P = DisturbanceParams(mean=(20.0, -10.0, 5.0), sigma=(15.0, 30.0, 4.0), gamma_w=(0.5, 2.0, 0.1))
 
 
 @pytest.mark.parametrize("dt_s", [0.001, 0.05, 1.0])
@@ -102,7 +102,7 @@ def test_adding_a_vehicle_keeps_the_others_streams():
 
 
 def test_disabled_disturbance_is_zero():
-    gm = GaussMarkov(["A"], [GaussMarkovParams(enabled=False)], dt_s=0.01, seed=0)
+    gm = GaussMarkov(["A"], [DisturbanceParams(enabled=False)], dt_s=0.01, seed=0)
     assert not np.any(gm.advance()) and not np.any(gm.value)
 
 
@@ -113,7 +113,7 @@ def test_disabled_disturbance_is_zero():
 )
 def test_bad_parameters_are_refused(kwargs, key):
     with pytest.raises(ConfigError, match=key):
-        GaussMarkovParams(**kwargs)
+        DisturbanceParams(**kwargs)
 
 
 # ------------------------------------------------------------------------------- bit-identity with lfilter
@@ -217,8 +217,8 @@ def _reference_gauss_markov(names, params, *, dt_s, seed, block, n_steps):
 
 
 @pytest.mark.parametrize("params", [
-    [P, GaussMarkovParams(), GaussMarkovParams(sigma=(1.0, 2.0, 3.0)), GaussMarkovParams(gamma_w=(9.0, 1e-3, 2.0))],
-    [P, GaussMarkovParams(), GaussMarkovParams(sigma=(0.0, 2.0, -0.0)), GaussMarkovParams(enabled=False)],
+    [P, DisturbanceParams(), DisturbanceParams(sigma=(1.0, 2.0, 3.0)), DisturbanceParams(gamma_w=(9.0, 1e-3, 2.0))],
+    [P, DisturbanceParams(), DisturbanceParams(sigma=(0.0, 2.0, -0.0)), DisturbanceParams(enabled=False)],
 ], ids=["all-random", "with-zero-streams"])
 def test_generator_is_bit_identical_to_the_lfilter_version(params):
     names = ["F1", "F2", "F3", "F4"]
@@ -231,7 +231,7 @@ def test_generator_is_bit_identical_to_the_lfilter_version(params):
 # ------------------------------------------------------------------------------------------ block draw
 def test_take_equals_step_by_step_advance():
     names = ["F1", "F2", "F3"]
-    params = [GaussMarkovParams(), GaussMarkovParams(sigma=(1.0, 2.0, 3.0)), GaussMarkovParams(enabled=False)]
+    params = [DisturbanceParams(), DisturbanceParams(sigma=(1.0, 2.0, 3.0)), DisturbanceParams(enabled=False)]
     one = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
     bulk = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
     want = np.array([one.advance() for _ in range(364)])

@@ -27,7 +27,7 @@ from auv_mujoco.scenario.model import (
 )
 from auv_mujoco.scenario.reference import reference_table, sections
 from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
 from auv_mujoco.world.network_params import (
     ChannelParams,
@@ -63,7 +63,7 @@ SECTION_TABLES = {
     "simulation": SimulationSpec,
     "vehicle": VehicleParams,
     "vehicle.thrusters": ThrusterParams,
-    "disturbance": GaussMarkovParams,
+    "disturbance": DisturbanceParams,
     "current": CurrentParams,
     "controller.gains": Gains,
     "controller.neural": NeuralConfig,
@@ -164,7 +164,7 @@ PAGE_SECTIONS = [
     ("`[simulation]`", SimulationSpec, ()),
     ("`[vehicle]`", VehicleParams, ()),
     ("`[[vehicle.thrusters]]`", ThrusterParams, ()),
-    ("`[disturbance]`", GaussMarkovParams, ()),
+    ("`[disturbance]`", DisturbanceParams, ()),
     ("`[current]`", CurrentParams, ()),
     ("`[[followers]]`", FollowerSpec, ()),
     *((f'Path kind `"{kind}"`', cls, ()) for kind, cls in TRAJECTORY_KINDS.items()),

@@ -81,9 +81,9 @@ def test_hull_polygon_of_collinear_points_is_the_segment_between_the_extremes():
 
 def test_gauss_markov_defaults_are_the_documented_reconstruction():
     """Tens of newtons (paper.toml and docs/equations.md): mean (20, 10, 5), sigma (20, 20, 5), gamma_w 0.5 1/s."""
-    from auv_mujoco.world.disturbances import GaussMarkovParams
+    from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 
-    p = GaussMarkovParams()
+    p = DisturbanceParams()
     assert (p.mean, p.sigma, p.gamma_w, p.enabled) == ((20.0, 10.0, 5.0), (20.0, 20.0, 5.0), (0.5, 0.5, 0.5), True)
 
 
@@ -91,19 +91,20 @@ def test_gauss_markov_defaults_are_the_documented_reconstruction():
                                     {"gamma_w": (1.0, 1.0, float("inf"))}])
 def test_gauss_markov_entries_must_be_finite_numbers(kwargs):
     from auv_mujoco.errors import ConfigError
-    from auv_mujoco.world.disturbances import GaussMarkovParams
+    from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 
     with pytest.raises(ConfigError, match=next(iter(kwargs))):
-        GaussMarkovParams(**kwargs)
+        DisturbanceParams(**kwargs)
 
 
 @pytest.mark.parametrize("dt_s", [0.0, -0.01, float("inf"), float("nan")])
 def test_gauss_markov_step_must_be_finite_and_positive(dt_s):
     from auv_mujoco.errors import ConfigError
-    from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
+    from auv_mujoco.world.disturbance_kinds import DisturbanceParams
+    from auv_mujoco.world.disturbances import GaussMarkov
 
     with pytest.raises(ConfigError, match="step"):
-        GaussMarkov(["A"], [GaussMarkovParams()], dt_s=dt_s, seed=0)
+        GaussMarkov(["A"], [DisturbanceParams()], dt_s=dt_s, seed=0)
 
 
 def test_the_current_starts_from_its_stationary_law():

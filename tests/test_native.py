@@ -36,7 +36,8 @@ from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.scenario.load import load_scenario
-from auv_mujoco.world.disturbances import GaussMarkov, GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
+from auv_mujoco.world.disturbances import GaussMarkov
 from controllers import NDSC, PNDSC, Gains, Messages, NeuralConfig
 
 SOURCE_DIR = Path(__file__).resolve().parents[1] / "auv_mujoco" / "native"
@@ -331,7 +332,7 @@ def test_divergence_is_reported_the_same_way(paper5, mode):
 
 def test_disturbance_blocks_equal_step_by_step_draws():
     names = ["F1", "F2", "F3"]
-    params = [GaussMarkovParams(), GaussMarkovParams(sigma=(1.0, 2.0, 3.0)), GaussMarkovParams(enabled=False)]
+    params = [DisturbanceParams(), DisturbanceParams(sigma=(1.0, 2.0, 3.0)), DisturbanceParams(enabled=False)]
     one = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
     bulk = GaussMarkov(names, params, dt_s=1e-3, seed=4, block=64)
     want = np.array([one.advance() for _ in range(300)])

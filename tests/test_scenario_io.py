@@ -26,7 +26,7 @@ from auv_mujoco.scenario.model import (
 from auv_mujoco.scenario.reference import reference_table
 from auv_mujoco.scenario.write import dump_scenario, toml_dumps
 from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Circle, Offset, Sine, StraightLine, WaypointSpline
 from controllers.gains import Gains, InitialState, NeuralConfig
 
@@ -508,8 +508,8 @@ def test_rich_scenario_resolves() -> None:
     f1, f2, f3 = sc.followers
     assert f1.vehicle == VehicleParams(m11_kg=210.0, m22_kg=260.0, d_lin=(60, 90, 40), d_quad=(90, 190, 95))
     assert f3.vehicle == VehicleParams(m22_kg=260.0, d_lin=(60, 90, 40))
-    assert f2.disturbance == GaussMarkovParams(sigma=(10, 10, 2), mean=(1, 2, 3), enabled=False)
-    assert f1.disturbance == GaussMarkovParams(sigma=(10, 10, 2))
+    assert f2.disturbance == DisturbanceParams(sigma=(10, 10, 2), mean=(1, 2, 3), enabled=False)
+    assert f1.disturbance == DisturbanceParams(sigma=(10, 10, 2))
     assert sc.current == CurrentParams(
         speed_mps=0.3, direction_rad=1.2, speed_sigma_mps=0.05, gamma_speed=0.1
     )
@@ -607,7 +607,7 @@ def _reference_rows(text: str) -> list[list[str]]:
 REFERENCED = [
     (SimulationSpec, {}, ()),
     (VehicleParams, {}, ()),
-    (GaussMarkovParams, {}, ()),
+    (DisturbanceParams, {}, ()),
     (CurrentParams, {}, ()),
     (Gains, {}, ()),
     (NeuralConfig, {}, ()),

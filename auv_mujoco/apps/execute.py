@@ -1,6 +1,7 @@
 """One scenario simulated into a staging folder: the loop (stoppable by a signal), the recording, the files.
 
-Used by ``run``, ``check`` and ``compare`` (auv_mujoco.apps.cli); the staging folder and its commit are
+Used by ``run``, ``check`` and ``compare`` (auv_mujoco.apps.cli): :func:`auv_mujoco.loop.run_once.run_once`
+with three sinks, the signal guard, the recording and the run directory. The staging folder and its commit are
 :class:`auv_mujoco.sinks.run_dir.StagedRun`, the signals :class:`auv_mujoco.apps.signals.SignalGuard`.
 """
 
@@ -44,6 +45,75 @@ def _staged_rrd(rrd: Path, stage: Any) -> Path:
     return stage.file(rrd)  # --rrd outside the run directory: a temporary file renamed at commit
 
 
+class _Signals:
+    """The signal guard as a sink: it stops the loop, then names the signal in the result and the summary."""
+
+    def __init__(self, guard: Any, stage: Any) -> None:
+        self.guard, self.stage = guard, stage
+
+    def start(self, loop: Any) -> list[Any]:
+        return [self.guard.observer()]
+
+    def ran(self, result: Any) -> None:
+        self.stage.keep = True
+        if result.status == "interrupted" and self.guard.stopped:
+            result.error = f"interrupted by {self.guard.describe()} at t = {result.simulated_s:.3f} s"
+
+    def finish(self, result: Any, summary: dict[str, Any]) -> None:
+        if self.guard.stopped and result.status == "ok":  # the signal came after the loop: the data is complete
+            result.status = summary["status"] = "interrupted"
+            result.error = summary["error"] = (
+                f"interrupted by {self.guard.describe()} while the files were written (all "
+                f"{result.simulated_s:g} s were simulated)"
+            )
+
+    def close(self) -> None:
+        pass
+
+
+class _Recording:
+    """recording.rrd: streamed while the run goes on (a live viewer), else written in one batch after the run
+    (cheaper than streaming it), also after a divergence or a signal."""
+
+    def __init__(self, scenario: Any, rrd_tmp: Path | None, *, spawn: bool, live_url: str | None, toml_text: str,
+                 quiet: bool, on_summary: Callable[[Any, dict[str, Any], Any], None] | None) -> None:
+        self.scenario, self.rrd_tmp, self.spawn, self.live_url = scenario, rrd_tmp, spawn, live_url
+        self.toml_text, self.quiet, self.on_summary = toml_text, quiet, on_summary
+        self.sink: Any = None
+        self._loop: Any = None
+
+    def start(self, loop: Any) -> list[Any]:
+        self._loop = loop
+        if not (self.spawn or self.live_url):
+            return []
+        from auv_mujoco.sinks.rerun_sink import RerunSink
+
+        self.sink = RerunSink(self.scenario, loop.graph, rrd_path=self.rrd_tmp, spawn=self.spawn,
+                              scenario_text=self.toml_text, signals=loop.signals, connect_url=self.live_url)
+        if self.sink.viewer_message and not self.quiet:
+            print(f"auv-mujoco: {self.sink.viewer_message}", file=sys.stderr)
+        return [self.sink]
+
+    def ran(self, result: Any) -> None:
+        if self.rrd_tmp is not None and self.sink is None:
+            from auv_mujoco.sinks.rerun_sink import RerunSink
+
+            self.sink = RerunSink(self.scenario, self._loop.graph, rrd_path=self.rrd_tmp,
+                                  scenario_text=self.toml_text, signals=self._loop.signals)
+            self.sink.finish(result)
+
+    def finish(self, result: Any, summary: dict[str, Any]) -> None:
+        if self.on_summary is not None:
+            self.on_summary(result, summary, self.sink)
+        if self.sink is not None:
+            self.sink.close()
+            self.sink = None
+
+    def close(self) -> None:
+        if self.sink is not None:  # a step after start raised: let go of the stream
+            self.sink.close()
+
+
 def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Path | None, spawn: bool,
                   progress: Any = None, quiet: bool = False,
                   on_summary: Callable[[Any, dict[str, Any], Any], None] | None = None,
@@ -65,54 +135,25 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
     Returns:
         (result, summary).
     """
-    from auv_mujoco.analysis.summary import compute_summary
-    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.loop.run_once import RunDirSink, run_once
     from auv_mujoco.scenario.write import dump_scenario
-    from auv_mujoco.sinks.run_dir import write_run_dir
 
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    loop = ClosedLoop(scenario)
     toml_text = dump_scenario(scenario)
     rrd_tmp = _staged_rrd(rrd, stage) if rrd is not None else None
-    observers: list[Any] = [guard.observer()]
-    sink = None
-    if spawn or live_url:  # a live viewer: the sink streams while the run goes on
-        from auv_mujoco.sinks.rerun_sink import RerunSink
-
-        sink = RerunSink(scenario, loop.graph, rrd_path=rrd_tmp, spawn=spawn, scenario_text=toml_text, signals=loop.signals,
-                         connect_url=live_url)
-        if sink.viewer_message and not quiet:
-            print(f"auv-mujoco: {sink.viewer_message}", file=sys.stderr)
-        observers.append(sink)
+    sinks = [
+        _Signals(guard, stage),
+        _Recording(scenario, rrd_tmp, spawn=spawn, live_url=live_url, toml_text=toml_text, quiet=quiet,
+                   on_summary=on_summary),
+        RunDirSink(dest, toml_text),
+    ]
     mj_warnings: list[str] = []
     with warnings.catch_warnings(record=True) as caught, _mujoco_warnings(mj_warnings):
         warnings.simplefilter("default")  # each warning once per place; into the run directory, not the terminal
-        result = loop.run(progress=progress, observers=observers)
-        stage.keep = True
-        if result.status == "interrupted" and guard.stopped:
-            result.error = f"interrupted by {guard.describe()} at t = {result.simulated_s:.3f} s"
-        if rrd_tmp is not None and sink is None:
-            # a file-only recording is written in one batch after the run (cheaper than streaming it), also
-            # after a divergence or a signal
-            from auv_mujoco.sinks.rerun_sink import RerunSink
-
-            sink = RerunSink(scenario, loop.graph, rrd_path=rrd_tmp, scenario_text=toml_text, signals=loop.signals)
-            sink.finish(result)
-        summary = compute_summary(result)
-    if on_summary is not None:
-        on_summary(result, summary, sink)
-    if sink is not None:
-        sink.close()
-    if guard.stopped and result.status == "ok":  # the signal came after the loop: the data is complete
-        result.status = summary["status"] = "interrupted"
-        result.error = summary["error"] = (
-            f"interrupted by {guard.describe()} while the files were written (all "
-            f"{result.simulated_s:g} s were simulated)"
-        )
-    write_run_dir(result, dest, summary=summary, scenario_toml=toml_text)
+        out = run_once(scenario, sinks, progress=progress)
     if caught or mj_warnings:
         lines = [f"MuJoCo: {m}" for m in mj_warnings[:100]]
         lines += [f"{w.filename}:{w.lineno}: {w.category.__name__}: {w.message}" for w in caught]
         (dest / WARNINGS_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return result, summary
+    return out.result, out.summary

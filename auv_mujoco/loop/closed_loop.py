@@ -50,7 +50,7 @@ from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.scenario.model import Scenario
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.currents import Current
-from auv_mujoco.world.disturbances import GaussMarkov
+from auv_mujoco.world.disturbance_kinds import make_disturbance
 from auv_mujoco.world.graph import Graph, build_graph
 from auv_mujoco.world.leaders import evaluate_all
 from controllers.interface import Law, Signal
@@ -202,8 +202,8 @@ class ClosedLoop:
         sc, plant = self.scenario, self.plant
         n, m, nl = self.n_steps, len(sc.followers), len(sc.leaders)
         sim = sc.simulation
-        self.disturbance = GaussMarkov(sc.follower_names, [f.disturbance for f in sc.followers],
-                                       dt_s=self.dt_s, seed=sim.seed)
+        self.disturbance = make_disturbance(sc.follower_names, [f.disturbance for f in sc.followers],
+                                            dt_s=self.dt_s, seed=sim.seed)
         self.current = Current(sc.current, dt_s=self.dt_s, seed=sim.seed) if sc.current.active else None
         self.recorder = Recorder(n, m, nl, every=sc.logging.every, n_thrusters=plant.n_thrusters,
                                  signals=None if self.laws is None else {k: v.shape for k, v in self.signals.items()})

@@ -47,7 +47,7 @@ from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import unknown_dynamics
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.currents import Current
-from auv_mujoco.world.disturbances import GaussMarkov
+from auv_mujoco.world.disturbance_kinds import Disturbance
 from auv_mujoco.world.graph import Graph
 from controllers.dsc import NeuralDSC
 from controllers.interface import Law, Signal
@@ -103,7 +103,7 @@ def bad_command(names: Sequence[str], t_s: float, bad: int) -> DivergenceError:
 class Inputs:
     """The disturbance tau_w and the ocean current V_c held over the present control step, and their draws."""
 
-    def __init__(self, disturbance: GaussMarkov, current: Current | None, plant: Plant) -> None:
+    def __init__(self, disturbance: Disturbance, current: Current | None, plant: Plant) -> None:
         self.disturbance, self.current, self.plant = disturbance, current, plant
         self.v_c = current.velocity_world if current is not None else np.zeros(3)
         """(3,) the world-frame current of the present step (zeros in still water)."""

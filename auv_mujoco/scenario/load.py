@@ -2,7 +2,7 @@
 :class:`auv_mujoco.scenario.model.Scenario`.
 
 Every key, type and default comes from the dataclasses themselves (``Scenario``, ``SimulationSpec``,
-``VehicleParams``, ``GaussMarkovParams``, ``CurrentParams``, ``Gains``, ``NeuralConfig``, the trajectory
+``VehicleParams``, ``DisturbanceParams``, ``CurrentParams``, ``Gains``, ``NeuralConfig``, the trajectory
 classes...) through :mod:`auv_mujoco.scenario.fields`, so the loader, the writer
 (:mod:`auv_mujoco.scenario.write`) and the reference (:mod:`auv_mujoco.scenario.reference`) cannot drift.
 
@@ -71,7 +71,8 @@ from auv_mujoco.validation import join_key as _join
 from auv_mujoco.validation import key_part as _key
 from auv_mujoco.validation import one_line as _one_line
 from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
 from auv_mujoco.world.connectivity import unreachable
@@ -364,8 +365,9 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
 
     vbase = _coerce_table(VehicleParams, _table(data.get("vehicle"), "vehicle"), "vehicle")
     _construct(VehicleParams, vbase, "vehicle")
-    dbase = _coerce_table(GaussMarkovParams, _table(data.get("disturbance"), "disturbance"), "disturbance")
-    _construct(GaussMarkovParams, dbase, "disturbance", ("disturbance.",))
+    dbase = _coerce_table(DisturbanceParams, _table(data.get("disturbance"), "disturbance"), "disturbance")
+    _disturbance_keys_of_its_kind(dbase, dbase, "disturbance")
+    _construct(DisturbanceParams, dbase, "disturbance", ("disturbance.",))
     current = _section(CurrentParams, data.get("current"), "current", ("current.",))
 
     seen: dict[str, str] = {}
@@ -417,8 +419,13 @@ def _follower(
     vp, dp = f"{path}.vehicle", f"{path}.disturbance"
     vover = _coerce_table(VehicleParams, _table(t.get("vehicle"), vp), vp)
     vehicle = _construct(VehicleParams, {**vbase, **vover}, vp)
-    dover = _coerce_table(GaussMarkovParams, _table(t.get("disturbance"), dp), dp)
-    disturbance = _construct(GaussMarkovParams, {**dbase, **dover}, dp, ("disturbance.",))
+    dover = _coerce_table(DisturbanceParams, _table(t.get("disturbance"), dp), dp)
+    merged = {**dbase, **dover}
+    reads = _disturbance_keys_of_its_kind(dover, merged, dp)
+    # keys of [disturbance] that this follower's kind does not read keep their defaults (a follower of another
+    # kind than the table's does not carry the table's other keys)
+    disturbance = _construct(DisturbanceParams, {k: v for k, v in merged.items() if k == "kind" or k in reads}, dp,
+                             ("disturbance.",))
     controller = None
     if "controller" in t:
         cp = f"{path}.controller"
@@ -437,6 +444,19 @@ def _follower(
         controller = _controller(merged, cp, base_dir)
     return FollowerSpec(name=name, eta0=eta0, nu0=nu0, vehicle=vehicle, disturbance=disturbance,
                         controller=controller)
+
+
+def _disturbance_keys_of_its_kind(given: Mapping[str, Any], merged: Mapping[str, Any], path: str) -> tuple[str, ...]:
+    """Every key written in a disturbance table is one its kind reads (``sigma`` under ``kind = "sinusoid"``
+    would be silently ignored otherwise); returns the keys the kind reads."""
+    kind = merged.get("kind", field_specs(DisturbanceParams)["kind"].default)
+    if kind not in DISTURBANCE_KINDS:
+        raise Issue(_join(path, "kind"), f"unknown kind {kind!r} (known: {', '.join(DISTURBANCE_KINDS)})")
+    reads = DISTURBANCE_KINDS[kind].keys
+    for key in given:
+        if key != "kind" and key not in reads:
+            raise Issue(_join(path, key), f"not read by kind {kind!r} (its keys: {', '.join(reads) or 'none'})")
+    return reads
 
 
 def _kind_or_none(kind: Any, base_dir: Path | None) -> str | None:

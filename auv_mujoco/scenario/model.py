@@ -14,7 +14,7 @@ from typing import Any
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import Trajectory
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.gains import Gains, InitialState, NeuralConfig
@@ -42,8 +42,8 @@ class FollowerSpec:
         default_factory=VehicleParams,
         metadata={"doc": "Inline table overriding keys of [vehicle] for this follower."},
     )
-    disturbance: GaussMarkovParams = field(
-        default_factory=GaussMarkovParams,
+    disturbance: DisturbanceParams = field(
+        default_factory=DisturbanceParams,
         metadata={"doc": "Inline table overriding keys of [disturbance] for this follower."},
     )
     controller: ControllerSpec | None = field(
@@ -442,8 +442,9 @@ CHECK_KEYS = {
 TOP_TABLES: dict[str, str] = {
     "vehicle": "True plant parameters (Table 1) of every follower; a follower's `vehicle = { ... }` "
     "overrides single keys. The table must be valid on its own.",
-    "disturbance": "Gauss-Markov disturbance of every follower; a follower's `disturbance = { ... }` "
-    "overrides single keys. The table must be valid on its own.",
+    "disturbance": "Disturbance tau_w of every follower (`kind` picks the model; each kind reads the keys "
+    "its rows name); a follower's `disturbance = { ... }` overrides single keys. The table must be valid on its "
+    "own, and every key written must be one its kind reads.",
     "paths": "Shared leader paths, one `[paths.<name>]` table each (a path kind and its keys); leaders on "
     "one follow it at a body-frame offset.",
     "network": "The communication graph.",

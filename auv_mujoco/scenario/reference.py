@@ -41,7 +41,7 @@ from auv_mujoco.scenario.model import (
     SimulationSpec,
 )
 from auv_mujoco.world.currents import CurrentParams
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.registry import BUILTIN
@@ -151,7 +151,7 @@ def sections() -> tuple[Section, ...]:
             "numbers). Absent: the ideal actuator.",
             _rows(ThrusterParams),
         ),
-        Section("disturbance", "`[disturbance]`", TOP_TABLES["disturbance"], _rows(GaussMarkovParams)),
+        Section("disturbance", "`[disturbance]`", TOP_TABLES["disturbance"], _rows(DisturbanceParams)),
         Section("current", "`[current]`", sc["current"].doc, _rows(CurrentParams)),
     ]
     fol = field_specs(FollowerSpec)

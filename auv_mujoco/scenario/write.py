@@ -19,7 +19,8 @@ from auv_mujoco.scenario.fields import dataclass_table, plain
 from auv_mujoco.scenario.load import valid_name
 from auv_mujoco.scenario.model import AgentSpec, ControllerSpec, Scenario
 from auv_mujoco.world.network_params import NetworkSpec
-from auv_mujoco.world.disturbances import GaussMarkovParams
+from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
+from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
 
 __all__ = ["HEADER", "dump_scenario", "toml_dumps"]
@@ -52,6 +53,12 @@ def toml_dumps(doc: Mapping[str, Any]) -> str:
     return _SCALAR_ARRAY.sub(_join_scalar_array, tomli_w.dumps(doc, multiline_strings=False))
 
 
+def _disturbance_table(p: DisturbanceParams) -> dict[str, Any]:
+    """A [disturbance] table: its kind and the keys that kind reads (the loader refuses the others)."""
+    full = dataclass_table(p)
+    return {k: v for k, v in full.items() if k == "kind" or k in DISTURBANCE_KINDS[p.kind].keys}
+
+
 def dump_scenario(scenario: Scenario) -> str:
     """The fully resolved scenario (every default written out) as TOML; ``loads_scenario`` reads it back.
 
@@ -71,17 +78,18 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     doc: dict[str, Any] = {"name": s.name, "description": s.description}
     doc["simulation"] = dataclass_table(s.simulation)
     vbase = _most_common([f.vehicle for f in s.followers], VehicleParams())
-    dbase = _most_common([f.disturbance for f in s.followers], GaussMarkovParams())
+    dbase = _most_common([f.disturbance for f in s.followers], DisturbanceParams())
     doc["vehicle"] = dataclass_table(vbase)
     if not vbase.thrusters:  # the ideal actuator: no [[vehicle.thrusters]] (files without thrusters unchanged)
         del doc["vehicle"]["thrusters"]
-    doc["disturbance"] = dataclass_table(dbase)
+    doc["disturbance"] = _disturbance_table(dbase)
     doc["current"] = dataclass_table(s.current)
     followers = []
     for f in s.followers:
         entry: dict[str, Any] = {"name": f.name, "eta0": plain(f.eta0), "nu0": plain(f.nu0)}
-        for key, value, base in (("vehicle", f.vehicle, vbase), ("disturbance", f.disturbance, dbase)):
-            full, ref = dataclass_table(value), dataclass_table(base)
+        for key, value, base, table in (("vehicle", f.vehicle, vbase, dataclass_table),
+                                        ("disturbance", f.disturbance, dbase, _disturbance_table)):
+            full, ref = table(value), table(base)
             diff = {k: v for k, v in full.items() if ref.get(k) != v}
             if diff:
                 entry[key] = diff

@@ -86,12 +86,11 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         s) and metrics (every numeric key of compute_summary, None where undefined); for a recorded
         failure also ``recorded`` (its directory) and ``failure`` (diverged / checks failed: names).
     """
-    from auv_mujoco.analysis.summary import compute_summary
     from auv_mujoco.errors import ConfigError
     from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.loop.run_once import RunDirSink, run_once
     from auv_mujoco.scenario.load import parse_scenario
     from auv_mujoco.scenario.write import dump_scenario
-    from auv_mujoco.sinks.run_dir import write_run_dir
 
     t0 = time.perf_counter()  # after the imports: the first run of a worker is timed like the others
     row: dict[str, Any] = {
@@ -110,24 +109,54 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
             row.update(status="failed", error=_one_line(str(exc)))
             return row
         row["seed"] = scenario.simulation.seed
-        result = loop.run()
-        summary = compute_summary(result)
+        failures = _Failures(task, scenario)
+        sinks = [failures]
+        keep = task.get("keep_dir") or task.get("failure_dir")
+        if keep:  # the run directory of a kept run, or of a failure worth recording
+            sinks.insert(0, RunDirSink(Path(keep), lambda: dump_scenario(scenario), when=failures.keep_dir_wanted))
+        out = run_once(scenario, sinks, loop=loop)
+        result, summary = out.result, out.summary
         row["status"], row["error"] = result.status, (_one_line(result.error) if result.error else None)
         row["metrics"] = {
             k: v for k, v in summary.items() if _metric_value(v) and k not in ("seed", "wall_time_s")
         }
-        failure = _failure(task, scenario, result, summary)
-        keep_dir = task.get("keep_dir") or (task.get("failure_dir") if failure else None)
-        if keep_dir and result.status != "interrupted":
-            write_run_dir(result, Path(keep_dir), summary=summary, scenario_toml=dump_scenario(scenario))
-        if failure is not None and task.get("failure_dir"):
-            _record_failure(task, scenario, result, failure)
-            row["recorded"], row["failure"] = task["failure_dir"], failure["why"]
+        if failures.failure is not None and task.get("failure_dir"):
+            row["recorded"], row["failure"] = task["failure_dir"], failures.failure["why"]
     except Exception as exc:  # noqa: BLE001  (a bug, a MuJoCo error: a row, not the end of the sweep)
         row.update(status="error", error=_one_line(f"{type(exc).__name__}: {exc}"))
     finally:
         row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+class _Failures:
+    """A sweep run's sink: is the run a failure worth recording (``task["failure_dir"]``), and if so its
+    recording, written after the run directory."""
+
+    def __init__(self, task: dict[str, Any], scenario: Any) -> None:
+        self.task, self.scenario = task, scenario
+        self.failure: dict[str, Any] | None = None
+
+    def start(self, loop: Any) -> list[Any]:
+        return []
+
+    def ran(self, result: Any) -> None:
+        pass
+
+    def keep_dir_wanted(self, result: Any, summary: dict[str, Any]) -> bool:
+        """The run directory is written for a kept run, or for a failure (never for an interrupted run)."""
+        self.failure = _failure(self.task, self.scenario, result, summary)
+        wanted = self.task.get("keep_dir") or (self.task.get("failure_dir") if self.failure else None)
+        return bool(wanted) and result.status != "interrupted"
+
+    def finish(self, result: Any, summary: dict[str, Any]) -> None:
+        if self.failure is None:
+            self.failure = _failure(self.task, self.scenario, result, summary)
+        if self.failure is not None and self.task.get("failure_dir"):
+            _record_failure(self.task, self.scenario, result, self.failure)
+
+    def close(self) -> None:
+        pass
 
 
 def _failure(task: dict[str, Any], scenario: Any, result: Any, summary: dict[str, Any]) -> dict[str, Any] | None:

@@ -1,4 +1,5 @@
-"""Ocean disturbances tau_w: first-order Gauss-Markov per vehicle and axis (Section 5), exact discretisation.
+"""The paper's ocean disturbance tau_w (kind ``gauss_markov``): first-order Gauss-Markov per vehicle and axis
+(Section 5), exact discretisation.
 
     tau_w_dot + gamma_w tau_w = w   (w white noise)
 
@@ -22,7 +23,6 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,57 +35,6 @@ def stream(seed: int, *key: str | int) -> np.random.Generator:
     """A generator for one named random stream: SeedSequence(seed, spawn_key=crc32 of each key part)."""
     spawn_key = tuple(zlib.crc32(k.encode()) if isinstance(k, str) else int(k) for k in key)
     return np.random.default_rng(np.random.SeedSequence(entropy=int(seed), spawn_key=spawn_key))
-
-
-def _triple(name: str, value: Sequence[float], *, positive: bool = False, nonnegative: bool = False):
-    if not isinstance(value, (tuple, list)) or len(value) != 3:
-        raise ConfigError(f"{name}: must be 3 numbers [u, v, r], got {value!r}")
-    out = []
-    for axis, v in zip(AXES, value, strict=True):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ConfigError(f"{name}[{axis}]: must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise ConfigError(f"{name}[{axis}]: must be > 0, got {v!r}")
-        if nonnegative and v < 0:
-            raise ConfigError(f"{name}[{axis}]: must be >= 0, got {v!r}")
-        out.append(float(v))
-    return tuple(out)
-
-
-@dataclass(frozen=True)
-class GaussMarkovParams:
-    """Gauss-Markov disturbance of one vehicle, per body axis [u, v, r] (reconstructed defaults: the paper gives
-    none; tens of newtons, as the unknown dynamics of its Fig. 5-6 suggest).
-
-    Attributes:
-        mean: stationary mean [N, N, N m].
-        sigma: stationary standard deviation [N, N, N m] (0 switches an axis off).
-        gamma_w: inverse correlation time [1/s] (> 0).
-    """
-
-    mean: tuple[float, float, float] = field(
-        default=(20.0, 10.0, 5.0),
-        metadata={
-            "doc": "Stationary mean of the Gauss-Markov disturbance tau_w [u, v, r].",
-            "unit": "N, N, N m",
-        },
-    )
-    sigma: tuple[float, float, float] = field(
-        default=(20.0, 20.0, 5.0),
-        metadata={
-            "doc": "Stationary standard deviation [u, v, r], >= 0 (0 switches an axis off).",
-            "unit": "N, N, N m",
-        },
-    )
-    gamma_w: tuple[float, float, float] = field(
-        default=(0.5, 0.5, 0.5), metadata={"doc": "Inverse correlation time [u, v, r], > 0.", "unit": "1/s"}
-    )
-    enabled: bool = field(default=True, metadata={"doc": "false: no disturbance (tau_w = 0)."})
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "mean", _triple("disturbance.mean", self.mean))
-        object.__setattr__(self, "sigma", _triple("disturbance.sigma", self.sigma, nonnegative=True))
-        object.__setattr__(self, "gamma_w", _triple("disturbance.gamma_w", self.gamma_w, positive=True))
 
 
 def _native_core():  # noqa: ANN202 - the loader's NativeLibrary, or None (AUV_MUJOCO_NATIVE=0, no extension)
@@ -155,7 +104,8 @@ def _ar1_filter_lfilter_order(a: np.ndarray, b: np.ndarray, noise: np.ndarray, z
 
 
 class GaussMarkov:
-    """Vectorised exact Gauss-Markov sampler for M vehicles x 3 axes, held over steps of `dt_s`.
+    """Vectorised exact Gauss-Markov sampler for M vehicles x 3 axes, held over steps of `dt_s`, from each
+    vehicle's ``mean``, ``sigma``, ``gamma_w`` and ``enabled`` (:class:`~auv_mujoco.world.disturbance_kinds.DisturbanceParams`).
 
     Noise is drawn per stream in blocks of `block` steps (a pure performance choice: the sequence of each
     stream does not depend on the block size).
@@ -164,7 +114,7 @@ class GaussMarkov:
     def __init__(
         self,
         names: Sequence[str],
-        params: Sequence[GaussMarkovParams],
+        params: Sequence,
         *,
         dt_s: float,
         seed: int,
