@@ -1,6 +1,7 @@
 """The layout of the planar state and of a broadcast message: named once in Python (controllers.planar.DOF,
 controllers.messages.MSG_*) and once in C (AUV_DOF, AUV_MSG_* in auv_native.h); the two must be the same
-numbers, and the arrays the testbed makes must have that layout."""
+numbers, and the arrays the testbed makes must have that layout. The channel's step tolerance is named the
+same way (channel.STEP_TOL, AUV_STEP_TOL)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from itertools import pairwise
 import numpy as np
 
 from auv_mujoco.loop.fanout import broadcasts
-from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.channel import STEP_TOL, Channel
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.interface import Message
 from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
@@ -20,6 +21,7 @@ def test_the_c_header_defines_the_python_layout(native_lib) -> None:
     c = native_lib.lib
     assert (c.AUV_DOF, c.AUV_MSG_ETA, c.AUV_MSG_ETA_DOT, c.AUV_MSG_NU, c.AUV_MSG_SENT, c.AUV_MSG_SIZE) == (
         DOF, MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE)
+    assert c.auv_step_tol == STEP_TOL  # the channel's step rounding (AUV_STEP_TOL)
 
 
 def test_the_message_fields_tile_the_message() -> None:

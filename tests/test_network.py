@@ -234,15 +234,25 @@ def test_shipped_graphs_weights_unchanged() -> None:
 
 
 def test_unreachable_followers_match_the_dense_search() -> None:
-    from auv_mujoco.world import graph as gm
+    from auv_mujoco.world.connectivity import unreachable
 
     rng = np.random.default_rng(11)
     for _ in range(200):
         m, n_l = int(rng.integers(1, 30)), int(rng.integers(1, 4))
         a = (rng.random((m, m + n_l)) < rng.uniform(0.02, 0.3)).astype(float)
         a[np.arange(m), np.arange(m)] = 0.0
-        lost = gm._unreachable_followers(gm._in_lists(a), m)
+        rows, cols = np.nonzero(a)
+        lost = unreachable(m, m + n_l, rows, cols)
         np.testing.assert_array_equal(~lost, reachable_reference(a, m))
+        # some edges off and a modem down: the dense search of the graph without them
+        active = rng.random(len(rows)) < 0.7
+        up = rng.random(m + n_l) < 0.8
+        cut = np.zeros_like(a)
+        keep = active & up[rows] & up[cols]
+        cut[rows[keep], cols[keep]] = a[rows[keep], cols[keep]]
+        cut[:, m:] *= up[m:]  # a leader whose modem is down reaches nobody
+        want = reachable_reference(cut, m)
+        np.testing.assert_array_equal(~unreachable(m, m + n_l, rows, cols, active, up), want)
 
 
 def test_layered_graph() -> None:

@@ -29,6 +29,8 @@
 
 #include "auv_native.h"
 
+const double auv_step_tol = AUV_STEP_TOL;
+
 #ifndef AUV_SOURCE_SHA256
 #define AUV_SOURCE_SHA256 "unknown"
 #endif
@@ -451,7 +453,7 @@ void auv_ar1(const double *a, double *z, double *out, long long T, long long S) 
 /* ------------------------------------------------------------------------------------------- channel */
 
 /* Channel.step_of: the first control step at or after t */
-static long long step_of(double t, double dt) { return (long long)ceil(t / dt - 1e-9); }
+static long long step_of(double t, double dt) { return (long long)ceil(t / dt - AUV_STEP_TOL); }
 
 /* Channel._next_broadcast: step of sender j's broadcast number tx_n[j] (n T + U(0, jitter)); -1: every step */
 static long long next_broadcast(auv_channel *c, int j) {
@@ -510,7 +512,7 @@ static int transmit(auv_channel *c, int e, double dist, long long *steps) {
     case 3: lat = dist / c->lat_c[e] + c->lat_proc[e]; break;
     default: break;
   }
-  *steps = (long long)ceil(lat / c->dt - 1e-9);
+  *steps = (long long)ceil(lat / c->dt - AUV_STEP_TOL);
   return lost;
 }
 

@@ -15,6 +15,10 @@
 
 #include <mujoco/mujoco.h>
 
+/* A time or latency within AUV_STEP_TOL control steps above a whole number of steps counts as that many steps
+ * (round-off of t / dt; auv_mujoco.world.channel.STEP_TOL, exported as auv_step_tol for tests/test_layout.py). */
+#define AUV_STEP_TOL 1e-9
+
 /* ---- cdef begin ---- */
 
 /* Layouts shared with Python, named once on each side (tests/test_layout.py checks that they agree):
@@ -27,6 +31,7 @@
 #define AUV_MSG_NU 6
 #define AUV_MSG_SENT 9
 #define AUV_MSG_SIZE 10
+extern const double auv_step_tol; /* = AUV_STEP_TOL */
 
 typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
 

@@ -1,11 +1,13 @@
 """Which followers have a directed path from a leader, as links, modems and topologies change (Assumption 1).
 
-Everything is O(edges) per change: a breadth-first search (scipy.sparse.csgraph) from a virtual root linked to
-every leader whose modem is up, along the edges in force (sender -> receiver).
+Everything is O(nodes + edges) per change: a breadth-first search from every leader whose modem is up, along the
+edges in force (sender -> receiver). It is the one reachability search of the testbed: the graph's Assumption-1
+check (auv_mujoco.world.graph) and the loader's topology check use it too.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -24,28 +26,42 @@ class Isolation:
 
 
 def unreachable(n_followers: int, n_nodes: int, receiver: np.ndarray, sender: np.ndarray,
-                active: np.ndarray, node_up: np.ndarray | None = None) -> np.ndarray:
+                active: np.ndarray | None = None, node_up: np.ndarray | None = None) -> np.ndarray:
     """(M,) True for the followers no leader (with its modem up) reaches over the active edges.
+
+    A breadth-first search with a deque, not ``scipy.sparse.csgraph``: importing scipy.sparse costs 130-370 ms,
+    a quarter of an 80 s paper run's loop, for a search of a few microseconds per node.
 
     Args:
         n_followers, n_nodes: M and N = M + L (followers first).
         receiver, sender: (E,) node indices of the edges.
-        active: (E,) which edges carry messages now.
+        active: (E,) which edges carry messages now (default: all).
         node_up: (N,) which modems are up (default: all).
     """
-    from scipy.sparse import csr_matrix  # only a run with a channel or topologies gets here: not on a plain run's path
-    from scipy.sparse.csgraph import breadth_first_order
-
-    up = np.ones(n_nodes, dtype=bool) if node_up is None else np.asarray(node_up, dtype=bool)
-    ok = np.asarray(active, dtype=bool) & up[receiver] & up[sender]
-    root = n_nodes
-    leaders = np.flatnonzero(up[n_followers:]) + n_followers
-    rows = np.concatenate((sender[ok], np.full(len(leaders), root)))
-    cols = np.concatenate((receiver[ok], leaders))
-    g = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_nodes + 1, n_nodes + 1))
-    seen = np.zeros(n_nodes + 1, dtype=bool)
-    seen[breadth_first_order(g, root, directed=True, return_predecessors=False)] = True
-    return ~seen[:n_followers]
+    receiver, sender = np.asarray(receiver, dtype=np.intp), np.asarray(sender, dtype=np.intp)
+    ok = np.ones(len(receiver), dtype=bool) if active is None else np.asarray(active, dtype=bool).copy()
+    if node_up is not None:
+        up = np.asarray(node_up, dtype=bool)
+        ok &= up[receiver] & up[sender]
+    else:
+        up = np.ones(n_nodes, dtype=bool)
+    snd, rcv = sender[ok], receiver[ok]
+    order = np.argsort(snd, kind="stable")  # the edges grouped by sender: listeners of node j are rcv[start[j]:start[j+1]]
+    start = np.searchsorted(snd[order], np.arange(n_nodes + 1)).tolist()
+    listeners = rcv[order].tolist()
+    reached = [False] * n_nodes
+    queue: deque[int] = deque()
+    for j in range(n_followers, n_nodes):
+        if up[j]:
+            reached[j] = True
+            queue.append(j)
+    while queue:
+        j = queue.popleft()
+        for i in listeners[start[j]:start[j + 1]]:
+            if not reached[i]:
+                reached[i] = True
+                queue.append(i)
+    return ~np.array(reached[:n_followers], dtype=bool)
 
 
 def isolation_intervals(names: Sequence[str], n_followers: int, receiver: np.ndarray, sender: np.ndarray,

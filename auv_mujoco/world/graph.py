@@ -19,7 +19,6 @@ puts each follower in the convex hull of the leaders.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from numbers import Real
@@ -28,6 +27,7 @@ import numpy as np
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import wrap_angle
+from auv_mujoco.world.connectivity import unreachable
 
 __all__ = ["Graph", "build_graph", "layered_graph"]
 
@@ -66,33 +66,6 @@ def _in_lists(adjacency: np.ndarray) -> list[dict[int, float]]:
     for i, j, v in zip(rows.tolist(), cols.tolist(), vals, strict=True):
         out[i][j] = v
     return out
-
-
-def _unreachable_followers(heard: list[dict[int, float]], n_followers: int) -> np.ndarray:
-    """Boolean (M,) mask of followers with no directed path from any leader: a breadth-first search from the
-    leaders along the edges sender -> receiver, O(M + edges).
-
-    (A plain deque, not ``scipy.sparse.csgraph``: importing scipy.sparse costs 130-370 ms, a quarter of an
-    80 s paper run's loop, for a search of a few microseconds per node.)
-    """
-    m = n_followers
-    listeners: list[list[int]] = [[] for _ in range(m)]  # listeners[j]: followers that hear follower j
-    reached = np.zeros(m, dtype=bool)
-    queue: deque[int] = deque()
-    for i, row in enumerate(heard):
-        for j in row:
-            if j >= m:
-                if not reached[i]:
-                    reached[i] = True
-                    queue.append(i)
-            else:
-                listeners[j].append(i)
-    while queue:
-        for i in listeners[queue.popleft()]:
-            if not reached[i]:
-                reached[i] = True
-                queue.append(i)
-    return ~reached
 
 
 _DENSE_SPEED = 100.0
@@ -239,7 +212,8 @@ class Graph:
         if loops:
             raise ConfigError(f"graph: self-loop at {', '.join(repr(x) for x in loops)}")
         heard = _in_lists(a)
-        lost = _unreachable_followers(heard, m)
+        rows, cols = np.nonzero(a)
+        lost = unreachable(m, n, rows, cols)
         if lost.any():
             names = [followers[i] for i in np.flatnonzero(lost)]
             what = "follower" if len(names) == 1 else "followers"
