@@ -1,4 +1,4 @@
-"""The network margins figure (``[sweep] figure = "margins"``, auv_mujoco.sweeps.margins): verdicts per cell, the
+"""The network margins figure (``[sweep] figure = "margins"``, auv_mujoco.studies.margins): verdicts per cell, the
 boundary in words, and the files a tiny campaign writes."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.sweeps.campaign import run_sweep
-from auv_mujoco.sweeps.margins import cell_verdicts, margins_text
+from auv_mujoco.studies.margins import cell_verdicts, margins_text
 from auv_mujoco.sweeps.spec import loads_sweep
 
 TINY = """

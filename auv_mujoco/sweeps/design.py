@@ -154,7 +154,7 @@ class Sweep:
             without being caught as diverged) gets no ratios; None: none excluded.
         sample: (n, seed): run a seeded random sample of n cells of the product of the other axes (every cell
             once at most, each crossed with every value of the paired axis); None: every cell.
-        figure: an extra figure of the campaign ("margins": :mod:`auv_mujoco.sweeps.margins`); None: none.
+        figure: an extra figure of the campaign ("margins": :mod:`auv_mujoco.studies.margins`); None: none.
     """
 
     name: str

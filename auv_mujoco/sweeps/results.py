@@ -8,7 +8,7 @@
     DIR/summary.csv      the same in long form: axis, value, split, metric, n, mean, std, min, q25, ...
     DIR/summary.png      box plots of the key metrics per axis value
     DIR/pairs.txt        with [sweep] pair: per claim (pair metric) the fraction of pairs won, the ratio's
-                         median and spread, which axes move it most (auv_mujoco.sweeps.pairs); also in summary.txt
+                         median and spread, which axes move it most (auv_mujoco.studies.pairs); also in summary.txt
     DIR/pairs.csv        the same in long form; DIR/pairs.png: the ratios' distributions per axis value
     DIR/sweep.toml       a copy of the sweep file
     DIR/runs/<run_id>/   with --keep-runs: each run's directory (trajectory.npz, metrics.json, scenario.toml)
@@ -166,7 +166,7 @@ def results_table(
         wall = row.get("wall_time_s")
         rec["wall_time_s"] = float(wall) if isinstance(wall, (int, float)) else None
         records.append(rec)
-    from auv_mujoco.sweeps.pairs import add_ratios
+    from auv_mujoco.studies.pairs import add_ratios
 
     add_ratios(sweep, list(runs), records, columns, kinds)
     return columns, kinds, records
@@ -350,17 +350,17 @@ def write_summary(
                 )
     if plot and groups:
         files.append(_box_plots(out_dir / "summary.png", sweep, records))
-    from auv_mujoco.sweeps.pairs import write_pairs
+    from auv_mujoco.studies.pairs import write_pairs
 
     ptext, pfiles = write_pairs(out_dir, sweep, records, plot=plot)
     if ptext:
         text += "\n\n" + ptext
         (out_dir / "summary.txt").write_text(text + "\n", encoding="utf-8")
     files += pfiles
-    if sweep.figure == "margins":
-        from auv_mujoco.sweeps.margins import write_margins
+    if sweep.figure is not None:
+        from auv_mujoco.studies import FIGURES
 
-        mtext, mfiles = write_margins(out_dir, sweep, records, plot=plot)
+        mtext, mfiles = FIGURES[sweep.figure](out_dir, sweep, records, plot=plot)
         text += "\n\n" + mtext
         (out_dir / "summary.txt").write_text(text + "\n", encoding="utf-8")
         files += mfiles

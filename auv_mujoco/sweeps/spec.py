@@ -16,7 +16,7 @@ A sweep file (``sweeps/*.toml``)::
     pair_metrics = ["tau_l2", ...]     # metrics whose per-pair ratios are tabulated (default: summary_metrics)
     pair_exclude = { metric = "tau_peak_N", above = 1e6 }  # optional: pairs where a run blew up get no ratio
     sample = { n = 64, seed = 1 }      # optional: a seeded random sample of n cells of the other axes
-    figure = "margins"                 # optional: an extra figure of the campaign (auv_mujoco.sweeps.margins)
+    figure = "margins"                 # optional: an extra figure of the campaign (auv_mujoco.studies.margins)
 
     [set]                              # fixed overrides of every run (dotted key paths, quoted)
     "simulation.duration_s" = 20.0
@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.studies import FIGURES as STUDY_FIGURES
 from auv_mujoco.resources import find_shipped, scenarios_dir, shipped
 from auv_mujoco.scenario import limits
 from auv_mujoco.sweeps.axis_values import listed_values, random_values, range_values
@@ -108,7 +109,7 @@ __all__ = [  # the design and key-path names are re-exported for the callers of 
 TOP_KEYS = ("sweep", "set", "axis")
 SWEEP_KEYS = ("name", "description", "base", "metrics", "summary_metrics", "split_by", "backend", "workers",
               "pair", "pair_reference", "pair_metrics", "pair_exclude", "sample", "figure")
-FIGURES = ("margins",)
+FIGURES = tuple(STUDY_FIGURES)
 """Values of [sweep] figure: extra figures written into the campaign folder."""
 AXIS_KEYS = ("key", "values", "range", "random", "scale", "labels", "name", "zip", "summary")
 MAX_SUMMARY_VALUES = 12

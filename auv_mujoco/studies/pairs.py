@@ -198,7 +198,7 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
     ref = pax.label(sweep.pair_reference)
     lines = [
         f"paired by {pax.name}: ratio = value / {ref} of the same setting (wins: fraction of pairs with "
-        "ratio < 1; effect: the fitted factor range of a choice, see auv_mujoco/sweeps/pairs.py)"
+        "ratio < 1; effect: the fitted factor range of a choice, see auv_mujoco/studies/pairs.py)"
     ]
     head = [
         "value",
