@@ -141,8 +141,8 @@ def test_native_and_numpy_paths_agree_bit_for_bit_with_a_sinusoid():
          "disturbance.sigma: not read by kind 'none' (its keys: none)"),
         (None, {"kind": "waves"}, "followers[2].disturbance.kind: unknown kind 'waves'"),
         (None, {"kind": "sinusoid", "sigma": [1.0, 1.0, 1.0]},
-         "followers[2].disturbance.sigma: not read by kind 'sinusoid' (its keys: mean, amplitude, period_s, "
-         "phase_rad, enabled)"),
+         ("followers[2].disturbance.sigma: not read by kind 'sinusoid' (its keys: mean, amplitude, period_s, "
+          "phase_rad, enabled)")),
         (None, {"kind": "sinusoid", "period_s": [1.0, 0.0, 1.0]}, "followers[2].disturbance.period_s[v]: must be > 0"),
         (None, {"kind": 3}, "followers[2].disturbance.kind: expected a string"),
     ],

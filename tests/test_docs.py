@@ -6,7 +6,6 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-
 import pytest
 
 from auv_mujoco.plant.params import VehicleParams

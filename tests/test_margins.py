@@ -8,8 +8,8 @@ import csv
 import pytest
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.studies.margins import cell_verdicts, margins_text
+from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.sweeps.spec import loads_sweep
 
 TINY = """

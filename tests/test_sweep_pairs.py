@@ -12,8 +12,8 @@ from auv_mujoco.analysis.summary import compute_summary
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.scenario.load import parse_scenario
-from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.studies.pairs import pair_summary
+from auv_mujoco.sweeps.campaign import run_sweep
 from auv_mujoco.sweeps.spec import loads_sweep
 
 TINY = """

@@ -6,6 +6,7 @@ the figures and the tests compute them the same way.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -23,13 +24,20 @@ PACKAGES = ("auv-mujoco", "mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
 
 
 def package_versions() -> dict[str, str]:
-    out = {}
+    """The installed versions of PACKAGES (a copy: read once per process, about 35 ms, which a sweep of short runs
+    would pay for every run)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> tuple[tuple[str, str], ...]:
+    out = []
     for name in PACKAGES:
         try:
-            out[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+            out.append((name, "not installed"))
+    return tuple(out)
 
 
 def _finite_or_none(x: float | None) -> float | None:

@@ -70,12 +70,12 @@ from auv_mujoco.validation import is_number as _is_num
 from auv_mujoco.validation import join_key as _join
 from auv_mujoco.validation import key_part as _key
 from auv_mujoco.validation import one_line as _one_line
+from auv_mujoco.world.connectivity import unreachable
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.graph import build_graph
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
-from auv_mujoco.world.connectivity import unreachable
 from auv_mujoco.world.network_params import (
     ChannelParams,
     LinkParams,

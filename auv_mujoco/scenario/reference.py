@@ -16,16 +16,6 @@ from typing import Any
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain, table_fields
-from auv_mujoco.world.network_params import (
-    LatencyParams,
-    LinkParams,
-    LossParams,
-    NetworkEvent,
-    NetworkSpec,
-    QuantizationParams,
-    SenderParams,
-    TopologySpec,
-)
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
     LEADER_PATH_KEYS,
@@ -43,6 +33,16 @@ from auv_mujoco.scenario.model import (
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset
+from auv_mujoco.world.network_params import (
+    LatencyParams,
+    LinkParams,
+    LossParams,
+    NetworkEvent,
+    NetworkSpec,
+    QuantizationParams,
+    SenderParams,
+    TopologySpec,
+)
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.registry import BUILTIN
 

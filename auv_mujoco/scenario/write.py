@@ -5,7 +5,6 @@ The TOML itself is written by tomli-w."""
 from __future__ import annotations
 
 import math
-
 import re
 from collections import Counter
 from collections.abc import Mapping
@@ -18,10 +17,10 @@ from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.scenario.fields import dataclass_table, plain
 from auv_mujoco.scenario.load import valid_name
 from auv_mujoco.scenario.model import AgentSpec, ControllerSpec, Scenario
-from auv_mujoco.world.network_params import NetworkSpec
 from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
+from auv_mujoco.world.network_params import NetworkSpec
 
 __all__ = ["HEADER", "dump_scenario", "toml_dumps"]
 

@@ -77,6 +77,9 @@ class SweepOutcome:
         interrupted: stopped by Ctrl-C (or SIGTERM) before the end.
         files: what was written.
         wall_s: wall time of this invocation, s.
+        runs_wall_s: wall time from the first task submitted to the last row received, s (0: nothing ran).
+        loops_s: the summed wall time of the runs' loops (``ClosedLoop.run``) among the rows received now, s.
+        workers: how many runs went side by side (None: one per Ray cluster CPU).
     """
 
     runs: list[RunSpec]
@@ -88,6 +91,16 @@ class SweepOutcome:
     files: list[Path]
     wall_s: float
     summary: str = ""
+    runs_wall_s: float = 0.0
+    loops_s: float = 0.0
+    workers: int | None = None
+
+    def efficiency(self, wall_s: float) -> float | None:
+        """The loops' share of ``workers`` cores over ``wall_s``: 1 when nothing but the loops ran on them
+        (None when it cannot be told: nothing ran, or the worker count is the cluster's)."""
+        if not self.workers or wall_s <= 0 or self.loops_s <= 0:
+            return None
+        return self.loops_s / (self.workers * wall_s)
 
 
 class SweepProgress:
@@ -263,6 +276,9 @@ def run_sweep(
         bar = SweepProgress(len(runs), done_before, sweep.name) if progress else None
         interrupted = False
         ran = 0
+        loops_s = 0.0
+        t_runs = t_runs_end = time.perf_counter()
+        side_by_side = min(n_workers or 1, len(tasks)) if backend == "local" else n_workers
         with _signals_as_interrupt():
             try:
                 if tasks:
@@ -283,6 +299,8 @@ def run_sweep(
                             log.append(row)  # the log first: rows never holds a row the log lacks
                             rows[row["run_id"]] = row
                             ran += 1
+                            loops_s += row.get("loop_wall_s") or 0.0
+                            t_runs_end = time.perf_counter()
                             if bar is not None:
                                 bar.update(row["status"])
                     finally:
@@ -317,6 +335,9 @@ def run_sweep(
         files=files,
         wall_s=time.perf_counter() - t_start,
         summary=text,
+        runs_wall_s=t_runs_end - t_runs if ran else 0.0,
+        loops_s=loops_s,
+        workers=side_by_side,
     )
 
 
@@ -371,6 +392,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             f"{len(outcome.runs)} runs: {counts}; ran {outcome.ran} now ({rate:.3g} runs/min), "
             f"{len(outcome.runs) - outcome.ran} were done before"
         )
+        runs_e, whole_e = outcome.efficiency(outcome.runs_wall_s), outcome.efficiency(outcome.wall_s)
+        if runs_e is not None and whole_e is not None:
+            print(
+                f"efficiency {whole_e:.2f}: the loops' {outcome.loops_s:.1f} s over {outcome.workers} worker"
+                f"{'' if outcome.workers == 1 else 's'} x {outcome.wall_s:.1f} s of this command "
+                f"({runs_e:.2f} over the {outcome.runs_wall_s:.1f} s of the runs; the rest is expanding the sweep, "
+                "the table and the figures)"
+            )
         print(f"wrote {', '.join(str(p) for p in outcome.files)}")
     if outcome.records and not outcome.counts.get("ok"):
         first = next((r.get("error") for r in outcome.records if r.get("error")), None)

@@ -193,21 +193,28 @@ class Sweep:
         """The chosen combinations (one value index per group), in sweep order (the first group slowest)."""
         groups = self.groups()
         sizes = [len(g[0].values) for g in groups]
-        full = list(itertools.product(*(range(s) for s in sizes)))
         if self.sample is None:
-            return full
+            return list(itertools.product(*(range(s) for s in sizes)))
         import numpy as np
 
         free = [k for k, g in enumerate(groups) if g[0].name != self.pair]
         n_free = math.prod(sizes[k] for k in free)
         n, seed = self.sample
-        keep = set(np.random.default_rng(seed).choice(n_free, size=min(n, n_free), replace=False).tolist())
+        keep = np.random.default_rng(seed).choice(n_free, size=min(n, n_free), replace=False)
         shape = [sizes[k] for k in free]
-
-        def flat(c: tuple[int, ...]) -> int:
-            return int(np.ravel_multi_index([c[k] for k in free], shape)) if free else 0
-
-        return [c for c in full if flat(c) in keep]
+        # the kept combinations of the free groups, each with every value of the paired group (if any), in the
+        # order of the full product: the lexicographic order of the index tuples
+        coords = np.unravel_index(keep, shape) if free else ()
+        kept_free = [tuple(int(x[i]) for x in coords) for i in range(len(keep))]
+        paired = [k for k in range(len(groups)) if k not in free]
+        out = []
+        for fc in kept_free:
+            for j in (range(sizes[paired[0]]) if paired else (None,)):
+                c = list(fc)
+                if paired:
+                    c.insert(paired[0], j)
+                out.append(tuple(c))
+        return sorted(out)
 
     def groups(self) -> list[list[Axis]]:
         """The axes grouped by zip group (in order of first appearance); each group varies as one axis."""

@@ -63,9 +63,9 @@ from pathlib import Path
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.studies import FIGURES as STUDY_FIGURES
 from auv_mujoco.resources import find_shipped, scenarios_dir, shipped
 from auv_mujoco.scenario import limits
+from auv_mujoco.studies import FIGURES as STUDY_FIGURES
 from auv_mujoco.sweeps.axis_values import listed_values, random_values, range_values
 from auv_mujoco.sweeps.design import (
     BACKENDS,

@@ -117,6 +117,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         out = run_once(scenario, sinks, loop=loop)
         result, summary = out.result, out.summary
         row["status"], row["error"] = result.status, (_one_line(result.error) if result.error else None)
+        row["loop_wall_s"] = result.wall_time_s  # the loop alone, for the sweep's efficiency
         row["metrics"] = {
             k: v for k, v in summary.items() if _metric_value(v) and k not in ("seed", "wall_time_s")
         }
