@@ -677,7 +677,7 @@ def test_the_tables_derived_from_the_dataclasses_accept_the_file_format_keys():
                                        "heading")
     assert load.CONTROLLER_KEYS == ("kind", "params", "nominal_mass_scale", "gains", "neural", "initial")
     assert load.NETWORK_KEYS == ("edges", "broadcast_period_s", "broadcast_jitter_s", "max_range_m", "latency", "loss",
-                                 "quantization", "senders", "links", "events", "topologies", "dwell_s", "hold")
+                                 "quantization", "dwell_s", "hold", "senders", "links", "events", "topologies")
     assert load.LINK_KEYS == ("edge", "latency", "loss", "max_range_m")
     assert load.EVENT_KEYS == ("t_s", "kind", "edge", "vehicle")
     assert load.TOPOLOGY_KEYS == ("start_s", "edges")
@@ -694,3 +694,28 @@ def test_an_absent_network_key_takes_the_dataclass_default():
     sc = parse_scenario(d, source="x.toml")
     assert (sc.network.dwell_s, sc.network.hold) == (2.5, "dead_reckoning")
     assert dataclasses.replace(sc.network, dwell_s=1.0, hold="zoh") == NetworkSpec()
+
+
+def test_the_network_writer_has_one_entry_per_network_key_in_field_order():
+    """write.py writes [network] from NetworkSpec's file keys: every key has its writer, in the fields' order."""
+    from auv_mujoco.scenario import write
+    from auv_mujoco.scenario.fields import file_keys
+    from auv_mujoco.world.network_params import NetworkSpec
+
+    assert tuple(write._NETWORK_VALUE) == file_keys(NetworkSpec)  # noqa: SLF001
+
+
+def test_a_scenario_of_the_default_disturbance_is_written_without_its_kind():
+    """The paper's disturbance (kind gauss_markov, the default) is written as before kinds existed; a follower of
+    another kind names its kind, and one back on the default kind under a table of another names it too."""
+    from auv_mujoco.scenario.write import dump_scenario
+
+    text = dump_scenario(load_scenario("paper"))
+    assert "[disturbance]\nmean = " in text and 'kind = "gauss_markov"' not in text
+    sc = load_scenario("paper")
+    wave = DisturbanceParams(kind="sinusoid")
+    fol = [dataclasses.replace(f, disturbance=wave) for f in sc.followers]
+    fol[0] = dataclasses.replace(fol[0], disturbance=DisturbanceParams())
+    mixed = dataclasses.replace(sc, followers=tuple(fol))
+    again = loads_scenario(dump_scenario(mixed), source="again.toml")
+    assert [f.disturbance for f in again.followers] == [f.disturbance for f in mixed.followers]

@@ -43,6 +43,7 @@ from auv_mujoco.loop.stages import (
     TauFn,
     VehicleLawCall,
     reference_stages,
+    runs_in_c,
 )
 from auv_mujoco.loop.steppers import Clock, NativeFleetStepper, NativeVehicleStepper, ReferenceStepper
 from auv_mujoco.plant.fleet import Plant
@@ -231,16 +232,16 @@ class ClosedLoop:
         self.profiler.reset()
         plant.profile = self.profile
         plant.reset_forces_timer()
-        self._fast = self._native_loop()
-        self._stepper = self._choose_stepper(self._fast)
+        stages = reference_stages(leaders=self.leaders, plant=self.plant, network=self._network, law=self._law,
+                                  recorder=self.recorder, inputs=self.inputs, mass_nominal=self.mass_nominal,
+                                  substeps=sim.substeps, names=sc.follower_names)
+        self._fast = self._native_loop() if runs_in_c(stages) else None
+        self._stepper = self._choose_stepper(self._fast, stages)
 
-    def _choose_stepper(self, fast: native.LoopBinding | None
+    def _choose_stepper(self, fast: native.LoopBinding | None, stages: list
                         ) -> ReferenceStepper | NativeFleetStepper | NativeVehicleStepper:
         sc = self.scenario
         if fast is None:
-            stages = reference_stages(leaders=self.leaders, plant=self.plant, network=self._network, law=self._law,
-                                      recorder=self.recorder, inputs=self.inputs, mass_nominal=self.mass_nominal,
-                                      substeps=sc.simulation.substeps, names=sc.follower_names)
             return ReferenceStepper(stages, self._clock, self.profiler)
         kind = NativeFleetStepper if self.laws is None else NativeVehicleStepper
         return kind(fast, self._law, clock=self._clock, n_steps=self.n_steps, leaders=self.leaders,

@@ -28,7 +28,9 @@ whatever they are, so that no stage branches on them:
   it holds, through the channel's held-message view).
 
 The native steppers (:mod:`auv_mujoco.loop.steppers`) run the leaders, state, measurement, law (batched),
-actuation, record and plant stages in C, and use the same law call, network and inputs objects around it.
+actuation, record and plant stages in C, and use the same law call, network and inputs objects around it. Each
+built-in stage says so with ``in_c = True``; a stage without it (:func:`runs_in_c`) sends its run to the
+reference stepper.
 """
 
 from __future__ import annotations
@@ -171,6 +173,7 @@ class ChannelNetwork:
     """An acoustic channel: each receiver uses the message it holds on each in-edge (the channel's held view)."""
 
     key = "controller"
+    in_c = True
 
     def __init__(self, channel: Channel, leaders: LeadersTable, fanout: Fanout | None) -> None:
         self.channel = channel
@@ -353,6 +356,7 @@ class LeadersStage:
     """Pose the leaders at t_k."""
 
     key = "controller"
+    in_c = True
 
     def __init__(self, leaders: LeadersTable, plant: Plant) -> None:
         self.leaders, self.plant = leaders, plant
@@ -366,6 +370,7 @@ class StateStage:
     """Read the fleet's state at t_k."""
 
     key = "controller"
+    in_c = True
 
     def __init__(self, plant: Plant) -> None:
         self.plant = plant
@@ -378,6 +383,7 @@ class MeasurementStage:
     """What each law is given this step (the law call's measure: a Messages, or the inboxes)."""
 
     key = "controller"
+    in_c = True
 
     def __init__(self, law: LawCall) -> None:
         self.measure = law.measure
@@ -388,6 +394,8 @@ class MeasurementStage:
 
 class LawStage:
     """The laws' command."""
+
+    in_c = True
 
     def __init__(self, law: LawCall) -> None:
         self.key = law.key
@@ -401,6 +409,7 @@ class ActuationStage:
     """The hook, the finite check and the thrusters: what is applied over the step."""
 
     key = "controller"
+    in_c = True
 
     def __init__(self, plant: Plant, names: Sequence[str]) -> None:
         self.plant, self.names = plant, names
@@ -419,6 +428,7 @@ class RecordStage:
     """The sample of t_k (one row in `every`): the state, the inputs, the unknown dynamics, the law's signals."""
 
     key = "recording"
+    in_c = True
 
     def __init__(self, recorder: Recorder, plant: Plant, inputs: Inputs, mass_nominal: np.ndarray, law: LawCall
                  ) -> None:
@@ -452,6 +462,7 @@ class PlantStage:
     """Integrate the control period with the applied force and the disturbance held."""
 
     key = "plant"
+    in_c = True
 
     def __init__(self, plant: Plant, inputs: Inputs, substeps: int) -> None:
         self.plant, self.inputs, self.substeps = plant, inputs, substeps
@@ -464,6 +475,7 @@ class InputsStage:
     """Draw the next step's disturbance and current."""
 
     key = "disturbances"
+    in_c = True
 
     def __init__(self, inputs: Inputs) -> None:
         self.advance = inputs.advance
@@ -473,7 +485,15 @@ class InputsStage:
 
 
 Stage = Callable[[StepState], None]
-"""A stage: called with the step's state; its ``key`` attribute names its part of the profile."""
+"""A stage: called with the step's state; its ``key`` attribute names its part of the profile, and ``in_c = True``
+says that the native steppers run its counterpart in C (a stage without it runs only in the reference loop)."""
+
+
+def runs_in_c(stages: Sequence[Stage]) -> bool:
+    """Whether the native steppers can run this control step: every stage has its C counterpart (``in_c``). A
+    scenario with a Python-only stage (a new sensor model, say, before its C code exists) runs the reference
+    stepper, whatever AUV_MUJOCO_NATIVE asks."""
+    return all(getattr(stage, "in_c", False) for stage in stages)
 
 
 def reference_stages(*, leaders: LeadersTable, plant: Plant, network: Network, law: LawCall, recorder: Recorder,

@@ -14,7 +14,7 @@ import tomli_w
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.plant.params import VehicleParams
-from auv_mujoco.scenario.fields import dataclass_table, plain
+from auv_mujoco.scenario.fields import dataclass_table, file_keys, plain
 from auv_mujoco.scenario.load import valid_name
 from auv_mujoco.scenario.model import AgentSpec, ControllerSpec, Scenario
 from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
@@ -53,9 +53,18 @@ def toml_dumps(doc: Mapping[str, Any]) -> str:
 
 
 def _disturbance_table(p: DisturbanceParams) -> dict[str, Any]:
-    """A [disturbance] table: its kind and the keys that kind reads (the loader refuses the others)."""
+    """A disturbance table: its kind and the keys that kind reads (the loader refuses the others)."""
     full = dataclass_table(p)
     return {k: v for k, v in full.items() if k == "kind" or k in DISTURBANCE_KINDS[p.kind].keys}
+
+
+def _top_disturbance_table(p: DisturbanceParams) -> dict[str, Any]:
+    """[disturbance]: as :func:`_disturbance_table`, without ``kind`` when it is the default (so a scenario of
+    the paper's disturbance is written as it was before kinds existed)."""
+    out = _disturbance_table(p)
+    if out["kind"] == DisturbanceParams().kind:
+        del out["kind"]
+    return out
 
 
 def dump_scenario(scenario: Scenario) -> str:
@@ -81,7 +90,7 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     doc["vehicle"] = dataclass_table(vbase)
     if not vbase.thrusters:  # the ideal actuator: no [[vehicle.thrusters]] (files without thrusters unchanged)
         del doc["vehicle"]["thrusters"]
-    doc["disturbance"] = _disturbance_table(dbase)
+    doc["disturbance"] = _top_disturbance_table(dbase)
     doc["current"] = dataclass_table(s.current)
     followers = []
     for f in s.followers:
@@ -145,41 +154,49 @@ def _edge_str(r: str, snd: str, w: float = 1.0) -> Any:
     return f"{r} <- {snd}" if float(w) == 1.0 else [r, snd, float(w)]
 
 
+def _links_table(n: NetworkSpec) -> list[dict[str, Any]]:
+    links = []
+    for lk in n.links:
+        t: dict[str, Any] = {"edge": _edge_str(lk.receiver, lk.sender)}
+        if lk.latency is not None:
+            t["latency"] = dataclass_table(lk.latency)
+        if lk.loss is not None:
+            t["loss"] = dataclass_table(lk.loss)
+        if lk.max_range_m is not None and math.isfinite(lk.max_range_m):
+            t["max_range_m"] = lk.max_range_m
+        links.append(t)
+    return links
+
+
+_NETWORK_VALUE: dict[str, Any] = {
+    # key of [network] -> its value in the written table (None: not written); one entry per file key of NetworkSpec,
+    # written in the order of its fields (tests/test_scenario_io.py checks both)
+    "broadcast_period_s": lambda n: n.channel.broadcast_period_s,
+    "broadcast_jitter_s": lambda n: n.channel.broadcast_jitter_s,
+    "max_range_m": lambda n: n.channel.max_range_m if math.isfinite(n.channel.max_range_m) else None,
+    "latency": lambda n: dataclass_table(n.channel.latency),
+    "loss": lambda n: dataclass_table(n.channel.loss),
+    "quantization": lambda n: dataclass_table(n.quantization),
+    "dwell_s": lambda n: n.dwell_s,
+    "hold": lambda n: n.hold,
+    "senders": lambda n: {name: {k: v for k, v in dataclass_table(sp).items() if v is not None}
+                          for name, sp in n.senders} or None,
+    "links": lambda n: _links_table(n) or None,
+    "events": lambda n: [{"t_s": e.t_s, "kind": e.kind,
+                          **({"edge": _edge_str(e.receiver, e.sender)} if e.receiver else {"vehicle": e.vehicle})}
+                         for e in n.events] or None,
+    "topologies": lambda n: [{"start_s": tp.start_s, "edges": [_edge_str(*e) for e in tp.edges]}
+                             for tp in n.topologies] or None,
+}
+
+
 def _network_table(n: NetworkSpec) -> dict[str, Any]:
-    """The [network] keys besides `edges` (none when every one is at its default: the ideal channel)."""
+    """The [network] keys besides `edges` (none when every one is at its default: the ideal channel), in the order
+    of NetworkSpec's file keys."""
     if n == NetworkSpec():
         return {}
-    c = n.channel
-    out: dict[str, Any] = {"broadcast_period_s": c.broadcast_period_s, "broadcast_jitter_s": c.broadcast_jitter_s}
-    if math.isfinite(c.max_range_m):
-        out["max_range_m"] = c.max_range_m
-    out["latency"] = dataclass_table(c.latency)
-    out["loss"] = dataclass_table(c.loss)
-    out["quantization"] = dataclass_table(n.quantization)
-    out["dwell_s"] = n.dwell_s
-    out["hold"] = n.hold
-    if n.senders:
-        out["senders"] = {name: {k: v for k, v in dataclass_table(sp).items() if v is not None}
-                          for name, sp in n.senders}
-    if n.links:
-        links = []
-        for lk in n.links:
-            t: dict[str, Any] = {"edge": _edge_str(lk.receiver, lk.sender)}
-            if lk.latency is not None:
-                t["latency"] = dataclass_table(lk.latency)
-            if lk.loss is not None:
-                t["loss"] = dataclass_table(lk.loss)
-            if lk.max_range_m is not None and math.isfinite(lk.max_range_m):
-                t["max_range_m"] = lk.max_range_m
-            links.append(t)
-        out["links"] = links
-    if n.events:
-        out["events"] = [{"t_s": e.t_s, "kind": e.kind, **({"edge": _edge_str(e.receiver, e.sender)} if e.receiver
-                                                           else {"vehicle": e.vehicle})} for e in n.events]
-    if n.topologies:
-        out["topologies"] = [{"start_s": tp.start_s, "edges": [_edge_str(*e) for e in tp.edges]}
-                             for tp in n.topologies]
-    return out
+    out = {key: _NETWORK_VALUE[key](n) for key in file_keys(NetworkSpec)}
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def _controller_table(c: ControllerSpec) -> dict[str, Any]:

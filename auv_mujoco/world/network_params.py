@@ -194,6 +194,14 @@ class NetworkSpec:
         "inline": True, "doc": "The default channel of every edge (its keys are keys of [network])."})
     quantization: QuantizationParams = field(default_factory=QuantizationParams, metadata={
         "doc": "Quantisation of what is sent: `[network.quantization]`."})
+    dwell_s: float = field(default=1.0, metadata={
+        "doc": "Every topology in force for longer than this must satisfy Assumption 1 (refused otherwise); "
+               "shorter ones may cut followers off, which the run reports (metrics.json network.isolated and a "
+               "warning). >= 0.", "unit": "s"})
+    hold: str = field(default="zoh", metadata={
+        "doc": "How PNDSC/NDSC use a neighbour's last message: as received (zero-order hold, the paper's law) or "
+               "its pose moved on by its last rate times the message's age. Per-vehicle laws get the raw "
+               "messages."})
     senders: tuple[tuple[str, SenderParams], ...] = field(default=(), metadata={
         "doc": "Per-sender broadcast overrides, `senders.F1 = { broadcast_period_s = 1.0 }`: "
                "`[network.senders.<name>]` below."})
@@ -204,15 +212,6 @@ class NetworkSpec:
     topologies: tuple[TopologySpec, ...] = field(default=(), metadata={
         "doc": "Switching topologies after t = 0 (`edges` is the one in force from 0): `[[network.topologies]]` "
                "below."})
-    dwell_s: float = field(default=1.0, metadata={
-        "doc": "Every topology in force for longer than this must satisfy Assumption 1 (refused otherwise); "
-               "shorter ones may cut followers off, which the run reports (metrics.json network.isolated and a "
-               "warning). >= 0.", "unit": "s"})
-    hold: str = field(default="zoh", metadata={
-        "doc": "How PNDSC/NDSC use a neighbour's last message: as received (zero-order hold, the paper's law) or "
-               "its pose moved on by its last rate times the message's age. Per-vehicle laws get the raw "
-               "messages."})
-
     @property
     def ideal(self) -> bool:
         """True for the ideal channel (today's runs, bit for bit): nothing above differs from the defaults."""
