@@ -24,17 +24,22 @@ def _variant(c, **kw) -> SaturationAwarePNDSC:
                                 n_followers=c.n_followers, initial=c.initial, **kw)
 
 
+MODE = "forces" if native.library() is not None else "off"
+"""The hand loop's plant: the native force callback where the core is built (the law and the thrusters stay in
+Python), else numpy; test_hand_loop_is_the_closed_loop compares it with ClosedLoop in the same mode."""
+
+
 def run(name: str, duration_s: float, *, aware: bool, **kw) -> dict[str, np.ndarray]:
     sc = load_scenario(name)
     sc = replace(sc, simulation=replace(sc.simulation, duration_s=duration_s))
-    with native.override("off"):
+    with native.override(MODE):
         loop = ClosedLoop(sc)
         if aware:
             loop.controller = _variant(loop.controller, **kw)
         loop.start()
         law, plant = loop.controller, loop.plant
         applied = None
-        out = {k: [] for k in ("eta", "tau_cmd", "tau", "z1", "hull")}
+        out = {k: [] for k in ("eta", "tau_cmd", "tau", "z1")}
         for k in range(loop.n_steps):
             phi, _, _ = loop.leaders.at(k)
             plant.set_leaders(phi)
@@ -49,8 +54,9 @@ def run(name: str, duration_s: float, *, aware: bool, **kw) -> dict[str, np.ndar
             out["tau_cmd"].append(tau_cmd)
             out["tau"].append(tau)
             out["z1"].append(law.z1.copy())
-            out["hull"].append(metrics.hull_distance(eta[None, :, :2], phi[None, :, :2])[0])
         res = {k: np.array(v) for k, v in out.items()}
+        # the distance to the leaders' hull at the last sampled step (the only one the tests read)
+        res["hull"] = metrics.hull_distance(res["eta"][-1:, :, :2], phi[None, :, :2])
         res["W_max"] = np.abs(law.W_hat).max()
         return res
 
@@ -58,7 +64,7 @@ def run(name: str, duration_s: float, *, aware: bool, **kw) -> dict[str, np.ndar
 def test_hand_loop_is_the_closed_loop():
     mine = run("paper_thrusters", 0.2, aware=False)
     sc = load_scenario("paper_thrusters")
-    with native.override("off"):
+    with native.override(MODE):
         ref = ClosedLoop(replace(sc, simulation=replace(sc.simulation, duration_s=0.2))).run().arrays
     assert np.array_equal(mine["eta"], ref["eta"]) and np.array_equal(mine["tau_cmd"], ref["tau_cmd"])
 
