@@ -381,18 +381,22 @@ def _box_plots(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
     nsplit = len(split.values) if split is not None else 1
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     ok = [r for r in records if r["status"] == "ok"]
-    for i, m in enumerate(metrics):
-        for j, ax in enumerate(axes):
+
+    def index_of(ax: Any) -> list[set[int]]:  # the value indices of the axis each ok record has (as _match)
+        cells = [axis_cell(ax, v) for v in range(len(ax.values))]
+        return [{v for v, c in enumerate(cells) if r[ax.name] == c} for r in ok]
+
+    split_at = index_of(split) if split is not None else [{0}] * len(ok)
+    for j, ax in enumerate(axes):
+        at = index_of(ax)
+        for i, m in enumerate(metrics):
             p = grid[i][j]
             width = 0.8 / nsplit
             for k in range(nsplit):
                 data, pos = [], []
                 for v in range(len(ax.values)):
-                    xs = [
-                        r[m]
-                        for r in ok
-                        if _match(r, ax, v) and (split is None or _match(r, split, k)) and r[m] is not None
-                    ]
+                    xs = [r[m] for r, a, b in zip(ok, at, split_at, strict=True)
+                          if v in a and k in b and r[m] is not None]
                     data.append(xs if xs else [math.nan])
                     pos.append(v + (k - (nsplit - 1) / 2) * width)
                 bp = p.boxplot(
