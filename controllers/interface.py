@@ -29,8 +29,18 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
+from controllers.planar import DOF
+
 __all__ = ["Law", "LawContext", "LawError", "Measurement", "Message", "NoParams", "Signal", "VehicleModel",
-           "check_command"]
+           "check_command", "OWN_ETA", "OWN_NU", "OWN_T", "OWN_TAU", "OWN_SIZE"]
+
+OWN_ETA, OWN_NU, OWN_T, OWN_TAU = 0, DOF, 2 * DOF, 2 * DOF + 1
+"""Offsets in a follower's own-measurement buffer (:class:`Measurement`): its pose eta (DOF), body velocity nu
+(DOF), the time t (1) and the force its thrusters achieved over the previous step, tau_applied (DOF)
+(AUV_OWN_* in auv_native.h)."""
+OWN_SIZE = 3 * DOF + 1
+"""Doubles per own-measurement buffer."""
 
 
 class LawError(ValueError):
@@ -60,14 +70,14 @@ class Measurement:
     __slots__ = ("_buf", "eta", "nu", "tau_applied")
 
     def __init__(self) -> None:
-        self._buf = np.full(10, np.nan)  # eta, nu, t, tau_applied: this follower's alone
-        self.eta = _ro_view(self._buf, 0, 3)
-        self.nu = _ro_view(self._buf, 3, 6)
-        self.tau_applied = _ro_view(self._buf, 7, 10)
+        self._buf = np.full(OWN_SIZE, np.nan)  # eta, nu, t, tau_applied: this follower's alone
+        self.eta = _ro_view(self._buf, OWN_ETA, OWN_ETA + DOF)
+        self.nu = _ro_view(self._buf, OWN_NU, OWN_NU + DOF)
+        self.tau_applied = _ro_view(self._buf, OWN_TAU, OWN_TAU + DOF)
 
     @property
     def t_s(self) -> float:
-        return float(self._buf[6])
+        return float(self._buf[OWN_T])
 
     def buffer(self) -> np.ndarray:
         """The writable buffer behind the views, [eta, nu, t, tau_applied] (10,): for the testbed that fills it."""
@@ -97,14 +107,14 @@ class Message:
         self.sender = sender
         self.leader = bool(leader)
         self.weight = float(weight)
-        self._buf = np.full(10, np.nan)  # eta, eta_dot, nu, sent_s
-        self.eta = _ro_view(self._buf, 0, 3)
-        self.eta_dot = _ro_view(self._buf, 3, 6)
-        self.nu = _ro_view(self._buf, 6, 9)
+        self._buf = np.full(MSG_SIZE, np.nan)  # eta, eta_dot, nu, sent_s
+        self.eta = _ro_view(self._buf, MSG_ETA, MSG_ETA + DOF)
+        self.eta_dot = _ro_view(self._buf, MSG_ETA_DOT, MSG_ETA_DOT + DOF)
+        self.nu = _ro_view(self._buf, MSG_NU, MSG_NU + DOF)
 
     @property
     def sent_s(self) -> float:
-        return float(self._buf[9])
+        return float(self._buf[MSG_SENT])
 
     def buffer(self) -> np.ndarray:
         """The writable buffer behind the views, [eta, eta_dot, nu, sent_s] (10,): for the testbed."""

@@ -1,6 +1,7 @@
 """The layout of the planar state and of a broadcast message: named once in Python (controllers.planar.DOF,
 controllers.messages.MSG_*) and once in C (AUV_DOF, AUV_MSG_* in auv_native.h); the two must be the same
-numbers, and the arrays the testbed makes must have that layout. The channel's step tolerance is named the
+numbers, and the arrays the testbed makes must have that layout. A follower's own-measurement buffer
+(controllers.interface.OWN_*, AUV_OWN_*) likewise. The channel's step tolerance is named the
 same way (channel.STEP_TOL, AUV_STEP_TOL)."""
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import numpy as np
 from auv_mujoco.loop.fanout import broadcasts
 from auv_mujoco.world.channel import STEP_TOL, Channel
 from auv_mujoco.world.network_params import NetworkSpec
-from controllers.interface import Message
+from controllers.interface import OWN_ETA, OWN_NU, OWN_SIZE, OWN_T, OWN_TAU, Measurement, Message
 from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
 from controllers.planar import DOF
 
@@ -22,6 +23,20 @@ def test_the_c_header_defines_the_python_layout(native_lib) -> None:
     assert (c.AUV_DOF, c.AUV_MSG_ETA, c.AUV_MSG_ETA_DOT, c.AUV_MSG_NU, c.AUV_MSG_SENT, c.AUV_MSG_SIZE) == (
         DOF, MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE)
     assert c.auv_step_tol == STEP_TOL  # the channel's step rounding (AUV_STEP_TOL)
+    assert (c.AUV_OWN_ETA, c.AUV_OWN_NU, c.AUV_OWN_T, c.AUV_OWN_TAU, c.AUV_OWN_SIZE) == (
+        OWN_ETA, OWN_NU, OWN_T, OWN_TAU, OWN_SIZE)
+
+
+def test_the_own_measurement_fields_tile_its_buffer() -> None:
+    fields = sorted([(OWN_ETA, DOF), (OWN_NU, DOF), (OWN_T, 1), (OWN_TAU, DOF)])
+    assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in pairwise(fields))
+    assert fields[-1][0] + fields[-1][1] == OWN_SIZE
+    m = Measurement()
+    buf = m._buf  # noqa: SLF001 - the layout behind the views
+    buf[:] = np.arange(OWN_SIZE)
+    assert m.eta.tolist() == list(range(OWN_ETA, OWN_ETA + DOF)) and m.t_s == OWN_T
+    assert m.nu.tolist() == list(range(OWN_NU, OWN_NU + DOF))
+    assert m.tau_applied.tolist() == list(range(OWN_TAU, OWN_TAU + DOF))
 
 
 def test_the_message_fields_tile_the_message() -> None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from auv_mujoco.frames import body_to_world, world_to_body
 from auv_mujoco.world.graph import Graph
-from controllers.interface import Measurement, Message
+from controllers.interface import OWN_ETA, OWN_NU, OWN_SIZE, OWN_T, OWN_TAU, Measurement, Message
 from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
 from controllers.planar import DOF
 
@@ -63,7 +63,7 @@ class Fanout:
         self._own_bufs = [o.buffer() for o in self.own]
         self._edge_bufs = [e.buffer() for e in msgs_all]
         self._node = np.empty((m + graph.n_leaders, MSG_SIZE))  # eta, eta_dot, nu, t per node
-        self._own = np.zeros((m, 10))
+        self._own = np.zeros((m, OWN_SIZE))
 
     def load_held(self, held: np.ndarray, changed: np.ndarray) -> None:
         """Copy a channel's held messages (E, 10) of the changed edges into their inbox buffers."""
@@ -81,10 +81,10 @@ class Fanout:
         tau_applied: (M, 3) the force each vehicle's thrusters achieved over the previous step (default 0).
         """
         own = self._own
-        own[:, 0:3] = eta
-        own[:, 3:6] = nu
-        own[:, 6] = t_s
-        own[:, 7:10] = 0.0 if tau_applied is None else tau_applied
+        own[:, OWN_ETA:OWN_ETA + DOF] = eta
+        own[:, OWN_NU:OWN_NU + DOF] = nu
+        own[:, OWN_T] = t_s
+        own[:, OWN_TAU:OWN_TAU + DOF] = 0.0 if tau_applied is None else tau_applied
         for buf, row in zip(self._own_bufs, own, strict=True):
             buf[...] = row
 

@@ -659,18 +659,20 @@ static void fill_node(auv_loop *L, const double *phi, const double *phid, double
     double *o = node + AUV_MSG_SIZE * j;
     if (j < n) {
       const double *e = L->eta + 3 * j, *v = L->nu + 3 * j;
-      o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
-      o[3] = c[j] * v[0] - sn[j] * v[1];
-      o[4] = sn[j] * v[0] + c[j] * v[1];
-      o[5] = v[2];
-      o[6] = v[0]; o[7] = v[1]; o[8] = v[2];
+      double *pose = o + AUV_MSG_ETA, *rate = o + AUV_MSG_ETA_DOT, *body = o + AUV_MSG_NU;
+      pose[0] = e[0]; pose[1] = e[1]; pose[2] = e[2];
+      rate[0] = c[j] * v[0] - sn[j] * v[1];
+      rate[1] = sn[j] * v[0] + c[j] * v[1];
+      rate[2] = v[2];
+      body[0] = v[0]; body[1] = v[1]; body[2] = v[2];
     } else {
       const double *e = phi + 3 * (j - n), *w = phid + 3 * (j - n);
-      o[0] = e[0]; o[1] = e[1]; o[2] = e[2];
-      o[3] = w[0]; o[4] = w[1]; o[5] = w[2];
-      o[6] = c[j] * w[0] + sn[j] * w[1];
-      o[7] = -sn[j] * w[0] + c[j] * w[1];
-      o[8] = w[2];
+      double *pose = o + AUV_MSG_ETA, *rate = o + AUV_MSG_ETA_DOT, *body = o + AUV_MSG_NU;
+      pose[0] = e[0]; pose[1] = e[1]; pose[2] = e[2];
+      rate[0] = w[0]; rate[1] = w[1]; rate[2] = w[2];
+      body[0] = c[j] * w[0] + sn[j] * w[1];
+      body[1] = -sn[j] * w[0] + c[j] * w[1];
+      body[2] = w[2];
     }
     o[AUV_MSG_SENT] = t;
   }
@@ -699,12 +701,12 @@ int auv_loop_measure(auv_loop *L, long long k) {
   if (here) auv_channel_step(L->chan, k, L->node);
   for (int i = 0; i < n; i++) {
     double *o = L->own_buf[i];
-    for (int a = 0; a < 3; a++) {
-      o[a] = L->eta[3 * i + a];
-      o[3 + a] = L->nu[3 * i + a];
-      o[7 + a] = L->plant->tau[3 * i + a]; /* the force applied over the previous step */
+    for (int a = 0; a < AUV_DOF; a++) {
+      o[AUV_OWN_ETA + a] = L->eta[AUV_DOF * i + a];
+      o[AUV_OWN_NU + a] = L->nu[AUV_DOF * i + a];
+      o[AUV_OWN_TAU + a] = L->plant->tau[AUV_DOF * i + a]; /* the force applied over the previous step */
     }
-    o[6] = t;
+    o[AUV_OWN_T] = t;
   }
   for (int e = 0; e < L->n_edges; e++) memcpy(L->edge_buf[e], L->node + AUV_MSG_SIZE * L->edge_src[e], sizeof(double) * AUV_MSG_SIZE);
   L->t_control += now_s() - t0;

@@ -31,6 +31,13 @@
 #define AUV_MSG_NU 6
 #define AUV_MSG_SENT 9
 #define AUV_MSG_SIZE 10
+/* a follower's own-measurement buffer (controllers.interface.OWN_*): eta at AUV_OWN_ETA, nu at AUV_OWN_NU, the
+ * time at AUV_OWN_T, the force applied over the previous step at AUV_OWN_TAU; AUV_OWN_SIZE doubles. */
+#define AUV_OWN_ETA 0
+#define AUV_OWN_NU 3
+#define AUV_OWN_T 6
+#define AUV_OWN_TAU 7
+#define AUV_OWN_SIZE 10
 extern const double auv_step_tol; /* = AUV_STEP_TOL */
 
 typedef void (*auv_npy_loop)(char **args, const ptrdiff_t *dims, const ptrdiff_t *steps, void *data);
@@ -197,7 +204,7 @@ typedef struct {
   /* per-vehicle laws (ctrl == NULL): the ideal channel's buffers (auv_mujoco.loop.fanout.Fanout) */
   int n_edges;
   const int *edge_src;    /* (E,) node index of each edge's sender (followers 0..M-1, then leaders) */
-  double **own_buf;       /* (M,) each follower's [eta, nu, t, tau_applied] (10,) */
+  double **own_buf;       /* (M,) each follower's [eta, nu, t, tau_applied] (AUV_OWN_SIZE,) */
   double **edge_buf;      /* (E,) each edge's [eta, eta_dot, nu, t_sent] (10,) */
   double *node;           /* (N, 10 + 3) scratch: every node's broadcast, then psi, cos, sin of the N nodes */
   /* a non-ideal network: the channel runs inside auv_loop_run and auv_loop_measure (NULL: ideal, or in Python) */

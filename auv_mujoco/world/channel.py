@@ -426,7 +426,7 @@ class Channel:
         if int(self.pend_n[edges].max()) >= self.pend_cap:
             self._grow_pending(2 * self.pend_cap)
         payload = self._quantised(node[snd].copy())
-        payload[:, 9] = t
+        payload[:, MSG_SENT] = t
         slot = self.pend_n[edges]  # one message per edge per step: distinct edges
         self.pend_step[edges, slot] = k + steps
         self.pend_msg[edges, slot] = payload
@@ -448,11 +448,11 @@ class Channel:
             e = edges[due[:, c]]
             msg = self.pend_msg[e, c]
             self.delivered[e] += 1
-            newer = msg[:, 9] > self.held[e, 9]
+            newer = msg[:, MSG_SENT] > self.held[e, MSG_SENT]
             self.held[e[newer]] = msg[newer]
             kept_e.append(e[newer])
             kept_slot.append(np.full(int(newer.sum()), c))
-            kept_sent.append(msg[newer, 9])
+            kept_sent.append(msg[newer, MSG_SENT])
         ke, ks, kt = np.concatenate(kept_e), np.concatenate(kept_slot), np.concatenate(kept_sent)
         order = np.lexsort((ks, ke))  # the log in the native step's order: by edge, then as sent
         n = int(self.log_n[0])
