@@ -177,10 +177,16 @@ def expanded_sweep():
     return expand
 
 
+SHORT_RUN_PERIODS = {"swarm": 5}
+"""Control periods of :func:`short_run` per shipped scenario (20 unless named: the 1000-follower swarm's
+environments take seconds per period)."""
+
+
 @pytest.fixture(scope="session")
-def twenty_period_run():
-    """``twenty_period_run(name)``: shipped scenario ``name`` shortened to 20 control periods, and its
-    ``ClosedLoop(...).run()``, once per session (the environment tests of two modules compare against it)."""
+def short_run():
+    """``short_run(name)``: shipped scenario ``name`` shortened to SHORT_RUN_PERIODS (default 20) control periods,
+    and its ``ClosedLoop(...).run()``, once per session (the environment tests of two modules compare against
+    it)."""
     from functools import cache
 
     from auv_mujoco.loop.closed_loop import ClosedLoop
@@ -189,7 +195,7 @@ def twenty_period_run():
     @cache
     def run(name: str):
         sc = load_scenario(name)
-        sc = sc.with_overrides(duration_s=20 * sc.simulation.control_period_s)
+        sc = sc.with_overrides(duration_s=SHORT_RUN_PERIODS.get(name, 20) * sc.simulation.control_period_s)
         return sc, ClosedLoop(sc).run()
 
     return run

@@ -12,6 +12,7 @@ import dm_env
 import numpy as np
 import pytest
 from absl.testing import absltest
+from conftest import SHORT_RUN_PERIODS
 from dm_control.rl import control
 from dm_env import test_utils
 
@@ -260,13 +261,13 @@ def test_zero_residual_reproduces_run_bit_for_bit(
 
 
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_every_shipped_scenario(name: str, twenty_period_run) -> None:
-    """Any scenario file: the spec holds, and a zero residual on every follower is `run` (20 periods)."""
-    sc, ref = twenty_period_run(name)
+def test_every_shipped_scenario(name: str, short_run) -> None:
+    """Any scenario file: the spec holds, and a zero residual on every follower is `run` (a few periods)."""
+    sc, ref = short_run(name)
     env = make_env(sc, mode="residual", followers=None)
     spec = env.observation_spec()
     steps = rollout(env, [np.zeros(env.action_spec().shape)] * 100)
-    assert len(steps) == 21 and steps[-1].last()
+    assert len(steps) == SHORT_RUN_PERIODS.get(name, 20) + 1 and steps[-1].last()
     for ts in steps:
         for k, s in spec.items():
             s.validate(ts.observation[k])

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHORT_RUN_PERIODS
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.envs import MissingExtraError, make_parallel_env
@@ -294,12 +295,12 @@ def test_the_docs_example_runs(capsys) -> None:
 
 @NEEDS_PZ
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_every_shipped_scenario(name: str, twenty_period_run) -> None:
+def test_every_shipped_scenario(name: str, short_run) -> None:
     """Any scenario file: observations lie in their spaces, and zero residuals on every follower are `run`."""
-    sc, ref = twenty_period_run(name)
+    sc, ref = short_run(name)
     env = make_parallel_env(sc, mode="residual")
     steps = rollout(env, zeros)
-    assert len(steps) == 21 and all(steps[-1][3].values())
+    assert len(steps) == SHORT_RUN_PERIODS.get(name, 20) + 1 and all(steps[-1][3].values())
     assert all(env.observation_space(a).contains(o) for s in steps for a, o in s[0].items())
     for key, arr in ref.arrays.items():
         assert env.episode_result().arrays[key].tobytes() == arr.tobytes(), key
@@ -311,8 +312,8 @@ def test_agents_observe_the_channels_held_messages_and_their_age() -> None:
     import dataclasses
 
     from auv_mujoco.envs import make_parallel_env
-    from auv_mujoco.scenario.load import loads_scenario
     from auv_mujoco.resources import scenarios_dir
+    from auv_mujoco.scenario.load import loads_scenario
 
     text = (scenarios_dir() / "paper.toml").read_text().replace(
         "\n[controller]\n", '\nbroadcast_period_s = 0.1\nlatency = { kind = "fixed", value_s = 0.02 }\n\n[controller]\n', 1)
