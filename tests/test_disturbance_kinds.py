@@ -170,3 +170,19 @@ def test_a_scenario_of_mixed_kinds_is_written_and_read_back_the_same():
     assert [f.disturbance for f in again.followers] == [f.disturbance for f in sc.followers]
     assert [f.disturbance.kind for f in sc.followers] == ["gauss_markov", "sinusoid", "none", "gauss_markov"]
     assert "sigma" not in text.split('name = "F3"')[1].split("[[followers]]")[0]  # only a kind's own keys
+
+
+@pytest.mark.parametrize("kind", ["gauss_markov", "sinusoid", "none", "mixed"])
+def test_every_model_refuses_a_negative_count_and_a_wrong_buffer(kind):
+    params = [DisturbanceParams(kind="none"), DisturbanceParams()] if kind == "mixed" else \
+        [DisturbanceParams(kind=kind)] * 2
+    model = make_disturbance(["F1", "F2"], params, dt_s=0.01, seed=1)
+    name = type(model).__name__
+    with pytest.raises(ValueError, match=rf"^{name}\.take: n_steps must be >= 0, got -1$"):
+        model.take(-1)
+    with pytest.raises(ValueError, match=rf"^{name}\.take: out must have shape \(4, 2, 3\), got \(4, 3, 3\)$"):
+        model.take(4, out=np.empty((4, 3, 3)))
+    before = model.value.copy()
+    assert model.take(0).shape == (0, 2, 3) and np.array_equal(model.value, before)  # take(0) changes nothing
+    buf = np.full((5, 2, 3), np.nan)
+    assert model.take(5, out=buf) is buf and np.isfinite(buf).all()

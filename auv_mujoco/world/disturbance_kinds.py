@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.world.disturbances import AXES, GaussMarkov, NoDisturbance
+from auv_mujoco.world.disturbances import AXES, GaussMarkov, NoDisturbance, take_out
 from auv_mujoco.world.wave_disturbance import Sinusoid
 
 
@@ -174,14 +174,10 @@ class Stacked:
 
     def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
         """The next n_steps values (n_steps, M, 3), as each part's ``take``."""
-        shape = (int(n_steps), *self._x.shape)
-        if out is None:
-            out = np.empty(shape)
-        elif out.shape != shape:
-            raise ValueError(f"Stacked.take: out must have shape {shape}, got {out.shape}")
+        n, out = take_out("Stacked", n_steps, self._x, out)
         for rows, model in self._parts:
-            out[:, rows] = model.take(shape[0])
-        if shape[0]:
+            out[:, rows] = model.take(n)
+        if n:
             self._x = out[-1].copy()
         return out
 

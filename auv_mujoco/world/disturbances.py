@@ -103,6 +103,24 @@ def _ar1_filter_lfilter_order(a: np.ndarray, b: np.ndarray, noise: np.ndarray, z
     return out
 
 
+def take_out(who: str, n_steps: int, value: np.ndarray, out: np.ndarray | None) -> tuple[int, np.ndarray]:
+    """The step count and the array of a model's ``take(n_steps, out)``: ``out`` checked to be (n_steps, *value
+    shape), or a new one of that shape; every disturbance model's ``take`` starts with it.
+
+    Raises:
+        ValueError: n_steps < 0, or ``out`` of another shape (``who`` names the model).
+    """
+    n = int(n_steps)
+    if n < 0:
+        raise ValueError(f"{who}.take: n_steps must be >= 0, got {n_steps!r}")
+    shape = (n, *value.shape)
+    if out is None:
+        return n, np.empty(shape)
+    if out.shape != shape:
+        raise ValueError(f"{who}.take: out must have shape {shape}, got {out.shape}")
+    return n, out
+
+
 class GaussMarkov:
     """Vectorised exact Gauss-Markov sampler for M vehicles x 3 axes, held over steps of `dt_s`, from each
     vehicle's ``mean``, ``sigma``, ``gamma_w`` and ``enabled`` (:class:`~auv_mujoco.world.disturbance_kinds.DisturbanceParams`).
@@ -178,14 +196,7 @@ class GaussMarkov:
             n_steps: number of steps to move on (>= 0).
             out: optional (n_steps, M, 3) float array to write into (returned).
         """
-        n = int(n_steps)
-        if n < 0:
-            raise ValueError(f"GaussMarkov.take: n_steps must be >= 0, got {n_steps!r}")
-        shape = (n, *self._x.shape)
-        if out is None:
-            out = np.empty(shape)
-        elif out.shape != shape:
-            raise ValueError(f"GaussMarkov.take: out must have shape {shape}, got {out.shape}")
+        n, out = take_out("GaussMarkov", n_steps, self._x, out)
         i = 0
         while i < n:
             if self._k >= self._block:
@@ -215,10 +226,6 @@ class NoDisturbance:
 
     def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
         """n_steps zeros (n_steps, M, 3), as GaussMarkov.take."""
-        shape = (int(n_steps), *self._x.shape)
-        if out is None:
-            return np.zeros(shape)
-        if out.shape != shape:
-            raise ValueError(f"NoDisturbance.take: out must have shape {shape}, got {out.shape}")
+        _, out = take_out("NoDisturbance", n_steps, self._x, out)
         out[...] = 0.0
         return out

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.disturbances import take_out
 
 
 class Sinusoid:
@@ -59,14 +60,7 @@ class Sinusoid:
 
     def take(self, n_steps: int, out: np.ndarray | None = None) -> np.ndarray:
         """The next n_steps values (n_steps, M, 3), the same as n_steps calls of :meth:`advance`."""
-        n = int(n_steps)
-        if n < 0:
-            raise ValueError(f"Sinusoid.take: n_steps must be >= 0, got {n_steps!r}")
-        shape = (n, *self._x.shape)
-        if out is None:
-            out = np.empty(shape)
-        elif out.shape != shape:
-            raise ValueError(f"Sinusoid.take: out must have shape {shape}, got {out.shape}")
+        n, out = take_out("Sinusoid", n_steps, self._x, out)
         i = 0
         while i < n:  # whole slices of the present block
             k = self._k + 1 + i
