@@ -67,22 +67,15 @@ def test_every_started_sink_is_closed_when_a_step_raises(fail_in):
     assert closed == (["a", "b"] if fail_in == "start" else ["a", "b", "c"])
 
 
-def test_the_run_directory_sink_writes_the_files_when_asked(tmp_path):
+def test_the_run_directory_sink_writes_the_files(tmp_path):
     sc = ff.scenario()
-    made = []
-
-    def toml() -> str:
-        made.append(1)
-        return "name = 'x'\n"
-
-    skipped = RunDirSink(tmp_path / "no", toml, when=lambda result, summary: False)
-    kept = RunDirSink(tmp_path / "yes", toml)
+    kept = RunDirSink(tmp_path / "yes", "name = 'x'\n")
     loop = ClosedLoop(sc)
-    out = run_once(sc, [skipped, kept], loop=loop)
+    out = run_once(sc, [kept], loop=loop)
     assert out.loop is loop
-    assert not (tmp_path / "no").exists() and skipped.written is None and len(made) == 1
     assert sorted(p.name for p in (tmp_path / "yes").iterdir()) == ["metrics.json", "scenario.toml",
                                                                      "trajectory.npz"]
+    assert (tmp_path / "yes" / "scenario.toml").read_text() == "name = 'x'\n"
     assert json.loads((tmp_path / "yes" / "metrics.json").read_text())["status"] == "ok"
     with np.load(tmp_path / "yes" / "trajectory.npz") as z:
         assert np.array_equal(z["eta"], out.result.arrays["eta"])

@@ -15,7 +15,7 @@ holds a process or a file lets go of it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,16 +87,11 @@ class RunDirSink(Sink):
 
     Args:
         dest: the folder (created).
-        scenario_toml: the resolved scenario's text (``auv_mujoco.scenario.write.dump_scenario``), or a function
-            that makes it (called only when the directory is written).
-        when: ``when(result, summary)`` decides whether to write (default: always).
+        scenario_toml: the resolved scenario's text (``auv_mujoco.scenario.write.dump_scenario``).
     """
 
-    def __init__(self, dest: Path, scenario_toml: str | Callable[[], str], when: Any = None) -> None:
-        self.dest, self.scenario_toml, self.when = Path(dest), scenario_toml, when
-        self.written: Path | None = None
+    def __init__(self, dest: Path, scenario_toml: str) -> None:
+        self.dest, self.scenario_toml = Path(dest), scenario_toml
 
     def finish(self, result: RunResult, summary: dict[str, Any]) -> None:
-        if self.when is None or self.when(result, summary):
-            text = self.scenario_toml if isinstance(self.scenario_toml, str) else self.scenario_toml()
-            self.written = write_run_dir(result, self.dest, summary=summary, scenario_toml=text)
+        write_run_dir(result, self.dest, summary=summary, scenario_toml=self.scenario_toml)

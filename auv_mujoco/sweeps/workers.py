@@ -88,9 +88,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     """
     from auv_mujoco.errors import ConfigError
     from auv_mujoco.loop.closed_loop import ClosedLoop
-    from auv_mujoco.loop.run_once import RunDirSink, run_once
+    from auv_mujoco.loop.run_once import run_once
     from auv_mujoco.scenario.load import parse_scenario
-    from auv_mujoco.scenario.write import dump_scenario
 
     t0 = time.perf_counter()  # after the imports: the first run of a worker is timed like the others
     row: dict[str, Any] = {
@@ -109,20 +108,16 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
             row.update(status="failed", error=_one_line(str(exc)))
             return row
         row["seed"] = scenario.simulation.seed
-        failures = _Failures(task, scenario)
-        sinks = [failures]
-        keep = task.get("keep_dir") or task.get("failure_dir")
-        if keep:  # the run directory of a kept run, or of a failure worth recording
-            sinks.insert(0, RunDirSink(Path(keep), lambda: dump_scenario(scenario), when=failures.keep_dir_wanted))
-        out = run_once(scenario, sinks, loop=loop)
+        outputs = _Outputs(task, scenario)
+        out = run_once(scenario, [outputs], loop=loop)
         result, summary = out.result, out.summary
         row["status"], row["error"] = result.status, (_one_line(result.error) if result.error else None)
         row["loop_wall_s"] = result.wall_time_s  # the loop alone, for the sweep's efficiency
         row["metrics"] = {
             k: v for k, v in summary.items() if _metric_value(v) and k not in ("seed", "wall_time_s")
         }
-        if failures.failure is not None and task.get("failure_dir"):
-            row["recorded"], row["failure"] = task["failure_dir"], failures.failure["why"]
+        if outputs.failure is not None and task.get("failure_dir"):
+            row["recorded"], row["failure"] = task["failure_dir"], outputs.failure["why"]
     except Exception as exc:  # noqa: BLE001  (a bug, a MuJoCo error: a row, not the end of the sweep)
         row.update(status="error", error=_one_line(f"{type(exc).__name__}: {exc}"))
     finally:
@@ -130,9 +125,9 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-class _Failures:
-    """A sweep run's sink: is the run a failure worth recording (``task["failure_dir"]``), and if so its
-    recording, written after the run directory."""
+class _Outputs:
+    """A sweep run's sink: its run directory (``task["keep_dir"]``, or ``task["failure_dir"]`` for a failure
+    worth recording; never for an interrupted run), then the failure's recording."""
 
     def __init__(self, task: dict[str, Any], scenario: Any) -> None:
         self.task, self.scenario = task, scenario
@@ -144,15 +139,14 @@ class _Failures:
     def ran(self, result: Any) -> None:
         pass
 
-    def keep_dir_wanted(self, result: Any, summary: dict[str, Any]) -> bool:
-        """The run directory is written for a kept run, or for a failure (never for an interrupted run)."""
-        self.failure = _failure(self.task, self.scenario, result, summary)
-        wanted = self.task.get("keep_dir") or (self.task.get("failure_dir") if self.failure else None)
-        return bool(wanted) and result.status != "interrupted"
-
     def finish(self, result: Any, summary: dict[str, Any]) -> None:
-        if self.failure is None:
-            self.failure = _failure(self.task, self.scenario, result, summary)
+        from auv_mujoco.scenario.write import dump_scenario
+        from auv_mujoco.sinks.run_dir import write_run_dir
+
+        self.failure = _failure(self.task, self.scenario, result, summary)
+        keep = self.task.get("keep_dir") or (self.task.get("failure_dir") if self.failure else None)
+        if keep and result.status != "interrupted":
+            write_run_dir(result, Path(keep), summary=summary, scenario_toml=dump_scenario(self.scenario))
         if self.failure is not None and self.task.get("failure_dir"):
             _record_failure(self.task, self.scenario, result, self.failure)
 
