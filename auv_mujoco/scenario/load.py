@@ -450,8 +450,7 @@ def _disturbance_keys_of_its_kind(given: Mapping[str, Any], merged: Mapping[str,
     """Every key written in a disturbance table is one its kind reads (``sigma`` under ``kind = "sinusoid"``
     would be silently ignored otherwise); returns the keys the kind reads."""
     kind = merged.get("kind", field_specs(DisturbanceParams)["kind"].default)
-    if kind not in DISTURBANCE_KINDS:
-        raise Issue(_join(path, "kind"), f"unknown kind {kind!r} (known: {', '.join(DISTURBANCE_KINDS)})")
+    _construct(DisturbanceParams, {"kind": kind}, path, ("disturbance.",))  # its own check of the kind
     reads = DISTURBANCE_KINDS[kind].keys
     for key in given:
         if key != "kind" and key not in reads:
