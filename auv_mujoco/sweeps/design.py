@@ -202,19 +202,14 @@ class Sweep:
         n, seed = self.sample
         keep = np.random.default_rng(seed).choice(n_free, size=min(n, n_free), replace=False)
         shape = [sizes[k] for k in free]
-        # the kept combinations of the free groups, each with every value of the paired group (if any), in the
-        # order of the full product: the lexicographic order of the index tuples
-        coords = np.unravel_index(keep, shape) if free else ()
-        kept_free = [tuple(int(x[i]) for x in coords) for i in range(len(keep))]
+        # the kept combinations of the free groups, each with every value of the paired group (at most one), in
+        # the order of the full product: the lexicographic order of the index tuples
+        kept = list(zip(*(x.tolist() for x in np.unravel_index(keep, shape)), strict=True)) if free else [()]
         paired = [k for k in range(len(groups)) if k not in free]
-        out = []
-        for fc in kept_free:
-            for j in (range(sizes[paired[0]]) if paired else (None,)):
-                c = list(fc)
-                if paired:
-                    c.insert(paired[0], j)
-                out.append(tuple(c))
-        return sorted(out)
+        if not paired:
+            return sorted(kept)
+        p = paired[0]
+        return sorted(c[:p] + (j,) + c[p:] for c in kept for j in range(sizes[p]))
 
     def groups(self) -> list[list[Axis]]:
         """The axes grouped by zip group (in order of first appearance); each group varies as one axis."""
