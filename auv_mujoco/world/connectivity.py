@@ -39,12 +39,9 @@ def unreachable(n_followers: int, n_nodes: int, receiver: np.ndarray, sender: np
         node_up: (N,) which modems are up (default: all).
     """
     receiver, sender = np.asarray(receiver, dtype=np.intp), np.asarray(sender, dtype=np.intp)
-    ok = np.ones(len(receiver), dtype=bool) if active is None else np.asarray(active, dtype=bool).copy()
-    if node_up is not None:
-        up = np.asarray(node_up, dtype=bool)
-        ok &= up[receiver] & up[sender]
-    else:
-        up = np.ones(n_nodes, dtype=bool)
+    up = np.ones(n_nodes, dtype=bool) if node_up is None else np.asarray(node_up, dtype=bool)
+    ok = (np.ones(len(receiver), dtype=bool) if active is None else np.asarray(active, dtype=bool))
+    ok = ok & up[receiver] & up[sender]
     snd, rcv = sender[ok], receiver[ok]
     order = np.argsort(snd, kind="stable")  # the edges grouped by sender: listeners of node j are rcv[start[j]:start[j+1]]
     start = np.searchsorted(snd[order], np.arange(n_nodes + 1)).tolist()
