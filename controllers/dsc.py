@@ -31,6 +31,7 @@ from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.messages import MessageError, Messages
 from controllers.neural import FeatureMap, build_xi
 from controllers.planar import body_to_world, edge_sum, pose_error_terms, world_to_body, wrap_angle
+from controllers.sums import sum_from_zero
 
 __all__ = [
     "DSCOutputs",
@@ -346,7 +347,7 @@ class NeuralDSC(ABC):
         nu_delayed = st.nu_hist[(pos + 1) % (self.n_delay + 1)]
         xi = build_xi(nu, nu_delayed, st.tau_prev)  # tau of the previous step: algebraic loop
         phi = self.features(xi)  # (M, s+1)
-        f_hat = np.einsum("mk,mkj->mj", phi, st.W_hat)  # What^T phi
+        f_hat = sum_from_zero(phi[:, :, None] * st.W_hat, axis=1)  # What^T phi
         tau = -self._k2 * z2 + self.M_bar * nu_d_dot + f_hat  # (63)
 
         w_hat_dot, nu_hat_dot = self._adapt(phi=phi, f_hat=f_hat, tau=tau, nu=nu, z2=z2)
@@ -355,7 +356,7 @@ class NeuralDSC(ABC):
         out.nu_d[...], out.nu_d_dot[...] = nu_d, nu_d_dot
         out.f_hat[...], out.tau[...], out.phi[...] = f_hat, tau, phi
         out.nu_hat[...] = st.nu_hat
-        out.w_hat_dot_norm[...] = np.sqrt(np.sum(w_hat_dot**2, axis=(1, 2)))
+        out.w_hat_dot_norm[...] = np.sqrt(sum_from_zero((w_hat_dot**2).reshape(len(w_hat_dot), -1), axis=1))
 
         dt = self.dt_s  # forward Euler
         st.nu_d[...] = nu_d + dt * nu_d_dot

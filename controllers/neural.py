@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.gains import GainError, NeuralConfig
+from controllers.sums import sum_from_first, sum_from_zero
 
 __all__ = ["FeatureMap", "build_xi", "XI_DIM"]
 
@@ -109,14 +110,14 @@ class FeatureMap:
         out[:, 0] = cfg.bias
         if cfg.activation == "rbf":
             assert self.centres is not None
-            d2 = np.sum((xs[:, None, 1:] - self.centres[None, :, :]) ** 2, axis=-1)
+            d2 = sum_from_zero((xs[:, None, 1:] - self.centres[None, :, :]) ** 2, axis=-1)
             out[:, 1:] = np.exp(-d2 / (2.0 * cfg.rbf_width**2))
         else:
             assert self.V is not None
-            # An explicit product-and-sum instead of ``xs @ V``: BLAS picks different kernels (and
-            # rounding) for different numbers of rows, and follower i's features should not depend,
-            # bit for bit, on how many followers are stacked with it.
-            pre = np.sum(xs[:, :, None] * self.V[None, :, :], axis=1)
+            # products summed in a stated order (controllers.sums) instead of ``xs @ V``: BLAS picks different
+            # kernels (and rounding) for different numbers of rows, and follower i's features should not
+            # depend, bit for bit, on how many followers are stacked with it.
+            pre = sum_from_first(xs[:, :, None] * self.V[None, :, :], axis=1)
             if cfg.activation == "sigmoid":
                 # 0.5 (1 + tanh(a x / 2)) == 1 / (1 + exp(-a x)) without overflow for large |x|
                 out[:, 1:] = 0.5 * (1.0 + np.tanh(0.5 * cfg.sigmoid_a * pre))

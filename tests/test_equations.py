@@ -254,7 +254,8 @@ def test_a_law_refuses_to_step_before_reset(cls):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_a_wide_network_is_still_the_hand_law(mode):
-    """70 hidden units: sums over more than 128 terms (numpy's pairwise blocks) in the weight-rate norm."""
+    """70 hidden units: sums over 213 terms in the weight-rate norm, where an order left to numpy's reductions would
+    differ (pairwise blocks of 128)."""
     sc = ff.scenario(**{"controller.neural.n_hidden": 70, "simulation.duration_s": 0.03})
     with native.override(mode):
         loop = ClosedLoop(sc)

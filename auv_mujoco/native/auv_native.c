@@ -7,10 +7,10 @@
  *   auv_ctrl_step   <- controllers.dsc.NeuralDSC.step with controllers.pndsc / controllers.ndsc._adapt
  *   auv_loop_*      <- auv_mujoco.loop.closed_loop.ClosedLoop.step (leaders, measurement, law, record, plant step)
  *   auv_channel_*   <- auv_mujoco.world.channel.Channel.process (broadcasts, losses, latencies, arrivals)
- * Sums run in numpy's order (sequential over neighbours, inputs and features; numpy's pairwise sum for the
- * contiguous reductions), the build disables floating-point contraction (-ffp-contract=off), and the
- * transcendental functions are numpy's own float64 inner loops when auv_mujoco.native could validate them
- * (libm otherwise). The result is the reference's, bit for bit, when those loops are used.
+ * Sums run one term after another, in the order the reference states (controllers.planar.edge_sum over the
+ * neighbours, controllers.sums over inputs and features); the build disables floating-point contraction
+ * (-ffp-contract=off); and the transcendental functions are numpy's own float64 inner loops when
+ * auv_mujoco.native could validate them (libm otherwise). The result is the reference's, bit for bit, when those loops are used.
  *
  * The structs are declared once, in auv_native.h, which cffi also reads (auv_mujoco/native/_build.py); the Python
  * side (auv_mujoco/native/bindings.py) owns every buffer and fills the structs by field name.
@@ -70,32 +70,12 @@ void auv_apply(const auv_math *mf, int which, const double *x, double *y, long l
   }
 }
 
-/* numpy's float64 pairwise summation (numpy/_core/src/umath/loops_utils.h.src), as np.sum uses it for a
- * contiguous reduction; PW_BLOCKSIZE = 128. */
-static double pairwise_sum(const double *a, ptrdiff_t n) {
-  if (n < 8) {
-    double res = -0.0;
-    for (ptrdiff_t i = 0; i < n; i++) res += a[i];
-    return res;
-  } else if (n <= 128) {
-    double r[8], res;
-    ptrdiff_t i;
-    for (int j = 0; j < 8; j++) r[j] = a[j];
-    for (i = 8; i < n - (n % 8); i += 8) {
-      for (int j = 0; j < 8; j++) r[j] += a[i + j];
-    }
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-    for (; i < n; i++) res += a[i];
-    return res;
-  } else {
-    ptrdiff_t n2 = n / 2;
-    n2 -= n2 % 8;
-    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
-  }
+/* ((0.0 + a[0]) + a[1]) + ...: controllers.sums.sum_from_zero, whose order is part of its definition */
+static double sum_from_zero(const double *a, ptrdiff_t n) {
+  double acc = 0.0;
+  for (ptrdiff_t i = 0; i < n; i++) acc += a[i];
+  return acc;
 }
-
-/* np.add.reduce over a contiguous run: the identity 0.0 plus the pairwise sum */
-static double np_sum(const double *a, ptrdiff_t n) { return 0.0 + pairwise_sum(a, n); }
 
 /* wrap_angle of frames.py / controllers/dsc.py: np.mod(a + pi, 2 pi) - pi, with -pi mapped to pi.
  * np.mod of float64 is numpy's npy_divmod remainder: fmod, moved to the sign of the divisor. */
@@ -374,7 +354,7 @@ void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const doubl
           double t = xs[NI * i + 1 + j] - ck[j];
           diff[j] = t * t;
         }
-        pre[S * i + k] = -np_sum(diff, nd) / c->rbf_den;
+        pre[S * i + k] = -sum_from_zero(diff, nd) / c->rbf_den;
       }
     vapply(&c->math->exp, exp, pre, pre, (ptrdiff_t)M * S);
     for (int i = 0; i < M; i++)
@@ -426,9 +406,9 @@ void auv_ctrl_step(auv_ctrl *c, const double *eta, const double *nu, const doubl
       for (int k = 0; k < P; k++)
         for (int a = 0; a < 3; a++) wdot[3 * k + a] = -c->Gamma * (ph[k] * z2[a] + c->k_W * W[3 * k + a]);
     }
-    /* ||What_dot||_F, summed in np.sum's pairwise order over the contiguous (s+1) x 3 block */
+    /* ||What_dot||_F over the (s+1) x 3 block in row-major order */
     for (int q = 0; q < 3 * P; q++) sq[q] = wdot[q] * wdot[q];
-    c->wdot_norm[i] = sqrt(np_sum(sq, 3 * P));
+    c->wdot_norm[i] = sqrt(sum_from_zero(sq, 3 * P));
     /* forward Euler */
     for (int a = 0; a < 3; a++) {
       c->nu_d_state[3 * i + a] = c->nu_d[3 * i + a] + dt * c->nu_d_dot[3 * i + a];
