@@ -35,6 +35,7 @@ reference stepper.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -292,6 +293,8 @@ class VehicleLawCall:
         self.signals, self.names = signals, names
         self._recorder_of = recorder_of
         self._tau = np.zeros((len(laws), 3))
+        self._rows_of: dict[str, np.ndarray] | None = None  # the recorder arrays self._rows views
+        self._rows: dict[str, tuple[memoryview, int, bool]] = {}
 
     def measure(self, s: StepState) -> None:
         self.network.fill(self.fanout, s, self.plant.tau)
@@ -329,19 +332,39 @@ class VehicleLawCall:
         """Nothing in the row: the laws' signals are written after it (record_signals)."""
 
     def record_signals(self, k: int, t_s: float) -> None:
-        """The laws' declared signals of step k into the record (after Recorder.write)."""
+        """The laws' declared signals of step k into the record (after Recorder.write): each value a law returns
+        at its follower's place in row k // every; NaN where a law returned no value for a declared signal.
+
+        A value is copied through a flat memoryview of its array (about 0.3 us, against 0.7 us for numpy's
+        ``arrays[name][j, i] = value``); a value the view refuses (a list, another dtype, a shape to
+        broadcast) goes through numpy's assignment, with numpy's conversions and errors."""
         rec = self._recorder_of()
-        j, arrays = k // rec.every, rec.arrays
-        for name in self.signals:  # followers whose law does not declare a signal: NaN
-            arrays[name][j] = np.nan
-        i = 0
+        if self._rows_of is not rec.arrays:
+            self._rows_of = rec.arrays
+            self._rows = {name: (memoryview(rec.arrays[name].reshape(-1)), math.prod(sig.shape), not sig.shape)
+                          for name, sig in self.signals.items()}
+        rows, arrays, n_signals = self._rows, rec.arrays, len(self.signals)
+        j, m, i = k // rec.every, len(self.laws), 0
         try:
             for i, law in enumerate(self.laws):
-                for name, value in law.signals_now().items():
-                    if name not in self.signals:
+                values = law.signals_now()
+                for name, value in values.items():
+                    row = rows.get(name)
+                    if row is None:
                         raise KeyError(f"signals_now() returned {name!r}, which {type(law).__name__}.signals "
                                        "does not declare")
-                    arrays[name][j, i] = value
+                    flat, size, scalar = row
+                    at = (j * m + i) * size
+                    try:
+                        if scalar:
+                            flat[at] = value
+                        else:
+                            flat[at:at + size] = value
+                    except (TypeError, ValueError):
+                        arrays[name][j, i] = value
+                if len(values) != n_signals:
+                    for name in rows.keys() - values.keys():
+                        arrays[name][j, i] = np.nan
         except Exception as e:
             name = self.names[i]
             raise LawRuntimeError(law_failure(name, f"recording its signals at t = {t_s:.3f} s", e),

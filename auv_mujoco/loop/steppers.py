@@ -202,7 +202,8 @@ class NativeVehicleStepper(_NativeStepper):
             network.process(k, fast.eta, fast.nu)
         prof = self.profiler
         prof.mark()
-        t_s = self.leaders.t[k - self.leaders.k_base]
+        leaders = self.leaders
+        t_s = float(leaders.t[k - leaders.k_base])
         tau = self.law.call("step", t_s)
         if tau_fn is not None:
             tau = applied(tau_fn(tau.copy(), fast.eta.copy(), fast.nu.copy()), tau.shape)
@@ -210,7 +211,7 @@ class NativeVehicleStepper(_NativeStepper):
         status = fast.finish(k, tau)
         if not status and k % self.every == 0:
             prof.mark()
-            self.law.record_signals(k, float(t_s))
+            self.law.record_signals(k, t_s)
             prof.lap("recording")
         return status
 

@@ -318,6 +318,9 @@ class LoopBinding:
         sc = loop.scenario
         m, nl = plant.n, len(sc.leaders)
         self.lib = lib
+        self._measure, self._finish = lib.lib.auv_loop_measure, lib.lib.auv_loop_finish
+        self._tau_src: np.ndarray | None = None  # the array self._tau_ptr views (finish)
+        self._tau_ptr: Any = None
         # the batched DSC law runs in C; per-vehicle laws (loop.laws) run in Python between measure() and finish()
         self.ctrl = None if loop.laws is not None else ControllerBinding(lib, loop.controller, loop.graph.adjacency,
                                                                           nl, channel=loop.channel)
@@ -389,14 +392,22 @@ class LoopBinding:
 
     def measure(self, k: int) -> None:
         """Leaders, measurement, the channel's step k and the per-vehicle laws' inboxes at step k (no law runs)."""
-        if self.lib.lib.auv_loop_measure(self.struct, k) == 3:
+        if self._measure(self.struct, k) == 3:
             self.service_channel()
-            if self.lib.lib.auv_loop_measure(self.struct, k) == 3:
+            if self._measure(self.struct, k) == 3:
                 raise RuntimeError(f"the native channel still has no room for step {k} after Channel.service()")
 
     def finish(self, k: int, tau: np.ndarray) -> int:
-        tau = _f64(tau)
-        return int(self.lib.lib.auv_loop_finish(self.struct, k, self.lib.ffi.from_buffer("double[]", tau)))
+        """Record step k and step the plant with the laws' command tau (M, 3); 0, or the C loop's failure code.
+
+        The C view of a float64, C-ordered tau is kept while the same array comes back (the per-vehicle laws'
+        command buffer, passed every step), so a step does not pay for making it again."""
+        if tau is not self._tau_src:
+            src = tau
+            tau = _f64(tau)
+            self._tau_ptr = self.lib.ffi.from_buffer("double[]", tau)
+            self._tau_src = src if tau is src else None
+        return int(self._finish(self.struct, k, self._tau_ptr))
 
     def run(self, k0: int, k1: int) -> int:
         if self.ctrl is None:
