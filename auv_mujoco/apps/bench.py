@@ -377,7 +377,9 @@ def _fmt_row(label: str, us: float, total: float) -> str:
 
 def format_main(r: dict[str, Any]) -> list[str]:
     p = r["per_step_us"]
-    head = (f"{r['scenario']}: {r['followers']} followers, {r['leaders']} leaders, {r['controller'].upper()}, "
+    law = r["controller"]
+    law = law if ":" in law else law.upper()  # a built-in's name in capitals; a user's law as it was given
+    head = (f"{r['scenario']}: {r['followers']} followers, {r['leaders']} leaders, {law}, "
             f"{r['integrator']} dt {r['timestep_s'] * 1e3:g} ms, control every {r['control_period_s'] * 1e3:g} ms, "
             f"{r['simulated_s']:g} s = {r['steps']} control steps, recording every {r['logging_every']}")
     lines = [

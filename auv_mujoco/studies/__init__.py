@@ -10,11 +10,13 @@ from pathlib import Path
 from typing import Any
 
 
-def _margins(out_dir: Path, sweep: Any, records: list[dict[str, Any]], *, plot: bool) -> tuple[str, list[Path]]:
+def _margins(out_dir: Path, sweep: Any, records: list[dict[str, Any]], *, plot: bool, drawings: Any = None
+             ) -> tuple[str, list[Path]]:
     from auv_mujoco.studies.margins import write_margins
 
-    return write_margins(out_dir, sweep, records, plot=plot)
+    return write_margins(out_dir, sweep, records, plot=plot, drawings=drawings)
 
 
 FIGURES: dict[str, Callable[..., tuple[str, list[Path]]]] = {"margins": _margins}
-"""``[sweep] figure`` names: ``write(out_dir, sweep, records, plot=...)`` -> (summary text, files written)."""
+"""``[sweep] figure`` names: ``write(out_dir, sweep, records, plot=..., drawings=...)`` -> (summary text, files
+written); with ``drawings`` (:class:`auv_mujoco.sweeps.drawing.Drawings`) the figures are added to them."""

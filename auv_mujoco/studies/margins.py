@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.sweeps.design import Axis, Sweep
+from auv_mujoco.sweeps.drawing import Drawings
 
 __all__ = ["HULL_BOUND_M", "KEYS", "cell_verdicts", "margins_text", "write_margins"]
 
@@ -181,6 +182,8 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
 
+    from auv_mujoco.sweeps.drawing import save_figure
+
     _, laws, law_l = _levels(sweep, KEYS["law"])
     _, losses, loss_l = _levels(sweep, KEYS["loss"])
     _, lats, lat_l = _levels(sweep, KEYS["latency"])
@@ -229,15 +232,13 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
     fig.suptitle("Containment over the channel: thick line = boundary of the contained cells (settled, steady "
                  f"hull distance <= {hull_bound_m:g} m);\no never settled, x diverged or failed; "
                  "worst over each cell's seeds", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def write_margins(out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True,
-                  hull_bound_m: float = HULL_BOUND_M) -> tuple[str, list[Path]]:
-    """margins.txt, margins.csv and (plot) margins.png in out_dir; returns the text and the files written."""
+                  hull_bound_m: float = HULL_BOUND_M, drawings: Drawings | None = None) -> tuple[str, list[Path]]:
+    """margins.txt, margins.csv and (plot) margins.png in out_dir; returns the text and the files written. With
+    ``drawings``, margins.png is added to them (drawn by their ``draw()``) instead of drawn here."""
     out_dir = Path(out_dir)
     cells = cell_verdicts(sweep, records, hull_bound_m=hull_bound_m)
     text = margins_text(sweep, cells, hull_bound_m=hull_bound_m)
@@ -254,5 +255,7 @@ def write_margins(out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *,
                         "" if math.isnan(c["z1"]) else c["z1"], "" if math.isnan(c["hull_m"]) else c["hull_m"]])
     files = [out_dir / "margins.txt", out_dir / "margins.csv"]
     if plot:
-        files.append(_plot(out_dir / "margins.png", sweep, cells, hull_bound_m))
+        path = out_dir / "margins.png"
+        files.append(drawings.add(_plot, path, sweep, cells, hull_bound_m) if drawings is not None
+                     else _plot(path, sweep, cells, hull_bound_m))
     return text, files

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.sweeps.design import RunSpec, Sweep
+from auv_mujoco.sweeps.drawing import Drawings
 
 __all__ = ["RATIO_SUFFIX", "add_ratios", "pair_summary", "pair_text", "write_pairs"]
 
@@ -256,9 +257,10 @@ def pair_text(sweep: Sweep, summary: list[dict[str, Any]]) -> str:
 
 
 def write_pairs(
-    out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True
+    out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True, drawings: Drawings | None = None
 ) -> tuple[str, list[Path]]:
-    """pairs.txt, pairs.csv and (plot) pairs.png; returns the text and the files ([] without pairing)."""
+    """pairs.txt, pairs.csv and (plot) pairs.png; returns the text and the files ([] without pairing). With
+    ``drawings``, pairs.png is added to them (drawn by their ``draw()``) instead of drawn here."""
     summary = pair_summary(sweep, records)
     if not summary:
         return "", []
@@ -322,7 +324,8 @@ def write_pairs(
                     )
     files = [out_dir / "pairs.txt", out_dir / "pairs.csv"]
     if plot:
-        files.append(_plot(out_dir / "pairs.png", sweep, records))
+        files.append(drawings.add(_plot, out_dir / "pairs.png", sweep, records) if drawings is not None
+                     else _plot(out_dir / "pairs.png", sweep, records))
     return text, files
 
 
@@ -336,6 +339,8 @@ def _plot(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from auv_mujoco.sweeps.drawing import save_figure
 
     pax = sweep.axis(sweep.pair)
     axes = _summary_axes(sweep)
@@ -415,7 +420,4 @@ def _plot(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
         f"(below the dashed line the claim holds; triangles: ratios beyond {lo:g} or {hi:g}, with counts)",
         fontsize=9,
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

@@ -348,11 +348,13 @@ def write_summary(
                         *(_csv_cell(s.get(k, 0 if k == "n" else None)) for k in stats),
                     ]
                 )
-    if plot and groups:
-        files.append(_box_plots(out_dir / "summary.png", sweep, records))
     from auv_mujoco.studies.pairs import write_pairs
+    from auv_mujoco.sweeps.drawing import Drawings
 
-    ptext, pfiles = write_pairs(out_dir, sweep, records, plot=plot)
+    drawings = Drawings()  # every figure is drawn at the end, side by side
+    if plot and groups:
+        files.append(drawings.add(_box_plots, out_dir / "summary.png", sweep, records))
+    ptext, pfiles = write_pairs(out_dir, sweep, records, plot=plot, drawings=drawings)
     if ptext:
         text += "\n\n" + ptext
         (out_dir / "summary.txt").write_text(text + "\n", encoding="utf-8")
@@ -360,10 +362,11 @@ def write_summary(
     if sweep.figure is not None:
         from auv_mujoco.studies import FIGURES
 
-        mtext, mfiles = FIGURES[sweep.figure](out_dir, sweep, records, plot=plot)
+        mtext, mfiles = FIGURES[sweep.figure](out_dir, sweep, records, plot=plot, drawings=drawings)
         text += "\n\n" + mtext
         (out_dir / "summary.txt").write_text(text + "\n", encoding="utf-8")
         files += mfiles
+    drawings.draw()
     return text, files
 
 
@@ -373,6 +376,8 @@ def _box_plots(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from auv_mujoco.sweeps.drawing import save_figure
 
     axes, split = _summary_axes(sweep)
     metrics = list(sweep.summary_metrics)
@@ -417,10 +422,7 @@ def _box_plots(path: Path, sweep: Sweep, records: list[dict[str, Any]]) -> Path:
     if split is not None:
         grid[0][0].legend(title=split.name, fontsize="small")
     fig.suptitle(f"sweep {sweep.name}: {len(ok)} ok runs of {len(records)}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 # ---------------------------------------------------------------------------------------------- failures
