@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from auv_mujoco.loop.closed_loop import ClosedLoop
-from auv_mujoco.loop.run_once import RunDirSink, Sink, run_once
+from auv_mujoco.loop.run_once import RunDirSink, RunSession, Sink, run_once
 
 
 class Log(Sink):
@@ -79,3 +79,25 @@ def test_the_run_directory_sink_writes_the_files(tmp_path):
     assert json.loads((tmp_path / "yes" / "metrics.json").read_text())["status"] == "ok"
     with np.load(tmp_path / "yes" / "trajectory.npz") as z:
         assert np.array_equal(z["eta"], out.result.arrays["eta"])
+
+
+def test_a_session_stepped_by_its_caller_hands_the_sinks_what_run_once_does(tmp_path):
+    """RunSession is run_once's lifecycle with the stepping left to the caller (the environments' episodes)."""
+    sc = ff.scenario()
+    whole = run_once(sc, [RunDirSink(tmp_path / "run_once", "")])
+    calls: list = []
+    session = RunSession(sc, [Log("a", calls), RunDirSink(tmp_path / "session", "")])
+    with session:
+        assert session.start() == [session.sinks[0]]  # Log is its own observer; RunDirSink has none
+        session.loop.start()
+        while not session.loop.done:
+            session.loop.step()
+        out = session.finish(session.loop.result())
+    assert calls == [("a", "start"), ("a", "ran"), ("a", "finish"), ("a", "close")]
+    assert out.summary["steps"] == whole.summary["steps"] == sc.simulation.n_control_steps
+    with np.load(tmp_path / "run_once" / "trajectory.npz") as a, np.load(tmp_path / "session" / "trajectory.npz") as b:
+        assert a.files == b.files
+        for k in a.files:
+            assert a[k].tobytes() == b[k].tobytes(), k
+    session.close()  # closed once: nothing more happens
+    assert calls[-1] == ("a", "close") and len(calls) == 4

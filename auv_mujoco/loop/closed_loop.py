@@ -57,8 +57,8 @@ from auv_mujoco.world.leaders import evaluate_all
 from controllers.interface import Law, Signal
 from controllers.messages import Messages
 
-__all__ = ["OBSERVER_PIECES", "TABLE_CHUNK", "TIMING_KEYS", "ClosedLoop", "LeadersTable", "Observer", "Progress",
-           "RunResult", "simulate"]
+__all__ = ["OBSERVER_PIECES", "TABLE_CHUNK", "TIMING_KEYS", "ClosedLoop", "LeadersTable", "Observer", "ObserverFeed",
+           "Progress", "RunResult", "simulate"]
 
 _BLOCK_MIN, _BLOCK_MAX, _BLOCK_WALL_S = 16, 4096, 0.05
 """run(): control steps per native call, adapted so that one call takes about _BLOCK_WALL_S of wall time."""
@@ -86,12 +86,50 @@ class Observer(Protocol):
     def finish(self, result: RunResult) -> None: ...
 
 
+class ObserverFeed:
+    """When a run's observers are fed (:class:`Observer`): each every ``interval_s`` of wall time, and all of them
+    at least every 1/OBSERVER_PIECES of the run's control steps.
+
+    :meth:`ClosedLoop.run` feeds its observers through one after each step or native block; the learning
+    environments' episodes feed theirs through one after each control step (``auv_mujoco.envs.episodes``).
+
+    Args:
+        observers: what to feed, in order.
+        n_steps: the run's control steps.
+        now_s: the wall time the run starts at (``time.perf_counter()``).
+    """
+
+    def __init__(self, observers: Sequence[Observer], n_steps: int, now_s: float) -> None:
+        self.observers = tuple(observers)
+        self._next_s = [now_s + o.interval_s for o in self.observers]
+        self._piece = max(1, -(-n_steps // OBSERVER_PIECES))
+        self.next_piece = self._piece if self.observers else n_steps + 1
+        """The control step after which every observer is fed, whatever the wall time (run() ends its native
+        blocks there)."""
+
+    def after(self, k: int, now_s: float, recorder: Recorder) -> None:
+        """With k control steps done at wall time ``now_s``: feed the observers that are due the record so far."""
+        due = k >= self.next_piece
+        if due:
+            self.next_piece = (k // self._piece + 1) * self._piece
+        for i, o in enumerate(self.observers):
+            if due or now_s >= self._next_s[i]:
+                o.update(recorder.arrays, recorder.count)
+                self._next_s[i] = time.perf_counter() + o.interval_s
+
+    def finish(self, result: RunResult) -> None:
+        """Hand every observer the run's result."""
+        for o in self.observers:
+            o.finish(result)
+
+
 @dataclass
 class RunResult:
     """What a run produced, complete or not.
 
     status: "ok", "diverged" (error holds the message), "law-error" (a per-vehicle law raised; error holds its
-        traceback) or "interrupted" (Ctrl-C).
+        traceback), "interrupted" (Ctrl-C; a learning environment's episode cut short by its reset() or close())
+        or "terminated" (a learning environment's task ended the episode early; error holds why).
     arrays: the recorded signals (trajectory.npz layout) up to where the run stopped.
     """
 
@@ -338,15 +376,13 @@ class ClosedLoop:
         blocks = self._stepper.blocks
         status, error = "ok", None
         wall0 = last = time.perf_counter()
-        next_obs = [wall0 + o.interval_s for o in observers]
-        piece = max(1, -(-n // OBSERVER_PIECES))
-        next_piece = piece if observers else n + 1
+        feed = ObserverFeed(observers, n, wall0)
         block = _BLOCK_MIN
         try:
             while self.k < n:
                 if blocks:
                     k0, t_block = self.k, time.perf_counter()
-                    self._run_block(min(block, max(1, next_piece - k0)))
+                    self._run_block(min(block, max(1, feed.next_piece - k0)))
                     per_step = (time.perf_counter() - t_block) / max(1, self.k - k0)
                     block = int(min(_BLOCK_MAX, 4 * block, max(_BLOCK_MIN, _BLOCK_WALL_S / max(per_step, 1e-9))))
                 else:
@@ -355,13 +391,7 @@ class ClosedLoop:
                 if progress is not None and now - last > 0.2:
                     last = now
                     progress(self.k, n, now - wall0)
-                due = self.k >= next_piece
-                if due:
-                    next_piece = (self.k // piece + 1) * piece
-                for i, o in enumerate(observers):
-                    if due or now >= next_obs[i]:
-                        o.update(self.recorder.arrays, self.recorder.count)
-                        next_obs[i] = time.perf_counter() + o.interval_s
+                feed.after(self.k, now, self.recorder)
         except DivergenceError as e:
             status, error = "diverged", str(e)
         except LawRuntimeError as e:
@@ -374,8 +404,7 @@ class ClosedLoop:
         if progress is not None:
             progress(self.k, n, wall)
         result = self.result(status=status, error=error, wall_time_s=wall)
-        for o in observers:
-            o.finish(result)
+        feed.finish(result)
         return result
 
 
