@@ -108,11 +108,19 @@ episode can cost. ``episode_result()`` is the episode's recording as a
 
 Seeds: each ``reset()`` starts the scenario with ``env.seed`` (default: the scenario's
 ``simulation.seed``); set ``env.seed`` to change the disturbance and current streams of later episodes.
+
+Sinks (``sinks=``, default none): each episode is then one run session, and the sinks ``run`` uses see it as a
+run (:mod:`auv_mujoco.envs.episodes`): ``reset()`` starts them, their observers are fed after every control
+period, and the episode's ``LAST`` step hands them ``episode_result()`` and its summary and closes them; an
+episode cut short by ``reset()`` or ``close()`` is handed over then, with status "interrupted".
+``finish_episode()`` hands it over at once (the PettingZoo adapter's last terminated agent). Without sinks
+none of this is built and a step runs the same code.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -121,12 +129,14 @@ import numpy as np
 from dm_control.rl import control
 
 from auv_mujoco.envs.actions import ActionError
+from auv_mujoco.envs.episodes import EpisodeSinks, episodes_of
 from auv_mujoco.envs.fleet_physics import FleetPhysics
 from auv_mujoco.envs.rewards import REWARD_TERMS
 from auv_mujoco.envs.task import ContainmentTask
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop import budget
 from auv_mujoco.loop.closed_loop import ClosedLoop, RunResult
+from auv_mujoco.loop.run_once import Outcome, Sink
 from auv_mujoco.scenario.model import AgentSpec, Scenario
 
 __all__ = [  # ActionError, ContainmentTask, FleetPhysics and REWARD_TERMS are re-exported from their modules
@@ -157,6 +167,9 @@ class ContainmentEnv(control.Environment):
         agent: replaces the scenario's ``[agent]`` table.
         seed: the episodes' seed (default: the scenario's ``simulation.seed``).
         duration_s: the episode length (default: the scenario's ``simulation.duration_s``).
+        sinks: what each episode is handed to, as ``run`` hands a run to its sinks: a sequence of sinks that
+            see every episode, or a factory ``sinks(episode, scenario)`` of each episode's sinks
+            (:mod:`auv_mujoco.envs.episodes`); default none.
 
     Raises:
         ConfigError: an agent follower that is not in the scenario, or an ``action_period_s`` that is not a
@@ -170,6 +183,7 @@ class ContainmentEnv(control.Environment):
         agent: AgentSpec | None = None,
         seed: int | None = None,
         duration_s: float | None = None,
+        sinks: Sequence[Sink] | EpisodeSinks | None = None,
     ) -> None:
         if not isinstance(scenario, Scenario):
             from auv_mujoco.scenario.load import load_scenario
@@ -203,6 +217,7 @@ class ContainmentEnv(control.Environment):
         task = ContainmentTask(sc, rows, loop.graph.adjacency, loop.graph.targets)
         # The task ends the episode at the duration (loop.done): no float step limit of dm_control's.
         super().__init__(physics, task, time_limit=float("inf"), n_sub_steps=per_action * sim.substeps)
+        self._episodes = episodes_of(sinks)
 
     # ------------------------------------------------------------------------------------------------
     @property
@@ -228,11 +243,59 @@ class ContainmentEnv(control.Environment):
         self._reset_next_step = True
 
     def reset(self) -> dm_env.TimeStep:
-        """Start an episode at t = 0 with ``self.seed``."""
-        return super().reset()
+        """Start an episode at t = 0 with ``self.seed`` (with sinks: finish the previous episode if it was cut
+        short, and start this one's session)."""
+        episodes = self._episodes
+        if episodes is None:
+            return super().reset()
+        self._cut_episode("reset")
+        self.physics.fed_step = None
+        episodes.begin(self.physics.loop)
+        ts = super().reset()  # ClosedLoop.start()
+        self.physics.fed_step = episodes.fed_step()
+        return ts
+
+    def step(self, action: Any) -> dm_env.TimeStep:
+        """One agent step (dm_env); with sinks, the episode's last step also hands the episode to them."""
+        ts = super().step(action)
+        if self._episodes is not None and ts.last():
+            self.finish_episode()
+        return ts
+
+    def close(self) -> None:
+        """Finish an episode that is still under way (with sinks: status "interrupted"), then close."""
+        self._cut_episode("close")
+        super().close()
+
+    def finish_episode(self, status: str | None = None, error: str | None = None) -> Outcome | None:
+        """Hand the present episode to its sinks now (what its end, ``reset`` and ``close`` do).
+
+        Args:
+            status: the result's status instead of ``episode_result()``'s (with ``error``), for a wrapper
+                that ends the episode itself.
+
+        Returns:
+            What the sinks were given; None without sinks or once the episode was handed to them.
+        """
+        if self._episodes is None or not self._episodes.open:
+            return None
+        result = self.episode_result()
+        if status is not None:
+            result.status, result.error = status, error
+        return self._episodes.end(result)
+
+    def _cut_episode(self, by: str) -> None:
+        if self._episodes is None or not self._episodes.open:
+            return
+        loop = self.physics.loop
+        if loop.done or self.physics.divergence is not None or self.task.end_reason is not None:
+            self.finish_episode()  # it had ended; its session is still open only if the last step raised
+        else:
+            self.finish_episode("interrupted", f"the episode was cut short by {by}() at t = {loop.k * loop.dt_s:.3f} s")
 
     def episode_result(self) -> RunResult:
-        """The present episode's recording (valid until the next reset), as ``run`` returns it."""
+        """The present episode's recording (valid until the next reset), as ``run`` returns it; its
+        ``wall_time_s`` is that of the episode's control periods with sinks, 0 without (nothing is timed)."""
         reason = self.task.end_reason
         phys = self.physics
         if phys.divergence is not None:
@@ -241,7 +304,8 @@ class ContainmentEnv(control.Environment):
             status = "terminated"
         else:
             status = "ok"
-        return phys.loop.result(status=status, error=reason)
+        wall_s = 0.0 if self._episodes is None else self._episodes.wall_s
+        return phys.loop.result(status=status, error=reason, wall_time_s=wall_s)
 
 
 def make_env(
@@ -249,18 +313,20 @@ def make_env(
     *,
     seed: int | None = None,
     duration_s: float | None = None,
+    sinks: Sequence[Sink] | EpisodeSinks | None = None,
     **agent: Any,
 ) -> ContainmentEnv:
     """A :class:`ContainmentEnv` with keys of the scenario's ``[agent]`` table overridden.
 
     Example: ``make_env("paper", duration_s=1.0, followers=("F2", "F4"), mode="residual")``.
-    ``reward`` takes a RewardSpec or a dict of its fields.
+    ``reward`` takes a RewardSpec or a dict of its fields; ``sinks`` as :class:`ContainmentEnv`'s.
     """
     if not isinstance(scenario, Scenario):
         from auv_mujoco.scenario.load import load_scenario
 
         scenario = load_scenario(scenario)
-    return ContainmentEnv(scenario, agent=agent_spec(scenario.agent, **agent), seed=seed, duration_s=duration_s)
+    return ContainmentEnv(scenario, agent=agent_spec(scenario.agent, **agent), seed=seed, duration_s=duration_s,
+                          sinks=sinks)
 
 
 def agent_spec(spec: AgentSpec, *, what: str = "make_env", **agent: Any) -> AgentSpec:

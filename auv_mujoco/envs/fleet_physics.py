@@ -5,6 +5,8 @@ Why its ``step`` runs ``ClosedLoop.step`` instead of ``mj_step``: :mod:`auv_mujo
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 from dm_control.mujoco import Physics as MjPhysics
@@ -12,6 +14,7 @@ from dm_control.mujoco import wrapper
 
 from auv_mujoco.errors import DivergenceError
 from auv_mujoco.loop.closed_loop import ClosedLoop
+from auv_mujoco.loop.stages import TauFn
 
 __all__ = ["FleetPhysics"]
 
@@ -49,6 +52,9 @@ class FleetPhysics(MjPhysics):
         self._has_pending = False
         self._n_ctrl = 0
         self.divergence: DivergenceError | None = None
+        self.fed_step: Callable[[TauFn], None] | None = None
+        """What runs a control period instead of ``loop.step`` when the episode has sinks
+        (:class:`auv_mujoco.envs.episodes.FedStep`); None: ``loop.step`` itself."""
         super().__init__(wrapper.MjData(loop.plant.data))
         self._saved = np.empty(mujoco.mj_stateSize(self.model.ptr, _STATE_SPEC))
 
@@ -89,6 +95,7 @@ class FleetPhysics(MjPhysics):
         self._n_ctrl = 0
         m, d = self.model.ptr, self.data.ptr
         sq, pending = self._effort_sq, self._pending
+        control_step = loop.step if self.fed_step is None else self.fed_step
         with np.errstate(over="ignore"):  # (tau / scale)^2 may overflow only on the way to a divergence
             for _ in range(nstep // sub):
                 if loop.done or self.divergence is not None:
@@ -96,7 +103,7 @@ class FleetPhysics(MjPhysics):
                 mujoco.mj_getState(m, d, self._saved, _STATE_SPEC)
                 self._has_pending = False
                 try:
-                    loop.step(self._apply)
+                    control_step(self._apply)
                 except DivergenceError as e:
                     mujoco.mj_setState(m, d, self._saved, _STATE_SPEC)
                     mujoco.mj_forward(m, d)

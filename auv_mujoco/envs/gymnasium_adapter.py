@@ -22,12 +22,17 @@ current) and seeds ``np_random``; a later ``reset()`` draws the next episode's s
 seeded uses the scenario file's own seed (the episode ``run`` simulates). After an episode has ended,
 ``step`` raises until ``reset`` is called (no auto-reset).
 
+Sinks: ``sinks=`` is the dm_env environment's (:mod:`auv_mujoco.envs.episodes`): an episode is one run session,
+started by ``reset``, finished when it is terminated or truncated, or by the next ``reset`` or ``close()`` if
+it was cut short (then with status "interrupted").
+
 Registered as ``auv_mujoco/Containment-v0`` (``gymnasium.make(ENV_ID, scenario="paper", duration_s=5.0,
 followers=("F2", "F4"), mode="residual")``: keyword arguments as :func:`auv_mujoco.envs.containment.make_env`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +42,8 @@ from dm_env import specs
 from gymnasium import spaces
 
 from auv_mujoco.envs.containment import REWARD_TERMS, ContainmentEnv, make_env
+from auv_mujoco.envs.episodes import EpisodeSinks
+from auv_mujoco.loop.run_once import Sink
 from auv_mujoco.scenario.model import Scenario
 
 __all__ = ["ENV_ID", "GymContainmentEnv", "register"]
@@ -63,6 +70,7 @@ class GymContainmentEnv(gymnasium.Env):
         render_mode: only None (no rendering).
         seed: default scenario seed of the first unseeded reset (default: the scenario's).
         duration_s: episode length (default: the scenario's duration).
+        sinks: what each episode is handed to (:mod:`auv_mujoco.envs.episodes`; default none).
         **agent: keys of the ``[agent]`` table to override (``followers``, ``mode``, ``action_limit``,
             ``out_of_bounds``, ``observe_target``, ``action_period_s``, ``terminate_distance_m``, ``reward``).
     """
@@ -76,12 +84,13 @@ class GymContainmentEnv(gymnasium.Env):
         render_mode: str | None = None,
         seed: int | None = None,
         duration_s: float | None = None,
+        sinks: Sequence[Sink] | EpisodeSinks | None = None,
         **agent: Any,
     ) -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r}: this environment does not render (use None)")
         self.render_mode = None
-        self.dm_env: ContainmentEnv = make_env(scenario, seed=seed, duration_s=duration_s, **agent)
+        self.dm_env: ContainmentEnv = make_env(scenario, seed=seed, duration_s=duration_s, sinks=sinks, **agent)
         self._file_seed = self.dm_env.seed
         self._seeded = False
         obs_spec = self.dm_env.observation_spec()

@@ -53,6 +53,12 @@ when its own follower is farther than ``terminate_distance_m`` from the leaders'
 others go on). An ended agent leaves ``agents``; ``infos[i]`` says ``status`` ("ok", "terminated", "time
 limit") and ``reason``. ``step`` after every agent has ended raises until ``reset``.
 
+Sinks (``sinks=``, :mod:`auv_mujoco.envs.episodes`): an episode is one run session, started by ``reset`` and
+finished when it is truncated or a divergence ends it, when its last agent is terminated (status
+"terminated", the agents' reasons as the error) or, cut short, by the next ``reset`` or ``close()`` (status
+"interrupted"). A factory ``sinks(episode, scenario)`` is given the scenario with this environment's
+``[agent]`` table.
+
 :meth:`ContainmentParallelEnv.state` is the global state (every pose and velocity, the leaders, the time) for
 centralised critics (PettingZoo's ``state()``); it is no agent's observation.
 """
@@ -71,11 +77,13 @@ from pettingzoo import ParallelEnv
 from auv_mujoco.analysis import metrics
 from auv_mujoco.envs.actions import ActionError
 from auv_mujoco.envs.containment import agent_spec
+from auv_mujoco.envs.episodes import EpisodeSinks
 from auv_mujoco.envs.gymnasium_adapter import GymContainmentEnv
 from auv_mujoco.envs.rewards import REWARD_TERMS, hull_distance, reward_terms, termination_reason
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import RunResult
 from auv_mujoco.loop.fanout import Fanout
+from auv_mujoco.loop.run_once import Sink
 from auv_mujoco.scenario.model import AgentSpec, Scenario
 from controllers.interface import Measurement, Message
 from controllers.surface import containment_error
@@ -130,6 +138,16 @@ def _observation_space(n: int, duration_s: float) -> spaces.Dict:
     })
 
 
+def _with_agent_table(sinks: EpisodeSinks, spec: AgentSpec) -> EpisodeSinks:
+    """``sinks`` given each episode's scenario with this environment's own ``[agent]`` table ``spec`` (the wrapped
+    environment runs a copy of it without the per-agent reward terms and termination)."""
+
+    def with_table(episode: int, scenario: Scenario) -> Sequence[Sink]:
+        return sinks(episode, dataclasses.replace(scenario, agent=spec))
+
+    return with_table
+
+
 class ContainmentParallelEnv(ParallelEnv):
     """PettingZoo view of a scenario: one agent per follower (module docstring: actions, observations, rewards).
 
@@ -138,6 +156,7 @@ class ContainmentParallelEnv(ParallelEnv):
         render_mode: only None (no rendering).
         seed: scenario seed of the first unseeded reset (default: the scenario's ``simulation.seed``).
         duration_s: episode length (default: the scenario's duration).
+        sinks: what each episode is handed to (module docstring; default none).
         **agent: keys of the ``[agent]`` table to override (``followers``, ``mode``, ``action_limit``,
             ``out_of_bounds``, ``action_period_s``, ``terminate_distance_m``, ``reward``).
 
@@ -154,6 +173,7 @@ class ContainmentParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         seed: int | None = None,
         duration_s: float | None = None,
+        sinks: Sequence[Sink] | EpisodeSinks | None = None,
         **agent: Any,
     ) -> None:
         if render_mode is not None:
@@ -175,8 +195,11 @@ class ContainmentParallelEnv(ParallelEnv):
         # terms and the distance termination are per agent, here.
         inner = dataclasses.replace(spec, terminate_distance_m=None, reward=dataclasses.replace(
             spec.reward, hull_distance=0.0, target_error=0.0))
-        self._env = GymContainmentEnv(scenario, seed=seed, duration_s=duration_s,
+        if callable(sinks):
+            sinks = _with_agent_table(sinks, spec)
+        self._env = GymContainmentEnv(scenario, seed=seed, duration_s=duration_s, sinks=sinks,
                                       **{f.name: getattr(inner, f.name) for f in dataclasses.fields(AgentSpec)})
+        self._reasons: list[str] = []
         self._physics = self._env.dm_env.physics
         loop = self._physics.loop
         names = loop.scenario.follower_names
@@ -210,6 +233,7 @@ class ContainmentParallelEnv(ParallelEnv):
         """Start an episode at t = 0; ``seed`` becomes the scenario seed (module docstring). ``options`` is unused."""
         _, info = self._env.reset(seed=seed)
         self.agents = list(self.possible_agents)
+        self._reasons = []
         self._refresh()
         obs = {a: self._observation(a) for a in self.agents}
         infos = {a: {"seed": info["seed"], "t_s": 0.0, "status": "ok"} for a in self.agents}
@@ -260,8 +284,11 @@ class ContainmentParallelEnv(ParallelEnv):
             }
             if reason is not None:
                 info["reason"] = reason
+                self._reasons.append(reason)
             infos[a] = info
         self.agents = [a for a in self.agents if not (terminated[a] or truncated[a])]
+        if not self.agents:  # the sinks' episode ends with the last agent (a no-op once the dm_env's ended it)
+            self._env.dm_env.finish_episode("terminated", "; ".join(self._reasons))
         return obs, rewards, terminated, truncated, infos
 
     def observe(self, agent: str) -> dict[str, np.ndarray]:
