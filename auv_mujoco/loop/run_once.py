@@ -22,15 +22,16 @@ holds a process or a file lets go of it.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-from auv_mujoco.analysis.summary import compute_summary
+from auv_mujoco.analysis.summary import compute_summary, prefetch_package_versions
 from auv_mujoco.loop.closed_loop import ClosedLoop, Observer, Progress, RunResult
 from auv_mujoco.scenario.model import Scenario
-from auv_mujoco.sinks.run_dir import write_run_dir
+from auv_mujoco.sinks.run_dir import TrajectoryWriter, write_json, write_trajectory
 
 
 class Sink:
@@ -95,6 +96,7 @@ class RunSession:
         except BaseException:
             self.close()
             raise
+        prefetch_package_versions()  # the summary's; read while the loop runs
         return self.observers
 
     def finish(self, result: RunResult) -> Outcome:
@@ -145,10 +147,31 @@ class RunDirSink(Sink):
     Args:
         dest: the folder (created).
         scenario_toml: the resolved scenario's text (``auv_mujoco.scenario.write.dump_scenario``).
+
+    The arrays go to disk from ``ran`` on, in a thread (:class:`~auv_mujoco.sinks.run_dir.TrajectoryWriter`),
+    while the summary is computed; ``finish`` waits for them and writes the other two files.
     """
 
     def __init__(self, dest: Path, scenario_toml: str) -> None:
         self.dest, self.scenario_toml = Path(dest), scenario_toml
+        self._writer: TrajectoryWriter | None = None
+
+    def ran(self, result: RunResult) -> None:
+        self.dest.mkdir(parents=True, exist_ok=True)
+        self._writer = TrajectoryWriter(result, self.dest / "trajectory.npz")
 
     def finish(self, result: RunResult, summary: dict[str, Any]) -> None:
-        write_run_dir(result, self.dest, summary=summary, scenario_toml=self.scenario_toml)
+        (self.dest / "scenario.toml").write_text(self.scenario_toml)
+        writer, self._writer = self._writer, None
+        if writer is None:
+            self.dest.mkdir(parents=True, exist_ok=True)
+            write_trajectory(result, self.dest / "trajectory.npz")
+        else:
+            writer.wait()
+        write_json(self.dest / "metrics.json", summary)
+
+    def close(self) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:  # a later sink raised before finish: the file is finished, the error is theirs
+            with contextlib.suppress(Exception):
+                writer.wait()

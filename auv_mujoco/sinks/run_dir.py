@@ -19,6 +19,7 @@ import os
 import re
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self
@@ -145,6 +146,35 @@ def write_trajectory(result: RunResult, path: Path) -> Path:
         "adjacency": np.asarray(result.graph.adjacency, dtype=float),
         **({"edge_names": np.array(result.edge_names)} if result.edge_names else {}),
     })
+
+
+class TrajectoryWriter:
+    """trajectory.npz written and synced to disk by a thread while the caller goes on (the summary is computed
+    meanwhile: ``save_npz``'s writes and ``fsync`` let go of the GIL); :meth:`wait` returns once the file is on
+    the disk and raises what the writer raised (a full disk: the OSError). The thread is not a daemon: a process
+    that ends early still finishes the file, which its staging folder keeps marked incomplete."""
+
+    def __init__(self, result: RunResult, path: Path) -> None:
+        self.path = Path(path)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._write, args=(result,), name="auv-trajectory-writer")
+        self._thread.start()
+
+    def _write(self, result: RunResult) -> None:
+        try:
+            write_trajectory(result, self.path)
+            with open(self.path, "rb") as f:
+                os.fsync(f.fileno())
+        except BaseException as e:  # handed to the caller's thread by wait()
+            self._error = e
+
+    def wait(self) -> Path:
+        """The written file's path, once it is whole and synced."""
+        self._thread.join()
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        return self.path
 
 
 def write_run_dir(result: RunResult, out_dir: Path, *, summary: dict[str, Any], scenario_toml: str) -> Path:
