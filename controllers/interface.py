@@ -39,7 +39,7 @@ OWN_ETA, OWN_NU, OWN_T, OWN_TAU = 0, DOF, 2 * DOF, 2 * DOF + 1
 """Offsets in a follower's own-measurement buffer (:class:`Measurement`): its pose eta (DOF), body velocity nu
 (DOF), the time t (1) and the force its thrusters achieved over the previous step, tau_applied (DOF)
 (AUV_OWN_* in auv_native.h)."""
-OWN_SIZE = 3 * DOF + 1
+OWN_SIZE = OWN_TAU + DOF
 """Doubles per own-measurement buffer."""
 
 
@@ -80,7 +80,7 @@ class Measurement:
         return float(self._buf[OWN_T])
 
     def buffer(self) -> np.ndarray:
-        """The writable buffer behind the views, [eta, nu, t, tau_applied] (10,): for the testbed that fills it."""
+        """The writable buffer behind the views, [eta, nu, t, tau_applied] (OWN_SIZE,): for the testbed."""
         return self._buf
 
     def __repr__(self) -> str:
@@ -117,7 +117,7 @@ class Message:
         return float(self._buf[MSG_SENT])
 
     def buffer(self) -> np.ndarray:
-        """The writable buffer behind the views, [eta, eta_dot, nu, sent_s] (10,): for the testbed."""
+        """The writable buffer behind the views, [eta, eta_dot, nu, sent_s] (MSG_SIZE,): for the testbed."""
         return self._buf
 
     def __repr__(self) -> str:
@@ -139,7 +139,7 @@ class Signal:
     """
 
     name: str
-    shape: tuple[int, ...] = (3,)
+    shape: tuple[int, ...] = (DOF,)
     unit: str = ""
     doc: str = ""
 
@@ -241,6 +241,6 @@ class Law(ABC):
 def check_command(tau: Any) -> np.ndarray:
     """A law's return value as a float array (3,), or a LawError naming what came back."""
     out = np.asarray(tau, dtype=float)
-    if out.shape != (3,):
-        raise LawError(f"step() must return a body-frame command of shape (3,), got shape {out.shape}")
+    if out.shape != (DOF,):
+        raise LawError(f"step() must return a body-frame command of shape ({DOF},), got shape {out.shape}")
     return out

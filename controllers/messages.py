@@ -12,14 +12,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HOLD_POLICIES", "MSG_ETA", "MSG_ETA_DOT", "MSG_NU", "MSG_SENT", "MSG_SIZE", "MessageError", "Messages",
+from controllers.planar import DOF
+
+__all__ = ["HELD_SIZE", "HOLD_POLICIES", "MSG_ETA", "MSG_ETA_DOT", "MSG_ETA_DOT_SLICE", "MSG_ETA_SLICE",
+           "MSG_NU", "MSG_NU_SLICE", "MSG_SENT", "MSG_SENT_SLICE", "MSG_SIZE", "MessageError", "Messages",
            "held_pose"]
 
-MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT = 0, 3, 6, 9
-"""Offsets in a broadcast message: its pose eta (3), world-frame rate eta_dot (3), body velocity nu (3) and the
-time it was sent, sent_s (AUV_MSG_* in auv_native.h)."""
-MSG_SIZE = 10
+MSG_ETA = 0
+MSG_ETA_DOT = MSG_ETA + DOF
+MSG_NU = MSG_ETA_DOT + DOF
+MSG_SENT = MSG_NU + DOF
+"""Offsets in a broadcast message: its pose eta (DOF), world-frame rate eta_dot (DOF), body velocity nu (DOF)
+and the time it was sent, sent_s (1) (AUV_MSG_* in auv_native.h)."""
+MSG_SIZE = MSG_SENT + 1
 """Doubles per broadcast message (a row of Channel.held, of the node table, of an inbox buffer)."""
+MSG_ETA_SLICE = slice(MSG_ETA, MSG_ETA + DOF)
+MSG_ETA_DOT_SLICE = slice(MSG_ETA_DOT, MSG_ETA_DOT + DOF)
+MSG_NU_SLICE = slice(MSG_NU, MSG_NU + DOF)
+MSG_SENT_SLICE = slice(MSG_SENT, MSG_SENT + 1)
+"""The message's fields as slices (they tile it: one after the other, MSG_SIZE doubles in all). MSG_SENT_SLICE
+keeps a column axis: ``h[:, MSG_SENT_SLICE]`` is (E, 1)."""
+HELD_SIZE = MSG_ETA_DOT + DOF
+"""Doubles per entry of :attr:`Messages.held`: a message's leading [eta, eta_dot], at MSG_ETA_SLICE and
+MSG_ETA_DOT_SLICE as in the message."""
 
 HOLD_POLICIES = ("zoh", "dead_reckoning")
 """How a receiver uses a neighbour's last message (the scenario's network.hold): :func:`held_pose`."""
@@ -84,9 +99,9 @@ class Messages:
     leader_phi: np.ndarray
     leader_phi_dot: np.ndarray
     held: np.ndarray | None = None
-    """Optional (M, N, 6): what each receiver holds of each node, [eta, eta_dot] (a non-ideal network: every row
-    its own, possibly old, copy); None: every receiver sees the nodes' current broadcasts above. Entries where
-    a_ij = 0 are never used."""
+    """Optional (M, N, HELD_SIZE): what each receiver holds of each node, [eta, eta_dot] (a non-ideal network:
+    every row its own, possibly old, copy); None: every receiver sees the nodes' current broadcasts above.
+    Entries where a_ij = 0 are never used."""
     fleet: bool = True
     """True: the receivers are the followers themselves (row i = follower node i, a_ii = 0). False: the rows
     are receivers outside the node list (one follower's own inbox: its neighbours are the nodes)."""
@@ -94,22 +109,22 @@ class Messages:
     def __post_init__(self) -> None:
         eta = np.asarray(self.follower_eta)
         phi = np.asarray(self.leader_phi)
-        if eta.ndim != 2 or eta.shape[1] != 3:
-            raise MessageError(f"messages.follower_eta: expected shape (M, 3), got {eta.shape}")
-        if phi.ndim != 2 or phi.shape[1] != 3:
-            raise MessageError(f"messages.leader_phi: expected shape (L, 3), got {phi.shape}")
+        if eta.ndim != 2 or eta.shape[1] != DOF:
+            raise MessageError(f"messages.follower_eta: expected shape (M, {DOF}), got {eta.shape}")
+        if phi.ndim != 2 or phi.shape[1] != DOF:
+            raise MessageError(f"messages.leader_phi: expected shape (L, {DOF}), got {phi.shape}")
         m, n_leaders = eta.shape[0], phi.shape[0]
         if m < 1 and self.fleet:
             raise MessageError("messages.follower_eta: at least one follower is required")
-        object.__setattr__(self, "follower_eta", _frozen_array("messages.follower_eta", eta, (m, 3)))
+        object.__setattr__(self, "follower_eta", _frozen_array("messages.follower_eta", eta, (m, DOF)))
         object.__setattr__(
-            self, "follower_nu", _frozen_array("messages.follower_nu", self.follower_nu, (m, 3))
+            self, "follower_nu", _frozen_array("messages.follower_nu", self.follower_nu, (m, DOF))
         )
-        object.__setattr__(self, "leader_phi", _frozen_array("messages.leader_phi", phi, (n_leaders, 3)))
+        object.__setattr__(self, "leader_phi", _frozen_array("messages.leader_phi", phi, (n_leaders, DOF)))
         object.__setattr__(
             self,
             "leader_phi_dot",
-            _frozen_array("messages.leader_phi_dot", self.leader_phi_dot, (n_leaders, 3)),
+            _frozen_array("messages.leader_phi_dot", self.leader_phi_dot, (n_leaders, DOF)),
         )
         rows = m if self.fleet else int(np.shape(self.adjacency)[0]) if np.ndim(self.adjacency) == 2 else -1
         a = _frozen_array("messages.adjacency", self.adjacency, (rows, m + n_leaders))
@@ -126,7 +141,8 @@ class Messages:
             )
         object.__setattr__(self, "adjacency", a)
         if self.held is not None:
-            object.__setattr__(self, "held", _frozen_array("messages.held", self.held, (a.shape[0], a.shape[1], 6)))
+            object.__setattr__(self, "held", _frozen_array("messages.held", self.held,
+                                                           (a.shape[0], a.shape[1], HELD_SIZE)))
 
     @property
     def n_followers(self) -> int:

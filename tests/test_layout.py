@@ -9,12 +9,26 @@ from __future__ import annotations
 from itertools import pairwise
 
 import numpy as np
+import pytest
 
 from auv_mujoco.loop.fanout import broadcasts
 from auv_mujoco.world.channel import STEP_TOL, Channel
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.interface import OWN_ETA, OWN_NU, OWN_SIZE, OWN_T, OWN_TAU, Measurement, Message
-from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_NU, MSG_SENT, MSG_SIZE
+from controllers.messages import (
+    HELD_SIZE,
+    MSG_ETA,
+    MSG_ETA_DOT,
+    MSG_ETA_DOT_SLICE,
+    MSG_ETA_SLICE,
+    MSG_NU,
+    MSG_NU_SLICE,
+    MSG_SENT,
+    MSG_SENT_SLICE,
+    MSG_SIZE,
+    MessageError,
+    Messages,
+)
 from controllers.planar import DOF
 
 
@@ -43,6 +57,34 @@ def test_the_message_fields_tile_the_message() -> None:
     fields = sorted([(MSG_ETA, DOF), (MSG_ETA_DOT, DOF), (MSG_NU, DOF), (MSG_SENT, 1)])
     assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in pairwise(fields))
     assert fields[-1][0] + fields[-1][1] == MSG_SIZE
+
+
+def test_the_message_slices_cover_the_message_once() -> None:
+    """Every double of a message is in exactly one field slice, each slice starts at its field's offset and is
+    as wide as the field, and Messages.held is the message's leading [eta, eta_dot]."""
+    slices = {MSG_ETA: (MSG_ETA_SLICE, DOF), MSG_ETA_DOT: (MSG_ETA_DOT_SLICE, DOF), MSG_NU: (MSG_NU_SLICE, DOF),
+              MSG_SENT: (MSG_SENT_SLICE, 1)}
+    cover = np.zeros(MSG_SIZE, dtype=int)
+    for offset, (sl, width) in slices.items():
+        assert (sl.start, sl.stop, sl.step) == (offset, offset + width, None)
+        cover[sl] += 1
+    assert cover.tolist() == [1] * MSG_SIZE  # no gap, no overlap, nothing past MSG_SIZE
+    assert sum(sl.stop - sl.start for sl, _ in slices.values()) == MSG_SIZE
+    # Messages.held: eta then eta_dot from the message's start, HELD_SIZE doubles
+    assert (MSG_ETA_SLICE.start, MSG_ETA_SLICE.stop) == (0, MSG_ETA_DOT_SLICE.start)
+    assert MSG_ETA_DOT_SLICE.stop == HELD_SIZE == 2 * DOF
+    # the slices read a message the way Message's views do
+    msg = Message("F1", leader=False, weight=1.0)
+    msg.buffer()[...] = np.arange(MSG_SIZE)
+    for view, sl in ((msg.eta, MSG_ETA_SLICE), (msg.eta_dot, MSG_ETA_DOT_SLICE), (msg.nu, MSG_NU_SLICE)):
+        assert view.tolist() == list(range(MSG_SIZE))[sl]
+    assert [msg.sent_s] == list(range(MSG_SIZE))[MSG_SENT_SLICE]
+    # Messages accepts a held array of HELD_SIZE per entry and refuses the whole message
+    eta, phi = np.zeros((1, DOF)), np.zeros((1, DOF))
+    a = np.array([[0.0, 1.0]])
+    assert Messages(a, eta, eta, phi, phi, held=np.zeros((1, 2, HELD_SIZE))).held.shape == (1, 2, HELD_SIZE)
+    with pytest.raises(MessageError, match="messages.held"):
+        Messages(a, eta, eta, phi, phi, held=np.zeros((1, 2, MSG_SIZE)))
 
 
 def test_broadcasts_the_channel_and_the_inboxes_use_the_layout() -> None:
