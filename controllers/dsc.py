@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.gains import GainError, Gains, InitialState, NeuralConfig
-from controllers.messages import MessageError, Messages
+from controllers.messages import MSG_ETA_DOT_SLICE, MSG_ETA_SLICE, MessageError, Messages
 from controllers.neural import FeatureMap, build_xi
-from controllers.planar import body_to_world, edge_sum, pose_error_terms, world_to_body, wrap_angle
+from controllers.planar import DOF, body_to_world, edge_sum, pose_error_terms, world_to_body, wrap_angle
 
 __all__ = [
     "DSCOutputs",
@@ -55,8 +55,8 @@ def _edges(adjacency: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _check_state(name: str, value: np.ndarray, m: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
-    if arr.shape != (m, 3):
-        raise MessageError(f"{name}: expected shape ({m}, 3), got {arr.shape}")
+    if arr.shape != (m, DOF):
+        raise MessageError(f"{name}: expected shape ({m}, {DOF}), got {arr.shape}")
     return arr
 
 
@@ -77,7 +77,7 @@ def coordinate_error(eta: np.ndarray, messages: Messages) -> np.ndarray:
         nodes = np.concatenate((messages.follower_eta, messages.leader_phi), axis=0)  # (N, 3)
         sender = nodes[cols]
     else:
-        sender = messages.held[rows, cols, 0:3]  # what each receiver holds
+        sender = messages.held[rows, cols, MSG_ETA_SLICE]  # what each receiver holds
     terms = pose_error_terms(eta[rows], sender, w)  # a_ij (eta_i - eta_j), yaw wrapped
     return world_to_body(eta[:, 2], edge_sum(rows, terms, m))
 
@@ -114,7 +114,7 @@ def virtual_control(z1: np.ndarray, eta: np.ndarray, messages: Messages, k1: np.
         )  # (N, 3) world-frame rates of every node
         rate = rates[cols]
     else:
-        rate = messages.held[rows, cols, 3:6]
+        rate = messages.held[rows, cols, MSG_ETA_DOT_SLICE]
     feed = world_to_body(np.asarray(eta, dtype=float)[:, 2], edge_sum(rows, w[:, None] * rate, a.shape[0]))
     return (-np.asarray(k1) * z1 + feed) / d[:, None]
 
@@ -146,9 +146,9 @@ class DSCState:
 
     @classmethod
     def zeros(cls, m: int, n_features: int, n_delay: int) -> DSCState:
-        return cls(W_hat=np.zeros((m, n_features, 3)), nu_hist=np.zeros((n_delay + 1, m, 3)),
-                   hist_pos=np.zeros(1, dtype=np.int64), nu_d=np.zeros((m, 3)), nu_hat=np.full((m, 3), np.nan),
-                   tau_prev=np.zeros((m, 3)))
+        return cls(W_hat=np.zeros((m, n_features, DOF)), nu_hist=np.zeros((n_delay + 1, m, DOF)),
+                   hist_pos=np.zeros(1, dtype=np.int64), nu_d=np.zeros((m, DOF)),
+                   nu_hat=np.full((m, DOF), np.nan), tau_prev=np.zeros((m, DOF)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,7 +172,7 @@ class DSCOutputs:
 
     @classmethod
     def nan(cls, m: int, n_features: int) -> DSCOutputs:
-        return cls(**{name: np.full((m, 3), np.nan) for name in ("z1", "z2", "alpha", "nu_d", "nu_d_dot", "f_hat",
+        return cls(**{name: np.full((m, DOF), np.nan) for name in ("z1", "z2", "alpha", "nu_d", "nu_d_dot", "f_hat",
                                                                   "nu_hat", "tau")},
                    phi=np.full((m, n_features), np.nan), w_hat_dot_norm=np.full(m, np.nan))
 
@@ -228,10 +228,10 @@ class NeuralDSC(ABC):
                 f"filter (61), got {dt_s}"
             )
         mb = np.array(M_bar, dtype=float)
-        if mb.shape == (3,):
+        if mb.shape == (DOF,):
             mb = np.tile(mb, (n_followers, 1))
-        if mb.shape != (n_followers, 3):
-            raise GainError(f"M_bar: expected shape ({n_followers}, 3), got {mb.shape}")
+        if mb.shape != (n_followers, DOF):
+            raise GainError(f"M_bar: expected shape ({n_followers}, {DOF}), got {mb.shape}")
         if not np.all(np.isfinite(mb)) or not np.all(mb > 0.0):
             raise GainError(f"M_bar: nominal inertias must be finite and > 0, got {mb.tolist()}")
         self.gains = gains

@@ -21,18 +21,19 @@ import numpy as np
 from controllers.dsc import NeuralDSC
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.interface import Law, LawContext, Measurement, Message, NoParams, Signal
-from controllers.messages import Messages, held_pose
+from controllers.messages import HELD_SIZE, MSG_ETA_DOT_SLICE, MSG_ETA_SLICE, Messages, held_pose
 from controllers.ndsc import NDSC
+from controllers.planar import DOF
 from controllers.pndsc import PNDSC
 from controllers.saturation_aware import SaturationAwareNDSC, SaturationAwarePNDSC
 
 __all__ = ["DSC_SIGNALS", "DSCLaw", "DSCParams", "NDSCLaw", "PNDSCLaw", "SaturationAwareNDSCLaw", "SaturationAwarePNDSCLaw", "SaturationParams"]
 
 DSC_SIGNALS = (
-    Signal("f_hat", (3,), "N, N, N m", "network output What^T phi (the learned unknown dynamics)"),
-    Signal("z2", (3,), "m/s, m/s, rad/s", "velocity error nu - nu_d, eq. (62)"),
-    Signal("nu_d", (3,), "m/s, m/s, rad/s", "filtered virtual control, eq. (61)"),
-    Signal("nu_hat", (3,), "m/s, m/s, rad/s", "predictor state, eq. (64) (NaN for NDSC)"),
+    Signal("f_hat", (DOF,), "N, N, N m", "network output What^T phi (the learned unknown dynamics)"),
+    Signal("z2", (DOF,), "m/s, m/s, rad/s", "velocity error nu - nu_d, eq. (62)"),
+    Signal("nu_d", (DOF,), "m/s, m/s, rad/s", "filtered virtual control, eq. (61)"),
+    Signal("nu_hat", (DOF,), "m/s, m/s, rad/s", "predictor state, eq. (64) (NaN for NDSC)"),
     Signal("w_hat_dot_norm", (), "-", "Frobenius norm of What_dot"),
 )
 """What the DSC laws record besides the testbed's own arrays (the names of trajectory.npz)."""
@@ -75,20 +76,20 @@ class DSCLaw(Law):
 
     def _messages(self, t_s: float, inbox: Sequence[Message]) -> Messages:
         """This follower's row: its in-neighbours are the nodes, and it holds their last messages."""
-        held = np.empty((1, len(inbox), 6))
+        held = np.empty((1, len(inbox), HELD_SIZE))
         sent = np.empty((len(inbox), 1))
         for k, msg in enumerate(inbox):
-            held[0, k, 0:3] = msg.eta
-            held[0, k, 3:6] = msg.eta_dot
+            held[0, k, MSG_ETA_SLICE] = msg.eta
+            held[0, k, MSG_ETA_DOT_SLICE] = msg.eta_dot
             sent[k, 0] = msg.sent_s
-        pose = held[0, :, 0:3]
-        used = held_pose(pose, held[0, :, 3:6], t_s - sent, self.params.hold)  # the network.hold policy
+        pose, rate = held[0, :, MSG_ETA_SLICE], held[0, :, MSG_ETA_DOT_SLICE]
+        used = held_pose(pose, rate, t_s - sent, self.params.hold)  # the network.hold policy
         if used is not pose:
             pose[...] = used
         lead = self._leaders
         n_f = int(np.count_nonzero(~lead))
-        return Messages(np.array([[m.weight for m in inbox]]), held[0, :n_f, 0:3], held[0, :n_f, 3:6],
-                        held[0, n_f:, 0:3], held[0, n_f:, 3:6], held=held, fleet=False)
+        return Messages(np.array([[m.weight for m in inbox]]), pose[:n_f], rate[:n_f], pose[n_f:], rate[n_f:],
+                        held=held, fleet=False)
 
     def reset(self, own: Measurement, inbox: Sequence[Message]) -> None:
         self._law.reset(own.eta[None, :], own.nu[None, :], self._messages(own.t_s, inbox))
@@ -114,7 +115,7 @@ class SaturationParams:
     """The |e| below which that term is off, > 0."""
 
     def __post_init__(self) -> None:
-        k = tuple(float(x) for x in np.broadcast_to(np.asarray(self.K_e, dtype=float), (3,)))
+        k = tuple(float(x) for x in np.broadcast_to(np.asarray(self.K_e, dtype=float), (DOF,)))
         if not all(np.isfinite(k)) or not all(x > 0 for x in k):
             raise ValueError(f"K_e: must be finite and > 0 on every axis, got {list(k)}")
         object.__setattr__(self, "K_e", k)
@@ -148,8 +149,8 @@ class _SaturationAware(DSCLaw):
 
     signals: ClassVar[tuple[Signal, ...]] = (
         *DSC_SIGNALS,
-        Signal("sat_aux", (3,), "m/s, m/s, rad/s", "auxiliary state e of the anti-windup system"),
-        Signal("sat_dtau", (3,), "N, N, N m", "saturation error tau_applied - tau_cmd of the previous step"),
+        Signal("sat_aux", (DOF,), "m/s, m/s, rad/s", "auxiliary state e of the anti-windup system"),
+        Signal("sat_dtau", (DOF,), "N, N, N m", "saturation error tau_applied - tau_cmd of the previous step"),
     )
 
 

@@ -16,6 +16,8 @@ import operator
 from dataclasses import dataclass, field
 from typing import Any
 
+from controllers.planar import DOF
+
 __all__ = ["GainError", "Gains", "InitialState", "NeuralConfig", "ACTIVATIONS", "NU_D_INITIAL",
            "NU_HAT_INITIAL", "WEIGHTS_INITIAL"]
 
@@ -73,7 +75,7 @@ def check_scalar(name: str, value: Any, *, strict: bool = True) -> float:
     return v
 
 
-def check_axes(name: str, value: Any, *, n: int = 3) -> tuple[float, ...]:
+def check_axes(name: str, value: Any, *, n: int = DOF) -> tuple[float, ...]:
     """Validate an ``n``-tuple of finite gains, each > 0 (one per axis u, v, r).
 
     Args:

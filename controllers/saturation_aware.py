@@ -46,6 +46,7 @@ import numpy as np
 from controllers.gains import GainError
 from controllers.messages import Messages
 from controllers.ndsc import NDSC
+from controllers.planar import DOF
 from controllers.pndsc import PNDSC
 
 __all__ = ["SaturationAwareNDSC", "SaturationAwarePNDSC"]
@@ -70,16 +71,16 @@ class _AntiWindup:
     def __init__(self, *, K_e: float | np.ndarray = 5.0, chen_term: bool = False, mu: float = 1e-3,
                  **pndsc) -> None:
         super().__init__(**pndsc)
-        k = np.broadcast_to(np.asarray(K_e, dtype=float), (3,)).copy()
+        k = np.broadcast_to(np.asarray(K_e, dtype=float), (DOF,)).copy()
         if not np.all(np.isfinite(k)) or not np.all(k > 0):
             raise GainError(f"K_e: must be finite and > 0 on every axis, got {k.tolist()}")
         if not (isinstance(mu, (int, float)) and np.isfinite(mu) and mu > 0):
             raise GainError(f"mu: must be a finite number > 0, got {mu!r}")
         self.K_e, self.chen_term, self.mu = k, bool(chen_term), float(mu)
         m = self.n_followers
-        self._e = np.zeros((m, 3))
-        self.aux = np.zeros((m, 3))
-        self.dtau = np.zeros((m, 3))
+        self._e = np.zeros((m, DOF))
+        self.aux = np.zeros((m, DOF))
+        self.dtau = np.zeros((m, DOF))
 
     def reset(self, eta: np.ndarray, nu: np.ndarray, messages: Messages) -> None:
         super().reset(eta, nu, messages)
@@ -95,8 +96,9 @@ class _AntiWindup:
             self.dtau[...] = 0.0
         else:
             applied = np.asarray(tau_applied_prev, dtype=float)
-            if applied.shape != (self.n_followers, 3) or not np.isfinite(applied).all():
-                raise ValueError(f"tau_applied_prev: expected finite ({self.n_followers}, 3), got {applied.shape}")
+            if applied.shape != (self.n_followers, DOF) or not np.isfinite(applied).all():
+                raise ValueError(f"tau_applied_prev: expected finite ({self.n_followers}, {DOF}), "
+                                 f"got {applied.shape}")
             self.dtau[...] = applied - st.tau_prev  # tau_prev: the previous command (PNDSC's state)
         self.aux[...] = self._e
         tau = super().step(eta, nu, messages)  # _adapt below uses tau + k2 e + dtau in the predictor

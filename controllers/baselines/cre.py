@@ -19,6 +19,7 @@ import numpy as np
 from controllers.baselines.model_terms import coriolis_damping, transport
 from controllers.gains import check_axes, check_scalar
 from controllers.interface import Law, LawContext, LawError, Measurement, Message, Signal
+from controllers.planar import DOF
 from controllers.surface import in_degree, pose_error_sum, rate_sum, rotate_to_body
 
 __all__ = ["MODELS", "CaoRenEgerstedt"]
@@ -32,9 +33,9 @@ def _nonneg_axes(name: str, value: Any) -> tuple[float, ...]:
     try:
         items = tuple(value)
     except TypeError:
-        raise ValueError(f"{name}: must be a sequence of 3 numbers (x, y, psi axes), got {value!r}") from None
-    if len(items) != 3:
-        raise ValueError(f"{name}: must have 3 entries (x, y, psi axes), got {len(items)}")
+        raise ValueError(f"{name}: must be a sequence of {DOF} numbers (x, y, psi axes), got {value!r}") from None
+    if len(items) != DOF:
+        raise ValueError(f"{name}: must have {DOF} entries (x, y, psi axes), got {len(items)}")
     return tuple(check_scalar(name, x, strict=False) for x in items)
 
 
@@ -99,10 +100,10 @@ class CaoRenEgerstedt(Law):
                 raise ValueError(f"model: must be one of {', '.join(map(repr, MODELS))}, got {self.model!r}")
 
     signals = (
-        Signal("e", (3,), "m, m, rad", "(C1) containment error sum_j a_ij (eta_i - eta_j), world frame"),
-        Signal("s", (3,), "m/s, m/s, rad/s", "(C3) sliding variable gamma e + e_dot, world frame"),
-        Signal("a_des", (3,), "m/s^2, m/s^2, rad/s^2", "(C4) commanded world-frame acceleration"),
-        Signal("f_hat", (3,), "N, N, N m", "the cancelled model term C(nu) nu + D(nu) nu (0 if nominal)"),
+        Signal("e", (DOF,), "m, m, rad", "(C1) containment error sum_j a_ij (eta_i - eta_j), world frame"),
+        Signal("s", (DOF,), "m/s, m/s, rad/s", "(C3) sliding variable gamma e + e_dot, world frame"),
+        Signal("a_des", (DOF,), "m/s^2, m/s^2, rad/s^2", "(C4) commanded world-frame acceleration"),
+        Signal("f_hat", (DOF,), "N, N, N m", "the cancelled model term C(nu) nu + D(nu) nu (0 if nominal)"),
     )
     description = ("Cao, Ren & Egerstedt 2012 double-integrator containment (dynamic leaders, saturated sgn) "
                    "with computed-torque on eq. (3)")
@@ -138,7 +139,7 @@ class CaoRenEgerstedt(Law):
             model = coriolis_damping(self.context.vehicle, nu)
             tau += model
         else:
-            model = np.zeros(3)
+            model = np.zeros(DOF)
         self._now = {"e": e, "s": s, "a_des": a_des, "f_hat": model}
         return tau
 

@@ -17,6 +17,7 @@ import numpy as np
 from controllers.baselines.model_terms import coriolis_damping
 from controllers.gains import check_axes, check_scalar
 from controllers.interface import Law, LawContext, LawError, Measurement, Message, Signal
+from controllers.planar import DOF
 from controllers.surface import containment_error, virtual_velocity
 
 __all__ = ["DSCModel"]
@@ -66,10 +67,10 @@ class DSCModel(Law):
             object.__setattr__(self, "gamma_s", check_scalar("gamma_s", self.gamma_s))
 
     signals = (
-        Signal("alpha", (3,), "m/s, m/s, rad/s", "eq. (60') virtual velocity"),
-        Signal("nu_d", (3,), "m/s, m/s, rad/s", "eq. (61) filtered virtual velocity used this step"),
-        Signal("z2", (3,), "m/s, m/s, rad/s", "eq. (62) velocity error nu - nu_d"),
-        Signal("f_hat", (3,), "N, N, N m", "the model term C(nu) nu + D(nu) nu (what the network learns)"),
+        Signal("alpha", (DOF,), "m/s, m/s, rad/s", "eq. (60') virtual velocity"),
+        Signal("nu_d", (DOF,), "m/s, m/s, rad/s", "eq. (61) filtered virtual velocity used this step"),
+        Signal("z2", (DOF,), "m/s, m/s, rad/s", "eq. (62) velocity error nu - nu_d"),
+        Signal("f_hat", (DOF,), "N, N, N m", "the model term C(nu) nu + D(nu) nu (what the network learns)"),
     )
     description = "model-based dynamic surface containment: eqs. (58)-(63) with the true M, C, D (no learning)"
 
