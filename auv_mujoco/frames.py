@@ -9,8 +9,8 @@ off); plots show north up and east right. This is the one place where that conve
 
 from __future__ import annotations
 
-# The rotations and the yaw wrap are written once, in the planar maths module the laws use too (the laws must not
-# depend on this package, so it lives beside them).
-from controllers.planar import body_to_world, world_to_body, wrap_angle
+# The planar state's size, the rotations and the yaw wrap are written once, in the planar maths module the laws use
+# too (the laws must not depend on this package, so it lives beside them).
+from controllers.planar import DOF, body_to_world, world_to_body, wrap_angle
 
-__all__ = ["body_to_world", "world_to_body", "wrap_angle"]
+__all__ = ["DOF", "body_to_world", "world_to_body", "wrap_angle"]

@@ -30,6 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from auv_mujoco.frames import DOF
+
 MAX_THRUSTERS = 8
 """Thrusters per vehicle (the subset table has 2^n entries)."""
 
@@ -58,13 +60,13 @@ def spans_every_direction(B: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tupl
         return False, "no thruster can push (every max_forward_N and max_reverse_N is 0)"
     G = np.stack(gens, axis=1)
     rank = int(np.linalg.matrix_rank(G, tol=1e-9))
-    if rank < 3:
-        return False, (f"the allocation matrix has rank {rank} < 3 (some combination of surge, sway and yaw "
-                       "cannot be produced)")
+    if rank < DOF:
+        return False, (f"the allocation matrix has rank {rank} < {DOF} (some combination of surge, sway and "
+                       "yaw cannot be produced)")
     from scipy.optimize import linprog  # only when a vehicle declares thrusters (scipy is slow to import)
 
     # find lambda >= 1 with G lambda = 0 (feasible iff a strictly positive combination is zero)
-    res = linprog(np.zeros(G.shape[1]), A_eq=G, b_eq=np.zeros(3), bounds=[(1.0, None)] * G.shape[1],
+    res = linprog(np.zeros(G.shape[1]), A_eq=G, b_eq=np.zeros(DOF), bounds=[(1.0, None)] * G.shape[1],
                   method="highs")
     if res.status != 0:
         return False, ("some body-frame force direction cannot be produced within the thrust limits "
@@ -79,7 +81,7 @@ def subset_pseudo_inverses(B: np.ndarray, weights: np.ndarray) -> np.ndarray:
         (2^n, n, 3): row j of entry S is thruster j's share of the demand (zero when j is not in S).
     """
     n = B.shape[1]
-    out = np.zeros((1 << n, n, 3))
+    out = np.zeros((1 << n, n, DOF))
     for mask in range(1, 1 << n):
         idx = [j for j in range(n) if mask >> j & 1]
         Bs = B[:, idx]
@@ -133,7 +135,7 @@ def allocate(
         r = np.array(tau_cmd, dtype=float)
         for j in range(n):
             fixed = (free >> j & 1) == 0
-            for a in range(3):
+            for a in range(DOF):
                 r[:, a] = np.where(fixed, r[:, a] - B[:, a, j] * T[:, j], r[:, a])
         if not free.any():
             break
@@ -141,16 +143,16 @@ def allocate(
 
 def body_force(B: np.ndarray, thrust: np.ndarray) -> np.ndarray:
     """tau = B T summed over the thrusters in ascending order: (M, 3, n), (M, n) -> (M, 3)."""
-    out = np.zeros((B.shape[0], 3))
+    out = np.zeros((B.shape[0], DOF))
     for j in range(B.shape[2]):
-        for a in range(3):
+        for a in range(DOF):
             out[:, a] = out[:, a] + B[:, a, j] * thrust[:, j]
     return out
 
 
 def stack_tables(tables: Sequence[np.ndarray], n_max: int) -> np.ndarray:
     """Pad per-vehicle subset tables (2^n_i, n_i, 3) to (2^n_max, n_max, 3) and stack them."""
-    out = np.zeros((len(tables), 1 << n_max, n_max, 3))
+    out = np.zeros((len(tables), 1 << n_max, n_max, DOF))
     for i, t in enumerate(tables):
         k = t.shape[1]
         out[i, : 1 << k, :k] = t

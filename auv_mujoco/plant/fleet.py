@@ -41,7 +41,7 @@ import numpy as np
 
 from auv_mujoco import native
 from auv_mujoco.errors import DivergenceError
-from auv_mujoco.frames import body_to_world, world_to_body, wrap_angle
+from auv_mujoco.frames import DOF, body_to_world, world_to_body, wrap_angle
 from auv_mujoco.plant.hydrodynamics import nu_dot
 from auv_mujoco.plant.params import FleetParams, VehicleParams
 from auv_mujoco.plant.scene import Scene
@@ -80,16 +80,16 @@ class Plant:
         # MuJoCo's own rigid-body mass, read from the compiled model (so the injection is exact for any value)
         self._mj_mass = np.stack([m.body_mass[hb], m.body_mass[hb], m.body_inertia[hb, 2]], axis=1)
         # written in place only (set_inputs, set_current): the native callback reads these buffers
-        self._tau = np.zeros((self.n, 3))
-        self._tau_w = np.zeros((self.n, 3))
-        self._current_buf = np.zeros(3)
+        self._tau = np.zeros((self.n, DOF))
+        self._tau_w = np.zeros((self.n, DOF))
+        self._current_buf = np.zeros(DOF)
         self._tau_view, self._tau_w_view = _read_only(self._tau), _read_only(self._tau_w)
         self._current_world: np.ndarray | None = None
         self._profile = False
         self._forces_s = 0.0
         d = self.data
         if scene.contiguous:
-            q3, v3 = d.qpos.reshape(self.n, 3), d.qvel.reshape(self.n, 3)
+            q3, v3 = d.qpos.reshape(self.n, DOF), d.qvel.reshape(self.n, DOF)
             self._qpos3 = lambda: q3
             self._qvel3 = lambda: v3
         else:
@@ -214,8 +214,8 @@ class Plant:
     def reset(self, eta: np.ndarray, nu: np.ndarray, leader_eta: np.ndarray | None = None) -> None:
         """Set the initial state: eta (M, 3), nu (M, 3) body frame; leaders' poses (L, 3)."""
         mujoco.mj_resetData(self.model, self.data)
-        eta = np.asarray(eta, dtype=float).reshape(self.n, 3)
-        nu = np.asarray(nu, dtype=float).reshape(self.n, 3)
+        eta = np.asarray(eta, dtype=float).reshape(self.n, DOF)
+        nu = np.asarray(nu, dtype=float).reshape(self.n, DOF)
         self.data.qpos[self.scene.qpos_adr] = eta
         self.data.qvel[self.scene.dof_adr] = body_to_world(eta[:, 2], nu)
         if leader_eta is not None:
@@ -235,7 +235,7 @@ class Plant:
         """Pose the mocap leaders: leader_eta (L, 3) [x, y, psi]."""
         if len(self.scene.leader_mocap) == 0:
             return
-        le = np.asarray(leader_eta, dtype=float).reshape(-1, 3)
+        le = np.asarray(leader_eta, dtype=float).reshape(-1, DOF)
         idx = self.scene.leader_mocap
         self.data.mocap_pos[idx, 0] = le[:, 0]
         self.data.mocap_pos[idx, 1] = le[:, 1]
@@ -265,7 +265,7 @@ class Plant:
         if self._current_world is None:
             return None
         psi = np.asarray(self._qpos3())[:, 2]
-        return world_to_body(psi, np.broadcast_to(self._current_world, (self.n, 3)))
+        return world_to_body(psi, np.broadcast_to(self._current_world, (self.n, DOF)))
 
     def set_current(self, velocity_world: np.ndarray | None) -> None:
         """World-frame current V_c = [vx, vy, 0] (m/s), or None for still water; held until changed."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.params import FleetParams
 
 
@@ -27,7 +28,7 @@ def coriolis_matrix(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:
         (..., 3, 3).
     """
     u, v = nu[..., 0], nu[..., 1]
-    C = np.zeros(nu.shape[:-1] + (3, 3))
+    C = np.zeros(nu.shape[:-1] + (DOF, DOF))
     C[..., 0, 2] = -mass[..., 1] * v
     C[..., 1, 2] = mass[..., 0] * u
     C[..., 2, 0] = mass[..., 1] * v
@@ -38,7 +39,7 @@ def coriolis_matrix(nu: np.ndarray, mass: np.ndarray) -> np.ndarray:
 def damping_matrix(nu: np.ndarray, d_lin: np.ndarray, d_quad: np.ndarray) -> np.ndarray:
     """D(nu) = diag(d_lin + d_quad |nu|) of Table 1: (..., 3) -> (..., 3, 3)."""
     d = d_lin + d_quad * np.abs(nu)
-    D = np.zeros(nu.shape[:-1] + (3, 3))
+    D = np.zeros(nu.shape[:-1] + (DOF, DOF))
     D[..., 0, 0], D[..., 1, 1], D[..., 2, 2] = d[..., 0], d[..., 1], d[..., 2]
     return D
 

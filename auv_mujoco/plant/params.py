@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.thrusters import ThrusterParams, check_thrusters
 
 
@@ -80,8 +81,8 @@ class VehicleParams:
             _check_finite(name, getattr(self, name), positive=True)
         for name in ("d_lin", "d_quad"):
             value = getattr(self, name)
-            if not isinstance(value, (tuple, list)) or len(value) != 3:
-                raise ConfigError(f"{name}: must be 3 numbers [surge, sway, yaw], got {value!r}")
+            if not isinstance(value, (tuple, list)) or len(value) != DOF:
+                raise ConfigError(f"{name}: must be {DOF} numbers [surge, sway, yaw], got {value!r}")
             for axis, v in zip("uvr", value, strict=True):
                 _check_finite(f"{name}[{axis}]", v, nonnegative=True)
             object.__setattr__(self, name, tuple(float(v) for v in value))
@@ -127,8 +128,8 @@ class FleetParams:
     @classmethod
     def stack(cls, params: Sequence[VehicleParams]) -> FleetParams:
         return cls(
-            mass=np.array([p.mass_diag for p in params], dtype=float).reshape(-1, 3),
-            rigid=np.array([p.rigid_diag for p in params], dtype=float).reshape(-1, 3),
-            d_lin=np.array([p.d_lin for p in params], dtype=float).reshape(-1, 3),
-            d_quad=np.array([p.d_quad for p in params], dtype=float).reshape(-1, 3),
+            mass=np.array([p.mass_diag for p in params], dtype=float).reshape(-1, DOF),
+            rigid=np.array([p.rigid_diag for p in params], dtype=float).reshape(-1, DOF),
+            d_lin=np.array([p.d_lin for p in params], dtype=float).reshape(-1, DOF),
+            d_quad=np.array([p.d_quad for p in params], dtype=float).reshape(-1, DOF),
         )

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.resources import model_path
 
@@ -60,13 +61,13 @@ class Scene:
 
     @property
     def contiguous(self) -> bool:
-        """True when the followers' dofs are exactly 0..3M-1 in order (so qpos/qvel reshape to (M, 3))."""
-        m = len(self.follower_names)
+        """True when the followers' dofs are 0 .. DOF * M - 1 in order (so qpos/qvel reshape to (M, DOF))."""
+        n_dof = DOF * len(self.follower_names)
         return (
-            self.model.nq == 3 * m
-            and self.model.nv == 3 * m
-            and np.array_equal(self.qpos_adr.ravel(), np.arange(3 * m))
-            and np.array_equal(self.dof_adr.ravel(), np.arange(3 * m))
+            self.model.nq == n_dof
+            and self.model.nv == n_dof
+            and np.array_equal(self.qpos_adr.ravel(), np.arange(n_dof))
+            and np.array_equal(self.dof_adr.ravel(), np.arange(n_dof))
         )
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant import allocation
 
 PROPELLER_MAPS = ("linear", "quadratic")
@@ -164,7 +165,7 @@ class ThrusterBank:
         self.n_max = max((len(t) for t in self.per_vehicle), default=0)
         m, n = self.m, self.n_max
         self.count = np.array([len(t) for t in self.per_vehicle], dtype=np.int32)
-        self.B = np.zeros((m, 3, n))
+        self.B = np.zeros((m, DOF, n))
         self.lo, self.hi = np.zeros((m, n)), np.zeros((m, n))
         self.lag, self.max_step = np.zeros((m, n)), np.full((m, n), np.inf)
         self.quadratic = np.zeros((m, n), dtype=np.int32)
@@ -173,7 +174,7 @@ class ThrusterBank:
         for i, ts in enumerate(self.per_vehicle):
             k = len(ts)
             if not k:
-                per.append(np.zeros((1, 0, 3)))
+                per.append(np.zeros((1, 0, DOF)))
                 continue
             B = allocation_matrix_of(ts)
             self.B[i, :, :k] = B
@@ -189,7 +190,7 @@ class ThrusterBank:
             per.append(tables[ts])
         self.P = allocation.stack_tables(per, n)
         self.state, self.thrust, self.saturated = np.zeros((m, n)), np.zeros((m, n)), np.zeros((m, n))
-        self.tau = np.zeros((m, 3))
+        self.tau = np.zeros((m, DOF))
         self.t_cmd = np.zeros((m, n))
 
     @property
