@@ -40,8 +40,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.world.network_params import NetworkSpec
-from controllers.messages import MSG_ETA, MSG_ETA_DOT, MSG_SENT, held_pose
-from controllers.planar import DOF
+from controllers.messages import (
+    MSG_ETA,
+    MSG_ETA_DOT,
+    MSG_ETA_DOT_SLICE,
+    MSG_ETA_SLICE,
+    MSG_NU,
+    MSG_SENT,
+    MSG_SENT_SLICE,
+    MSG_SIZE,
+    held_pose,
+)
 
 __all__ = ["Channel", "edge_seed"]
 
@@ -74,7 +83,7 @@ class Channel:
     Attributes:
         names: node names (followers, then leaders).
         receiver, sender: (E,) node indices of each edge (CSR order).
-        held: (E, 10) the message each receiver holds per edge: [eta, eta_dot, nu, sent_s].
+        held: (E, MSG_SIZE) the message each receiver holds per edge: [eta, eta_dot, nu, sent_s].
         weight: (E,) the current topology's a_ij (0 on edges of another topology).
         degree: (M,) the current d_i.
         sent, delivered: (E,) transmissions on each edge (its link up, in range) and messages that arrived.
@@ -171,7 +180,7 @@ class Channel:
         self.vehicle_up = np.ones(n, dtype=bool)
         self._q = spec.quantization
         self.quant = np.array([self._q.position_m, self._q.angle_rad, self._q.speed_mps, self._q.rate_radps])
-        self.held = np.zeros((ne, 10))
+        self.held = np.zeros((ne, MSG_SIZE))
         self.sent = np.zeros(ne, dtype=np.int64)
         self.delivered = np.zeros(ne, dtype=np.int64)
         # the messages on the way: per edge, pend_n slots in the order sent (arrival step, message)
@@ -179,7 +188,7 @@ class Channel:
         self.pend_n = np.zeros(ne, dtype=np.int64)
         self.pend_min = np.full(ne, _NEVER, dtype=np.int64)
         self.pend_step = np.zeros((ne, 0), dtype=np.int64)
-        self.pend_msg = np.zeros((ne, 0, 10))
+        self.pend_msg = np.zeros((ne, 0, MSG_SIZE))
         self._grow_pending(4)
         # the delivery log: rows log_n[0] .. are free; full logs move to _log_chunks
         self.log_cap = 0
@@ -198,7 +207,7 @@ class Channel:
     def _grow_pending(self, cap: int) -> None:
         old = self.pend_cap
         step = np.zeros((self.n_edges, cap), dtype=np.int64)
-        msg = np.zeros((self.n_edges, cap, 10))
+        msg = np.zeros((self.n_edges, cap, MSG_SIZE))
         step[:, :old] = self.pend_step
         msg[:, :old] = self.pend_msg
         self.pend_step, self.pend_msg, self.pend_cap = step, msg, cap
@@ -300,7 +309,7 @@ class Channel:
         np.add.at(self.degree, self.receiver, self.weight)
 
     def start(self, node: np.ndarray) -> None:
-        """Every receiver holds its in-neighbours' state at t = 0 (node: (N, 10) broadcasts, sent_s = 0)."""
+        """At t = 0 each receiver holds its in-neighbours' state (node: (N, MSG_SIZE) broadcasts, sent_s = 0)."""
         self.held[...] = self._quantised(node[self.sender])
 
     def _quantised(self, payload: np.ndarray) -> np.ndarray:
@@ -308,8 +317,9 @@ class Channel:
         if not q.active:
             return payload
         out = payload.copy()
-        for cols, step in (((0, 1), q.position_m), ((2,), q.angle_rad), ((3, 4, 6, 7), q.speed_mps),
-                           ((5, 8), q.rate_radps)):
+        for cols, step in (((MSG_ETA + 0, MSG_ETA + 1), q.position_m), ((MSG_ETA + 2,), q.angle_rad),
+                           ((MSG_ETA_DOT + 0, MSG_ETA_DOT + 1, MSG_NU + 0, MSG_NU + 1), q.speed_mps),
+                           ((MSG_ETA_DOT + 2, MSG_NU + 2), q.rate_radps)):
             if step > 0:
                 out[..., list(cols)] = np.round(out[..., list(cols)] / step) * step
         return out
@@ -357,7 +367,7 @@ class Channel:
         return ~lost, steps
 
     def process(self, k: int, node: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Step k of the channel (see the module docstring) with every node's broadcast node (N, 10).
+        """Step k of the channel (see the module docstring) with every node's broadcast node (N, MSG_SIZE).
 
         Returns:
             (the edges whose held message changed, whether the weights changed).
@@ -480,8 +490,8 @@ class Channel:
         (spec.hold, :func:`controllers.messages.held_pose` over each message's age) and (E, 3) the world-frame
         rates (a view of :attr:`held`)."""
         h = self.held
-        pose, rate = h[:, MSG_ETA:MSG_ETA + DOF], h[:, MSG_ETA_DOT:MSG_ETA_DOT + DOF]
-        return held_pose(pose, rate, t_s - h[:, MSG_SENT:MSG_SENT + 1], self.spec.hold), rate
+        pose, rate = h[:, MSG_ETA_SLICE], h[:, MSG_ETA_DOT_SLICE]
+        return held_pose(pose, rate, t_s - h[:, MSG_SENT_SLICE], self.spec.hold), rate
 
     # ------------------------------------------------------------------ after the run
     def ages(self, t_s: np.ndarray) -> np.ndarray:

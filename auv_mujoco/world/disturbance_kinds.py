@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.world.disturbances import AXES, GaussMarkov, NoDisturbance, take_out
 from auv_mujoco.world.wave_disturbance import Sinusoid
 
@@ -78,8 +79,8 @@ register(DisturbanceKind("none", "tau_w = 0", lambda names, params, dt_s, seed: 
 
 
 def _triple(name: str, value: Sequence[float], *, positive: bool = False, nonnegative: bool = False):
-    if not isinstance(value, (tuple, list)) or len(value) != 3:
-        raise ConfigError(f"{name}: must be 3 numbers [u, v, r], got {value!r}")
+    if not isinstance(value, (tuple, list)) or len(value) != DOF:
+        raise ConfigError(f"{name}: must be {DOF} numbers [u, v, r], got {value!r}")
     out = []
     for axis, v in zip(AXES, value, strict=True):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -157,7 +158,7 @@ class Stacked:
 
     def __init__(self, n: int, parts: Sequence[tuple[np.ndarray, Disturbance]]) -> None:
         self._parts = [(np.asarray(rows, dtype=np.intp), model) for rows, model in parts]
-        self._x = np.zeros((n, 3))
+        self._x = np.zeros((n, DOF))
         for rows, model in self._parts:
             self._x[rows] = model.value
 

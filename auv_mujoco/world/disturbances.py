@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 
 AXES = ("u", "v", "r")
 
@@ -143,26 +144,26 @@ class GaussMarkov:
             raise ConfigError(f"disturbance: step must be > 0, got {dt_s!r}")
         self.names = tuple(names)
         n = len(self.names)
-        self.mean = np.array([p.mean for p in params], dtype=float).reshape(n, 3)
-        self.sigma = np.array([p.sigma for p in params], dtype=float).reshape(n, 3)
+        self.mean = np.array([p.mean for p in params], dtype=float).reshape(n, DOF)
+        self.sigma = np.array([p.sigma for p in params], dtype=float).reshape(n, DOF)
         enabled = np.array([p.enabled for p in params], dtype=bool).reshape(n, 1)
         self.mean = np.where(enabled, self.mean, 0.0)
         self.sigma = np.where(enabled, self.sigma, 0.0)
-        gamma = np.array([p.gamma_w for p in params], dtype=float).reshape(n, 3)
+        gamma = np.array([p.gamma_w for p in params], dtype=float).reshape(n, DOF)
         self.a = np.exp(-gamma * dt_s)
         self.b = self.sigma * np.sqrt(1.0 - self.a**2)
         self._rngs = [[stream(seed, stream_prefix, name, ax) for ax in AXES] for name in self.names]
         self._block = int(block)
-        self._buf = np.zeros((self._block, n, 3))
+        self._buf = np.zeros((self._block, n, DOF))
         self._k = self._block  # forces a refill on first use
         # x_0 from the stationary law: the first normal of every stream
-        n0 = np.array([[rng.standard_normal() for rng in row] for row in self._rngs]).reshape(n, 3)
+        n0 = np.array([[rng.standard_normal() for rng in row] for row in self._rngs]).reshape(n, DOF)
         self._dev = self.sigma * n0
         self._x = self.mean + self._dev
 
     def _refill(self) -> None:
         n = len(self.names)
-        noise = np.empty((self._block, n, 3))
+        noise = np.empty((self._block, n, DOF))
         for i, row in enumerate(self._rngs):
             for j, rng in enumerate(row):
                 noise[:, i, j] = rng.standard_normal(self._block)
@@ -215,7 +216,7 @@ class NoDisturbance:
     """tau_w = 0 (a disturbance that is switched off)."""
 
     def __init__(self, n: int) -> None:
-        self._x = np.zeros((n, 3))
+        self._x = np.zeros((n, DOF))
 
     @property
     def value(self) -> np.ndarray:

@@ -26,7 +26,7 @@ from numbers import Real
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.frames import wrap_angle
+from auv_mujoco.frames import DOF, wrap_angle
 from auv_mujoco.world.connectivity import unreachable
 
 __all__ = ["Graph", "build_graph", "layered_graph"]
@@ -324,11 +324,11 @@ class Graph:
             ConfigError: if ``leader_eta`` does not have shape (..., L, 3).
         """
         phi = np.asarray(leader_eta, dtype=float)
-        if phi.ndim < 2 or phi.shape[-2:] != (self.n_leaders, 3):
+        if phi.ndim < 2 or phi.shape[-2:] != (self.n_leaders, DOF):
             raise ConfigError(
-                f"graph.targets: leader_eta must have shape (..., {self.n_leaders}, 3), got {phi.shape}"
+                f"graph.targets: leader_eta must have shape (..., {self.n_leaders}, {DOF}), got {phi.shape}"
             )
-        out = np.empty(phi.shape[:-2] + (self.n_followers, 3))
+        out = np.empty(phi.shape[:-2] + (self.n_followers, DOF))
         if phi.ndim == 3 and phi.shape[0] > _CHUNK_SAMPLES:
             # a long run in pieces that fit in the cache (each sample is computed alone: the same values)
             for k in range(0, phi.shape[0], _CHUNK_SAMPLES):

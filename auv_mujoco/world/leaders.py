@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.frames import wrap_angle
+from auv_mujoco.frames import DOF, wrap_angle
 
 __all__ = [
     "TRAJECTORY_KINDS",
@@ -131,7 +131,7 @@ class _PlanarPath(Trajectory):
     def _evaluate(self, t: np.ndarray) -> Derivatives:
         p, v, a, j = self._planar(t)
         k = t.shape[0]
-        phi, phi_dot, phi_ddot = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        phi, phi_dot, phi_ddot = np.empty((k, DOF)), np.empty((k, DOF)), np.empty((k, DOF))
         phi[:, :2], phi_dot[:, :2], phi_ddot[:, :2] = p, v, a
         if self.heading is None:
             speed2 = v[:, 0] ** 2 + v[:, 1] ** 2
@@ -584,7 +584,7 @@ def evaluate_all(trajectories: Sequence[Trajectory], t_s: np.ndarray | float) ->
         if scalar:
             parts = [tuple(o[0] for o in out) for out in parts]
         return tuple(np.stack([p[d] for p in parts], axis=-2) for d in range(3))  # type: ignore[return-value]
-    out = tuple(np.empty((t.shape[0], len(trajectories), 3)) for _ in range(3))
+    out = tuple(np.empty((t.shape[0], len(trajectories), DOF)) for _ in range(3))
     for k in range(0, t.shape[0], _CHUNK_SAMPLES):
         piece = slice(k, k + _CHUNK_SAMPLES)
         for j, values in enumerate(_evaluate_each(trajectories, t[piece])):

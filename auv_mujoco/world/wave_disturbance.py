@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.world.disturbances import take_out
 
 
@@ -26,10 +27,11 @@ class Sinusoid:
             raise ConfigError(f"disturbance: step must be > 0, got {dt_s!r}")
         n = len(tuple(names))
         on = np.array([p.enabled for p in params], dtype=bool).reshape(n, 1)
-        self.mean = np.where(on, np.array([p.mean for p in params], dtype=float).reshape(n, 3), 0.0)
-        self.amplitude = np.where(on, np.array([p.amplitude for p in params], dtype=float).reshape(n, 3), 0.0)
-        self.omega_radps = 2.0 * math.pi / np.array([p.period_s for p in params], dtype=float).reshape(n, 3)
-        self.phase_rad = np.array([p.phase_rad for p in params], dtype=float).reshape(n, 3)
+        self.mean = np.where(on, np.array([p.mean for p in params], dtype=float).reshape(n, DOF), 0.0)
+        amplitude = np.array([p.amplitude for p in params], dtype=float).reshape(n, DOF)
+        self.amplitude = np.where(on, amplitude, 0.0)
+        self.omega_radps = 2.0 * math.pi / np.array([p.period_s for p in params], dtype=float).reshape(n, DOF)
+        self.phase_rad = np.array([p.phase_rad for p in params], dtype=float).reshape(n, DOF)
         self.dt_s = float(dt_s)
         self._block = int(block)
         self._k = 0  # the step of `value`
