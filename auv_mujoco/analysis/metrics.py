@@ -12,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.frames import wrap_angle
+from auv_mujoco.frames import DOF, wrap_angle
 
 __all__ = [
     "heading_error",
@@ -286,8 +286,8 @@ def target_error(eta: np.ndarray, target_eta: np.ndarray) -> np.ndarray:
         (K, M) distances, m.
     """
     e, d = np.asarray(eta, dtype=float), np.asarray(target_eta, dtype=float)
-    if e.shape[-1] != 3 or d.shape[-1] != 3:
-        raise ConfigError(f"target_error: poses must end with 3 (x, y, psi), got {e.shape} and {d.shape}")
+    if e.shape[-1] != DOF or d.shape[-1] != DOF:
+        raise ConfigError(f"target_error: poses must end with {DOF} (x, y, psi), got {e.shape} and {d.shape}")
     return np.hypot(e[..., 0] - d[..., 0], e[..., 1] - d[..., 1])
 
 

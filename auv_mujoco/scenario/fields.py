@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.scene import INTEGRATORS
 from auv_mujoco.plant.thrusters import PROPELLER_MAPS, ThrusterParams
 from auv_mujoco.scenario.model import (
@@ -131,7 +132,7 @@ LABELS = {
 
 def labels(name: str, n: int) -> str:
     """The names of the n entries of vector key ``name``, e.g. "[x, y, psi]"."""
-    return LABELS.get(name, {2: "[x, y]", 3: "[u, v, r]"}.get(n, f"of {n}"))
+    return LABELS.get(name, {2: "[x, y]", DOF: "[u, v, r]"}.get(n, f"of {n}"))
 
 
 def _dataclass(hint: Any) -> bool:

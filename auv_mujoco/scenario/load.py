@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.scene import check_name
 from auv_mujoco.plant.thrusters import ThrusterParams
@@ -414,8 +415,8 @@ def _follower(
     name = _name(t, path, seen)
     if "eta0" not in t:
         raise Issue(f"{path}.eta0", "required key missing (the initial pose [x, y, psi])")
-    eta0 = _vec(t["eta0"], f"{path}.eta0", 3, labels("eta0", 3))
-    nu0 = _vec(t.get("nu0", field_specs(FollowerSpec)["nu0"].default), f"{path}.nu0", 3, labels("nu0", 3))
+    eta0 = _vec(t["eta0"], f"{path}.eta0", DOF, labels("eta0", DOF))
+    nu0 = _vec(t.get("nu0", field_specs(FollowerSpec)["nu0"].default), f"{path}.nu0", DOF, labels("nu0", DOF))
     vp, dp = f"{path}.vehicle", f"{path}.disturbance"
     vover = _coerce_table(VehicleParams, _table(t.get("vehicle"), vp), vp)
     vehicle = _construct(VehicleParams, {**vbase, **vover}, vp)
@@ -755,7 +756,7 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
     except LawError as e:
         raise _issue_of(str(e)) from None
     sp = f"{p}.nominal_mass_scale"
-    scale = _vec(t.get("nominal_mass_scale", spec["nominal_mass_scale"].default), sp, 3, "[u, v, r]")
+    scale = _vec(t.get("nominal_mass_scale", spec["nominal_mass_scale"].default), sp, DOF, "[u, v, r]")
     if not all(x > 0 for x in scale):
         raise Issue(sp, f"must be > 0 on every axis, got {list(scale)}")
     gains = _section(Gains, t.get("gains"), f"{p}.gains", ("gains.",))

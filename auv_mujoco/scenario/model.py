@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.frames import DOF
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
@@ -407,9 +408,9 @@ class AgentSpec:
                 f"got {self.out_of_bounds!r}"
             )
         lim = tuple(self.action_limit)
-        if len(lim) != 3:
+        if len(lim) != DOF:
             raise ConfigError(
-                f"agent.action_limit: expected 3 numbers [surge N, sway N, yaw N m], got {len(lim)}"
+                f"agent.action_limit: expected {DOF} numbers [surge N, sway N, yaw N m], got {len(lim)}"
             )
         for i, x in enumerate(lim):
             _weight(x, f"agent.action_limit[{i}]", positive=True)
