@@ -25,11 +25,14 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.gains import GainError, NeuralConfig
+from controllers.planar import DOF
 from controllers.sums import sum_from_first, sum_from_zero
 
 __all__ = ["FeatureMap", "build_xi", "XI_DIM"]
 
-XI_DIM = 10
+XI_NU, XI_NU_DELAYED, XI_TAU = 1, 1 + DOF, 1 + 2 * DOF
+"""Offsets in xi of nu(t), nu(t - t_d) and tau(t - dt) (DOF each; xi[0] is the constant 1)."""
+XI_DIM = XI_TAU + DOF
 """Length of the AUV network input xi = [1, nu(t), nu(t - t_d), tau(t - dt)]."""
 
 
@@ -48,9 +51,9 @@ def build_xi(nu_body: np.ndarray, nu_delayed_body: np.ndarray, tau_prev_N: np.nd
     m = nu_body.shape[0]
     xi = np.empty((m, XI_DIM))
     xi[:, 0] = 1.0
-    xi[:, 1:4] = nu_body
-    xi[:, 4:7] = nu_delayed_body
-    xi[:, 7:10] = tau_prev_N
+    xi[:, XI_NU:XI_NU + DOF] = nu_body
+    xi[:, XI_NU_DELAYED:XI_NU_DELAYED + DOF] = nu_delayed_body
+    xi[:, XI_TAU:XI_TAU + DOF] = tau_prev_N
     return xi
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from dm_env import specs
 
 from auv_mujoco.errors import AuvMujocoError
+from controllers.planar import DOF
 
 __all__ = ["ActionError", "action_spec", "check_action"]
 
@@ -24,8 +25,8 @@ class ActionError(AuvMujocoError, ValueError):
 
 def action_spec(n_agent: int, limit: np.ndarray) -> specs.BoundedArray:
     """(C, 3) body-frame thrust [tau_u N, tau_v N, tau_r N m] bounded by +-``limit`` (3,) per axis."""
-    lim = np.broadcast_to(limit, (n_agent, 3))
-    return specs.BoundedArray((n_agent, 3), np.float64, -lim, lim, name="tau")
+    lim = np.broadcast_to(limit, (n_agent, DOF))
+    return specs.BoundedArray((n_agent, DOF), np.float64, -lim, lim, name="tau")
 
 
 def check_action(action: Any, names: tuple[str, ...], limit: np.ndarray, out_of_bounds: str) -> np.ndarray:
@@ -41,7 +42,7 @@ def check_action(action: Any, names: tuple[str, ...], limit: np.ndarray, out_of_
         ActionError: wrong shape, a non-finite entry, or beyond the limits with ``out_of_bounds =
             "error"``; the message names the follower, the axis and the limit.
     """
-    shape = (len(names), 3)
+    shape = (len(names), DOF)
     try:
         kind = np.asarray(action).dtype.kind
         if kind not in "biuf":  # complex would lose its imaginary part, objects may hold anything

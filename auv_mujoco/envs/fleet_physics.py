@@ -15,6 +15,7 @@ from dm_control.mujoco import wrapper
 from auv_mujoco.errors import DivergenceError
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.loop.stages import TauFn
+from controllers.planar import DOF
 
 __all__ = ["FleetPhysics"]
 
@@ -44,11 +45,11 @@ class FleetPhysics(MjPhysics):
         contiguous = len(r) > 0 and np.array_equal(r, np.arange(r[0], r[0] + len(r)))
         self._sel = slice(int(r[0]), int(r[0]) + len(r)) if contiguous else r  # a view is cheaper
         self._residual = mode == "residual"
-        self._action = np.zeros((len(self._rows), 3))
+        self._action = np.zeros((len(self._rows), DOF))
         self._inv_scale = None if effort_scale is None else 1.0 / np.asarray(effort_scale, dtype=float)
         m = len(loop.scenario.followers)
-        self._effort_sq = np.zeros((m, 3))  # sum over the completed control periods of (tau / scale)^2
-        self._pending = np.zeros((m, 3))  # tau / scale of the control period under way
+        self._effort_sq = np.zeros((m, DOF))  # sum over the completed control periods of (tau / scale)^2
+        self._pending = np.zeros((m, DOF))  # tau / scale of the control period under way
         self._has_pending = False
         self._n_ctrl = 0
         self.divergence: DivergenceError | None = None

@@ -86,6 +86,7 @@ from auv_mujoco.loop.fanout import Fanout
 from auv_mujoco.loop.run_once import Sink
 from auv_mujoco.scenario.model import AgentSpec, Scenario
 from controllers.interface import Measurement, Message
+from controllers.planar import DOF
 from controllers.surface import containment_error
 
 __all__ = ["OBSERVATION_KEYS", "ContainmentParallelEnv", "agent_observation"]
@@ -100,7 +101,7 @@ def agent_observation(own: Measurement, inbox: Sequence[Message]) -> dict[str, n
     n = len(inbox)
     eta = np.array(own.eta)
     t_s = own.t_s
-    n_eta, n_rate = np.empty((n, 3)), np.empty((n, 3))
+    n_eta, n_rate = np.empty((n, DOF)), np.empty((n, DOF))
     weight, leader, age = np.empty(n), np.empty(n), np.empty(n)
     for j, msg in enumerate(inbox):
         n_eta[j], n_rate[j] = msg.eta, msg.eta_dot
@@ -126,12 +127,12 @@ def _observation_space(n: int, duration_s: float) -> spaces.Dict:
                           np.broadcast_to(np.asarray(hi, dtype=np.float64), shape).copy(), shape, np.float64)
 
     return spaces.Dict({
-        "eta": box((3,), [-inf, -inf, -pi], [inf, inf, pi]),
-        "nu": box((3,)),
+        "eta": box((DOF,), [-inf, -inf, -pi], [inf, inf, pi]),
+        "nu": box((DOF,)),
         "t_s": box((1,), 0.0, duration_s * (1 + 1e-9)),
-        "z1": box((3,)),
-        "neighbour_eta": box((n, 3)),  # a leader's psi is not wrapped
-        "neighbour_eta_dot": box((n, 3)),
+        "z1": box((DOF,)),
+        "neighbour_eta": box((n, DOF)),  # a leader's psi is not wrapped
+        "neighbour_eta_dot": box((n, DOF)),
         "neighbour_weight": box((n,), 0.0, inf),
         "neighbour_leader": box((n,), 0.0, 1.0),
         "neighbour_age_s": box((n,), 0.0, inf),
@@ -215,10 +216,10 @@ class ContainmentParallelEnv(ParallelEnv):
         }
         limit = np.array(spec.action_limit, dtype=np.float64)
         self._limit = limit
-        self.action_spaces = {a: spaces.Box(-limit, limit, (3,), np.float64) for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-limit, limit, (DOF,), np.float64) for a in self.possible_agents}
         m, n_l = len(names), len(loop.scenario.leaders)
-        self.state_space = spaces.Box(-np.inf, np.inf, (6 * m + 6 * n_l + 1,), np.float64)
-        self._action = np.zeros((len(self.possible_agents), 3))
+        self.state_space = spaces.Box(-np.inf, np.inf, (2 * DOF * (m + n_l) + 1,), np.float64)
+        self._action = np.zeros((len(self.possible_agents), DOF))
 
     # PettingZoo's API -------------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Dict:
@@ -354,7 +355,7 @@ class ContainmentParallelEnv(ParallelEnv):
             if a not in self.agents:
                 continue
             act = np.asarray(actions[a])
-            if act.shape != (3,) or act.dtype.kind not in "biuf":
+            if act.shape != (DOF,) or act.dtype.kind not in "biuf":
                 raise ActionError(f"action for {a}: expected 3 real numbers [tau_u N, tau_v N, tau_r N m], got "
                                   f"shape {act.shape} of {act.dtype}")
             out[c] = act

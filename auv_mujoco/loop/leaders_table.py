@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.world.leaders import evaluate_all
+from controllers.planar import DOF
 
 __all__ = ["TABLE_CHUNK", "LeadersTable"]
 
@@ -41,8 +42,8 @@ class LeadersTable:
         self.n_steps, self.dt_s = int(n_steps), float(dt_s)
         rows = min(2 * TABLE_CHUNK, self.n_steps)
         nl = len(self.trajectories)
-        self.phi = np.zeros((rows, nl, 3))
-        self.phi_dot = np.zeros((rows, nl, 3))
+        self.phi = np.zeros((rows, nl, DOF))
+        self.phi_dot = np.zeros((rows, nl, DOF))
         self.t = np.zeros(rows)
         self.k_base = 0
         self._end = 0  # rows 0 .. _end - k_base - 1 hold valid steps

@@ -30,7 +30,7 @@ from auv_mujoco.frames import world_to_body
 from auv_mujoco.plant.hydrodynamics import wrench_components
 from auv_mujoco.plant.params import FleetParams
 from auv_mujoco.world.graph import Graph
-from controllers.planar import edge_rank, edge_sum, pose_error_terms
+from controllers.planar import DOF, edge_rank, edge_sum, pose_error_terms
 
 PER_FOLLOWER_3 = ("eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "nu_d", "nu_hat")
 """Recorded (K, M, 3) signals of the batched DSC laws (the default layout)."""
@@ -121,16 +121,16 @@ class Recorder:
         m, nl = self.n_followers, self.n_leaders
         shapes: dict[str, tuple[int, ...]] = {"t_s": (k,)}
         for name in PER_FOLLOWER_3 if self.signals is None else BASE_3:
-            shapes[name] = (k, m, 3)
+            shapes[name] = (k, m, DOF)
         if self.signals is None:
             shapes["w_hat_dot_norm"] = (k, m)
-        shapes["leaders_eta"] = (k, nl, 3)
-        shapes["leaders_eta_dot"] = (k, nl, 3)
-        shapes["current_world"] = (k, 3)
+        shapes["leaders_eta"] = (k, nl, DOF)
+        shapes["leaders_eta_dot"] = (k, nl, DOF)
+        shapes["current_world"] = (k, DOF)
         for name, shape in (self.signals or {}).items():
             shapes[name] = (k, m, *shape)
         if self.n_thrusters:
-            shapes["tau_cmd"] = (k, m, 3)
+            shapes["tau_cmd"] = (k, m, DOF)
             shapes["thrust_N"] = (k, m, self.n_thrusters)
             shapes["thrust_saturated"] = (k, m, self.n_thrusters)
         self.arrays = allocate(shapes)
@@ -177,7 +177,7 @@ def containment_error_record(eta: np.ndarray, leaders_eta: np.ndarray, adjacency
     :func:`controllers.planar.edge_sum`) over the in-edges, for a chunk of samples at once: O(K edges).
     """
     k, m = eta.shape[:2]
-    out = np.empty((k, m, 3))
+    out = np.empty((k, m, DOF))
     a = np.asarray(adjacency, dtype=float)
     rows, cols = np.nonzero(a)  # CSR order: each follower's neighbours in node order
     w, rank = a[rows, cols], edge_rank(rows)

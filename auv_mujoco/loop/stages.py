@@ -54,12 +54,13 @@ from auv_mujoco.world.disturbance_kinds import Disturbance
 from auv_mujoco.world.graph import Graph
 from controllers.dsc import NeuralDSC
 from controllers.interface import Law, Signal
-from controllers.messages import Messages
+from controllers.messages import HELD_SIZE, MSG_ETA_DOT_SLICE, MSG_ETA_SLICE, Messages
+from controllers.planar import DOF
 
 TauFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """A hook ``tau_applied = tau_fn(tau_law, eta, nu)`` acting between the law and the plant."""
 
-_NONE = np.zeros((0, 3))
+_NONE = np.zeros((0, DOF))
 
 
 @dataclass(slots=True, eq=False)
@@ -108,7 +109,7 @@ class Inputs:
 
     def __init__(self, disturbance: Disturbance, current: Current | None, plant: Plant) -> None:
         self.disturbance, self.current, self.plant = disturbance, current, plant
-        self.v_c = current.velocity_world if current is not None else np.zeros(3)
+        self.v_c = current.velocity_world if current is not None else np.zeros(DOF)
         """(3,) the world-frame current of the present step (zeros in still water)."""
         plant.set_current(self.v_c if current is not None else None)
         self.tau_w = disturbance.value
@@ -216,10 +217,10 @@ class ChannelNetwork:
         m, n = len(eta), len(eta) + len(phi)
         a = np.zeros((m, n))
         a[ch.receiver, ch.sender] = ch.weight
-        held = np.zeros((m, n, 6))
+        held = np.zeros((m, n, HELD_SIZE))
         pose, rate = ch.held_view(t_s)
-        held[ch.receiver, ch.sender, 0:3] = pose
-        held[ch.receiver, ch.sender, 3:6] = rate
+        held[ch.receiver, ch.sender, MSG_ETA_SLICE] = pose
+        held[ch.receiver, ch.sender, MSG_ETA_DOT_SLICE] = rate
         return Messages(a, eta, nu, phi, phi_dot, held=held)
 
     def fill(self, fanout: Fanout, s: StepState, tau_applied: np.ndarray | None) -> None:
@@ -292,7 +293,7 @@ class VehicleLawCall:
         self.laws, self.fanout, self.network, self.plant = laws, fanout, network, plant
         self.signals, self.names = signals, names
         self._recorder_of = recorder_of
-        self._tau = np.zeros((len(laws), 3))
+        self._tau = np.zeros((len(laws), DOF))
         self._rows_of: dict[str, np.ndarray] | None = None  # the recorder arrays self._rows views
         self._rows: dict[str, tuple[memoryview, int, bool]] = {}
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.native.loader import NativeLibrary
+from controllers.planar import DOF
 from controllers.registry import native_kind
 
 OUTPUT_FIELDS: dict[str, frozenset[str]] = {
@@ -99,7 +100,7 @@ class PlantBinding:
         self.lib = lib
         ffi = lib.ffi
         n = int(np.shape(tau)[0])
-        self.scratch = np.zeros(3 * n)
+        self.scratch = np.zeros(DOF * n)
         self._keep: list[Any] = [data]
         self.thrusters = None if thrusters is None else ThrusterBinding(lib, thrusters)
         self.struct = fill_struct(ffi, "auv_plant", {
@@ -235,7 +236,7 @@ class ControllerBinding:
         self.ensure()
         ffi = self.lib.ffi
         eta, nu = _f64(eta), _f64(nu)
-        lp, lpd = _f64(leader_phi).reshape(-1, 3), _f64(leader_phi_dot).reshape(-1, 3)
+        lp, lpd = _f64(leader_phi).reshape(-1, DOF), _f64(leader_phi_dot).reshape(-1, DOF)
         self.lib.lib.auv_ctrl_step(self.struct, *(ffi.from_buffer("double[]", x) for x in (eta, nu, lp, lpd)))
         return self.controller.outputs.tau.copy()
 
@@ -326,10 +327,10 @@ class LoopBinding:
                                                                           nl, channel=loop.channel)
         self.plant = plant.native_binding
         self.max_block = int(max_block)
-        self.tau_w_seq = np.zeros((self.max_block, m, 3))
-        self.current_seq = np.zeros((self.max_block, 3)) if loop.current is not None else None
-        self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, 3)) for _ in range(4))
-        self.scratch = np.zeros(3 * m)
+        self.tau_w_seq = np.zeros((self.max_block, m, DOF))
+        self.current_seq = np.zeros((self.max_block, DOF)) if loop.current is not None else None
+        self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, DOF)) for _ in range(4))
+        self.scratch = np.zeros(DOF * m)
         rec = loop.recorder.arrays
         table = loop.leaders  # the window of the leaders' table; ClosedLoop moves it and sets k_base
         if table.capacity < self.max_block:

@@ -165,7 +165,7 @@ class TrajectoryWriter:
             write_trajectory(result, self.path)
             with open(self.path, "rb") as f:
                 os.fsync(f.fileno())
-        except BaseException as e:  # handed to the caller's thread by wait()
+        except BaseException as e:  # noqa: BLE001 -- handed to the caller's thread by wait(), which raises it
             self._error = e
 
     def wait(self) -> Path:
