@@ -8,20 +8,15 @@ The record lives in one anonymous memory map (:func:`allocate`), not in numpy-ow
 kernel to back every large array with transparent huge pages (``madvise(MADV_HUGEPAGE)``), and faulting those
 in cost 1.2-2.1 s per 280 MB on the project's machine (a VM: each huge page the guest has not used yet costs the
 host 512 faults) against 0.2 s for ordinary pages. The map is populated by the kernel when it is made
-(``MADV_POPULATE_WRITE`` from a background thread while the loop starts, so the 0.14-0.17 s per 280 MB this
-costs here runs beside the loop instead of before it; ``MAP_POPULATE``, when it is made, where the kernel lacks
-that advice), so the first-touch cost stays out of the loop's time, and nothing is written up front: the rows never written (a run stopped early) are set to NaN when the record is
+(``MAP_POPULATE``, 0.14-0.17 s per 280 MB here), so the first-touch cost stays out of the loop's time, and
+nothing is written up front: the rows never written (a run stopped early) are set to NaN when the record is
 read (:meth:`Recorder.trimmed`), so the arrays look as if NaN-filled from the start.
 """
 
 from __future__ import annotations
 
-import ctypes
-import functools
 import mmap
-import threading
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -47,56 +42,16 @@ _ALIGN = 64
 """Byte alignment of each array in the map (a cache line)."""
 
 
-_MADV_POPULATE_WRITE = 23
-"""Linux 5.14+: fault in a range of pages writable, as a first write would, without writing them."""
-_POPULATE_AHEAD_BYTES = 4 << 20
-"""A map smaller than this is populated when made (a thread would cost more than it saves)."""
-
-
-def _map(size: int) -> mmap.mmap:
-    """An anonymous private map of ``size`` bytes, populated now or being populated (module docstring)."""
-    flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS
-    populate = getattr(mmap, "MAP_POPULATE", 0)
-    madvise = _libc_madvise() if size >= _POPULATE_AHEAD_BYTES and populate else None
-    if madvise is not None:
-        buf = mmap.mmap(-1, size, flags=flags)
-        addr = np.frombuffer(buf, dtype=np.uint8).ctypes.data
-        if madvise(addr, mmap.PAGESIZE, _MADV_POPULATE_WRITE) == 0:  # the kernel takes it: the rest beside the loop
-            threading.Thread(target=_populate, args=(madvise, buf, addr, size), name="auv-record-populate",
-                             daemon=True).start()
-            return buf
-        buf.close()
-    return mmap.mmap(-1, size, flags=flags | populate)
-
-
-def _populate(madvise: Any, buf: mmap.mmap, addr: int, size: int) -> None:
-    """MADV_POPULATE_WRITE over the whole map; ``buf`` is held until then, so the map is not unmapped under it.
-    It never changes a byte: a page the loop wrote first stays as written. A failure (out of memory) only leaves
-    the loop's own writes to fault the pages in."""
-    madvise(addr, size, _MADV_POPULATE_WRITE)
-    del buf
-
-
-@functools.cache
-def _libc_madvise() -> Any:
-    """libc's madvise through ctypes, which lets go of the GIL during the call (mmap.madvise keeps it), or None."""
-    try:
-        fn = ctypes.CDLL(None, use_errno=True).madvise
-    except (OSError, AttributeError):
-        return None
-    fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int], ctypes.c_int
-    return fn
-
-
 def allocate(shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
     """Float64 arrays of the given shapes, zero until written, in one anonymous memory map of ordinary pages,
-    populated as soon as the system can (module docstring; elsewhere than Linux each page is faulted in by its
+    populated when made where the system can (Linux ``MAP_POPULATE``; elsewhere each page is faulted in by its
     first write). The map is freed with the last array (or view) that uses it."""
     offsets, size = {}, 0
     for name, shape in shapes.items():
         offsets[name] = size
         size += -(-8 * int(np.prod(shape, dtype=np.int64)) // _ALIGN) * _ALIGN
-    buf = _map(max(size, mmap.PAGESIZE))
+    flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_POPULATE", 0)
+    buf = mmap.mmap(-1, max(size, mmap.PAGESIZE), flags=flags)
     return {name: np.frombuffer(buf, dtype=np.float64, count=int(np.prod(shape, dtype=np.int64)),
                                 offset=offsets[name]).reshape(shape) for name, shape in shapes.items()}
 
