@@ -9,7 +9,6 @@ from __future__ import annotations
 import functools
 import math
 import re
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
@@ -28,13 +27,6 @@ def package_versions() -> dict[str, str]:
     """The installed versions of PACKAGES (a copy: read once per process, about 35 ms, which a sweep of short runs
     would pay for every run)."""
     return dict(_package_versions())
-
-
-def prefetch_package_versions() -> None:
-    """Read PACKAGES' versions in a background thread, once per process, so a summary computed later finds them
-    read (importlib.metadata's search of sys.path, about 40 ms, then runs beside the loop)."""
-    if _package_versions.cache_info().currsize == 0:
-        threading.Thread(target=_package_versions, name="auv-package-versions", daemon=True).start()
 
 
 @functools.cache

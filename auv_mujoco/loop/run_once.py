@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-from auv_mujoco.analysis.summary import compute_summary, prefetch_package_versions
+from auv_mujoco.analysis.summary import compute_summary
 from auv_mujoco.loop.closed_loop import ClosedLoop, Observer, Progress, RunResult
 from auv_mujoco.scenario.model import Scenario
 from auv_mujoco.sinks.run_dir import TrajectoryWriter, write_json, write_trajectory
@@ -96,7 +96,6 @@ class RunSession:
         except BaseException:
             self.close()
             raise
-        prefetch_package_versions()  # the summary's; read while the loop runs
         return self.observers
 
     def finish(self, result: RunResult) -> Outcome:
