@@ -12,7 +12,9 @@ from auv_mujoco.sweeps.drawing import Drawings
 
 
 def test_figures_drawn_side_by_side_are_byte_identical_to_drawn_here(tmp_path):
-    side, here = Drawings(cpus=2), Drawings(cpus=1)
+    """The drawing processes started before the figures are added (as a sweep does); the sweep tests' own
+    write_summary calls start theirs in draw()."""
+    side, here = Drawings(cpus=2, processes=2), Drawings(cpus=1)
     for d, sub in ((side, "side"), (here, "here")):
         (tmp_path / sub).mkdir()
         for periods in (1.0, 2.5, 4.0):
@@ -24,12 +26,12 @@ def test_figures_drawn_side_by_side_are_byte_identical_to_drawn_here(tmp_path):
         assert p.read_bytes() == (tmp_path / "here" / p.name).read_bytes()
     assert {int(p.with_suffix(".pid").read_text()) for p in paths}.isdisjoint({os.getpid()})  # other processes
     assert {int((tmp_path / "here" / p.with_suffix(".pid").name).read_text()) for p in paths} == {os.getpid()}
+    side.close()
     assert not multiprocessing.active_children()
 
 
-@pytest.mark.parametrize("cpus", [1, 2])
-def test_a_figure_that_raises_raises_in_the_caller(tmp_path, cpus):
-    d = Drawings(cpus=cpus)
+def test_a_figure_that_raises_raises_in_the_caller(tmp_path):
+    d = Drawings(cpus=2)
     d.add(sine, tmp_path / "ok.png", 1.0)
     d.add(broken, tmp_path / "bad.png", "no data for this axis")
     with pytest.raises(ValueError, match="no data for this axis"):

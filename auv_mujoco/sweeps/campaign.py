@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.sweeps.drawing import Drawings
 from auv_mujoco.sweeps.results import (
     FailureKeeper,
     RowLog,
@@ -313,16 +314,18 @@ def run_sweep(
                     rows.update(RowLog(out).read())
                 if bar is not None and tasks:
                     bar.draw(final=True)
-            columns, kinds, records = results_table(sweep, runs, rows)
-            files = write_table(out, columns, kinds, records)
-            text = ""
-            if not interrupted:
-                text, more = write_summary(out, sweep, records, plot=plot)
-                failures = failures_text(out, kept_failures(rows, runs), record_failures)
-                if failures:
-                    text += "\n\n" + failures
-                    (out / "summary.txt").write_text(text + "\n", encoding="utf-8")
-                files += more
+            # the drawing processes start now, while the table and the texts are written
+            with Drawings(processes=2 if plot and not interrupted else 0) as drawings:
+                columns, kinds, records = results_table(sweep, runs, rows)
+                files = write_table(out, columns, kinds, records)
+                text = ""
+                if not interrupted:
+                    text, more = write_summary(out, sweep, records, plot=plot, drawings=drawings)
+                    failures = failures_text(out, kept_failures(rows, runs), record_failures)
+                    if failures:
+                        text += "\n\n" + failures
+                        (out / "summary.txt").write_text(text + "\n", encoding="utf-8")
+                    files += more
     counts = Counter(r["status"] for r in records)
     done = sum(c for s, c in counts.items() if s in FINAL_STATUSES)
     return SweepOutcome(

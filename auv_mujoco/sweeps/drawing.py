@@ -8,13 +8,14 @@ side by side on 2 cores, the command waits for the longer one only.
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 __all__ = ["Drawings", "save_figure"]
 
@@ -30,17 +31,48 @@ def save_figure(fig: Any, path: Path, *, dpi: int) -> Path:
     return Path(path)
 
 
+_FIGURE_MODULES = ("auv_mujoco.sweeps.results", "auv_mujoco.studies.pairs", "auv_mujoco.studies.margins")
+"""Where the figure functions live (imported by a drawing process as it starts)."""
+
+
 def _draw(fn: Callable[..., Path], args: tuple[Any, ...]) -> Path:
-    os.environ.setdefault("MPLBACKEND", "Agg")
     return fn(*args)
 
 
-class Drawings:
-    """Figures to draw: :meth:`add` each, then :meth:`draw` them all."""
+def _warm() -> None:
+    """A drawing process's start: matplotlib (Agg) and the figure modules imported before the first figure."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    for module in ("matplotlib.pyplot", *_FIGURE_MODULES):
+        importlib.import_module(module)
 
-    def __init__(self, *, cpus: int | None = None) -> None:
+
+def _nothing() -> None:
+    """A task that makes the pool start one more process (it does nothing itself)."""
+
+
+class Drawings:
+    """Figures to draw: :meth:`add` each, then :meth:`draw` them all; :meth:`close` (or a ``with`` block) stops
+    the drawing processes.
+
+    Args:
+        cpus: the CPUs to draw on (default: all).
+        processes: start this many drawing processes now (at most ``cpus``), so that their start (a Python, then
+            matplotlib: 1.5-2 s here) overlaps the caller's work until :meth:`draw`; 0 starts them in draw().
+    """
+
+    def __init__(self, *, cpus: int | None = None, processes: int = 0) -> None:
         self.jobs: list[tuple[Callable[..., Path], tuple[Any, ...]]] = []
         self.cpus = cpus if cpus is not None else (os.cpu_count() or 1)
+        self._pool: ProcessPoolExecutor | None = None
+        n = min(processes, self.cpus)
+        if n > 1:
+            self._pool = self._new_pool(n)
+            for _ in range(n):
+                self._pool.submit(_nothing)
+
+    @staticmethod
+    def _new_pool(n: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"), initializer=_warm)
 
     def add(self, fn: Callable[..., Path], path: Path, *args: Any) -> Path:
         """``fn(path, *args)`` is to draw ``path``; returns the path."""
@@ -53,9 +85,24 @@ class Drawings:
         workers = min(len(jobs), self.cpus)
         if workers <= 1:
             return [fn(*args) for fn, args in jobs]
+        pool, own = (self._pool, False) if self._pool is not None else (self._new_pool(workers), True)
         try:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = [pool.submit(_draw, fn, args) for fn, args in jobs]
-                return [f.result() for f in futures]
+            futures = [pool.submit(_draw, fn, args) for fn, args in jobs]
+            return [f.result() for f in futures]
         except BrokenProcessPool:  # no process could be started or kept (a sandbox, a main without a file)
             return [fn(*args) for fn, args in jobs]
+        finally:
+            if own:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+    def close(self) -> None:
+        """Stop the drawing processes (they are idle once draw() has returned)."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -34,6 +34,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from auv_mujoco.sweeps.drawing import Drawings
 from auv_mujoco.sweeps.spec import RunSpec, Sweep
 
 __all__ = [
@@ -319,9 +320,10 @@ def summary_text(sweep: Sweep, groups: list[dict[str, Any]]) -> str:
 
 
 def write_summary(
-    out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True
+    out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True, drawings: Drawings | None = None
 ) -> tuple[str, list[Path]]:
-    """summary.txt, summary.csv and (plot) summary.png; returns the text and the files written."""
+    """summary.txt, summary.csv and (plot) summary.png, and the studies' files; returns the text and the files
+    written. The figures are drawn at the end, side by side, by ``drawings`` (default: made here)."""
     out_dir = Path(out_dir)
     groups = summarise(sweep, records)
     text = summary_text(sweep, groups)
@@ -349,9 +351,8 @@ def write_summary(
                     ]
                 )
     from auv_mujoco.studies.pairs import write_pairs
-    from auv_mujoco.sweeps.drawing import Drawings
 
-    drawings = Drawings()  # every figure is drawn at the end, side by side
+    drawings = drawings if drawings is not None else Drawings()
     if plot and groups:
         files.append(drawings.add(_box_plots, out_dir / "summary.png", sweep, records))
     ptext, pfiles = write_pairs(out_dir, sweep, records, plot=plot, drawings=drawings)
