@@ -21,11 +21,10 @@ __all__ = ["Drawings", "save_figure"]
 
 
 def save_figure(fig: Any, path: Path, *, dpi: int) -> Path:
-    """``tight_layout`` once, then the PNG (the layout is not computed again while saving), then close."""
+    """``tight_layout``, the PNG, then close: every sweep figure is saved the same way."""
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.set_layout_engine("none")  # savefig would otherwise draw the whole figure once more, to lay it out again
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return Path(path)
