@@ -23,9 +23,14 @@ class DivergenceError(AuvMujocoError, RuntimeError):
         self.vehicle = vehicle
 
 
+class CommandError(DivergenceError):
+    """A follower's law returned a command the plant cannot take: not a float array of shape (3,) (exit code 3,
+    as for a non-finite command); the run keeps what was recorded before."""
+
+
 class LawRuntimeError(AuvMujocoError, RuntimeError):
-    """A follower's law raised an exception while the run went on (exit code 5); the message carries the
-    law's traceback (it is the user's code), and the run keeps what was recorded before.
+    """A follower's law raised an exception while the run went on, ``SystemExit`` included (exit code 5); the
+    message carries the law's traceback (it is the user's code), and the run keeps what was recorded before.
 
     Attributes:
         follower: the follower whose law raised.

@@ -47,10 +47,14 @@ class LawError(ValueError):
     """A law that cannot be built or used (bad parameters, bad signal declaration); names the key."""
 
 
-def _ro_view(buf: np.ndarray, start: int, stop: int) -> np.ndarray:
-    v = buf[start:stop]
-    v.flags.writeable = False
-    return v
+def _read_only(buffer: np.ndarray | None, size: int, what: str) -> np.ndarray:
+    """A read-only array over ``buffer`` (float64, (size,)), which numpy will not let anyone make writable (its
+    base is a read-only memoryview); a NaN-filled buffer of its own when None."""
+    buf = np.full(size, np.nan) if buffer is None else buffer
+    if not (isinstance(buf, np.ndarray) and buf.dtype == np.float64 and buf.shape == (size,)
+            and buf.flags.c_contiguous):
+        raise LawError(f"{what}: the buffer must be a C-contiguous float64 array of shape ({size},)")
+    return np.frombuffer(memoryview(buf).toreadonly(), dtype=np.float64)
 
 
 class Measurement:
@@ -64,24 +68,37 @@ class Measurement:
             [N, N, N m] (the previous command when it has no thrusters; 0 at t = 0): what a saturation-aware law
             compares with its own command.
 
-    The arrays are read-only views that change at the next step: copy what you keep.
+    Every attribute is read-only: the arrays are views that numpy will not make writable, and none can be
+    rebound. They change at the next step: copy what you keep.
+
+    Args:
+        buffer: the (OWN_SIZE,) float64 array [eta, nu, t, tau_applied] (offsets OWN_*) the testbed writes and this
+            measurement shows; default: a NaN-filled one of its own.
     """
 
-    __slots__ = ("_buf", "eta", "nu", "tau_applied")
+    __slots__ = ("_all", "_eta", "_nu", "_tau")
 
-    def __init__(self) -> None:
-        self._buf = np.full(OWN_SIZE, np.nan)  # eta, nu, t, tau_applied: this follower's alone
-        self.eta = _ro_view(self._buf, OWN_ETA, OWN_ETA + DOF)
-        self.nu = _ro_view(self._buf, OWN_NU, OWN_NU + DOF)
-        self.tau_applied = _ro_view(self._buf, OWN_TAU, OWN_TAU + DOF)
+    def __init__(self, buffer: np.ndarray | None = None) -> None:
+        self._all = _read_only(buffer, OWN_SIZE, "Measurement")
+        self._eta = self._all[OWN_ETA:OWN_ETA + DOF]
+        self._nu = self._all[OWN_NU:OWN_NU + DOF]
+        self._tau = self._all[OWN_TAU:OWN_TAU + DOF]
 
     @property
     def t_s(self) -> float:
-        return float(self._buf[OWN_T])
+        return float(self._all[OWN_T])
 
-    def buffer(self) -> np.ndarray:
-        """The writable buffer behind the views, [eta, nu, t, tau_applied] (OWN_SIZE,): for the testbed."""
-        return self._buf
+    @property
+    def eta(self) -> np.ndarray:
+        return self._eta
+
+    @property
+    def nu(self) -> np.ndarray:
+        return self._nu
+
+    @property
+    def tau_applied(self) -> np.ndarray:
+        return self._tau
 
     def __repr__(self) -> str:
         return f"Measurement(t_s={self.t_s}, eta={self.eta.tolist()}, nu={self.nu.tolist()})"
@@ -93,32 +110,62 @@ class Message:
     Attributes:
         sender: the neighbour's name.
         leader: True if the sender is a leader.
-        weight: a_ij > 0, the receiver's weight for this edge.
+        weight: a_ij > 0, the receiver's weight for this edge (0 while a switching topology has the edge out).
         sent_s: the time the content was sent [s] (its age is ``own.t_s - sent_s``).
         eta: (3,) the sender's pose [x, y, psi] (world) [m, m, rad].
         eta_dot: (3,) its world-frame pose rate [m/s, m/s, rad/s]: R(psi) nu for a follower, phi_dot for a
             leader.
         nu: (3,) its body-frame velocity [u, v, r]: the follower's own; R(psi)^T phi_dot for a leader.
+
+    Every attribute is read-only, as in :class:`Measurement`.
+
+    Args:
+        sender, leader: who sent it.
+        weight: the edge's weight: a number, or a (1,) float64 array the testbed updates (a switching topology).
+        buffer: the (MSG_SIZE,) float64 array [eta, eta_dot, nu, sent_s] (offsets MSG_*) the testbed writes;
+            default: a NaN-filled one of its own.
     """
 
-    __slots__ = ("_buf", "sender", "leader", "weight", "eta", "eta_dot", "nu")
+    __slots__ = ("_all", "_eta", "_eta_dot", "_leader", "_nu", "_sender", "_weight")
 
-    def __init__(self, sender: str, *, leader: bool, weight: float) -> None:
-        self.sender = sender
-        self.leader = bool(leader)
-        self.weight = float(weight)
-        self._buf = np.full(MSG_SIZE, np.nan)  # eta, eta_dot, nu, sent_s
-        self.eta = _ro_view(self._buf, MSG_ETA, MSG_ETA + DOF)
-        self.eta_dot = _ro_view(self._buf, MSG_ETA_DOT, MSG_ETA_DOT + DOF)
-        self.nu = _ro_view(self._buf, MSG_NU, MSG_NU + DOF)
+    def __init__(self, sender: str, *, leader: bool, weight: float | np.ndarray,
+                 buffer: np.ndarray | None = None) -> None:
+        self._sender = str(sender)
+        self._leader = bool(leader)
+        w = np.array([weight], dtype=np.float64) if np.ndim(weight) == 0 else weight
+        self._weight = _read_only(w, 1, "Message weight")
+        self._all = _read_only(buffer, MSG_SIZE, "Message")
+        self._eta = self._all[MSG_ETA:MSG_ETA + DOF]
+        self._eta_dot = self._all[MSG_ETA_DOT:MSG_ETA_DOT + DOF]
+        self._nu = self._all[MSG_NU:MSG_NU + DOF]
+
+    @property
+    def sender(self) -> str:
+        return self._sender
+
+    @property
+    def leader(self) -> bool:
+        return self._leader
+
+    @property
+    def weight(self) -> float:
+        return float(self._weight[0])
 
     @property
     def sent_s(self) -> float:
-        return float(self._buf[MSG_SENT])
+        return float(self._all[MSG_SENT])
 
-    def buffer(self) -> np.ndarray:
-        """The writable buffer behind the views, [eta, eta_dot, nu, sent_s] (MSG_SIZE,): for the testbed."""
-        return self._buf
+    @property
+    def eta(self) -> np.ndarray:
+        return self._eta
+
+    @property
+    def eta_dot(self) -> np.ndarray:
+        return self._eta_dot
+
+    @property
+    def nu(self) -> np.ndarray:
+        return self._nu
 
     def __repr__(self) -> str:
         kind = "leader" if self.leader else "follower"
@@ -238,9 +285,26 @@ class Law(ABC):
         return {}
 
 
+_KINDS = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "M": "dates", "m": "time deltas"}
+
+
 def check_command(tau: Any) -> np.ndarray:
-    """A law's return value as a float array (3,), or a LawError naming what came back."""
-    out = np.asarray(tau, dtype=float)
-    if out.shape != (DOF,):
-        raise LawError(f"step() must return a body-frame command of shape ({DOF},), got shape {out.shape}")
-    return out
+    """A law's return value as a float64 array of shape (DOF,), or a LawError naming what came back.
+
+    Accepted: anything numpy reads as DOF real numbers (an array, a list or a tuple). Refused: None, a single
+    number (it is not broadcast to every axis), another shape ((1,), (3, 1), (2,)), booleans, complex numbers and
+    strings. Finiteness is checked by the testbed when the command reaches the plant."""
+    if tau is None or isinstance(tau, (str, bytes)):
+        got = "None" if tau is None else f"a {type(tau).__name__}"
+    else:
+        arr = np.asarray(tau)
+        if arr.dtype.kind in "iuf" and arr.shape == (DOF,):
+            return np.asarray(arr, dtype=np.float64)
+        if arr.dtype.kind in "iuf":
+            got = f"a single number ({float(arr)!r}), which is not spread over the axes" if arr.ndim == 0 else \
+                f"shape {arr.shape}"
+        elif arr.ndim == 0:
+            got = f"a {type(tau).__name__}"
+        else:
+            got = f"{type(tau).__name__} of {_KINDS.get(arr.dtype.kind, 'Python objects')}"
+    raise LawError(f"step() must return a body-frame command [X N, Y N, N N m] of shape ({DOF},), got {got}")

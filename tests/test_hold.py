@@ -22,7 +22,7 @@ from auv_mujoco.loop.fanout import broadcasts
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.dsc_law import DSCParams, PNDSCLaw
-from controllers.interface import LawContext, Measurement, Message, VehicleModel
+from controllers.interface import OWN_SIZE, OWN_T, LawContext, Measurement, Message, VehicleModel
 
 T_S = 0.001
 K = 250
@@ -76,17 +76,16 @@ def test_zero_order_hold_uses_the_pose_as_sent() -> None:
 @pytest.mark.parametrize("hold", ["zoh", "dead_reckoning"])
 def test_the_per_vehicle_dsc_law_holds_as_the_channel_does(hold: str) -> None:
     node = broadcast_at_zero()
-    msg = Message("F1", leader=False, weight=1.0)
-    msg.buffer()[...] = node[0]  # [eta, eta_dot, nu, sent_s = 0]
-    lead = Message("L1", leader=True, weight=1.0)
-    lead.buffer()[...] = node[2]
+    msg = Message("F1", leader=False, weight=1.0, buffer=node[0].copy())  # [eta, eta_dot, nu, sent_s = 0]
+    lead = Message("L1", leader=True, weight=1.0, buffer=node[2].copy())
     ctx = LawContext(name="F2", dt_s=T_S, M_bar=(200.0, 250.0, 80.0),
                      vehicle=VehicleModel(mass=(200.0, 250.0, 80.0), d_lin=(70.0, 100.0, 50.0),
                                           d_quad=(100.0, 200.0, 100.0)),
                      neighbours=("F1", "L1"), weights=(1.0, 1.0), leaders=(False, True))
     law = PNDSCLaw(DSCParams(hold=hold), ctx)
-    own = Measurement()
-    own.buffer()[6] = K * T_S  # t_s of the step that uses the messages
+    own_buf = np.full(OWN_SIZE, np.nan)
+    own_buf[OWN_T] = K * T_S  # t_s of the step that uses the messages
+    own = Measurement(own_buf)
     held = law._messages(own.t_s, (msg, lead)).held
     want = hand_pose(K) if hold == "dead_reckoning" else list(ETA_F1)
     np.testing.assert_allclose(held[0, 0, 0:3], want, rtol=0, atol=1e-12)

@@ -65,19 +65,38 @@ def test_inbox_arrays_are_the_followers_own_and_read_only() -> None:
     for i, (own, inbox) in enumerate(zip(fan.own, fan.inbox, strict=True)):
         assert np.array_equal(own.eta, eta[i]) and own.t_s == 2.0
         assert own.eta.base.shape == (10,)  # the follower's own buffer: no view of the fleet's arrays
-        with pytest.raises(ValueError):
-            own.eta[0] = 1.0
+        for view in (own.eta, own.nu, own.tau_applied):
+            with pytest.raises(ValueError):
+                view[0] = 1.0
+            with pytest.raises(ValueError):  # numpy refuses: the base is a read-only buffer
+                view.flags.writeable = True
+        for name in ("eta", "nu", "tau_applied", "t_s"):
+            with pytest.raises(AttributeError):
+                setattr(own, name, np.zeros(3))
         senders = {m.sender for m in inbox}
         assert senders == set(g.in_neighbours(sc.follower_names[i]))
         for m in inbox:
             assert m.eta.base.shape == (10,) and not m.eta.flags.writeable
+            with pytest.raises(ValueError):
+                m.nu.flags.writeable = True
+            for name in ("eta", "eta_dot", "nu", "sent_s", "weight", "sender", "leader"):
+                with pytest.raises(AttributeError):
+                    setattr(m, name, 0.0)
+
+    def seen(i: int) -> list[list[float]]:
+        return ([[*m.eta, *m.eta_dot, *m.nu, m.sent_s, m.weight] for m in fan.inbox[i]]
+                + [[*fan.own[i].eta, *fan.own[i].nu, fan.own[i].t_s, *fan.own[i].tau_applied]])
+
     # a non-neighbour's state does not reach follower F1's inbox (F1 hears L1 and F5 only)
-    before = [m.buffer().copy() for m in fan.inbox[0]] + [fan.own[0].buffer().copy()]
+    before = seen(0)
     eta2 = eta.copy()
     eta2[1:4] += 100.0  # F2, F3, F4
     fan.update(2.0, eta2, nu, phi, phid)
-    after = [m.buffer() for m in fan.inbox[0]] + [fan.own[0].buffer()]
-    assert all(np.array_equal(x, y) for x, y in zip(before, after, strict=True))
+    assert seen(0) == before
+    # a switching topology's weights reach the Messages (read-only for the law, live for the testbed)
+    weights = np.arange(sum(len(b) for b in fan.inbox), dtype=float) + 0.5
+    fan.set_weights(weights)
+    assert [m.weight for box in fan.inbox for m in box] == weights.tolist()
 
 
 def test_registry_forms_and_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -45,9 +45,8 @@ def test_the_own_measurement_fields_tile_its_buffer() -> None:
     fields = sorted([(OWN_ETA, DOF), (OWN_NU, DOF), (OWN_T, 1), (OWN_TAU, DOF)])
     assert fields[0][0] == 0 and all(a + n == b for (a, n), (b, _) in pairwise(fields))
     assert fields[-1][0] + fields[-1][1] == OWN_SIZE
-    m = Measurement()
-    buf = m._buf  # noqa: SLF001 - the layout behind the views
-    buf[:] = np.arange(OWN_SIZE)
+    buf = np.arange(OWN_SIZE, dtype=float)
+    m = Measurement(buf)
     assert m.eta.tolist() == list(range(OWN_ETA, OWN_ETA + DOF)) and m.t_s == OWN_T
     assert m.nu.tolist() == list(range(OWN_NU, OWN_NU + DOF))
     assert m.tau_applied.tolist() == list(range(OWN_TAU, OWN_TAU + DOF))
@@ -74,8 +73,8 @@ def test_the_message_slices_cover_the_message_once() -> None:
     assert (MSG_ETA_SLICE.start, MSG_ETA_SLICE.stop) == (0, MSG_ETA_DOT_SLICE.start)
     assert MSG_ETA_DOT_SLICE.stop == HELD_SIZE == 2 * DOF
     # the slices read a message the way Message's views do
-    msg = Message("F1", leader=False, weight=1.0)
-    msg.buffer()[...] = np.arange(MSG_SIZE)
+    buf = np.arange(MSG_SIZE, dtype=float)
+    msg = Message("F1", leader=False, weight=1.0, buffer=buf)
     for view, sl in ((msg.eta, MSG_ETA_SLICE), (msg.eta_dot, MSG_ETA_DOT_SLICE), (msg.nu, MSG_NU_SLICE)):
         assert view.tolist() == list(range(MSG_SIZE))[sl]
     assert [msg.sent_s] == list(range(MSG_SIZE))[MSG_SENT_SLICE]
@@ -99,7 +98,5 @@ def test_broadcasts_the_channel_and_the_inboxes_use_the_layout() -> None:
     ch = Channel(NetworkSpec(hold="dead_reckoning"), ["F1"], ["L1"], [("F1", "L1", 1.0)], dt_s=0.01, n_steps=10,
                  seed=1)
     assert ch.held.shape == (1, MSG_SIZE)
-    msg = Message("L1", leader=True, weight=1.0)
-    assert msg.buffer().shape == (MSG_SIZE,)
-    msg.buffer()[...] = node[1]
+    msg = Message("L1", leader=True, weight=1.0, buffer=node[1].copy())
     assert msg.eta.tolist() == phi[0].tolist() and msg.sent_s == 7.5

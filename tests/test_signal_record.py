@@ -21,7 +21,7 @@ from controllers.interface import Law, Signal
 class Probe(Law):
     """Zero command; signals of every type a law may return, one of them only at even steps."""
 
-    signals = (Signal("vec", (3,), "-", "[t, i, -t]"), Signal("scalar", (), "-", "t + i, at even steps only"),
+    signals = (Signal("vec", (3,), "-", "[t, i, -t]"), Signal("scalar", (), "-", "t + i, NaN at odd steps"),
                Signal("listed", (3,), "-", "a list [1, 2, i]"), Signal("narrow", (3,), "-", "float32 [i, i, i]"),
                Signal("whole", (), "-", "the int i"))
 
@@ -33,14 +33,20 @@ class Probe(Law):
         i = int(self.context.name.lstrip("F"))  # F1 -> 1
         out = {"vec": np.array([self.t, i, -self.t]), "listed": [1.0, 2.0, i],
                "narrow": np.full(3, i, dtype=np.float32), "whole": i}
-        if self.k % 2 == 0:
-            out["scalar"] = np.float64(self.t + i)
+        out["scalar"] = np.float64(self.t + i) if self.k % 2 == 0 else float("nan")
         return out
 
 
 class Stray(Probe):
     def signals_now(self):
         return {**super().signals_now(), "undeclared": 1.0}
+
+
+class Forgetful(Probe):
+    def signals_now(self):
+        out = super().signals_now()
+        del out["listed"]
+        return out
 '''
 
 
@@ -71,9 +77,11 @@ def test_each_value_lands_at_its_follower_and_a_missing_one_is_nan(mode, probe):
 
 
 @pytest.mark.parametrize("mode", ["all", "off"])
-def test_an_undeclared_signal_names_the_follower_and_the_signal(mode, probe):
-    sc = load_scenario("paper").with_overrides(controller=f"{probe}:Stray", duration_s=0.01)
+@pytest.mark.parametrize("law, says", [("Stray", "returned 'undeclared', which Stray.signals does not declare"),
+                                       ("Forgetful", "did not return 'listed', which Forgetful.signals declares")])
+def test_signals_now_returns_exactly_what_the_law_declares(mode, probe, law, says):
+    sc = load_scenario("paper").with_overrides(controller=f"{probe}:{law}", duration_s=0.01)
     with native.override(mode):
         r = ClosedLoop(sc).run()
-    assert r.status != "ok"
-    assert "undeclared" in str(r.error) and "does not declare" in str(r.error) and "F1" in str(r.error)
+    assert r.status == "law-error" and r.steps <= 1  # the first recorded step
+    assert says in str(r.error) and "the law of F1" in str(r.error)

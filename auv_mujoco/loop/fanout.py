@@ -10,8 +10,6 @@ Everything per edge is O(edges): one gather of the node table per step, then one
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from auv_mujoco.frames import body_to_world, world_to_body
@@ -41,7 +39,8 @@ class Fanout:
         names = graph.node_names
         m = graph.n_followers
         self.n_followers = m
-        self.own: list[Measurement] = [Measurement() for _ in range(m)]
+        self._own_bufs = [np.full(OWN_SIZE, np.nan) for _ in range(m)]  # the laws see them read-only
+        self.own: list[Measurement] = [Measurement(buf) for buf in self._own_bufs]
         self.inbox: list[tuple[Message, ...]] = []
         self.sources: list[np.ndarray] = []
         if edges is None:
@@ -52,16 +51,14 @@ class Fanout:
             rows, cols, w = (np.asarray(x) for x in edges)
         self._edge_src = cols.astype(np.intp)  # one entry per edge, receivers in order
         self._edge_dst = rows.astype(np.intp)
-        msgs_all: list[Message] = []
+        self._weights = np.asarray(w, dtype=np.float64).copy()  # a_ij per edge, as the Messages show it
+        self._edge_bufs = [np.full(MSG_SIZE, np.nan) for _ in range(len(rows))]
         for i in range(m):
             sel = np.flatnonzero(rows == i)
-            msgs = tuple(Message(names[cols[e]], leader=bool(cols[e] >= m), weight=float(w[e])) for e in sel)
+            msgs = tuple(Message(names[cols[e]], leader=bool(cols[e] >= m), weight=self._weights[e:e + 1],
+                                 buffer=self._edge_bufs[e]) for e in sel)
             self.inbox.append(msgs)
             self.sources.append(cols[sel].astype(np.intp))
-            msgs_all.extend(msgs)
-        self._edges: Sequence[Message] = msgs_all
-        self._own_bufs = [o.buffer() for o in self.own]
-        self._edge_bufs = [e.buffer() for e in msgs_all]
         self._node = np.empty((m + graph.n_leaders, MSG_SIZE))  # eta, eta_dot, nu, t per node
         self._own = np.zeros((m, OWN_SIZE))
 
@@ -72,8 +69,7 @@ class Fanout:
 
     def set_weights(self, weights: np.ndarray) -> None:
         """The current topology's a_ij of every edge (Message.weight; 0 on an edge not in force)."""
-        for msg, w in zip(self._edges, weights, strict=True):
-            msg.weight = float(w)
+        self._weights[...] = weights
 
     def update_own(self, t_s: float, eta: np.ndarray, nu: np.ndarray, tau_applied: np.ndarray | None = None) -> None:
         """Only the followers' own measurements (with a channel, the inboxes change on deliveries only).

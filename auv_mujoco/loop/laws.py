@@ -94,7 +94,9 @@ def build_laws(sc: Scenario, graph: Graph, mass_nominal: np.ndarray, dt_s: float
             laws.append(cls(params, ctx))
         except (LawError, GainError, ValueError) as e:
             raise ConfigError(f"{key}: {cls.__name__}: {e}") from None
-        except Exception as e:  # the user's constructor: report it with its traceback
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:  # the user's constructor (SystemExit too): report it with its traceback
             raise LawRuntimeError(law_failure(f.name, "building the law", e), follower=f.name, t_s=0.0) from e
     return laws
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from auv_mujoco.errors import DivergenceError, LawRuntimeError
+from auv_mujoco.errors import CommandError, DivergenceError, LawRuntimeError
 from auv_mujoco.loop.fanout import Fanout, broadcasts
 from auv_mujoco.loop.laws import law_failure
 from auv_mujoco.loop.leaders_table import LeadersTable
@@ -53,7 +53,7 @@ from auv_mujoco.world.currents import Current
 from auv_mujoco.world.disturbance_kinds import Disturbance
 from auv_mujoco.world.graph import Graph
 from controllers.dsc import NeuralDSC
-from controllers.interface import Law, Signal
+from controllers.interface import Law, LawError, Signal, check_command
 from controllers.messages import HELD_SIZE, MSG_ETA_DOT_SLICE, MSG_ETA_SLICE, Messages
 from controllers.planar import DOF
 
@@ -61,6 +61,8 @@ TauFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """A hook ``tau_applied = tau_fn(tau_law, eta, nu)`` acting between the law and the plant."""
 
 _NONE = np.zeros((0, DOF))
+_COMMAND_SHAPE = (DOF,)
+"""A law's command: a body-frame [X, Y, N]."""
 
 
 @dataclass(slots=True, eq=False)
@@ -296,6 +298,10 @@ class VehicleLawCall:
         self._tau = np.zeros((len(laws), DOF))
         self._rows_of: dict[str, np.ndarray] | None = None  # the recorder arrays self._rows views
         self._rows: dict[str, tuple[memoryview, int, bool]] = {}
+        self._declared = [frozenset(sig.name for sig in law.signals) for law in laws]
+        """Per follower, the signals its law declares (it must return exactly these)."""
+        self._undeclared = [tuple(n for n in signals if n not in own) for own in self._declared]
+        """Per follower, the fleet's other signals: NaN in its column."""
 
     def measure(self, s: StepState) -> None:
         self.network.fill(self.fanout, s, self.plant.tau)
@@ -315,15 +321,24 @@ class VehicleLawCall:
             LawRuntimeError: a law raised (the message carries its traceback).
         """
         tau, own, inbox, laws = self._tau, self.fanout.own, self.fanout.inbox, self.laws
-        i = 0
+        i, out = 0, None
         try:
             if what == "reset":
                 for i, law in enumerate(laws):
                     law.reset(own[i], inbox[i])
             else:
                 for i, law in enumerate(laws):
-                    tau[i] = law.step(own[i], inbox[i])
-        except Exception as e:  # the user's code: report it with its traceback, keep the record
+                    out = law.step(own[i], inbox[i])
+                    if type(out) is np.ndarray and out.shape == _COMMAND_SHAPE and out.dtype == np.float64:
+                        tau[i] = out
+                    else:
+                        tau[i] = check_command(out)
+        except LawError as e:  # the command is not a (3,) array of real numbers
+            name = self.names[i]
+            raise CommandError(f"the law of {name} at t = {t_s:.3f} s: {e}", t_s=t_s, vehicle=name) from None
+        except KeyboardInterrupt:  # the user's Ctrl-C, wherever it lands
+            raise
+        except BaseException as e:  # the user's code (SystemExit too): report it with its traceback, keep the record
             name = self.names[i]
             raise LawRuntimeError(law_failure(name, f"{'resetting' if what == 'reset' else 'stepping'} at "
                                               f"t = {t_s:.3f} s", e), follower=name, t_s=t_s) from e
@@ -334,27 +349,27 @@ class VehicleLawCall:
 
     def record_signals(self, k: int, t_s: float) -> None:
         """The laws' declared signals of step k into the record (after Recorder.write): each value a law returns
-        at its follower's place in row k // every; NaN where a law returned no value for a declared signal.
+        at its follower's place in row k // every; NaN for a signal the follower's law does not declare.
 
-        A value is copied through a flat memoryview of its array (about 0.3 us, against 0.7 us for numpy's
-        ``arrays[name][j, i] = value``); a value the view refuses (a list, another dtype, a shape to
+        A law's ``signals_now()`` returns every signal it declares and no other (else LawRuntimeError, naming
+        them). A value is copied through a flat memoryview of its array (about 0.3 us, against 0.7 us for
+        numpy's ``arrays[name][j, i] = value``); a value the view refuses (a list, another dtype, a shape to
         broadcast) goes through numpy's assignment, with numpy's conversions and errors."""
         rec = self._recorder_of()
         if self._rows_of is not rec.arrays:
             self._rows_of = rec.arrays
             self._rows = {name: (memoryview(rec.arrays[name].reshape(-1)), math.prod(sig.shape), not sig.shape)
                           for name, sig in self.signals.items()}
-        rows, arrays, n_signals = self._rows, rec.arrays, len(self.signals)
+        rows, arrays, declared, undeclared = self._rows, rec.arrays, self._declared, self._undeclared
         j, m, i = k // rec.every, len(self.laws), 0
         try:
             for i, law in enumerate(self.laws):
-                values = law.signals_now()
+                values, own = law.signals_now(), declared[i]
                 for name, value in values.items():
-                    row = rows.get(name)
-                    if row is None:
+                    if name not in own:
                         raise KeyError(f"signals_now() returned {name!r}, which {type(law).__name__}.signals "
                                        "does not declare")
-                    flat, size, scalar = row
+                    flat, size, scalar = rows[name]
                     at = (j * m + i) * size
                     try:
                         if scalar:
@@ -363,10 +378,15 @@ class VehicleLawCall:
                             flat[at:at + size] = value
                     except (TypeError, ValueError):
                         arrays[name][j, i] = value
-                if len(values) != n_signals:
-                    for name in rows.keys() - values.keys():
-                        arrays[name][j, i] = np.nan
-        except Exception as e:
+                if len(values) != len(own):
+                    missing = ", ".join(repr(n) for n in own if n not in values)
+                    raise KeyError(f"signals_now() did not return {missing}, which {type(law).__name__}.signals "
+                                   "declares (return NaN for a value it does not have)")
+                for name in undeclared[i]:
+                    arrays[name][j, i] = np.nan
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:
             name = self.names[i]
             raise LawRuntimeError(law_failure(name, f"recording its signals at t = {t_s:.3f} s", e),
                                   follower=name, t_s=t_s) from e
