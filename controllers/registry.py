@@ -27,6 +27,8 @@ import inspect
 import os
 import stat
 import sys
+import types
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -228,12 +230,71 @@ def make_params(cls: type[Law], table: Mapping[str, Any] | None, *, key: str = "
             known = ", ".join(fields) or "none"
             raise LawError(f"{key}.{name}: unknown parameter of {cls.__name__} (its parameters: {known})")
     args = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+    hints = _field_types(params_cls)
+    for name, value in args.items():
+        want = hints.get(name)
+        if want is not None and not _is_a(value, want):
+            raise LawError(f"{key}.{name}: expected {_describe(want)}, got {value!r}")
     try:
         return params_cls(**args)
     except (ValueError, TypeError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         head = msg.split(":", 1)[0].strip()
         raise LawError(f"{key}.{msg}" if head in fields else f"{key}: {msg}") from e
+
+
+def _field_types(params_cls: type) -> dict[str, Any]:
+    """The parameter dataclass's field annotations, resolved (empty where they cannot be: nothing is checked)."""
+    try:
+        return typing.get_type_hints(params_cls)
+    except Exception:  # noqa: BLE001 -- an annotation this module cannot evaluate: the dataclass checks alone
+        return {}
+
+
+def _is_a(value: Any, want: Any) -> bool:
+    """Whether a TOML value (lists already tuples) fits the annotation ``want``: a bool is not a number, an int
+    is a float; tuples are checked element by element; an annotation not listed here accepts anything."""
+    origin, args = typing.get_origin(want), typing.get_args(want)
+    if want is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if want is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if want in (bool, str):
+        return isinstance(value, want)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_a(value, a) for a in args)
+    if want is type(None):
+        return value is None
+    if origin is tuple:
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_is_a(v, args[0]) for v in value)
+        return len(value) == len(args) and all(_is_a(v, a) for v, a in zip(value, args, strict=True))
+    return True
+
+
+def _describe(want: Any) -> str:
+    origin, args = typing.get_origin(want), typing.get_args(want)
+    if want is float:
+        return "a number"
+    if want is int:
+        return "an integer"
+    if want is bool:
+        return "true or false"
+    if want is str:
+        return "a string"
+    if want is type(None):
+        return "nothing"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        if len(set(args)) == 1:
+            return f"a list of {len(args)} {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return "a list of " + ", ".join(_describe(a) for a in args)
+    return str(want)
 
 
 def available() -> list[LawInfo]:

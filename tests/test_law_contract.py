@@ -130,3 +130,35 @@ def test_a_law_calling_sys_exit_is_a_law_error_not_a_pass(laws, cli, tmp_path, l
     assert "raised SystemExit" in r.stderr
     if law == "Exits":  # the run had begun: its directory is kept
         assert json.loads((tmp_path / "o" / "metrics.json").read_text())["status"] == "law-error"
+
+
+EXAMPLE = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples" / "custom_law" / "paper_pd.toml"
+
+
+@pytest.mark.parametrize("value, says", [
+    ('"fast"', "controller.params.k_pos: expected a number, got 'fast'"),
+    ("true", "controller.params.k_pos: expected a number, got True"),
+    ("[1.0, 2.0]", "controller.params.k_pos: expected a number, got (1.0, 2.0)"),
+])
+def test_a_law_parameter_of_the_wrong_type_names_its_key(tmp_path, value, says):
+    from auv_mujoco.errors import ConfigError
+
+    text = EXAMPLE.read_text().replace("k_pos = 1.0", f"k_pos = {value}")
+    text = text.replace('kind = "pd_containment.py:PDContainment"',
+                        f'kind = "{EXAMPLE.parent / "pd_containment.py"}:PDContainment"')
+    path = tmp_path / "pd.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        ClosedLoop(load_scenario(path))
+    assert says in str(e.value)
+
+
+def test_an_integer_is_a_number_for_a_float_parameter(tmp_path):
+    text = EXAMPLE.read_text().replace("k_pos = 1.0", "k_pos = 1")
+    text = text.replace('kind = "pd_containment.py:PDContainment"',
+                        f'kind = "{EXAMPLE.parent / "pd_containment.py"}:PDContainment"')
+    path = tmp_path / "pd.toml"
+    path.write_text(text)
+    a = ClosedLoop(load_scenario(path).with_overrides(duration_s=0.01)).run()
+    b = ClosedLoop(load_scenario(EXAMPLE).with_overrides(duration_s=0.01)).run()
+    assert a.status == b.status == "ok" and np.array_equal(a.arrays["tau"], b.arrays["tau"])
