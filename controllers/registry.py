@@ -6,7 +6,8 @@ Four forms, tried in this order:
 * an entry point of the group ``auv_mujoco.controllers`` (an installed package's ``name = "pkg.mod:Class"``);
 * an import path ``"pkg.module:Class"`` (importable from ``sys.path``);
 * a file ``"laws.py:Class"``, relative to the scenario file's folder (or absolute). The file and its folder
-  must belong to you (or root) and not be writable by others, since its code runs in this process.
+  must belong to you (or root) and not be writable by others, nor may any folder above it, since its code runs in
+  this process.
 
 Errors are :class:`controllers.interface.LawError` whose message starts with ``controller.kind`` (or the key
 given), in one line.
@@ -107,17 +108,34 @@ def _import_path(target: str, kind: str, key: str) -> type[Law]:
 
 
 def _owned_safely(path: Path) -> str | None:
-    """Why code at path must not be run (owned by someone else, or writable by others), or None."""
+    """Why code at ``path`` must not be run, or None: the file and every folder above it must belong to you or to
+    root, and no one else may be able to change them. So none may be writable by every user (a folder with the
+    sticky bit, such as /tmp, excepted: others cannot rename or remove what is yours in it) or by a group other
+    than your own private one (the group of your user alone)."""
     uid = os.getuid()
-    for p in (path, path.parent):
+    for p in (path, *path.parents):
         st = p.stat()
         if st.st_uid not in (uid, 0):
             return f"{p} belongs to another user"
         if st.st_mode & stat.S_IWOTH and not (p.is_dir() and st.st_mode & stat.S_ISVTX):
             return f"{p} is writable by every user"
-        if st.st_mode & stat.S_IWGRP and st.st_uid != uid:
+        if st.st_mode & stat.S_IWGRP and not _private_group(st.st_gid, uid):
             return f"{p} is writable by its group"
     return None
+
+
+def _private_group(gid: int, uid: int) -> bool:
+    """Whether group ``gid`` is user ``uid``'s own private group: the user's primary group, with no other member."""
+    try:
+        import grp
+        import pwd
+    except ImportError:  # not POSIX: no group permissions to weigh
+        return True
+    try:
+        user, group = pwd.getpwuid(uid), grp.getgrgid(gid)
+    except KeyError:
+        return False
+    return user.pw_gid == gid and set(group.gr_mem) <= {user.pw_name}
 
 
 def _import_file(target: str, kind: str, key: str, base_dir: Path | None) -> type[Law]:

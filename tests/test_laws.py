@@ -126,6 +126,38 @@ def test_registry_forms_and_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         resolve("lawfile.py:Zero", base_dir=tmp_path)
 
 
+def test_a_law_file_is_refused_when_anyone_else_could_change_it_or_a_folder_above_it(tmp_path: Path) -> None:
+    """Every folder from the file up to / counts: a world-writable one (without the sticky bit) or one writable by
+    a group that is not the user's own private group lets another user swap the law."""
+    import grp
+
+    outer = tmp_path / "outer"
+    inner = outer / "inner"
+    inner.mkdir(parents=True)
+    (inner / "law.py").write_text("import numpy as np\nfrom controllers.interface import Law\n\n\n"
+                                  "class Zero(Law):\n    def step(self, own, inbox):\n        return np.zeros(3)\n")
+    kind = f"{inner / 'law.py'}:Zero"
+    assert resolve(kind).__name__ == "Zero"
+    os.chmod(outer, 0o777)  # two levels up, world-writable
+    with pytest.raises(LawError, match=f"refusing to run code from .*: {outer} is writable by every user"):
+        resolve(kind)
+    os.chmod(outer, 0o1777)  # the sticky bit, as /tmp has: others cannot rename what is yours
+    assert resolve(kind).__name__ == "Zero"
+    os.chmod(outer, 0o755)
+    shared = [g.gr_gid for g in grp.getgrall() if g.gr_gid != os.getgid()]
+    for gid in shared:  # a group that is not the user's own and that the user may give the folder to
+        try:
+            os.chown(inner, -1, gid)
+            break
+        except PermissionError:
+            continue
+    else:
+        pytest.skip("no group other than the user's own to give the folder to (as root, every group works)")
+    os.chmod(inner, 0o775)  # writable by another group
+    with pytest.raises(LawError, match=f"{inner} is writable by its group"):
+        resolve(kind)
+
+
 def test_entry_points_are_found(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     import importlib.metadata as md
 
