@@ -21,8 +21,10 @@ native core: ``native_kind``, built-in laws only, since the native core is part 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib
+import importlib.metadata
 import importlib.util
 import inspect
 import os
@@ -157,8 +159,12 @@ def _import_file(target: str, kind: str, key: str, base_dir: Path | None) -> typ
             raise LawError(f"{key}: {kind!r}: cannot load {path}")
         mod = importlib.util.module_from_spec(spec)
         sys.modules[mod_name] = mod  # dataclasses and pickling look the module up by name
+        if str(path.parent) not in sys.path:  # its own helper modules, from the folder just checked (last: a
+            sys.path.append(str(path.parent))  # module of that name elsewhere on the path comes first)
         try:
-            spec.loader.exec_module(mod)
+            code = path.read_bytes()  # the bytes that run are the bytes hashed (law_source)
+            _FILE_SHA256[path] = hashlib.sha256(code).hexdigest()
+            exec(compile(code, str(path), "exec"), mod.__dict__)  # noqa: S102 -- the user's law, checked above
         except Exception as e:
             del sys.modules[mod_name]
             raise LawError(f"{key}: cannot import {path.name}: {type(e).__name__}: {e}") from e
@@ -209,6 +215,41 @@ def resolve(kind: Any, *, base_dir: Path | None = None, key: str = "controller.k
     known = sorted(set(BUILTIN) | set(eps))
     raise LawError(f"{key}: unknown controller {kind!r}; expected one of {', '.join(known)}, "
                    "'package.module:Class' or 'file.py:Class'")
+
+
+_FILE_SHA256: dict[Path, str] = {}
+"""sha256 of each file law's bytes as this process executed them (a file is executed once per process)."""
+
+
+def law_source(kind: str, *, base_dir: Path | None = None) -> dict[str, str]:
+    """Where a law's code came from, for metrics.json: a file law's path and the sha256 of the bytes this process
+    ran; for a built-in, an import path or an entry point, its module and the installed distribution that provides
+    it (name and version; "unknown" for a module on sys.path that no distribution owns)."""
+    kind = normalise_kind(kind, base_dir=base_dir)
+    if is_file_kind(kind):
+        path = Path(kind.rpartition(":")[0]).resolve()
+        sha = _FILE_SHA256.get(path) or hashlib.sha256(path.read_bytes()).hexdigest()
+        return {"kind": kind, "file": str(path), "sha256": sha}
+    target = BUILTIN.get(kind) or (kind if ":" in kind else _entry_points()[kind].value)
+    module = target.partition(":")[0]
+    dist = _distribution_of(module.partition(".")[0])
+    return {"kind": kind, "module": module, "package": dist or "unknown", "version": _version_of(dist)}
+
+
+@functools.cache
+def _distribution_of(top_module: str) -> str | None:
+    if top_module in ("controllers", "auv_mujoco"):
+        return "auv-mujoco"
+    dists = importlib.metadata.packages_distributions().get(top_module, [])
+    return dists[0] if dists else None
+
+
+@functools.cache
+def _version_of(dist: str | None) -> str:
+    try:
+        return importlib.metadata.version(dist) if dist else "unknown"
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def batched_form(cls: type[Law]) -> type | None:

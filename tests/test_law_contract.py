@@ -162,3 +162,24 @@ def test_an_integer_is_a_number_for_a_float_parameter(tmp_path):
     a = ClosedLoop(load_scenario(path).with_overrides(duration_s=0.01)).run()
     b = ClosedLoop(load_scenario(EXAMPLE).with_overrides(duration_s=0.01)).run()
     assert a.status == b.status == "ok" and np.array_equal(a.arrays["tau"], b.arrays["tau"])
+
+
+def test_metrics_name_each_laws_code_and_a_file_law_imports_its_own_helpers(tmp_path):
+    """metrics.json's "laws": a file law's sha256 is that of the file's bytes (hashed here, independently);
+    a built-in names its module and auv-mujoco. The file law imports a module that sits beside it."""
+    import hashlib
+
+    from auv_mujoco.analysis.summary import compute_summary
+
+    (tmp_path / "gain_table.py").write_text("K = 0.0\n")
+    law = tmp_path / "helped.py"
+    law.write_text("import numpy as np\nfrom controllers.interface import Law\nimport gain_table\n\n\n"
+                   "class Helped(Law):\n    def step(self, own, inbox):\n        return gain_table.K * np.ones(3)\n")
+    sc = load_scenario("mixed").with_overrides(duration_s=0.01)
+    r = ClosedLoop(sc.with_overrides(controller=f"{law}:Helped")).run()
+    assert r.status == "ok", r.error
+    assert compute_summary(r)["laws"] == [{"kind": f"{law}:Helped", "file": str(law),
+                                           "sha256": hashlib.sha256(law.read_bytes()).hexdigest()}]
+    laws = compute_summary(ClosedLoop(sc).run())["laws"]
+    assert [d["kind"] for d in laws] == ["pndsc", "ndsc"]
+    assert all(d["package"] == "auv-mujoco" and d["module"].startswith("controllers.") for d in laws)

@@ -19,6 +19,7 @@ import numpy as np
 from auv_mujoco.analysis import metrics
 from auv_mujoco.loop.closed_loop import RunResult
 from auv_mujoco.scenario.model import CHECK_KEYS
+from controllers.registry import law_source
 
 PACKAGES = ("auv-mujoco", "mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
 
@@ -79,6 +80,7 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
         "wall_time_s": result.wall_time_s,
         "real_time_factor": _finite_or_none(result.real_time_factor),
         "versions": package_versions(),
+        "laws": [law_source(kind) for kind in dict.fromkeys(sc.controller_of(i).kind for i in range(len(sc.followers)))],
         "n_followers": len(sc.followers),
         "n_leaders": len(sc.leaders),
     }
