@@ -183,3 +183,4 @@ def test_metrics_name_each_laws_code_and_a_file_law_imports_its_own_helpers(tmp_
     laws = compute_summary(ClosedLoop(sc).run())["laws"]
     assert [d["kind"] for d in laws] == ["pndsc", "ndsc"]
     assert all(d["package"] == "auv-mujoco" and d["module"].startswith("controllers.") for d in laws)
+

@@ -217,6 +217,23 @@ class CheckResult:
         )
 
 
+AFTER_TRANSIENT = ("max_z1_norm", "max_hull_distance_after_transient_m")
+"""Metrics over windows that begin at metrics.transient_s: undefined in a run that ends before it."""
+
+
+def _why_undefined(metric: str, summary: dict[str, Any]) -> str:
+    """Why a metric of an ok run is undefined (null), for the check that reads it."""
+    if metric in {CHECK_TO_METRIC[c] for c in THRUSTER_CHECKS}:
+        return "no thrusters declared"
+    transient_s, end_s = summary.get("transient_s"), summary.get("simulated_s")
+    if (metric in AFTER_TRANSIENT and transient_s is not None and end_s is not None and end_s <= transient_s
+            and (metric != "max_z1_norm" or summary.get("settle_time_s") is not None)):
+        return f"the run ends at {end_s:g} s, before metrics.transient_s = {transient_s:g} s"
+    if summary.get("settle_time_s") is None:
+        return "never settled"
+    return "undefined in this run"
+
+
 def evaluate_checks(summary: dict[str, Any], checks: dict[str, float]) -> list[CheckResult]:
     """Each bound is an upper limit: measured <= limit. An undefined measurement (a run that never settled,
     or that stopped early) fails, with the reason."""
@@ -227,8 +244,7 @@ def evaluate_checks(summary: dict[str, Any], checks: dict[str, float]) -> list[C
         if status != "ok":
             out.append(CheckResult(name, value, limit, False, f"run {status}"))
         elif value is None:
-            note = "no thrusters declared" if name in THRUSTER_CHECKS else "never settled"
-            out.append(CheckResult(name, None, limit, False, note))
+            out.append(CheckResult(name, None, limit, False, _why_undefined(CHECK_TO_METRIC[name], summary)))
         else:
             out.append(CheckResult(name, float(value), limit, bool(value <= limit)))
     return out

@@ -1,0 +1,20 @@
+"""A failed [checks] line says why a measurement is undefined."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.mark.parametrize("summary, note", [
+    ({"settle_time_s": 1.35, "simulated_s": 3.0, "transient_s": 10.0},
+     "the run ends at 3 s, before metrics.transient_s = 10 s"),
+    ({"settle_time_s": None, "simulated_s": 3.0, "transient_s": 10.0}, "never settled"),
+    ({"settle_time_s": None, "simulated_s": 20.0, "transient_s": 10.0}, "never settled"),
+])
+def test_an_undefined_steady_state_says_why(summary, note):
+    """A run that settled but ended before transient_s has no steady-state window: the check says so, instead of
+    "never settled" beside a settle time."""
+    from auv_mujoco.analysis.summary import evaluate_checks
+
+    (res,) = evaluate_checks({"status": "ok", "max_z1_norm": None, **summary}, {"max_z1_norm": 0.02})
+    assert not res.passed and res.note == note
