@@ -18,3 +18,18 @@ def test_an_undefined_steady_state_says_why(summary, note):
 
     (res,) = evaluate_checks({"status": "ok", "max_z1_norm": None, **summary}, {"max_z1_norm": 0.02})
     assert not res.passed and res.note == note
+
+
+def test_a_sweep_summary_counts_invalid_combinations_apart_from_errors():
+    """The table's run statuses: "invalid" (status failed: the scenario refused the combination) and "error"; no
+    column named "fail" beside a list of recorded [checks] failures."""
+    from auv_mujoco.sweeps.results import summary_text
+    from auv_mujoco.sweeps.spec import load_sweep
+
+    sweep = load_sweep("claims_robustness")
+    group = {"axis": "kappa", "value": "1", "split": None, "runs": 7, "ok": 4, "diverged": 1, "failed": 2,
+             "error": 0, "metrics": {}}
+    head, row = summary_text(sweep, [group]).splitlines()[:2]
+    cols = head.split()
+    assert cols[:7] == ["axis", "value", "runs", "ok", "div", "invalid", "error"]
+    assert row.split()[:7] == ["kappa", "1", "7", "4", "1", "2", "0"]

@@ -237,7 +237,8 @@ def test_sweep_record_failures_keeps_the_capped_failures_and_replay_opens_one(tm
     assert kept_dirs == [run_id]  # the cap: one directory, the passing runs kept nothing
     assert {p.name for p in (out / "runs" / run_id).iterdir()} >= {"recording.rrd", "trajectory.npz",
                                                                     "metrics.json", "scenario.toml"}
-    assert f"recorded failures (1, at most 1; open one with: auv-mujoco replay {out} RUN_ID [--web]):" in text
+    assert ("recorded failures: runs that diverged or broke a [checks] bound (1, at most 1; open one with: "
+            f"auv-mujoco replay {out} RUN_ID [--web]):") in text
     assert f"  {run_id}  checks failed: max_tau_norm_N" in text
     assert f"  {run_id}  checks failed" in (out / "summary.txt").read_text()
     assert main(["replay", str(out), run_id]) == 0  # headless: the summary of that recording

@@ -298,11 +298,12 @@ def summary_text(sweep: Sweep, groups: list[dict[str, Any]]) -> str:
         return "no axis to summarise (every axis has summary = false)"
     metrics = list(sweep.summary_metrics)
     has_split = any(g["split"] is not None for g in groups)
-    head = ["axis", "value"] + (["split"] if has_split else []) + ["runs", "ok", "div", "fail"]
+    # run statuses: "invalid" is status "failed" (a combination the scenario refuses), not a failed [checks] bound
+    head = ["axis", "value"] + (["split"] if has_split else []) + ["runs", "ok", "div", "invalid", "error"]
     rows = []
     for g in groups:
         cells = [g["axis"], g["value"]] + ([g["split"]] if has_split else [])
-        cells += [str(g["runs"]), str(g["ok"]), str(g["diverged"]), str(g["failed"] + g["error"])]
+        cells += [str(g["runs"]), str(g["ok"]), str(g["diverged"]), str(g["failed"]), str(g["error"])]
         for m in metrics:
             s = g["metrics"].get(m)
             cells.append("n/a" if s is None else f"{_g(s['median'])} [{_g(s['q25'])}, {_g(s['q75'])}]")
@@ -480,7 +481,7 @@ def failures_text(out_dir: Path, kept: list[tuple[str, str]], cap: int | None) -
         return ""
     if not kept:
         return "recorded failures: none (no run diverged or broke a [checks] bound)"
-    lines = [(f"recorded failures ({len(kept)}, at most {cap}; open one with: auv-mujoco replay {out_dir} RUN_ID "
-             "[--web]):")]
+    lines = [(f"recorded failures: runs that diverged or broke a [checks] bound ({len(kept)}, at most {cap}; open "
+              f"one with: auv-mujoco replay {out_dir} RUN_ID [--web]):")]
     lines += [f"  {run_id}  {why}" for run_id, why in kept]
     return "\n".join(lines)
