@@ -534,6 +534,7 @@ void auv_channel_step(auv_channel *c, long long k, const double *node) {
     for (long long s = 0; s < c->pend_n[e]; s++) {
       double *msg = msgs + AUV_MSG_SIZE * s;
       if (st[s] <= k) {
+        if (!c->vehicle_up[c->receiver[e]]) continue; /* its receiver's modem is down: lost on arrival */
         c->delivered[e] += 1;
         if (msg[AUV_MSG_SENT] > held[AUV_MSG_SENT]) { /* an older message overtaken on the way is not kept */
           memcpy(held, msg, sizeof(double) * AUV_MSG_SIZE);

@@ -12,7 +12,8 @@ Per control step k (t = k dt), in this order:
    rate, body velocity; quantised if asked): on each of its out-edges whose link is up, whose receiver's modem is
    up and which is within range, the message is lost (Bernoulli or Gilbert-Elliott, drawn from the edge's own
    stream) or scheduled to arrive after its latency, rounded up to whole control periods;
-3. every message due at step k arrives: the receiver keeps it if it is newer than the one it holds.
+3. every message due at step k arrives, unless its receiver's modem is down then (it is lost): the receiver keeps
+   it if it is newer than the one it holds.
 
 A receiver always holds the last message it received on each edge, with the time it was sent; at t = 0 every
 receiver holds its in-neighbours' initial state (sent_s = 0), as if exchanged before the start. Sender j
@@ -456,6 +457,7 @@ class Channel:
         kept_e, kept_slot, kept_sent = [], [], []
         for c in np.flatnonzero(due.any(axis=0)).tolist():  # slot by slot: each edge's messages in the order sent
             e = edges[due[:, c]]
+            e = e[self.vehicle_up[self.receiver[e]]]  # a receiver whose modem is down hears nothing: lost
             msg = self.pend_msg[e, c]
             self.delivered[e] += 1
             newer = msg[:, MSG_SENT] > self.held[e, MSG_SENT]
