@@ -15,6 +15,7 @@ import re
 import signal
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")  # before anything imports dm_control
@@ -98,13 +99,30 @@ class Cli:
     def popen(self, *args: object, cwd: Path | str | None = None, env: dict[str, str] | None = None,
               **kwargs) -> subprocess.Popen:
         kwargs = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, **kwargs}
-        proc = subprocess.Popen([*self.argv, *map(str, args)], cwd=cwd, env=self.env(env), **kwargs)
-        _STARTED.append(proc)
+        tag = uuid.uuid4().hex
+        proc = subprocess.Popen([*self.argv, *map(str, args)], cwd=cwd, env={**self.env(env), _TAG: tag}, **kwargs)
+        _STARTED.append((proc, tag))
         return proc
 
 
-_STARTED: list[subprocess.Popen] = []
-"""Every process ``cli.popen`` started during the current test."""
+_STARTED: list[tuple[subprocess.Popen, str]] = []
+"""Every process ``cli.popen`` started during the current test, with the tag in its environment."""
+_TAG = "AUV_MUJOCO_TEST_PROCESS"
+"""An environment variable every process ``cli.popen`` starts carries, and so every process those start (a server
+in its own session included): after the test, whatever still carries its value is stopped (:func:`_tagged`)."""
+
+
+def _tagged(tag: str) -> list[int]:
+    """The processes whose environment holds ``_TAG=tag`` (empty where there is no /proc)."""
+    needle = f"{_TAG}={tag}".encode()
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if needle in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+        except OSError:  # gone, or not ours to read
+            continue
+    return found
 
 
 def _descendants(pid: int) -> list[int]:
@@ -143,13 +161,19 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture(autouse=True)
 def _stop_started_processes():
-    """After each test, stop every ``cli.popen`` process still running (a test that failed half-way) and close
+    """After each test, stop every ``cli.popen`` process still running (a test that failed half-way), then every
+    process it started that is still there (a server in its own session, orphaned when its parent died), and close
     its pipes."""
     yield
     while _STARTED:
-        proc = _STARTED.pop()
+        proc, tag = _STARTED.pop()
         if proc.poll() is None:
             _stop(proc)
+        for pid in _tagged(tag):  # what it started and left behind, even after it ended (orphans)
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         for pipe in (proc.stdin, proc.stdout, proc.stderr):
             if pipe is not None:
                 pipe.close()

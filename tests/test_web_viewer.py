@@ -157,6 +157,20 @@ def test_replay_web_stops_cleanly_on_ctrl_c(run_dir, cli):
     assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)  # the server went with it
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_replay_web_stops_its_server_on_sigterm_and_sighup(run_dir, cli, sig):
+    """A dropped SSH session (SIGHUP) or a service manager (SIGTERM): the server goes too, and the command ends
+    by the signal (exit status 128 + N), not leaving a `rerun --serve-web` holding both ports."""
+    web, grpc = _free_port(), _free_port()
+    proc, _ = _start_cli(cli, ["replay", str(run_dir), "--web", "--port", str(web), "--grpc-port", str(grpc)])
+    assert _accepts("127.0.0.1", web)
+    proc.send_signal(sig)
+    out = proc.rest(20)
+    assert proc.returncode == -sig, out
+    assert f"stopped serving ({sig.name})" in out and "Traceback" not in out
+    assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)
+
+
 def test_run_serve_streams_then_serves_until_ctrl_c(tmp_path, cli):
     web, grpc = _free_port(), _free_port()
     out_dir = tmp_path / "live"

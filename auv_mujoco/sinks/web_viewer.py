@@ -27,6 +27,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.parse
 from dataclasses import dataclass, field
@@ -299,12 +300,32 @@ def _say_now(text: str) -> None:
     print(text, flush=True)
 
 
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP while serving (a dropped SSH session, a service manager): stop the server, then die of it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated(signum)
+
+
 def serve_until_interrupted(viewer: WebViewer, what: str, *, say=_say_now) -> int:
     """Print where the viewer is, then block until Ctrl-C (or the server exits); always stops the server.
+
+    SIGTERM and SIGHUP stop the server too (its whole process group), and then end this process by the same
+    signal, as it would have ended without a handler (exit status 128 + N).
 
     Returns:
         0 when stopped by Ctrl-C (the normal end of serving), the server's exit code if it stopped by itself.
     """
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            old[sig] = signal.signal(sig, _raise_terminated)
+    terminated = None
     try:
         say(announce(viewer, what))
         code = viewer.wait()
@@ -313,5 +334,14 @@ def serve_until_interrupted(viewer: WebViewer, what: str, *, say=_say_now) -> in
     except KeyboardInterrupt:
         say("stopped serving")
         return 0
+    except _Terminated as e:
+        terminated = e.signum
+        say(f"stopped serving ({signal.Signals(e.signum).name})")
+        return 128 + e.signum
     finally:
         viewer.stop()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if terminated is not None:  # the server is gone: now end as the signal would have
+            signal.signal(terminated, signal.SIG_DFL)
+            os.kill(os.getpid(), terminated)
