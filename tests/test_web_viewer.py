@@ -171,6 +171,17 @@ def test_replay_web_stops_its_server_on_sigterm_and_sighup(run_dir, cli, sig):
     assert not _accepts("127.0.0.1", web) and not _accepts("127.0.0.1", grpc)
 
 
+@pytest.mark.parametrize("content, why", [(b"", "file too small to be an RRD"),
+                                          (b"not a recording at all", 'expected FourCC header "RRF2"')])
+def test_replay_web_refuses_an_empty_or_foreign_file(tmp_path, cli, content, why):
+    bad = tmp_path / "recording.rrd"
+    bad.write_bytes(content)
+    r = cli("replay", bad, "--web", "--port", str(_free_port()), "--grpc-port", str(_free_port()))
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and f"{bad}: not a readable Rerun recording (" in line and why in line, line
+
+
 def test_run_serve_streams_then_serves_until_ctrl_c(tmp_path, cli):
     web, grpc = _free_port(), _free_port()
     out_dir = tmp_path / "live"

@@ -236,6 +236,22 @@ class WebViewer:
         self.stop()
 
 
+def _check_recording(path: Path) -> None:
+    """Refuse what the viewer would serve as a blank page: a missing, empty, truncated or foreign file, or one
+    holding no recording (rerun's own reader decides; one line naming the file and why)."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such recording")
+    from rerun.chunk import RrdReader
+
+    try:
+        n = len(RrdReader(path).recordings())
+    except Exception as e:  # noqa: BLE001 -- rerun's reader raises RuntimeError with its reason, or worse
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(f"{path}: not a readable Rerun recording ({why.split(': ', 1)[-1]})") from None
+    if n == 0:
+        raise ConfigError(f"{path}: holds no recording")
+
+
 def serve(rrd_path: Path | str | None = None, *, host: str = DEFAULT_HOST, web_port: int | None = None,
           grpc_port: int | None = None, memory_limit: str = "1GiB") -> WebViewer:
     """Start Rerun's web viewer server, holding an .rrd file or waiting for a live run's data.
@@ -255,8 +271,8 @@ def serve(rrd_path: Path | str | None = None, *, host: str = DEFAULT_HOST, web_p
             server did not start (its one-line reason).
     """
     exe = rerun_executable()
-    if rrd_path is not None and not Path(rrd_path).is_file():
-        raise ConfigError(f"{rrd_path}: no such recording")
+    if rrd_path is not None:
+        _check_recording(Path(rrd_path))
     _check_host(host)
     notes: list[str] = []
     web = _pick_port(host, web_port, DEFAULT_WEB_PORT, "--port", set(), notes)
