@@ -9,6 +9,12 @@ was read from), and ``"inline": True``, a dataclass-valued field whose own keys 
 
 The loader coerces values with it, the writer turns dataclasses back into plain TOML-ready values with it,
 and the reference generator documents every key from it, so the three cannot drift apart.
+
+Every number field also has the range its type can hold (``FieldSpec.low`` .. ``FieldSpec.high``, checked by
+:func:`number_problem` wherever a value is converted: the loader and the command line's overrides): a 64-bit
+integer, or a finite float whose square fits (``limits.MAX_MAGNITUDE``), or a time of at most
+``limits.MAX_SECONDS`` (divided by the smallest control period it must still fit a 64-bit step count), unless
+:data:`RANGES` names the field's own (a count the native core holds in a C int).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 from auv_mujoco.frames import DOF
 from auv_mujoco.plant.scene import INTEGRATORS
 from auv_mujoco.plant.thrusters import PROPELLER_MAPS, ThrusterParams
+from auv_mujoco.scenario import limits
 from auv_mujoco.scenario.model import (
     AGENT_MODES,
     FORCES_LOGGING,
@@ -53,7 +60,8 @@ from controllers.gains import (
     NeuralConfig,
 )
 
-__all__ = ["FieldSpec", "dataclass_table", "field_specs", "file_keys", "labels", "plain", "table_fields"]
+__all__ = ["FieldSpec", "dataclass_table", "field_specs", "file_keys", "labels", "number_problem", "plain",
+           "table_fields"]
 
 DOC, UNIT = "doc", "unit"
 """The metadata keys of a documented field: its meaning (one or more sentences) and its unit (SI, per axis
@@ -83,6 +91,9 @@ class FieldSpec:
         key: the file key (the name unless its metadata says otherwise; None: not a key of the table).
         table: the dataclass of a "table", "tables" or "named" field (None otherwise).
         inline: whether the keys of ``table`` are keys of the enclosing table.
+        low, high: the range a number (each number of a "vec", "points" or "floats") must lie in, both
+            included (None for a field that holds no number).
+        limit: why the range is what it is, for messages.
     """
 
     name: str
@@ -97,6 +108,57 @@ class FieldSpec:
     key: str | None = None
     table: type | None = None
     inline: bool = False
+    low: float | None = None
+    high: float | None = None
+    limit: str = ""
+
+
+NUMBER_KINDS = ("float", "int", "vec", "points", "floats")
+"""The kinds whose values are numbers (checked against FieldSpec.low .. high)."""
+
+C_INT = (-limits.C_INT_MAX - 1, limits.C_INT_MAX, "the native core holds it in a C int")
+INT_RANGE = (-limits.INT64_MAX, limits.INT64_MAX, "a scenario file holds 64-bit integers")
+FLOAT_RANGE = (-limits.MAX_MAGNITUDE, limits.MAX_MAGNITUDE,
+               "its square must fit in a float64, else the run can only diverge")
+TIME_RANGE = (-limits.MAX_SECONDS, limits.MAX_SECONDS,
+              f"over the shortest control period, {limits.MIN_STEP_S:g} s, a time must fit a 64-bit step count")
+"""The ranges of a number field by default: an integer, a float, a float in seconds (unit "s")."""
+
+RANGES: dict[tuple[type, str], tuple[float, float, str]] = {
+    (LoggingSpec, "every"): C_INT,
+    (NeuralConfig, "n_hidden"): C_INT,
+    (SimulationSpec, "duration_s"): FLOAT_RANGE,  # its step count is bounded by SimulationSpec (2^53)
+}
+"""The number fields whose range is not their kind's default: a count the native core holds in a C int, and the
+duration, whose step count SimulationSpec bounds. (A seed is any 64-bit integer >= 0: numpy takes any, and a
+scenario file that holds it reads back; each dataclass refuses a negative one.) The lower bounds are the
+types': what a value must be for its meaning (>= 1, > 0) is its dataclass's to say."""
+
+
+def _range(cls: type, name: str, kind: str, unit: str) -> tuple[float | None, float | None, str]:
+    if kind not in NUMBER_KINDS:
+        return None, None, ""
+    if (cls, name) in RANGES:
+        return RANGES[(cls, name)]
+    if kind == "int":
+        return INT_RANGE
+    return TIME_RANGE if unit == "s" else FLOAT_RANGE
+
+
+def _shown(x: float) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
+def number_problem(x: float, f: FieldSpec | None = None) -> str | None:
+    """What is wrong with ``x`` as a number of field ``f`` (None: a float of no field), or None when it lies in
+    the field's range; ``x`` is already an int or a finite float."""
+    low, high, why = (f.low, f.high, f.limit) if f is not None and f.high is not None else FLOAT_RANGE
+    unit = f" {f.unit}" if f is not None and f.unit == "s" else ""
+    if x > high:
+        return f"must be at most {_shown(high)}{unit} ({why}), got {_shown(x)}"
+    if x < low:
+        return f"must be at least {_shown(low)}{unit} ({why}), got {_shown(x)}"
+    return None
 
 
 CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
@@ -177,6 +239,8 @@ def field_specs(cls: type) -> dict[str, FieldSpec]:
         kind, n, optional, table = _hint_kind(hints[f.name])
         if kind == "array":
             kind = "points" if f.name == "waypoints" else "floats"
+        unit = str(f.metadata.get(UNIT, ""))
+        low, high, limit = _range(cls, f.name, kind, unit)
         if f.default is not dataclasses.MISSING:
             default, required = f.default, False
         elif f.default_factory is not dataclasses.MISSING:
@@ -192,10 +256,13 @@ def field_specs(cls: type) -> dict[str, FieldSpec]:
             default=default,
             choices=CHOICES.get((cls, f.name), ()),
             doc=str(f.metadata.get(DOC, "")),
-            unit=str(f.metadata.get(UNIT, "")),
+            unit=unit,
             key=f.metadata.get(KEY, f.name),
             table=table,
             inline=bool(f.metadata.get(INLINE, False)),
+            low=low,
+            high=high,
+            limit=limit,
         )
     return out
 

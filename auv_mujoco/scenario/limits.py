@@ -40,6 +40,21 @@ MAX_MAGNITUDE = 1e153
 
 INT64_MAX = 2**63 - 1
 
+C_INT_MAX = 2**31 - 1
+"""Largest count the native core holds in a C int (``logging.every``, ``n_hidden``, physics steps per control
+period)."""
+
+MIN_STEP_S = 1e-6
+"""Shortest physics timestep (and so control period), s."""
+
+MAX_SECONDS = 1e12
+"""Largest magnitude of a time (a period, a delay, an event time), s: about 31,700 years, so that a time over
+the shortest control period (MIN_STEP_S) is at most 1e18 steps, within a 64-bit step count with room for the
+run's own steps (at most 2^53)."""
+
+MAX_STEPS = 2**53
+"""Most control steps of one run: float64 counts every step exactly up to there."""
+
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:
     """``tomllib.loads(text)`` with a nesting too deep for the parser turned into a ConfigError.

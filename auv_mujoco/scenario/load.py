@@ -48,7 +48,7 @@ from auv_mujoco.plant.scene import check_name
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.resources import find_shipped, shipped
 from auv_mujoco.scenario import limits
-from auv_mujoco.scenario.fields import FieldSpec, field_specs, file_keys, labels, plain
+from auv_mujoco.scenario.fields import FieldSpec, field_specs, file_keys, labels, number_problem, plain
 from auv_mujoco.scenario.model import (
     CHECK_KEYS,
     TOP_TABLES,
@@ -208,34 +208,48 @@ def _construct(
 
 
 # ---------------------------------------------------------------------------------------------- coercion
-def _float(v: Any, path: str) -> float:
+# Every number of a document is converted here, once, and checked against its field's range
+# (fields.number_problem; a number of no field, e.g. an edge weight or a [checks] bound: a float's range).
+def _in_range(x: float, path: str, f: FieldSpec | None) -> None:
+    problem = number_problem(x, f)
+    if problem is not None:
+        raise Issue(path, problem)
+
+
+def _float(v: Any, path: str, f: FieldSpec | None = None) -> float:
     if not _is_num(v):
         raise Issue(path, f"expected a number, got {_what(v)}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # an integer beyond float64
+        x = math.copysign(math.inf, v)
     if not math.isfinite(x):
         raise Issue(path, f"must be a finite number, got {x!r}")
+    _in_range(x, path, f)
     return x
 
 
-def _int(v: Any, path: str) -> int:
+def _int(v: Any, path: str, f: FieldSpec | None = None) -> int:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
         raise Issue(path, f"expected an integer, got {_what(v)}")
-    return int(v)
+    x = int(v)
+    _in_range(x, path, f)
+    return x
 
 
-def _vec(v: Any, path: str, n: int, labels: str) -> tuple[float, ...]:
+def _vec(v: Any, path: str, n: int, labels: str, f: FieldSpec | None = None) -> tuple[float, ...]:
     if not isinstance(v, (list, tuple)):
         raise Issue(path, f"expected {n} numbers {labels}, got {_what(v)}")
     if len(v) != n:
         raise Issue(path, f"expected {n} numbers {labels}, got {len(v)}")
-    return tuple(_float(x, f"{path}[{i}]") for i, x in enumerate(v))
+    return tuple(_float(x, f"{path}[{i}]", f) for i, x in enumerate(v))
 
 
 def _coerce(v: Any, f: FieldSpec, path: str) -> Any:
     if f.kind == "float":
-        return _float(v, path)
+        return _float(v, path, f)
     if f.kind == "int":
-        return _int(v, path)
+        return _int(v, path, f)
     if f.kind == "bool":
         if not isinstance(v, (bool, np.bool_)):
             raise Issue(path, f"expected true or false, got {_what(v)}")
@@ -243,14 +257,14 @@ def _coerce(v: Any, f: FieldSpec, path: str) -> Any:
     if f.kind == "str":
         return _choice(v, f.choices, path, f.name) if f.choices else _str(v, path)
     if f.kind == "vec":
-        return _vec(v, path, f.n, labels(f.name, f.n))
+        return _vec(v, path, f.n, labels(f.name, f.n), f)
     if f.kind in ("points", "floats"):
         if not isinstance(v, (list, tuple)):
             what = "[x, y] points" if f.kind == "points" else "numbers"
             raise Issue(path, f"expected an array of {what}, got {_what(v)}")
         if f.kind == "points":
-            return tuple(_vec(p, f"{path}[{i}]", 2, "[x, y]") for i, p in enumerate(v))
-        return tuple(_float(x, f"{path}[{i}]") for i, x in enumerate(v))
+            return tuple(_vec(p, f"{path}[{i}]", 2, "[x, y]", f) for i, p in enumerate(v))
+        return tuple(_float(x, f"{path}[{i}]", f) for i, x in enumerate(v))
     return v
 
 
@@ -415,8 +429,9 @@ def _follower(
     name = _name(t, path, seen)
     if "eta0" not in t:
         raise Issue(f"{path}.eta0", "required key missing (the initial pose [x, y, psi])")
-    eta0 = _vec(t["eta0"], f"{path}.eta0", DOF, labels("eta0", DOF))
-    nu0 = _vec(t.get("nu0", field_specs(FollowerSpec)["nu0"].default), f"{path}.nu0", DOF, labels("nu0", DOF))
+    spec = field_specs(FollowerSpec)
+    eta0 = _coerce(t["eta0"], spec["eta0"], f"{path}.eta0")
+    nu0 = _coerce(t.get("nu0", spec["nu0"].default), spec["nu0"], f"{path}.nu0")
     vp, dp = f"{path}.vehicle", f"{path}.disturbance"
     vover = _coerce_table(VehicleParams, _table(t.get("vehicle"), vp), vp)
     vehicle = _construct(VehicleParams, {**vbase, **vover}, vp)
@@ -543,7 +558,7 @@ def _leader(
         key = f.key
         kp = f"{path}.{key}"
         if key in t:
-            value = _vec(t[key], kp, 2, labels(key, 2)) if f.kind == "vec" else _coerce(t[key], f, kp)
+            value = _vec(t[key], kp, 2, labels(key, 2), f) if f.kind == "vec" else _coerce(t[key], f, kp)
             kwargs[fname] = value
             table[key] = plain(value)
         elif f.required:
@@ -756,7 +771,8 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
     except LawError as e:
         raise _issue_of(str(e)) from None
     sp = f"{p}.nominal_mass_scale"
-    scale = _vec(t.get("nominal_mass_scale", spec["nominal_mass_scale"].default), sp, DOF, "[u, v, r]")
+    scale = _vec(t.get("nominal_mass_scale", spec["nominal_mass_scale"].default), sp, DOF, "[u, v, r]",
+                 spec["nominal_mass_scale"])
     if not all(x > 0 for x in scale):
         raise Issue(sp, f"must be > 0 on every axis, got {list(scale)}")
     gains = _section(Gains, t.get("gains"), f"{p}.gains", ("gains.",))

@@ -8,12 +8,14 @@ generates docs/scenario-reference.md; ``auv_mujoco.scenario.load`` reads TOML, `
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import DOF
 from auv_mujoco.plant.params import VehicleParams
+from auv_mujoco.scenario import limits
 from auv_mujoco.world.currents import CurrentParams
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import Trajectory
@@ -163,7 +165,13 @@ class SimulationSpec:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"simulation.{name}: must be a finite number > 0, got {v!r}")
+        if self.timestep_s < limits.MIN_STEP_S:
+            raise ConfigError(f"simulation.timestep_s: must be at least {limits.MIN_STEP_S:g} s (every time over "
+                              f"the control period must fit a 64-bit step count), got {self.timestep_s!r}")
         ratio = self.control_period_s / self.timestep_s
+        if ratio > limits.C_INT_MAX:
+            raise ConfigError(f"simulation.control_period_s: {ratio:.3g} physics steps per control period, more "
+                              f"than the {limits.C_INT_MAX} the native core counts in a C int")
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise ConfigError(
                 f"simulation.control_period_s: must be a whole multiple of timestep_s = {self.timestep_s}, "
@@ -171,6 +179,10 @@ class SimulationSpec:
             )
         if self.duration_s < self.control_period_s:
             raise ConfigError("simulation.duration_s: must be at least one control period")
+        steps = self.duration_s / self.control_period_s
+        if steps > limits.MAX_STEPS:
+            raise ConfigError(f"simulation.duration_s: {steps:.3g} control steps, more than the 2^53 a run can "
+                              "count exactly; shorten simulation.duration_s")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"simulation.seed: must be an integer >= 0, got {self.seed!r}")
 
@@ -545,7 +557,8 @@ class Scenario:
         seed: int | None = None,
         logging_every: int | None = None,
     ) -> Scenario:
-        """A copy with the command line's overrides applied (validated like the file)."""
+        """A copy with the command line's overrides applied (validated like the file: each value against its
+        key's range, then by its dataclass)."""
         out = self
         if controller is not None:
             from controllers.interface import LawError
@@ -564,11 +577,34 @@ class Scenario:
                 f if f.controller is None else replace(f, controller=switched(f.controller)) for f in out.followers))
         sim = out.simulation
         if duration_s is not None:
-            sim = replace(sim, duration_s=float(duration_s))
+            sim = replace(sim, duration_s=_override(SimulationSpec, "duration_s", duration_s))
         if seed is not None:
-            sim = replace(sim, seed=int(seed))
+            sim = replace(sim, seed=_override(SimulationSpec, "seed", seed))
         if sim is not out.simulation:
             out = replace(out, simulation=sim)
         if logging_every is not None:
-            out = replace(out, logging=replace(out.logging, every=int(logging_every)))
+            out = replace(out, logging=replace(out.logging, every=_override(LoggingSpec, "every", logging_every)))
         return out
+
+
+def _override(cls: type, name: str, value: Any) -> Any:
+    """A command-line value of field ``name`` of ``cls`` (simulation.* or logging.*), checked against the
+    field's range as the loader checks a file's (``fields.number_problem``); ConfigError naming the key."""
+    from auv_mujoco.scenario.fields import field_specs, number_problem  # fields imports this module
+
+    key = f"{'simulation' if cls is SimulationSpec else 'logging'}.{name}"
+    f = field_specs(cls)[name]
+    if f.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        x: Any = int(value)
+    else:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        x = float(value)
+        if not math.isfinite(x):
+            return x  # the dataclass refuses it, in its own words
+    problem = number_problem(x, f)
+    if problem is not None:
+        raise ConfigError(f"{key}: {problem}")
+    return x
