@@ -1,10 +1,13 @@
 """The `auv-mujoco` command line. Turns the library's exceptions into one line and an exit code.
 
-Exit codes: 0 success, 1 a check failed, 2 bad input (also: --out in use by another run, holding an earlier
-run without --overwrite, or not writable; a run that would not fit in memory), 3 the simulation diverged (what
-was recorded up to then is written), 4 an internal error (a bug: please report it with --debug output),
-128 + N stopped by signal N: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (what was simulated is written, status
-"interrupted"). The run directory is written as a whole (docs/run-directory.md).
+Exit codes: 0 success, 1 a check failed, 2 bad input (also: a number beyond its key's range, an empty output
+path, --out in use by another run, holding an earlier run without --overwrite, or not writable; a run that
+would not fit in memory; an output that cannot be written while the command runs, e.g. a full disk: one line
+naming the file, what was written kept), 3 the simulation diverged (what was recorded up to then is written),
+4 an internal error (a bug: please report it with --debug output), 5 a follower's law raised, 128 + N stopped by
+signal N: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (what was simulated is written, status "interrupted"). The exit
+code is the run's whether or not anyone reads the output (a closed pipe: :class:`ClosedPipeSafe`). The run
+directory is written as a whole (docs/run-directory.md).
 """
 
 from __future__ import annotations
@@ -26,6 +29,49 @@ EXIT_LAW_ERROR = 5
 
 class UsageError(Exception):
     """Bad command-line input (exit 2)."""
+
+
+class ClosedPipeSafe:
+    """stdout or stderr for the length of a command: a write or flush to a reader that has gone (``auv-mujoco
+    check ... | head``) raises nothing, so the run goes on, its files are written and the exit code is the run's.
+
+    On the first BrokenPipeError the stream's file descriptor is pointed at os.devnull, as Python's documentation
+    advises (the signal module, "Note on SIGPIPE"): what is still buffered, and everything written after, goes
+    there, and the flush at exit does not raise again.
+    """
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.gone = False
+
+    def write(self, text: str) -> int:
+        if not self.gone:
+            try:
+                return self.stream.write(text)
+            except BrokenPipeError:
+                self._to_devnull()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.gone:
+            try:
+                self.stream.flush()
+            except BrokenPipeError:
+                self._to_devnull()
+
+    def _to_devnull(self) -> None:
+        self.gone = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            try:
+                os.dup2(devnull, self.stream.fileno())
+            finally:
+                os.close(devnull)
+        except (OSError, ValueError, AttributeError):  # not a file descriptor (a test's capture): writes are dropped
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
 
 
 # ----------------------------------------------------------------------------------------------- helpers
@@ -157,7 +203,7 @@ def _status_exit(result, guard=None) -> int | None:
 def _rrd_path(args: argparse.Namespace, out_dir: Path) -> Path | None:
     if getattr(args, "no_rrd", False):
         return None
-    return Path(args.rrd) if getattr(args, "rrd", None) else out_dir / "recording.rrd"
+    return Path(args.rrd) if getattr(args, "rrd", None) is not None else out_dir / "recording.rrd"
 
 
 def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None):
@@ -167,9 +213,9 @@ def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None
 
     check_run(scenario, recording=rrd is not None)
     overwrite = getattr(args, "overwrite", False)
-    if rrd is not None and getattr(args, "rrd", None):
+    if rrd is not None and getattr(args, "rrd", None) is not None:
         check_writable_file(rrd, "--rrd", overwrite=overwrite)
-    if getattr(args, "junit", None):
+    if getattr(args, "junit", None) is not None:
         check_writable_file(Path(args.junit), "--junit")
     return StagedRun(out_dir, overwrite=overwrite)
 
@@ -182,7 +228,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         with SignalGuard() as guard:
             scenario = _load(args)
-            out_dir = Path(args.out) if args.out else _default_out(scenario, scenario.controller.kind)
+            out_dir = Path(args.out) if args.out is not None else _default_out(scenario, scenario.controller.kind)
             rrd = _rrd_path(args, out_dir)
             with _prepare(args, scenario, out_dir, rrd) as stage:
                 if args.serve:  # Rerun's web viewer, started before the run so that the browser follows it live
@@ -236,7 +282,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         scenario = _load(args)
         if not scenario.checks:
             raise UsageError(f"{scenario.source or scenario.name}: checks: the scenario has no [checks] bounds")
-        out_dir = Path(args.out) if args.out else _default_out(scenario, "check")
+        out_dir = Path(args.out) if args.out is not None else _default_out(scenario, "check")
         rrd = _rrd_path(args, out_dir)
         checks: list = []
 
@@ -259,7 +305,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         if code is None:
             print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
             code = EXIT_CHECK_FAILED if failed else EXIT_OK
-        if args.junit:
+        if args.junit is not None:
             try:
                 _junit(Path(args.junit), scenario, checks, summary)
             except OSError as e:  # checked before the run; the disk may have changed since: keep the verdict
@@ -318,7 +364,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with SignalGuard() as guard:
         base = _load(args)
         laws, reference = _compare_laws(args, base)
-        out_dir = Path(args.out) if args.out else _default_out(base, "compare")
+        out_dir = Path(args.out) if args.out is not None else _default_out(base, "compare")
         results, summaries = {}, {}
         worst = None
         for _, _, sc in laws:  # every law's memory budget before the first run
@@ -364,7 +410,7 @@ def cmd_example1(args: argparse.Namespace) -> int:
     from auv_mujoco.sinks.run_dir import StagedRun
     from controllers.example1 import Example1Params
 
-    out_dir = Path(args.out) if args.out else Path("runs") / "example1"
+    out_dir = Path(args.out) if args.out is not None else Path("runs") / "example1"
     params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
     with StagedRun(out_dir, overwrite=args.overwrite) as stage:  # written whole, like a run directory
         figs = _example1_files(args, params, stage)
@@ -625,16 +671,43 @@ def _command_word(argv: list[str]) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    # build only what this command line needs (the parse is the same; see build_parser)
-    parser = build_parser(_command_word(argv) or "")
-    args = parser.parse_args(argv)
-    if not getattr(args, "command", None):
-        parser.print_help()
-        return EXIT_BAD_INPUT
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (ClosedPipeSafe(f) if f is not None and not isinstance(f, ClosedPipeSafe) else f
+                              for f in streams)
+    try:
+        # build only what this command line needs (the parse is the same; see build_parser)
+        parser = build_parser(_command_word(argv) or "")
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            parser.print_help()
+            return EXIT_BAD_INPUT
+        return _run_command(args)
+    finally:
+        for f in (sys.stdout, sys.stderr):
+            if f is not None:
+                f.flush()  # the last buffered output, while a closed pipe still goes to devnull
+        sys.stdout, sys.stderr = streams
+
+
+PATH_OPTIONS = {"out": "folder", "rrd": "file", "junit": "file", "json": "file"}
+"""The options naming an output, and what each names."""
+
+
+def _check_path_options(args: argparse.Namespace) -> None:
+    """Refuse an output option given an empty path (``--out ""``): Path("") is the current folder."""
+    for name, what in PATH_OPTIONS.items():
+        value = getattr(args, name, None)
+        if value is not None and not value.strip():
+            raise UsageError(f"--{name}: the path is empty; name a {what}")
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    """``args.func(args)``, with the library's exceptions turned into one line and an exit code."""
     from auv_mujoco.errors import ConfigError, LawRuntimeError
     from auv_mujoco.scenario.limits import terminal_safe
 
     try:
+        _check_path_options(args)
         return args.func(args)
     except LawRuntimeError as e:  # the user's law failed while it was built: its traceback is theirs to read
         head, _, tb = str(e).partition("\n")
@@ -651,11 +724,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("auv-mujoco: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        return EXIT_OK
-    except Exception as e:  # a bug, not a user mistake
+    except Exception as e:  # a bug, not a user mistake (unless an output could not be written)
         if args.debug:
             raise
+        if isinstance(e, OSError):
+            from auv_mujoco.sinks.run_dir import output_error
+
+            # an output written outside a run directory or a sweep folder, which guard their own (StagedRun,
+            # run_sweep): only the errors writing alone raises count (a full disk, a read-only file system)
+            err = output_error(e, "", within=())
+            if err is not None:
+                print(f"auv-mujoco: error: {terminal_safe(str(err))}", file=sys.stderr)
+                return EXIT_BAD_INPUT
         print(f"auv-mujoco: internal error: {type(e).__name__}: "
               f"{terminal_safe(str(e).splitlines()[0]) if str(e) else ''} "
               "(run with --debug for the traceback)", file=sys.stderr)

@@ -12,6 +12,7 @@ docs/run-directory.md.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import math
@@ -21,6 +22,7 @@ import shutil
 import sys
 import threading
 import time
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self
 
@@ -42,6 +44,87 @@ THRUSTER_SIGNALS = ("tau_cmd", "thrust_N", "thrust_saturated")
 """Written only when the followers have thrusters (auv_mujoco.loop.recorder.THRUSTER_SIGNALS)."""
 
 
+# ---------------------------------------------------------------------------------------------- output errors
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS})
+"""Errors only writing raises: a full disk, a quota, a file beyond the size limit, a read-only file system."""
+
+PATH_ERRNOS = frozenset({errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR, errno.EEXIST, errno.ENAMETOOLONG,
+                         errno.ELOOP})
+"""Errors of a path that cannot be written (not permitted, a file where a folder must be): an output's problem when
+the path is an output's."""
+
+
+class OutputError(ConfigError):
+    """An output could not be written (exit 2): one line naming the output, the file and the problem.
+
+    Attributes:
+        kept: the folder that keeps what was written (marked INCOMPLETE), or None.
+    """
+
+    def __init__(self, message: str, *, kept: Path | None = None) -> None:
+        super().__init__(message)
+        self.kept = kept
+
+
+def _under(filename: Any, roots: Sequence[Path]) -> bool:
+    path = os.path.abspath(os.fsdecode(filename))
+    for root in roots:
+        r = os.path.abspath(root)
+        if path == r or path.startswith(r.rstrip(os.sep) + os.sep):
+            return True
+    return False
+
+
+def output_error(e: OSError, where: str, *, within: Sequence[Path] | None = None, folder: Path | None = None,
+                 kept: Path | None = None) -> OutputError | None:
+    """``e`` as the OutputError of an output, or None when it is not one (a bug's OSError stays one).
+
+    Args:
+        e: what writing raised.
+        where: the output as the user named it (``--out runs/x``), the message's start ("": none).
+        within: the paths the block writes; None: the block writes nothing else, so every error of
+            WRITE_ERRNOS or PATH_ERRNOS is an output's. Otherwise an error of PATH_ERRNOS is an output's only
+            when its file lies under one of them (a file the block reads is not).
+        folder: the folder written to, named when ``e`` names no file (an error of ``write()``).
+        kept: the folder that keeps what was written, named in the message.
+    """
+    if e.errno not in WRITE_ERRNOS and e.errno not in PATH_ERRNOS:
+        return None
+    if e.errno in PATH_ERRNOS and within is not None and (e.filename is None or not _under(e.filename, within)):
+        return None
+    problem = e.strerror or os.strerror(e.errno or 0)
+    if e.filename is not None:
+        what = f"cannot write {os.fsdecode(e.filename)}"
+    else:
+        what = f"cannot write in {folder}" if folder is not None else "cannot write"
+    tail = f"; what was written is kept in {kept} (marked {INCOMPLETE})" if kept is not None else ""
+    return OutputError(f"{where}: {what}: {problem}{tail}" if where else f"{what}: {problem}{tail}", kept=kept)
+
+
+@contextlib.contextmanager
+def guarded_output(where: str, *, within: Sequence[Path] | None = None,
+                   folder: Path | None = None) -> Iterator[None]:
+    """The block's OSError of writing an output (see :func:`output_error`) raised as an OutputError (exit 2)."""
+    try:
+        yield
+    except OSError as e:
+        err = output_error(e, where, within=within, folder=folder)
+        if err is None:
+            raise
+        raise err from e
+
+
+@contextlib.contextmanager
+def naming(path: Path) -> Iterator[None]:
+    """An OSError raised while ``path`` is written names it (``write()`` raises without a file name)."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None:
+            e.filename = str(path)
+        raise
+
+
 def _json_safe(x: Any) -> Any:
     if isinstance(x, dict):
         return {k: _json_safe(v) for k, v in x.items()}
@@ -55,7 +138,8 @@ def _json_safe(x: Any) -> Any:
 
 
 def write_json(path: Path, data: dict[str, Any]) -> Path:
-    path.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
+    with naming(path):
+        path.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
     return path
 
 
@@ -162,14 +246,15 @@ class TrajectoryWriter:
 
     def _write(self, result: RunResult) -> None:
         try:
-            write_trajectory(result, self.path)
-            with open(self.path, "rb") as f:
-                os.fsync(f.fileno())
+            with naming(self.path):
+                write_trajectory(result, self.path)
+                with open(self.path, "rb") as f:
+                    os.fsync(f.fileno())
         except BaseException as e:  # noqa: BLE001 -- handed to the caller's thread by wait(), which raises it
             self._error = e
 
     def wait(self) -> Path:
-        """The written file's path, once it is whole and synced."""
+        """The written file's path, once it is whole and synced (an OSError of the writer names the file)."""
         self._thread.join()
         if self._error is not None:
             error, self._error = self._error, None
@@ -284,6 +369,12 @@ class StagedRun:
     named ``.incomplete-<pid>`` and holding its INCOMPLETE note. Use as a context manager: leaving it
     without commit() removes the staging folder when nothing was simulated (``keep`` false), else keeps it
     and writes the reason into INCOMPLETE.
+
+    Writing an output is guarded here, from the lock to the commit: an OSError of writing one (a full disk, a
+    read-only file system, a file too large: :func:`output_error`), raised while the staging folder is set up
+    or inside the ``with`` block (the background TrajectoryWriter's included, re-raised by its ``wait()``),
+    leaves as an :class:`OutputError` naming ``--out`` and the file (exit 2); the staging folder keeps what
+    was written, marked INCOMPLETE, and the earlier run is untouched.
     """
 
     def __init__(self, out: Path, *, overwrite: bool = False, option: str = "--out") -> None:
@@ -295,6 +386,11 @@ class StagedRun:
         self._extra: list[tuple[Path, Path]] = []
         self._lock_file = None
         where = f"{option} {out}"
+        with guarded_output(where, folder=out.parent):  # nothing but outputs is written here
+            self._set_up(where, overwrite)
+
+    def _set_up(self, where: str, overwrite: bool) -> None:
+        out = self.out
         for parent in [out, *out.parents]:
             if parent.exists() and not parent.is_dir():
                 raise ConfigError(f"{where}: {parent} is a file, not a folder")
@@ -321,13 +417,14 @@ class StagedRun:
                 if not os.access(out, os.W_OK | os.X_OK):
                     raise ConfigError(f"{where}: the folder is not writable")
             self.path = parent / f"{name}.incomplete-{os.getpid()}"
+            if self.path.exists():
+                shutil.rmtree(self.path)
+            self.path.mkdir()
             try:
-                if self.path.exists():
-                    shutil.rmtree(self.path)
-                self.path.mkdir()
                 self._note("is being written")
-            except OSError as e:
-                raise ConfigError(f"{where}: cannot write in {parent}: {e.strerror}") from None
+            except BaseException:  # nothing is written yet: no folder is left behind
+                shutil.rmtree(self.path, ignore_errors=True)
+                raise
         except BaseException:
             self._unlock()
             raise
@@ -350,10 +447,16 @@ class StagedRun:
             f.close()
             raise ConfigError(f"{self.option} {self.out}: another run is writing this folder"
                               + (f" ({who})" if who else "") + "; wait for it or choose another folder") from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"pid {os.getpid()}\n")
-        f.flush()
+        try:
+            with naming(path):
+                f.seek(0)
+                f.truncate()
+                f.write(f"pid {os.getpid()}\n")
+                f.flush()
+        except OSError:
+            with contextlib.suppress(OSError):  # closing flushes the same bytes again (the fd is closed anyway)
+                f.close()
+            raise
         self._lock_file = f
 
     def _unlock(self) -> None:
@@ -363,6 +466,10 @@ class StagedRun:
 
     # ------------------------------------------------------------------ writing
     def _note(self, what: str) -> None:
+        with naming(self.path / INCOMPLETE):
+            self._write_note(what)
+
+    def _write_note(self, what: str) -> None:
         (self.path / INCOMPLETE).write_text(
             f"This folder is incomplete: auv-mujoco (pid {os.getpid()}, started "
             f"{time.strftime('%Y-%m-%d %H:%M:%S %z')}) {what}.\n"
@@ -404,14 +511,22 @@ class StagedRun:
     def __enter__(self) -> Self:
         return self
 
+    def _outputs(self) -> list[Path]:
+        """Every path this run writes: the run directory, its staging and replaced folders, the lock, --rrd."""
+        parent = self.out.parent
+        return [self.out, self.path, parent / f".{self.out.name}.lock",
+                parent / f".{self.out.name}.replaced-{os.getpid()}", *(p for pair in self._extra for p in pair)]
+
     def __exit__(self, exc_type, exc, tb) -> None:
+        kept = None
         try:
             if not self.committed:
                 if self.keep and self.path.exists():
+                    kept = self.path
                     why = "stopped" if exc is None else f"stopped by {type(exc).__name__}: {str(exc)[:300]}"
                     try:
                         self._note(why)
-                    except OSError:
+                    except OSError:  # the disk that is full: what was written stays, the note may not
                         pass
                 else:
                     shutil.rmtree(self.path, ignore_errors=True)
@@ -419,6 +534,11 @@ class StagedRun:
                         tmp.unlink(missing_ok=True)
         finally:
             self._unlock()
+        if isinstance(exc, OSError):
+            err = output_error(exc, f"{self.option} {self.out}", within=self._outputs(), folder=self.path,
+                               kept=kept)
+            if err is not None:
+                raise err from exc
 
 
 def check_writable_file(path: Path, option: str, *, overwrite: bool = True) -> None:
@@ -450,5 +570,6 @@ def write_file_atomic(path: Path, text: str) -> None:
     """Write ``text`` beside ``path`` and rename it into place (a reader sees the old file or the new)."""
     path = Path(path)
     tmp = path.parent / f".{path.name}.incomplete-{os.getpid()}"
-    tmp.write_text(text, encoding="utf-8")
+    with naming(tmp):
+        tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.sinks.run_dir import guarded_output, naming
 from auv_mujoco.sweeps.drawing import Drawings
 from auv_mujoco.sweeps.results import (
     FailureKeeper,
@@ -176,22 +177,37 @@ def _signals_as_interrupt():
 
 
 @contextlib.contextmanager
-def _lock(out_dir: Path):
-    """One sweep at a time per output folder."""
-    try:
-        import fcntl
-    except ImportError:  # Windows: no lock
-        yield
-        return
-    f = (out_dir / ".lock").open("w")
-    try:
+def _output_folder(out: Path):
+    """The sweep's output folder while the block writes it: created, locked (one sweep at a time per folder),
+    and an OSError of writing an output there (a full disk, a read-only file system, a folder that is a file:
+    :func:`auv_mujoco.sinks.run_dir.output_error`) raised as an OutputError naming ``--out`` and the file (exit
+    2); the rows already in rows.jsonl stay, and the same command resumes from them.
+
+    Raises:
+        ConfigError: ``out`` or a folder above it is a file, or another sweep holds the folder.
+    """
+    where = f"--out {out}"
+    for parent in [out, *out.parents]:
+        if parent.exists() and not parent.is_dir():
+            raise ConfigError(f"{where}: {parent} is a file, not a folder")
+        if parent.exists():
+            break
+    with guarded_output(where, within=[out], folder=out):
+        out.mkdir(parents=True, exist_ok=True)
         try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise ConfigError(f"{out_dir}: another sweep is writing this folder") from None
-        yield
-    finally:
-        f.close()
+            import fcntl
+        except ImportError:  # Windows: no lock
+            yield
+            return
+        f = (out / ".lock").open("w")
+        try:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise ConfigError(f"{out}: another sweep is writing this folder") from None
+            yield
+        finally:
+            f.close()
 
 
 def run_sweep(
@@ -228,9 +244,12 @@ def run_sweep(
         The outcome; on Ctrl-C (or SIGTERM) ``interrupted`` is set and the table holds the finished runs.
 
     Raises:
-        ConfigError: a bad backend, worker count or duration, ray missing, the folder in use.
+        ConfigError: a bad backend, worker count or duration, ray missing, the folder in use, or a folder that
+            cannot be written (an OutputError: a file in its place, a full disk, a read-only file system).
     """
     t_start = time.perf_counter()
+    if not str(out_dir).strip():
+        raise ConfigError("--out: the path is empty; name a folder")
     backend = check_backend(backend)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"--workers: must be an integer >= 1, got {workers!r}")
@@ -249,10 +268,10 @@ def run_sweep(
 
         _import_ray()  # fail before anything is written
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    with _lock(out):
+    with _output_folder(out):
         if sweep_text is not None:
-            (out / "sweep.toml").write_text(sweep_text, encoding="utf-8")
+            with naming(out / "sweep.toml"):
+                (out / "sweep.toml").write_text(sweep_text, encoding="utf-8")
         log = RowLog(out)
         rows = log.read()
         todo = list(
