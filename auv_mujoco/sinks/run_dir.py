@@ -293,6 +293,23 @@ def safe_name(name: str) -> str:
     return safe[:100] or "scenario"
 
 
+def _try_lock(path: Path) -> Any:
+    """An exclusive flock on ``path`` (created): the open file holding it, None when another process holds it,
+    True where there are no locks (not POSIX)."""
+    try:
+        import fcntl
+    except ImportError:
+        return True
+    with naming(path):
+        f = open(path, "a+")  # noqa: SIM115  (held until the commit or the failure)
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return None
+    return f
+
+
 def is_run_dir(path: Path) -> bool:
     """Whether ``path`` is a folder holding a run (complete or not)."""
     return path.is_dir() and any((path / f).exists() for f in RUN_FILES)
@@ -378,13 +395,15 @@ class StagedRun:
     """
 
     def __init__(self, out: Path, *, overwrite: bool = False, option: str = "--out") -> None:
-        self.out = out = Path(out)
+        # through a symlink: the folder it points to is locked and replaced, the link stays
+        self.out = out = Path(out).resolve() if Path(out).is_symlink() else Path(out)
         self.option = option
         self.committed = False
         self.keep = False
         """Set once there is something worth keeping (the simulation ran): a failure then keeps the folder."""
         self._extra: list[tuple[Path, Path]] = []
         self._lock_file = None
+        self._extra_locks: list[Any] = []
         where = f"{option} {out}"
         with guarded_output(where, folder=out.parent):  # nothing but outputs is written here
             self._set_up(where, overwrite)
@@ -463,6 +482,8 @@ class StagedRun:
         if self._lock_file is not None:
             self._lock_file.close()  # closing releases the flock; the empty lock file stays (harmless)
             self._lock_file = None
+        while self._extra_locks:
+            self._extra_locks.pop().close()
 
     # ------------------------------------------------------------------ writing
     def _note(self, what: str) -> None:
@@ -478,9 +499,21 @@ class StagedRun:
             "be deleted.\n"
         )
 
-    def file(self, final: Path) -> Path:
-        """Where to write a file that belongs outside the run directory (--rrd PATH); moved at commit."""
-        final = Path(final)
+    def file(self, final: Path, *, option: str = "--rrd") -> Path:
+        """Where to write a file that belongs outside the run directory (--rrd PATH); moved at commit. The final
+        path (through a symlink: its target) is locked until then, so two runs cannot write one file.
+
+        Raises:
+            ConfigError: another run is writing that file.
+        """
+        final = Path(final).resolve()
+        lock = final.parent / f".{final.name}.lock"
+        f = _try_lock(lock)
+        if f is None:
+            raise ConfigError(f"{option} {final}: another run is writing this file; wait for it or choose another "
+                              "file")
+        if f is not True:
+            self._extra_locks.append(f)
         tmp = final.parent / f".{final.name}.incomplete-{os.getpid()}"
         self._extra.append((tmp, final))
         return tmp

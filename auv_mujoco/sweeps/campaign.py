@@ -210,6 +210,19 @@ def _output_folder(out: Path):
             f.close()
 
 
+def _check_not_another(out: Path, sweep_text: str | None) -> None:
+    """A sweep folder holds one sweep: refuse a run directory, and the folder of a different sweep (its
+    sweep.toml is not this one's text), whose rows would mix with this one's; the same sweep resumes."""
+    from auv_mujoco.sinks.run_dir import is_run_dir
+
+    if is_run_dir(out):
+        raise ConfigError(f"--out {out}: holds a run directory, not a sweep; choose another folder")
+    held = out / "sweep.toml"
+    if sweep_text is not None and held.is_file() and held.read_text(encoding="utf-8") != sweep_text:
+        raise ConfigError(f"--out {out}: holds another sweep (its sweep.toml differs from this one); choose another "
+                          "folder, or delete it to start again")
+
+
 def run_sweep(
     sweep: Sweep,
     out_dir: str | Path,
@@ -268,6 +281,7 @@ def run_sweep(
 
         _import_ray()  # fail before anything is written
     out = Path(out_dir)
+    _check_not_another(out, sweep_text)
     with _output_folder(out):
         if sweep_text is not None:
             with naming(out / "sweep.toml"):
