@@ -27,7 +27,8 @@ def test_swarm_is_a_thousand_followers_with_in_degree_at_most_three() -> None:
 
 def test_swarm_memory_estimate_is_under_two_gigabytes() -> None:
     est = budget.estimate_run(load_scenario("swarm"))
-    # record: 1000 samples x (1 + 35 M + 6 L + 3) floats x 1.5; measured peak RSS 0.53 GB for the whole run
+    # record, derived arrays and their temporaries: 1000 samples x (1 + 31 M + 6 L + 3 + 7 M + 2 E) floats x 1.5
+    # (E = 1981 edges), plus the channel's state: 0.84 GB; measured peak RSS 0.70 GB for the whole run (--no-rrd)
     assert 0.5e9 < est.total < 2e9
 
 

@@ -15,6 +15,7 @@ read (:meth:`Recorder.trimmed`), so the arrays look as if NaN-filled from the st
 
 from __future__ import annotations
 
+import math
 import mmap
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.frames import world_to_body
-from auv_mujoco.plant.hydrodynamics import wrench_components
+from auv_mujoco.plant.hydrodynamics import WRENCH_COMPONENTS, wrench_components
 from auv_mujoco.plant.params import FleetParams
 from auv_mujoco.world.graph import Graph
 from controllers.planar import DOF, edge_rank, edge_sum, pose_error_terms
@@ -42,17 +43,50 @@ _ALIGN = 64
 """Byte alignment of each array in the map (a cache line)."""
 
 
-def allocate(shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
-    """Float64 arrays of the given shapes, zero until written, in one anonymous memory map of ordinary pages,
-    populated when made where the system can (Linux ``MAP_POPULATE``; elsewhere each page is faulted in by its
-    first write). The map is freed with the last array (or view) that uses it."""
+def record_shapes(n_steps: int, n_followers: int, n_leaders: int, every: int = 1,
+                  signals: dict[str, tuple[int, ...]] | None = None, n_thrusters: int = 0
+                  ) -> dict[str, tuple[int, ...]]:
+    """The arrays a :class:`Recorder` allocates, name -> shape, in the order of the map: ceil(n_steps / every)
+    samples of the testbed's signals (the DSC layout when ``signals`` is None, else BASE_3 and the laws' declared
+    signals, each (K, M, *shape)), and the thrusters' when ``n_thrusters`` > 0. Pure: the memory estimate
+    (:mod:`auv_mujoco.loop.budget`) counts the same shapes before anything is allocated."""
+    k = -(-n_steps // every)  # ceil
+    m, nl = n_followers, n_leaders
+    shapes: dict[str, tuple[int, ...]] = {"t_s": (k,)}
+    for name in PER_FOLLOWER_3 if signals is None else BASE_3:
+        shapes[name] = (k, m, DOF)
+    if signals is None:
+        shapes["w_hat_dot_norm"] = (k, m)
+    shapes["leaders_eta"] = (k, nl, DOF)
+    shapes["leaders_eta_dot"] = (k, nl, DOF)
+    shapes["current_world"] = (k, DOF)
+    for name, shape in (signals or {}).items():
+        shapes[name] = (k, m, *shape)
+    if n_thrusters:
+        shapes["tau_cmd"] = (k, m, DOF)
+        shapes["thrust_N"] = (k, m, n_thrusters)
+        shapes["thrust_saturated"] = (k, m, n_thrusters)
+    return shapes
+
+
+def layout(shapes: dict[str, tuple[int, ...]]) -> tuple[dict[str, int], int]:
+    """Each array's byte offset in the map of :func:`allocate`, and the map's size in bytes (float64 arrays,
+    each starting on a cache line; at least one page). Python integers: no overflow for any shape."""
     offsets, size = {}, 0
     for name, shape in shapes.items():
         offsets[name] = size
-        size += -(-8 * int(np.prod(shape, dtype=np.int64)) // _ALIGN) * _ALIGN
+        size += -(-8 * math.prod(shape) // _ALIGN) * _ALIGN
+    return offsets, max(size, mmap.PAGESIZE)
+
+
+def allocate(shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
+    """Float64 arrays of the given shapes, zero until written, in one anonymous memory map of ordinary pages
+    (:func:`layout`), populated when made where the system can (Linux ``MAP_POPULATE``; elsewhere each page is
+    faulted in by its first write). The map is freed with the last array (or view) that uses it."""
+    offsets, size = layout(shapes)
     flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_POPULATE", 0)
-    buf = mmap.mmap(-1, max(size, mmap.PAGESIZE), flags=flags)
-    return {name: np.frombuffer(buf, dtype=np.float64, count=int(np.prod(shape, dtype=np.int64)),
+    buf = mmap.mmap(-1, size, flags=flags)
+    return {name: np.frombuffer(buf, dtype=np.float64, count=math.prod(shape),
                                 offset=offsets[name]).reshape(shape) for name, shape in shapes.items()}
 
 
@@ -72,24 +106,10 @@ class Recorder:
     _filled: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
-        k = -(-self.n_steps // self.every)  # ceil
-        m, nl = self.n_followers, self.n_leaders
-        shapes: dict[str, tuple[int, ...]] = {"t_s": (k,)}
-        for name in PER_FOLLOWER_3 if self.signals is None else BASE_3:
-            shapes[name] = (k, m, DOF)
-        if self.signals is None:
-            shapes["w_hat_dot_norm"] = (k, m)
-        shapes["leaders_eta"] = (k, nl, DOF)
-        shapes["leaders_eta_dot"] = (k, nl, DOF)
-        shapes["current_world"] = (k, DOF)
-        for name, shape in (self.signals or {}).items():
-            shapes[name] = (k, m, *shape)
-        if self.n_thrusters:
-            shapes["tau_cmd"] = (k, m, DOF)
-            shapes["thrust_N"] = (k, m, self.n_thrusters)
-            shapes["thrust_saturated"] = (k, m, self.n_thrusters)
+        shapes = record_shapes(self.n_steps, self.n_followers, self.n_leaders, self.every, self.signals,
+                               self.n_thrusters)
         self.arrays = allocate(shapes)
-        self._filled = k  # rows from here on are NaN (none yet: they are zero until written)
+        self._filled = shapes["t_s"][0]  # rows from here on are NaN (none yet: they are zero until written)
 
     def wants(self, step: int) -> bool:
         return step % self.every == 0
@@ -155,3 +175,19 @@ def force_arrays(arrays: dict[str, np.ndarray], fleet: FleetParams) -> dict[str,
         nu_c[..., 2] = 0.0
     parts = wrench_components(nu, arrays["tau"], arrays["tau_w"], fleet, nu_c)
     return {f"force_{k}": v for k, v in parts.items()}
+
+
+def derived_shapes(n_samples: int, n_followers: int, *, z1: bool, forces: bool) -> dict[str, tuple[int, ...]]:
+    """The arrays the loop's result computes from the record after the run (the channel's own are
+    :func:`auv_mujoco.loop.network_record.network_arrays`), name -> shape: target_eta and hull_distance_m
+    (:func:`derived_signals`), z1 from the true states when ``z1`` (a run of per-vehicle laws or over a channel:
+    :func:`containment_error_record`), and ``force_<part>`` (:func:`force_arrays`) when ``forces``."""
+    k, m = n_samples, n_followers
+    shapes: dict[str, tuple[int, ...]] = {}
+    if z1:
+        shapes["z1"] = (k, m, DOF)
+    shapes["target_eta"] = (k, m, DOF)
+    shapes["hull_distance_m"] = (k, m)
+    if forces:
+        shapes.update({f"force_{part}": (k, m, DOF) for part in WRENCH_COMPONENTS})
+    return shapes

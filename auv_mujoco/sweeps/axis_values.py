@@ -23,6 +23,7 @@ __all__ = ["DISTRIBUTIONS", "RANDOM_KEYS", "RANGE_KEYS", "listed_values", "rando
 RANGE_KEYS = ("start", "stop", "step", "num")
 RANDOM_KEYS = ("dist", "low", "high", "mean", "std", "n", "seed")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers")
+_INT64_MAX = 2**63 - 1
 
 
 def listed_values(v: Any, path: str) -> list[Any]:
@@ -125,6 +126,8 @@ def random_values(t: Mapping[str, Any], path: str) -> list[Any]:
             raise _Issue(path, "low and high of 'integers' must be integers")
         if shape is None and n > b - a:
             raise _Issue(f"{path}.n", f"{n} distinct integers do not fit in [{a}, {b})")
+        if shape is None and b - a > _INT64_MAX:
+            raise _Issue(path, f"[{a}, {b}) holds more than 2^63 - 1 integers, more than one draw can index")
     rng = np.random.default_rng(seed)
     size = (n,) if shape is None else (n, shape)
     if dist == "uniform":
@@ -135,7 +138,9 @@ def random_values(t: Mapping[str, Any], path: str) -> list[Any]:
         x = rng.normal(a_arr, b_arr, size=size)
     else:
         if shape is None:  # distinct draws, so that e.g. random seeds never repeat a run
-            return [int(v) for v in rng.choice(np.arange(a, b), size=n, replace=False)]
+            # offsets into [a, b) drawn from the range's size, not from an array of it: the same draws as
+            # choice(arange(a, b)), in memory of n values, whatever b - a
+            return [a + int(v) for v in rng.choice(b - a, size=n, replace=False)]
         x = rng.integers(a_arr.astype(np.int64), b_arr.astype(np.int64), size=size)
         return [v.tolist() for v in x]
     return [v.tolist() for v in x] if shape else [float(v) for v in x]

@@ -242,7 +242,7 @@ def run_sweep(
     from auv_mujoco.loop.budget import check_sweep
 
     check_sweep(sweep, workers=1 if backend == "ray" else min(workers or default_workers(), max(1, sweep.n_runs)),
-                duration_s=duration_s)  # before any run is built: exit 2 in milliseconds
+                duration_s=duration_s)  # before any run is built: exit 2 within a second
     runs = sweep.runs(duration_s=duration_s)
     if backend == "ray":
         from auv_mujoco.sweeps.workers import _import_ray

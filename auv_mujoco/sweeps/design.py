@@ -237,6 +237,22 @@ class Sweep:
         found, base = get_path(self.base_data, ax.key, self.resolved)
         return multiply(base, factor) if found else factor
 
+    def cell_data(self, choice: Mapping[int, int], *, duration_s: float | None = None) -> dict[str, Any]:
+        """The scenario dict of one cell, as :meth:`runs` builds it: ``choice`` maps a group's index
+        (:meth:`groups`) to the index of its value; a group left out keeps the base scenario's value."""
+        return self._data(self.groups(), choice, duration_s)
+
+    def _data(self, groups: list[list[Axis]], choice: Mapping[int, int], duration_s: float | None) -> dict[str, Any]:
+        data = copy.deepcopy(self.base_data)
+        for k, i in choice.items():
+            for ax in groups[k]:
+                value = ax.values[i]
+                target = self.scaled(ax, value) if ax.scale else value
+                set_path(data, ax.key, copy.deepcopy(target), self.resolved)
+        if duration_s is not None:
+            set_path(data, "simulation.duration_s", float(duration_s), self.resolved)
+        return data
+
     def runs(self, *, duration_s: float | None = None) -> list[RunSpec]:
         """Every combination, in order, with its scenario dict and run id.
 
@@ -256,17 +272,12 @@ class Sweep:
         ids: dict[tuple[int, ...], str] = {}
         out = []
         for index, choice in enumerate(cells):
-            data = copy.deepcopy(self.base_data)
+            data = self._data(groups, dict(enumerate(choice)), duration_s)
             params, labels = {}, {}
             for group, i in zip(groups, choice, strict=True):
                 for ax in group:
-                    value = ax.values[i]
-                    params[ax.name] = value
+                    params[ax.name] = ax.values[i]
                     labels[ax.name] = ax.label(i)
-                    target = self.scaled(ax, value) if ax.scale else value
-                    set_path(data, ax.key, copy.deepcopy(target), self.resolved)
-            if duration_s is not None:
-                set_path(data, "simulation.duration_s", float(duration_s), self.resolved)
             out.append(RunSpec(index=index, run_id=run_id(data), params=params, labels=labels, data=data))
             ids[choice] = out[-1].run_id
         if pair_group is not None:  # pair id: the run id of the cell with the pair axis' reference value
