@@ -22,7 +22,7 @@ def test_out_through_a_symlink_writes_the_target_and_keeps_the_link(tmp_path, cl
 
 def test_two_runs_cannot_write_one_rrd_file(tmp_path, cli):
     rrd = tmp_path / "shared.rrd"
-    first = cli.popen("run", "paper", "--duration", "3600", "--out", tmp_path / "a", "--rrd", rrd)
+    first = cli.popen("run", "paper", "--duration", "3600", "--every", "1000", "--out", tmp_path / "a", "--rrd", rrd)
     lock = tmp_path / ".shared.rrd.lock"  # taken before the loop starts, held until the recording is in place
     deadline = time.monotonic() + 60
     while not lock.exists() and time.monotonic() < deadline:
