@@ -154,6 +154,12 @@ out = run_once(sc, [RunDirSink(Path(sys.argv[4]), dump_scenario(sc))], loop=loop
 print(json.dumps({"grown": status()[1] - rss0, "parts": est.parts, "status": out.result.status}))
 """
 
+def test_the_writing_part_is_the_trajectory_writers_chunk():
+    from auv_mujoco.sinks.run_dir import WRITE_BACK_BYTES
+
+    assert budget.WRITING_BYTES == WRITE_BACK_BYTES
+
+
 SLACK_BYTES = 8e6
 """What a run allocates besides its arrays (modules the summary and the writer import, Python objects, the writer's
 thread, the allocator's rounding), which the estimate's base covers: measured 3 MB, the same for 0.5 s and 20 s."""

@@ -55,6 +55,10 @@ ANALYSIS_OVERHEAD = 0.5
 derived arrays (measured 0.17-0.31 over 25-40 s of the shipped scenarios, the most with thrusters and the wrench
 parts; tests/test_budget.py checks the whole estimate against the peak of runs)."""
 
+WRITING_BYTES = float(8 << 20)
+"""trajectory.npz is written in chunks of this many bytes (``sinks.run_dir.WRITE_BACK_BYTES``), by a thread, while
+the summary's temporaries are alive: the peak then holds one chunk more (measured: 8.5 MB above the other parts
+in 3 runs of 4 of the dense-channel case of tests/test_budget.py, 0 in the fourth)."""
 CHANNEL_LOG_BYTES = 48.0
 """Bytes per row of the channel's delivery log at its peak: arrival step, edge and sent time (24 bytes), held in
 chunks while deliveries() joins them into one copy (24 more); ages() then sorts that copy by edge with 16 bytes of
@@ -263,6 +267,7 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
         "network": "controller.neural.n_hidden",
         "delay": "controller.neural.t_d_s",
         "thrusters": "vehicle.thrusters",
+        "writing": "simulation.duration_s",
         "base": "simulation.duration_s",
     }
     every_hint = "keep fewer samples with [logging] every (--every N) or shorten simulation.duration_s"
@@ -276,6 +281,7 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
         "network": "use fewer hidden neurons",
         "delay": "shorten the delay",
         "thrusters": "use fewer thrusters per vehicle",
+        "writing": "free memory or raise AUV_MUJOCO_MEMORY_LIMIT",
         "base": "free memory or raise AUV_MUJOCO_MEMORY_LIMIT",
     }
     if math.isfinite(ratio) and isinstance(every_i, int):
@@ -304,6 +310,7 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
         parts["channel"] = CHANNEL_LOG_BYTES * rows + state
     rest = record - own_signals if math.isfinite(record) else math.inf  # the testbed's own arrays of the record
     parts["analysis"] = ANALYSIS_OVERHEAD * (rest + parts["derived"])
+    parts["writing"] = WRITING_BYTES
     neural = sc.controller.neural  # type: ignore[attr-defined]
     s = _f(neural.n_hidden)
     delay = _f(neural.t_d_s) / dt if dt > 0 else math.inf

@@ -56,7 +56,8 @@ class DisturbanceKind:
 
 
 KINDS: dict[str, DisturbanceKind] = {}
-"""Every known kind by name, in the order they were registered."""
+"""Every known kind by name, in the order registered: the built-in ``gauss_markov``, ``sinusoid`` and ``none``
+(registered below, as this module loads), then any kind a user registers with :func:`register`."""
 
 
 def register(kind: DisturbanceKind) -> DisturbanceKind:
