@@ -33,3 +33,24 @@ def test_a_sweep_summary_counts_invalid_combinations_apart_from_errors():
     cols = head.split()
     assert cols[:7] == ["axis", "value", "runs", "ok", "div", "invalid", "error"]
     assert row.split()[:7] == ["kappa", "1", "7", "4", "1", "2", "0"]
+
+
+@pytest.mark.parametrize("psi, ok", [(1e6, True), (-1e6, True), (1.5e6, False), (1e18, False)])
+def test_an_initial_heading_beyond_a_million_radians_is_bad_input_naming_it(psi, ok):
+    """MuJoCo calls a joint position beyond 1e10 bad (a divergence at t = 0): the loader refuses |psi| > 1e6 rad,
+    naming the component; up to it, the run starts."""
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.loop.closed_loop import ClosedLoop
+    from auv_mujoco.resources import find_shipped
+    from auv_mujoco.scenario.load import loads_scenario
+
+    text = find_shipped("paper", "scenarios", "scenario")[0].read_text()
+    start = text.index("eta0 = [", text.index("[[followers]]"))
+    end = text.index("]", start)
+    text = text[:start] + f"eta0 = [-2.86, -0.62, {psi!r}" + text[end:]
+    if ok:
+        r = ClosedLoop(loads_scenario(text).with_overrides(duration_s=0.01)).run()
+        assert r.status == "ok", r.error
+    else:
+        with pytest.raises(ConfigError, match=r"followers\[0\]\.eta0\[2\]: a heading of .* rad is beyond \+-1e\+06"):
+            loads_scenario(text)

@@ -134,3 +134,9 @@ def terminal_safe(text: str) -> str:
 
 
 assert sys.float_info.max ** 0.5 > 10 * MAX_MAGNITUDE  # the documented margin
+
+
+HEADING_RAD = 1e6
+"""The largest |psi| an initial pose may hold, rad: the yaw is a hinge of MuJoCo's, whose positions beyond 1e10
+are "bad" (a divergence at t = 0), and at 1e6 rad a double still holds the heading to 1.2e-10 rad."""
+

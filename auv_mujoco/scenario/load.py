@@ -431,6 +431,9 @@ def _follower(
         raise Issue(f"{path}.eta0", "required key missing (the initial pose [x, y, psi])")
     spec = field_specs(FollowerSpec)
     eta0 = _coerce(t["eta0"], spec["eta0"], f"{path}.eta0")
+    if abs(eta0[2]) > limits.HEADING_RAD:
+        raise Issue(f"{path}.eta0[2]", f"a heading of {eta0[2]:g} rad is beyond +-{limits.HEADING_RAD:g} rad (give it "
+                                      "in (-pi, pi]: MuJoCo refuses a joint position beyond 1e10)")
     nu0 = _coerce(t.get("nu0", spec["nu0"].default), spec["nu0"], f"{path}.nu0")
     vp, dp = f"{path}.vehicle", f"{path}.disturbance"
     vover = _coerce_table(VehicleParams, _table(t.get("vehicle"), vp), vp)
