@@ -36,21 +36,19 @@ def test_a_sweep_summary_counts_invalid_combinations_apart_from_errors():
 
 
 @pytest.mark.parametrize("psi, ok", [(1e6, True), (-1e6, True), (1.5e6, False), (1e18, False)])
-def test_an_initial_heading_beyond_a_million_radians_is_bad_input_naming_it(psi, ok):
+def test_an_initial_heading_beyond_a_million_radians_is_bad_input_naming_it(tmp_path, psi, ok):
     """MuJoCo calls a joint position beyond 1e10 bad (a divergence at t = 0): the loader refuses |psi| > 1e6 rad,
     naming the component; up to it, the run starts."""
+    from fixtures.scenario_files import variant
+
     from auv_mujoco.errors import ConfigError
     from auv_mujoco.loop.closed_loop import ClosedLoop
-    from auv_mujoco.resources import find_shipped
-    from auv_mujoco.scenario.load import loads_scenario
+    from auv_mujoco.scenario.load import load_scenario
 
-    text = find_shipped("paper", "scenarios", "scenario")[0].read_text()
-    start = text.index("eta0 = [", text.index("[[followers]]"))
-    end = text.index("]", start)
-    text = text[:start] + f"eta0 = [-2.86, -0.62, {psi!r}" + text[end:]
+    path = variant(tmp_path, "heading", ("eta0 = [-2.86, -0.62, 0.49]", f"eta0 = [-2.86, -0.62, {psi!r}]"))
     if ok:
-        r = ClosedLoop(loads_scenario(text).with_overrides(duration_s=0.01)).run()
+        r = ClosedLoop(load_scenario(path).with_overrides(duration_s=0.01)).run()
         assert r.status == "ok", r.error
     else:
         with pytest.raises(ConfigError, match=r"followers\[0\]\.eta0\[2\]: a heading of .* rad is beyond \+-1e\+06"):
-            loads_scenario(text)
+            load_scenario(path)

@@ -5,26 +5,13 @@ import re
 import shutil
 import signal
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.scenario_files import PAPER, variant
 
 from auv_mujoco.apps.cli import main
 from auv_mujoco.resources import scenarios_dir
-
-PAPER = (scenarios_dir() / "paper.toml").read_text()
-
-
-def variant(tmp_path: Path, name: str, *replacements: tuple[str, str]) -> Path:
-    """A copy of paper.toml with textual replacements (each must apply)."""
-    text = PAPER
-    for old, new in replacements:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return path
 
 
 def no_traceback(proc):

@@ -10,10 +10,10 @@ console script is exercised for every code of `check` and `compare` once at the 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.scenario_files import PAPER, variant
 
 from auv_mujoco.apps.cli import (
     EXIT_BAD_INPUT,
@@ -25,9 +25,7 @@ from auv_mujoco.apps.cli import (
     main,
 )
 from auv_mujoco.loop.closed_loop import ClosedLoop
-from auv_mujoco.resources import scenarios_dir
 
-PAPER = (scenarios_dir() / "paper.toml").read_text()
 COMMANDS = ["run", "check", "compare"]
 
 
@@ -35,15 +33,6 @@ def test_the_codes_are_the_documented_numbers():
     assert (EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERNAL, EXIT_INTERRUPTED) == \
         (0, 1, 2, 3, 4, 130)
 
-
-def variant(tmp_path: Path, name: str, *replacements: tuple[str, str]) -> Path:
-    text = PAPER
-    for old, new in replacements:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return path
 
 
 def loose(tmp_path):

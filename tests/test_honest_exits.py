@@ -20,23 +20,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from fixtures.scenario_files import PAPER, variant
 
 from auv_mujoco.apps import cli as cli_module
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.resources import scenarios_dir
 from auv_mujoco.scenario.load import load_scenario
-
-PAPER = (scenarios_dir() / "paper.toml").read_text()
-
-
-def variant(tmp_path: Path, name: str, *replacements: tuple[str, str]) -> Path:
-    text = PAPER
-    for old, new in replacements:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return path
 
 
 def loose(tmp_path: Path) -> Path:

@@ -19,21 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.scenario_files import variant
 
-from auv_mujoco.resources import scenarios_dir
-
-PAPER = (scenarios_dir() / "paper.toml").read_text()
 ENV = {**os.environ, "MUJOCO_GL": "disable"}
 
-
-def variant(tmp_path: Path, name: str, *replacements: tuple[str, str], append: str = "") -> Path:
-    text = PAPER
-    for old, new in replacements:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text + append)
-    return path
 
 
 def one_error_line(proc, *needles: str) -> str:
