@@ -293,7 +293,7 @@ def safe_name(name: str) -> str:
     return safe[:100] or "scenario"
 
 
-def _try_lock(path: Path) -> Any:
+def try_lock(path: Path) -> Any:
     """An exclusive flock on ``path`` (created): the open file holding it, None when another process holds it,
     True where there are no locks (not POSIX)."""
     try:
@@ -301,7 +301,7 @@ def _try_lock(path: Path) -> Any:
     except ImportError:
         return True
     with naming(path):
-        f = open(path, "a+")  # noqa: SIM115  (held until the commit or the failure)
+        f = open(path, "a+")  # noqa: SIM115  (held by the caller until it lets go)
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -451,21 +451,18 @@ class StagedRun:
     # ------------------------------------------------------------------ lock
     def _lock(self, path: Path) -> None:
         try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
-            return
-        try:
-            f = open(path, "a+")  # noqa: SIM115  (held until commit or failure)
+            f = try_lock(path)
         except OSError as e:
             raise ConfigError(f"{self.option} {self.out}: cannot write in {path.parent}: {e.strerror}") from None
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.seek(0)
-            who = f.read().strip()
-            f.close()
+        if f is True:  # not POSIX: no lock
+            return
+        if f is None:
+            try:
+                who = path.read_text().strip()  # what the holder wrote: "pid N"
+            except OSError:
+                who = ""
             raise ConfigError(f"{self.option} {self.out}: another run is writing this folder"
-                              + (f" ({who})" if who else "") + "; wait for it or choose another folder") from None
+                              + (f" ({who})" if who else "") + "; wait for it or choose another folder")
         try:
             with naming(path):
                 f.seek(0)
@@ -508,7 +505,7 @@ class StagedRun:
         """
         final = Path(final).resolve()
         lock = final.parent / f".{final.name}.lock"
-        f = _try_lock(lock)
+        f = try_lock(lock)
         if f is None:
             raise ConfigError(f"{option} {final}: another run is writing this file; wait for it or choose another "
                               "file")

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.sinks.run_dir import guarded_output, naming
+from auv_mujoco.sinks.run_dir import guarded_output, is_run_dir, naming, try_lock
 from auv_mujoco.sweeps.drawing import Drawings
 from auv_mujoco.sweeps.results import (
     FailureKeeper,
@@ -194,27 +194,19 @@ def _output_folder(out: Path):
             break
     with guarded_output(where, within=[out], folder=out):
         out.mkdir(parents=True, exist_ok=True)
+        f = try_lock(out / ".lock")
+        if f is None:
+            raise ConfigError(f"{out}: another sweep is writing this folder")
         try:
-            import fcntl
-        except ImportError:  # Windows: no lock
-            yield
-            return
-        f = (out / ".lock").open("w")
-        try:
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                raise ConfigError(f"{out}: another sweep is writing this folder") from None
             yield
         finally:
-            f.close()
+            if f is not True:  # True: no locks on this system
+                f.close()
 
 
 def _check_not_another(out: Path, sweep_text: str | None) -> None:
     """A sweep folder holds one sweep: refuse a run directory, and the folder of a different sweep (its
     sweep.toml is not this one's text), whose rows would mix with this one's; the same sweep resumes."""
-    from auv_mujoco.sinks.run_dir import is_run_dir
-
     if is_run_dir(out):
         raise ConfigError(f"--out {out}: holds a run directory, not a sweep; choose another folder")
     held = out / "sweep.toml"
