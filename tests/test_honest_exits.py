@@ -306,6 +306,29 @@ def test_a_disk_that_fills_during_the_write_is_bad_input_and_keeps_the_run(tmp_p
     assert (stage / "trajectory.npz").stat().st_size == 200_000
 
 
+@pytest.mark.parametrize("limit", [24_576, 300_000], ids=["at-the-header", "mid-file"])
+def test_a_recording_that_cannot_be_written_is_bad_input_and_keeps_the_run(limit, tmp_path, cli):
+    """--rrd beyond the size limit. Rerun's own file sink waited for ever at the first limit (its writer thread
+    had stopped; SIGINT did nothing) and at the second logged an error and exited 0 with a truncated recording in
+    place. The recording is written by the sink itself now: exit 2, one line, the run kept. (A 2 s run: its
+    trajectory.npz is about 160 kB, its recording about 580 kB.)"""
+    out, rrd = tmp_path / "out", tmp_path / "rec" / "x.rrd"
+    rrd.parent.mkdir()
+    proc = cli("run", "paper", "--duration", "2", "--every", "20", "--quiet", "--out", out, "--rrd", rrd,
+               prefix=file_size_limit(limit), timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert not out.exists() and not rrd.exists()
+    [stage] = staging(out)
+    if limit > 200_000:  # the run directory's files fit: only the recording is refused, after them
+        one_error_line(proc.stderr, f"--rrd {rrd}: cannot write {rrd.parent / '.x.rrd.incomplete-'}",
+                       "File too large", f"kept in {stage}")
+        assert json.loads((stage / "metrics.json").read_text())["status"] == "ok"
+        [partial] = rrd.parent.glob(".x.rrd.incomplete-*")
+        assert partial.stat().st_size == limit
+    else:
+        one_error_line(proc.stderr, "trajectory.npz: File too large")
+
+
 def test_a_full_disk_during_overwrite_keeps_the_earlier_run(tmp_path, cli):
     out = tmp_path / "out"
     first = cli("run", "paper", "--duration", "0.05", "--no-rrd", "--quiet", "--out", out)

@@ -113,7 +113,7 @@ def test_kill_9_during_the_final_write_leaves_the_earlier_run_whole(tmp_path, cl
     assert cli("run", "paper", "--duration", "0.5", "--no-rrd", "--out", out, "--quiet").returncode == 0
     proc = cli.popen("run", "paper", "--duration", "3", "--seed", "2", "--out", out, "--overwrite", "--quiet")
     # the recording file appears in the staging folder once the loop is over: the final write has begun
-    wait_for(lambda: any((s / "recording.rrd").exists() for s in staging(out)) or proc.poll() is not None,
+    wait_for(lambda: any((s / "trajectory.npz").exists() for s in staging(out)) or proc.poll() is not None,
              what="the final write")
     proc.kill()
     proc.wait(timeout=60)
@@ -162,7 +162,7 @@ def test_a_signal_mid_run_leaves_an_interrupted_run_directory(tmp_path, sig, cod
 def test_a_signal_during_the_final_write_keeps_the_finished_run(tmp_path, sig, code, cli):
     out = tmp_path / "w"
     proc = cli.popen("run", "paper", "--duration", "3", "--out", out, "--quiet")
-    wait_for(lambda: any((s / "recording.rrd").exists() for s in staging(out)) or proc.poll() is not None,
+    wait_for(lambda: any((s / "trajectory.npz").exists() for s in staging(out)) or proc.poll() is not None,
              what="the final write")
     assert proc.poll() is None, "the run ended before the signal could be sent"
     proc.send_signal(sig)

@@ -110,8 +110,10 @@ class _Recording:
             self.sink = None
 
     def close(self) -> None:
-        if self.sink is not None:  # a step after start raised: let go of the stream
-            self.sink.close()
+        if self.sink is not None:  # a step after start raised: write what was logged, and let that error stand
+            sink, self.sink = self.sink, None
+            with contextlib.suppress(OSError):
+                sink.close()
 
 
 def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Path | None, spawn: bool,
@@ -137,21 +139,26 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
     """
     from auv_mujoco.loop.run_once import RunDirSink, run_once
     from auv_mujoco.scenario.write import dump_scenario
+    from auv_mujoco.sinks.run_dir import write_json
 
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     toml_text = dump_scenario(scenario)
     rrd_tmp = _staged_rrd(rrd, stage) if rrd is not None else None
-    sinks = [
-        _Signals(guard, stage),
+    signals = _Signals(guard, stage)
+    sinks = [  # the run directory's files before the recording's: a recording that cannot be written keeps them
+        signals,
+        RunDirSink(dest, toml_text),
         _Recording(scenario, rrd_tmp, spawn=spawn, live_url=live_url, toml_text=toml_text, quiet=quiet,
                    on_summary=on_summary),
-        RunDirSink(dest, toml_text),
     ]
     mj_warnings: list[str] = []
     with warnings.catch_warnings(record=True) as caught, _mujoco_warnings(mj_warnings):
         warnings.simplefilter("default")  # each warning once per place; into the run directory, not the terminal
         out = run_once(scenario, sinks, progress=progress)
+    if guard.stopped and out.result.status == "ok":  # the signal came after the summary was written: say it there
+        signals.finish(out.result, out.summary)
+        write_json(dest / "metrics.json", out.summary)
     if caught or mj_warnings:
         lines = [f"MuJoCo: {m}" for m in mj_warnings[:100]]
         lines += [f"{w.filename}:{w.lineno}: {w.category.__name__}: {w.message}" for w in caught]

@@ -4,7 +4,7 @@ The simulation loop never calls Rerun. :class:`RerunSink` is an observer of
 :func:`auv_mujoco.loop.closed_loop.simulate`: every ``interval_s`` of wall time it takes the samples recorded since
 its last call, keeps those on a ``rate_hz`` grid of simulated time (default
 ``scenario.logging.rerun_rate_hz``, 50 Hz) and sends them as columns (``send_columns``, one chunk per entity
-and call, never one call per sample), so a live viewer follows the run and the file grows as it goes.
+and call, never one call per sample), so a live viewer follows the run.
 ``finish(result)`` sends the rest and the derived events, :meth:`RerunSink.close` completes the file;
 :func:`write_recording` does the same in one go after the fact, through the same code, so both produce the
 same samples.
@@ -15,13 +15,18 @@ the viewer (Rerun's own ``rr.spawn``) and replay in :mod:`auv_mujoco.sinks.rerun
 file back in :mod:`auv_mujoco.sinks.rrd_read`. This module and those are the only ones that import
 ``rerun``; nothing on the path of a run without a recording imports them.
 
+The file: Rerun encodes into memory (``rr.binary_stream``, beside a live viewer's gRPC sink), and
+:meth:`RerunSink.close` writes the encoded bytes with an ordinary write and ``fsync``. Rerun's own file sink is
+not used: on a nearly full disk its writer thread stops and Rerun's next flush waits for it for ever, where an
+ordinary write raises ENOSPC, which the caller reports naming the file (``auv_mujoco.sinks.run_dir``). Closing
+waits at most ``FLUSH_TIMEOUT_S`` for the encoder.
+
 Closing and late events (check results): ``finish(result)`` (called by ``simulate``) logs the remaining
 samples and the derived events and flushes, but keeps the stream open, so that the caller can add check
-results with :meth:`RerunSink.event` and then call :meth:`RerunSink.close`, which writes the file's footer
-(an .rrd passes ``rerun rrd verify`` only once closed). Alternatively pass them as ``finish(result,
-events=[(t_s, text, level), ...])`` to a sink built with ``close_on_finish=True``. A sink that is garbage
-collected closes its file too; :func:`write_recording` closes. ``event`` after ``close`` raises and leaves
-the file valid.
+results with :meth:`RerunSink.event` and then call :meth:`RerunSink.close`, which writes the file (with its
+footer: an .rrd passes ``rerun rrd verify`` only once closed). Alternatively pass them as ``finish(result,
+events=[(t_s, text, level), ...])`` to a sink built with ``close_on_finish=True``. A sink that is never closed
+writes no file; :func:`write_recording` closes. ``event`` after ``close`` raises and leaves the file valid.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ from auv_mujoco.sinks.rerun_forces import has_forces, log_forces
 from auv_mujoco.sinks.rerun_network import has_channel, log_network, log_network_static
 from auv_mujoco.sinks.rerun_viewer import replay, start_viewer, viewer_available
 from auv_mujoco.sinks.rrd_read import summarize_rrd
+from auv_mujoco.sinks.run_dir import OutputError, naming, write_bytes_durably
 
 if TYPE_CHECKING:
     from auv_mujoco.loop.closed_loop import RunResult
@@ -76,6 +82,10 @@ __all__ = [  # the layout, viewer and reading names are re-exported for callers 
     "viewer_available",
     "write_recording",
 ]
+
+
+FLUSH_TIMEOUT_S = 10.0
+"""How long closing waits for Rerun to encode what was logged (and a live viewer to take it), s."""
 
 
 class RerunSink:
@@ -97,7 +107,7 @@ class RerunSink:
             attached; a file-only recording is sent in one batch at ``finish`` (also after a divergence or
             Ctrl-C), which costs a fraction of streaming (per-call overhead dominates).
         close_on_finish: close the file at the end of ``finish``. By default it stays open for late events
-            (:meth:`event`) until :meth:`close` (or until the sink is garbage collected).
+            (:meth:`event`) until :meth:`close`, which writes the file.
         trail_rate_hz: rate of the follower trail updates in simulated time, Hz.
         connect_url: also stream to this Rerun gRPC server (``rerun+http://host:port/proxy``), e.g. the web
             viewer of :func:`auv_mujoco.sinks.web_viewer.serve`.
@@ -163,9 +173,12 @@ class RerunSink:
 
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
         sinks: list[Any] = []
+        self._bytes: rr.BinaryStream | None = None
         if self.rrd_path is not None:
-            self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(self.rrd_path)))
+            with naming(self.rrd_path):
+                self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
+            self._bytes = rr.binary_stream(self.rec)
+            sinks.append(self._bytes)
         live = False
         if spawn:
             url = self._spawn_viewer()
@@ -263,16 +276,31 @@ class RerunSink:
                               columns=rr.TextLog.columns(text=[str(text)], level=[lvl]))
 
     def close(self) -> None:
-        """Flush and close the file (idempotent)."""
+        """Flush the stream and write the file whole (idempotent).
+
+        Raises:
+            OSError: the file could not be written (a full disk), naming it; what was written stays in it.
+            OutputError: Rerun did not finish encoding within ``FLUSH_TIMEOUT_S``; the file holds what it did.
+        """
         if self._closed:
             return
         self._closed = True
         self._flush()
         self.rec.disconnect()
+        if self._bytes is not None and self.rrd_path is not None:
+            stream, self._bytes = self._bytes, None
+            try:
+                data, late = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S), False
+            except RuntimeError:  # Rerun's encoder did not finish in time: keep what it encoded, and say so
+                data, late = stream.read(flush=False), True
+            write_bytes_durably(self.rrd_path, data or b"")
+            if late:
+                raise OutputError(f"{self.rrd_path}: Rerun did not finish encoding the recording within "
+                                  f"{FLUSH_TIMEOUT_S:g} s; the file holds what it encoded and is incomplete")
 
     def _flush(self) -> None:
         try:
-            self.rec.flush(timeout_sec=10.0)
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except RuntimeError as e:  # a gRPC sink to a viewer that went away; the file sink is flushed anyway
             self.viewer_message = f"the Rerun viewer stopped receiving: {e}".splitlines()[0]
 

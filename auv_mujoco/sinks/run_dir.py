@@ -143,6 +143,18 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
     return path
 
 
+def write_bytes_durably(path: Path, data: bytes) -> Path:
+    """``data`` written to ``path`` and synced to the disk; an OSError names ``path`` (a full disk: ENOSPC, and
+    what fitted stays in the file)."""
+    view = memoryview(data)
+    with naming(path), open(path, "wb") as f:
+        for k in range(0, len(view), WRITE_BACK_BYTES):
+            f.write(view[k : k + WRITE_BACK_BYTES])
+        f.flush()
+        os.fsync(f.fileno())
+    return path
+
+
 WRITE_BACK_BYTES = 8 << 20
 """save_npz hands the file to the disk and drops it from the page cache every this many bytes (see save_npz)."""
 
@@ -402,6 +414,7 @@ class StagedRun:
         self.keep = False
         """Set once there is something worth keeping (the simulation ran): a failure then keeps the folder."""
         self._extra: list[tuple[Path, Path]] = []
+        self._extra_options: dict[Path, str] = {}  # a temporary file -> the option that named its final path
         self._lock_file = None
         self._extra_locks: list[Any] = []
         where = f"{option} {out}"
@@ -513,6 +526,7 @@ class StagedRun:
             self._extra_locks.append(f)
         tmp = final.parent / f".{final.name}.incomplete-{os.getpid()}"
         self._extra.append((tmp, final))
+        self._extra_options[tmp] = f"{option} {final}"
         return tmp
 
     def commit(self) -> Path:
@@ -565,7 +579,8 @@ class StagedRun:
         finally:
             self._unlock()
         if isinstance(exc, OSError):
-            err = output_error(exc, f"{self.option} {self.out}", within=self._outputs(), folder=self.path,
+            where = self._extra_options.get(Path(os.fsdecode(exc.filename))) if exc.filename is not None else None
+            err = output_error(exc, where or f"{self.option} {self.out}", within=self._outputs(), folder=self.path,
                                kept=kept)
             if err is not None:
                 raise err from exc
