@@ -254,7 +254,7 @@ def test_styles_are_distinct_for_many_laws():
 # ------------------------------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("extra,option,words", [
     (["--controllers", "pndsc", "pndsc"], "--controllers", "twice"),
-    (["--controllers", "ndsc", "pid"], "--controllers pid", "controller.kind"),
+    (["--controllers", "ndsc", "pid"], "--controllers pid", "unknown controller 'pid'"),
     (["--controllers", "ndsc", "pndsc", "--reference", "pid"], "--reference pid", "ndsc pndsc"),
     (["--controllers", "ndsc", "--reference", "pndsc"], "--reference pndsc", "ndsc"),
     (["--controllers", " "], "--controllers", "empty"),

@@ -481,8 +481,8 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     for n in args.followers or ():
         if n < 1:
             raise ConfigError(f"bench: --followers must be integers >= 1, got {n}")
-    base = load_scenario(args.scenario).with_overrides(controller=args.controller, duration_s=args.duration,
-                                                       logging_every=args.every)
+    base = load_scenario(args.scenario, controller=args.controller).with_overrides(
+        duration_s=args.duration, logging_every=args.every)
     out: dict[str, Any] = {"native": native.info(), "python": sys.version.split()[0],
                            "mujoco": mujoco.__version__, "numpy": np.__version__}
     out["main"] = measure(base, rerun=False)

@@ -78,9 +78,8 @@ class ClosedPipeSafe:
 def _load(args: argparse.Namespace):
     from auv_mujoco.scenario.load import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, controller=getattr(args, "controller", None))
     return scenario.with_overrides(
-        controller=getattr(args, "controller", None),
         duration_s=getattr(args, "duration", None),
         seed=getattr(args, "seed", None),
         logging_every=getattr(args, "every", None),
@@ -314,8 +313,11 @@ def cmd_check(args: argparse.Namespace) -> int:
     return code
 
 
-def _compare_laws(args: argparse.Namespace, base) -> tuple[list[tuple[str, str, Any]], str]:
+def _compare_laws(args: argparse.Namespace) -> tuple[list[tuple[str, str, Any]], str]:
     """The laws of ``compare``: (folder name, law as given, scenario under it) each, and the reference's name.
+
+    Each law's scenario is the file loaded with that law in place of its own (``load_scenario(controller=)``):
+    the file's law, when it is not among them, is never resolved.
 
     Raises:
         UsageError: a law named twice or unknown (``--controllers``), a reference not among them
@@ -323,6 +325,7 @@ def _compare_laws(args: argparse.Namespace, base) -> tuple[list[tuple[str, str, 
     """
     from auv_mujoco.analysis.summary import law_dir_names
     from auv_mujoco.errors import ConfigError
+    from auv_mujoco.scenario.load import resolve_law
 
     kinds: list[str] = []
     for kind in (k.strip() for k in args.controllers):
@@ -334,10 +337,11 @@ def _compare_laws(args: argparse.Namespace, base) -> tuple[list[tuple[str, str, 
     scenarios = []
     for kind in kinds:
         try:  # the registry resolves the name (a built-in, "pkg.mod:Class", "file.py:Class", an entry point)
-            scenarios.append(base.with_overrides(controller=kind))
+            resolve_law(kind, key=f"--controllers {kind}")
         except ConfigError as e:
-            cause = str(e).splitlines()[0] if str(e) else type(e).__name__
-            raise UsageError(f"--controllers {kind}: {cause}") from None
+            raise UsageError(str(e)) from None
+        args.controller = kind
+        scenarios.append(_load(args))
     names = law_dir_names(kinds)
     if args.reference is None:
         reference = names[0]
@@ -362,8 +366,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from auv_mujoco.sinks.run_dir import StagedRun, write_json
 
     with SignalGuard() as guard:
-        base = _load(args)
-        laws, reference = _compare_laws(args, base)
+        laws, reference = _compare_laws(args)
+        base = laws[0][2]
         out_dir = Path(args.out) if args.out is not None else _default_out(base, "compare")
         results, summaries = {}, {}
         worst = None

@@ -118,11 +118,13 @@ def shipped_scenarios() -> list[str]:
     return shipped("scenarios")
 
 
-def load_scenario(source: str | Path) -> Scenario:
+def load_scenario(source: str | Path, *, controller: str | None = None) -> Scenario:
     """Load and validate a scenario.
 
     Args:
         source: a path to a ``.toml`` file, or the name of a shipped scenario (``scenarios/<name>.toml``).
+        controller: a law that replaces every ``controller.kind`` of the file before anything is resolved
+            (``--controller``; see :func:`with_controller`), so the file's own laws are never loaded.
 
     Raises:
         ConfigError: one line naming the file, the key and the problem; also for a missing file.
@@ -132,10 +134,12 @@ def load_scenario(source: str | Path) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(_one_line(f"{label}: cannot read the file: {exc}")) from None
-    return dataclasses.replace(loads_scenario(text, source=label, base_dir=Path(path).parent), source=str(path))
+    return dataclasses.replace(loads_scenario(text, source=label, base_dir=Path(path).parent, controller=controller),
+                               source=str(path))
 
 
-def loads_scenario(text: str, *, source: str = "<string>", base_dir: Path | None = None) -> Scenario:
+def loads_scenario(text: str, *, source: str = "<string>", base_dir: Path | None = None,
+                   controller: str | None = None) -> Scenario:
     """Parse TOML text and validate it (``source`` names it in error messages)."""
     try:
         data = limits.parse_toml(text, source)
@@ -149,12 +153,16 @@ def loads_scenario(text: str, *, source: str = "<string>", base_dir: Path | None
             where, what = ("end of file", msg[: m.start()]) if m else ("", msg)
         where = f" {where}:" if where else ""
         raise ConfigError(_one_line(f"{source}:{where} TOML syntax error: {what}")) from None
-    return parse_scenario(data, source=source, base_dir=base_dir)
+    return parse_scenario(data, source=source, base_dir=base_dir, controller=controller)
 
 
-def parse_scenario(data: Mapping[str, Any], *, source: str = "<string>", base_dir: Path | None = None) -> Scenario:
-    """Validate a scenario given as the dict ``tomllib`` returns (``source`` names it in error messages)."""
+def parse_scenario(data: Mapping[str, Any], *, source: str = "<string>", base_dir: Path | None = None,
+                   controller: str | None = None) -> Scenario:
+    """Validate a scenario given as the dict ``tomllib`` returns (``source`` names it in error messages);
+    ``controller``: see :func:`with_controller`."""
     limits.check_document(data, source)  # depth, sizes, magnitudes, control characters (exit 2)
+    if controller is not None:
+        data = with_controller(data, controller, base_dir=base_dir)
     try:
         return validate_document(data, source=source, base_dir=base_dir)
     except Issue as issue:
@@ -475,6 +483,57 @@ def _disturbance_keys_of_its_kind(given: Mapping[str, Any], merged: Mapping[str,
         if key != "kind" and key not in reads:
             raise Issue(_join(path, key), f"not read by kind {kind!r} (its keys: {', '.join(reads) or 'none'})")
     return reads
+
+
+def resolve_law(kind: Any, *, key: str = "--controller") -> str:
+    """A law named on the command line, resolved (relative to the working directory) and normalised.
+
+    Raises:
+        ConfigError: it names no law (one line starting with ``key``).
+    """
+    try:
+        new = normalise_kind(kind, key=key)
+        resolve(new, key=key)
+    except LawError as e:
+        raise ConfigError(_one_line(str(e))) from None
+    return new
+
+
+def with_controller(data: Mapping[str, Any], kind: str, *, base_dir: Path | None = None,
+                    key: str = "--controller") -> dict[str, Any]:
+    """The document with ``kind`` as every ``controller.kind`` (the fleet's and each follower's own), before
+    any law is resolved: a law of the file that the run does not use is never imported. A table whose law
+    changes loses its ``params`` (another law's parameters do not carry over); one that already names ``kind``
+    keeps them: the semantics of ``Scenario.with_overrides(controller=)`` on a loaded scenario. ``kind`` is
+    resolved first, relative to the working directory (a command-line path).
+
+    Raises:
+        ConfigError: ``kind`` names no law (one line starting with ``key`` and the law).
+    """
+    new = resolve_law(kind, key=f"{key} {kind}")
+    old_fleet = field_specs(ControllerSpec)["kind"].default
+    fleet = data.get("controller", {})
+    if isinstance(fleet, Mapping):
+        old_fleet = fleet.get("kind", old_fleet)
+
+    def switched(table: Mapping[str, Any], old: Any) -> dict[str, Any]:
+        out = dict(table)
+        if _kind_or_none(old, base_dir) != new:
+            out.pop("params", None)
+        out["kind"] = new
+        return out
+
+    doc = dict(data)
+    if isinstance(fleet, Mapping):  # anything else is left for the validation to name
+        doc["controller"] = switched(fleet, old_fleet)
+    followers = data.get("followers")
+    if isinstance(followers, (list, tuple)):
+        doc["followers"] = [
+            {**f, "controller": switched(f["controller"], f["controller"].get("kind", old_fleet))}
+            if isinstance(f, Mapping) and isinstance(f.get("controller"), Mapping) else f
+            for f in followers
+        ]
+    return doc
 
 
 def _kind_or_none(kind: Any, base_dir: Path | None) -> str | None:
