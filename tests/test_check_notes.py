@@ -52,3 +52,27 @@ def test_an_initial_heading_beyond_a_million_radians_is_bad_input_naming_it(tmp_
     else:
         with pytest.raises(ConfigError, match=r"followers\[0\]\.eta0\[2\]: a heading of .* rad is beyond \+-1e\+06"):
             load_scenario(path)
+
+
+def test_a_longer_duration_is_checked_against_assumption_1_like_the_files(tmp_path):
+    """The last topology cuts F4 and F5 off the leaders; in a 10 s file it is in force 0.5 s, within
+    network.dwell_s = 1 s, so the file is accepted. --duration 20 keeps it for 10.5 s: refused as the file
+    with duration_s = 20 is, naming the topology. A shorter --duration (nothing in force longer) is accepted."""
+    from fixtures.scenario_files import variant
+
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.scenario.load import load_scenario
+
+    cut = ('[[network.topologies]]\nstart_s = 9.5\nedges = ["F1 <- L1", "F2 <- L2", "F3 <- L3", "F2 <- F1", '
+           '"F4 <- F5", "F5 <- F4"]\n')
+    sc = load_scenario(variant(tmp_path, "cut", ("duration_s = 80.0", "duration_s = 10.0"), ("\n[controller]\n",
+                                                                                             f"\n{cut}\n[controller]\n")))
+    with pytest.raises(ConfigError) as file_says:
+        load_scenario(variant(tmp_path, "cut20", ("duration_s = 80.0", "duration_s = 20.0"),
+                              ("\n[controller]\n", f"\n{cut}\n[controller]\n")))
+    with pytest.raises(ConfigError) as override_says:
+        sc.with_overrides(duration_s=20.0)
+    why = "network.topologies[0].edges: followers 'F4', 'F5' have no directed path from any leader"
+    assert why in str(file_says.value) and why in str(override_says.value)
+    assert str(override_says.value).startswith("simulation.duration_s = 20: ")
+    assert sc.with_overrides(duration_s=9.8).simulation.duration_s == 9.8

@@ -692,6 +692,31 @@ def _edge_list(raw: Any, path: str, followers: list[str], leaders: list[str]) ->
     return out
 
 
+def check_dwell(topologies: typing.Sequence[TopologySpec], dwell_s: float, followers: typing.Sequence[str],
+                leaders: typing.Sequence[str], duration_s: float) -> None:
+    """Assumption 1 for every topology in force longer than ``dwell_s`` in a run of ``duration_s``: each
+    follower has a directed path from a leader. Also checked when ``--duration`` changes the run's length
+    (``Scenario.with_overrides``), which changes how long the last topology is in force.
+
+    Raises:
+        Issue: at ``network.topologies[k].edges``, naming the followers cut off.
+    """
+    nodes = [*followers, *leaders]
+    index = {nm: i for i, nm in enumerate(nodes)}
+    for k, top in enumerate(topologies):
+        end = topologies[k + 1].start_s if k + 1 < len(topologies) else duration_s
+        if end - top.start_s <= dwell_s:
+            continue
+        rcv = np.array([index[r] for r, _, _ in top.edges])
+        snd = np.array([index[x] for _, x, _ in top.edges])
+        lost = unreachable(len(followers), len(nodes), rcv, snd, np.ones(len(rcv), dtype=bool))
+        if lost.any():
+            names = ", ".join(repr(followers[i]) for i in np.flatnonzero(lost))
+            raise Issue(f"network.topologies[{k}].edges", f"followers {names} have no directed path from any "
+                        f"leader (Assumption 1) while this topology is in force ({end - top.start_s:g} s > "
+                        f"network.dwell_s = {dwell_s:g} s)")
+
+
 def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: tuple[tuple[str, str, float], ...],
                   duration_s: float) -> NetworkSpec:
     """The [network] table's channel keys (everything but `edges`), validated; the defaults are the ideal channel.
@@ -742,19 +767,7 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
     dwell = _coerce(t["dwell_s"], net["dwell_s"], f"{p}.dwell_s") if "dwell_s" in t else net["dwell_s"].default
     if dwell < 0:
         raise Issue(f"{p}.dwell_s", f"must be >= 0, got {dwell}")
-    index = {nm: i for i, nm in enumerate(nodes)}
-    for k, top in enumerate(tops):  # Assumption 1 for every topology in force longer than the dwell time
-        end = tops[k + 1].start_s if k + 1 < len(tops) else duration_s
-        if end - top.start_s <= dwell:
-            continue
-        rcv = np.array([index[r] for r, _, _ in top.edges])
-        snd_ = np.array([index[x] for _, x, _ in top.edges])
-        lost = unreachable(len(followers), len(nodes), rcv, snd_, np.ones(len(rcv), dtype=bool))
-        if lost.any():
-            names = ", ".join(repr(followers[i]) for i in np.flatnonzero(lost))
-            raise Issue(f"{p}.topologies[{k}].edges", f"followers {names} have no directed path from any leader "
-                        f"(Assumption 1) while this topology is in force ({end - top.start_s:g} s > network.dwell_s "
-                        f"= {dwell:g} s)")
+    check_dwell(tops, dwell, followers, leaders, duration_s)
     union = {(r, snd) for r, snd, _ in edges} | {(r, snd) for top in tops for r, snd, _ in top.edges}
     links = []
     lspec = field_specs(LinkParams)

@@ -578,6 +578,8 @@ class Scenario:
         sim = out.simulation
         if duration_s is not None:
             sim = replace(sim, duration_s=_override(SimulationSpec, "duration_s", duration_s))
+            if sim.duration_s > out.simulation.duration_s:  # the last topology is in force for longer
+                _check_dwell(out, sim.duration_s)
         if seed is not None:
             sim = replace(sim, seed=_override(SimulationSpec, "seed", seed))
         if sim is not out.simulation:
@@ -585,6 +587,18 @@ class Scenario:
         if logging_every is not None:
             out = replace(out, logging=replace(out.logging, every=_override(LoggingSpec, "every", logging_every)))
         return out
+
+
+def _check_dwell(scenario: Scenario, duration_s: float) -> None:
+    """Assumption 1 over a run of ``duration_s`` (``--duration``), as the loader checks the file's duration."""
+    from auv_mujoco.scenario.load import check_dwell  # load imports this module
+    from auv_mujoco.validation import Issue
+
+    net = scenario.network
+    try:
+        check_dwell(net.topologies, net.dwell_s, scenario.follower_names, scenario.leader_names, duration_s)
+    except Issue as issue:
+        raise ConfigError(f"simulation.duration_s = {duration_s:g}: {issue.path}: {issue.what}") from None
 
 
 def _override(cls: type, name: str, value: Any) -> Any:
