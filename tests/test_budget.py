@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop import budget
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.resources import scenarios_dir
@@ -219,6 +220,27 @@ def test_a_law_declaring_a_huge_signal_is_refused_naming_it(tmp_path, cli):
     # the same estimate as the library's: the loop refuses it before building anything
     with pytest.raises(Exception, match="spectrum"):
         ClosedLoop(load_scenario(scenario).with_overrides(duration_s=1.0))
+
+
+def test_signals_a_law_declares_in_its_constructor_are_counted(tmp_path):
+    """The class declares none; ``__init__`` sets a signal of 1e9 floats on the instance. The estimate before
+    any law is built sees the class; the loop checks again with the built laws, before the record exists."""
+    decl = '    signals = (Signal("spectrum", (BINS,), "1", "a wide declared signal"), Signal("gain", (), "1", "a scalar"))'
+    assert decl in LAW
+    law = LAW.replace(decl, "    signals = ()\n\n    def __init__(self, params, context):\n"
+                            "        super().__init__(params, context)\n"
+                            "        self.signals = (Signal('spectrum', (BINS,), '1'), Signal('gain', (), '1'))")
+    (tmp_path / "wide.py").write_text(law.replace("BINS", str(10**9)))
+    path = tmp_path / "late.toml"
+    path.write_text(CUSTOM.read_text().replace('"pd_containment.py:PDContainment"', '"wide.py:Wide"'))
+    sc = load_scenario(path).with_overrides(duration_s=1.0)
+    assert budget.record_signals(sc)[0] == {}  # what the class says
+    with pytest.raises(ConfigError, match=r"controller.kind.*'spectrum'.*\(1000000000,\)"):
+        ClosedLoop(sc)
+    (tmp_path / "narrow.py").write_text(law.replace("BINS", "4"))  # a small one is accepted and recorded
+    path.write_text(CUSTOM.read_text().replace('"pd_containment.py:PDContainment"', '"narrow.py:Wide"'))
+    r = ClosedLoop(load_scenario(path).with_overrides(duration_s=0.02)).run()
+    assert r.status == "ok" and r.arrays["spectrum"].shape[1:] == (5, 4)
 
 
 def test_the_estimate_counts_the_laws_declared_signals_and_thrusters():

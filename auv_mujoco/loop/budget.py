@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -179,6 +180,20 @@ def record_signals(scenario: object) -> tuple[dict[str, tuple[int, ...]] | None,
     return shapes, owner
 
 
+def built_signals(scenario: object, laws: Sequence[object]) -> tuple[dict[str, tuple[int, ...]],
+                                                                      dict[str, str]]:
+    """What :func:`record_signals` gives, from the built laws (follower order) instead of their classes: a law
+    may set ``signals`` on the instance in ``__init__``, from its parameters."""
+    shapes: dict[str, tuple[int, ...]] = {}
+    owner: dict[str, str] = {}
+    for i, law in enumerate(laws):
+        for s in law.signals:  # type: ignore[attr-defined]
+            if s.name not in shapes:
+                shapes[s.name] = tuple(s.shape)
+                owner[s.name] = _law_key(scenario, i)
+    return shapes, owner
+
+
 def _size(n_bytes: int) -> float:
     """An exact integer size as a float (inf beyond float64)."""
     try:
@@ -242,8 +257,11 @@ def _channel_parts(sc: object, n: float, duration_s: float, dt: float) -> tuple[
     return e, rows, state
 
 
-def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
-    """The memory one run of ``scenario`` (a :class:`~auv_mujoco.scenario.model.Scenario`) will use, bytes."""
+def estimate_run(scenario: object, *, recording: bool = False,
+                 signals: tuple[dict[str, tuple[int, ...]] | None, dict[str, str]] | None = None) -> Estimate:
+    """The memory one run of ``scenario`` (a :class:`~auv_mujoco.scenario.model.Scenario`) will use, bytes;
+    ``signals``: the laws' declared signals and their keys (:func:`built_signals`), default
+    :func:`record_signals`."""
     from auv_mujoco.loop.recorder import derived_shapes, layout, record_shapes
 
     sc = scenario
@@ -256,7 +274,7 @@ def estimate_run(scenario: object, *, recording: bool = False) -> Estimate:
     ratio = duration / dt if dt > 0 else math.inf
     every_i = sc.logging.every  # type: ignore[attr-defined]
     n_thr = max((len(f.vehicle.thrusters) for f in sc.followers), default=0)  # type: ignore[attr-defined]
-    signals, owner = record_signals(sc)
+    signals, owner = record_signals(sc) if signals is None else signals
     channel = not sc.network.ideal  # type: ignore[attr-defined]
     keys = {
         "record": "simulation.duration_s",
@@ -431,11 +449,12 @@ def check_steps(scenario: object) -> None:
                           "exactly; shorten simulation.duration_s")
 
 
-def check_run(scenario: object, *, recording: bool = False, what: str = "the run") -> None:
+def check_run(scenario: object, *, recording: bool = False, what: str = "the run",
+              signals: tuple[dict[str, tuple[int, ...]] | None, dict[str, str]] | None = None) -> None:
     """:func:`check_steps`, then :func:`check_fits` for one run of ``scenario`` (ClosedLoop calls it before
-    allocating anything)."""
+    allocating anything, and again with the built laws' ``signals`` when they differ from their classes')."""
     check_steps(scenario)
-    check_fits(estimate_run(scenario, recording=recording), what=what)
+    check_fits(estimate_run(scenario, recording=recording, signals=signals), what=what)
 
 
 MAX_RUNS = 100_000

@@ -189,6 +189,10 @@ class ClosedLoop:
             self.fanout = Fanout(self.graph, edges=edges)
         self.signals: dict[str, Signal] = dsc_signals() if self.laws is None else law_signals(self.laws)
         """The laws' recorded signals (trajectory.npz arrays beyond the testbed's own)."""
+        if self.laws is not None:  # a law may declare its signals in __init__: the record is sized from these
+            built = budget.built_signals(sc, self.laws)
+            if built[0] != budget.record_signals(sc)[0]:
+                budget.check_run(sc, signals=built)
         self.trajectories = [ld.trajectory for ld in sc.leaders]
         self.profile = False
         """Time the force callback too (RunResult.timings_s["forces"]); costs a little, used by bench."""
