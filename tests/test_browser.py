@@ -9,10 +9,15 @@ is checked for what the recording draws, not for the viewer's chrome:
   above 24 (of 255); measured at 1600x1000: the welcome screen (served with no recording) 20.0, its loading
   page 20.8, this test's loaded viewer 27.9-28.5 (three layouts tried);
 * the plan view (left half, below the top bar) holds pixels of the followers' green (inside the hull, the
-  membership colour) and of the second follower's trail colour (tab10 orange), at least 30 each, matched
-  within 40 per channel (Rerun shades the dots): measured 1500-3750 and 340-1700 for this 10-s run, 0 and 0
-  on the welcome screen (whose blue highlight is why the leaders' blue is not used). Their absence would mean
-  the recording was not drawn, or the membership colours were lost.
+  membership colour) and of every trail colour that no other entity of the plan view is drawn in (within 40
+  per channel: Rerun shades the dots; of the five followers' tab10 colours only F5's purple is: blue is near the
+  leaders', orange near the targets', green and red near the membership colours), at least 30 each. Their
+  absence would mean the recording was not drawn, or the membership colours were lost. Measured on the loaded
+  page of this 10-s run: 1500 green and 215 purple pixels. A recording whose blueprint the viewer did not apply
+  (its own grid layout, the plan view a small tile at the bottom right) gave 144 green and 0 purple;
+* the page has stopped changing: the plan view of two screenshots POLL_S apart differs in fewer than
+  MAX_CHANGED of its pixels, so a page still loading the recording (trails still growing) is not judged
+  (measured: 0.002 % between the last two screenshots of the loaded page).
 
 Requirements: Debian's ``chromium`` and the ``playwright`` Python package (the ``test`` extra); no
 ``playwright install``. In CI (CI=true) a missing browser fails the test; elsewhere it is skipped, loudly.
@@ -29,7 +34,7 @@ import pytest
 
 from auv_mujoco.apps import cli
 from auv_mujoco.apps.screenshots import chromium_path, launch_browser, open_viewer
-from auv_mujoco.sinks.rerun_layout import _PALETTE, GREEN
+from auv_mujoco.sinks.rerun_layout import _HULL, _LEADER, _PALETTE, _TARGET, GREEN, RED
 from auv_mujoco.sinks.web_viewer import serve
 
 WAIT_S = 120.0
@@ -39,6 +44,20 @@ POLL_S = 3.0
 MIN_STD = 24.0
 MIN_PIXELS = 30
 TOL = 40
+MAX_CHANGED = 0.001
+"""Fraction of the plan view's pixels that may differ between the last two screenshots of a loaded page."""
+FOLLOWERS = 5  # the paper scenario's
+
+
+def _distinct_trail_colours() -> list[tuple[int, ...]]:
+    """The followers' trail colours farther than TOL, on some channel, from every other plan-view colour."""
+    trails = [_PALETTE[i % len(_PALETTE)] for i in range(FOLLOWERS)]
+    others = [GREEN, RED, _LEADER, _TARGET, _HULL]
+
+    def far(a: tuple[int, ...], b: tuple[int, ...]) -> bool:
+        return max(abs(x - y) for x, y in zip(a[:3], b[:3], strict=True)) > TOL
+
+    return [c for c in trails if all(far(c, o) for o in others + [t for t in trails if t != c])]
 
 
 def _missing() -> str | None:
@@ -71,23 +90,31 @@ def test_web_viewer_shows_the_recording(tmp_path):
     assert cli.main(["run", "paper", "--duration", "10", "--out", str(run), "--quiet"]) == 0
     console: list[str] = []
     shot = tmp_path / "viewer.png"
+    trail_colours = _distinct_trail_colours()
+    assert trail_colours, "no trail colour is distinct from the other plan-view colours"
     t0 = time.monotonic()
+    previous, changed = None, 1.0
     with serve(run / "recording.rrd", web_port=None, grpc_port=None) as viewer, launch_browser() as browser:
         page = open_viewer(browser, viewer.url, wait_s=POLL_S, console=console)
-        while True:  # until the recording is drawn, or WAIT_S: the last screenshot is the one judged
+        while True:  # until the recording is drawn and still, or WAIT_S: the last screenshot is the one judged
             page.screenshot(path=str(shot))
             img = np.asarray(Image.open(shot).convert("RGB"))
             grey = img.mean(axis=-1)
             plan = img[40:, : img.shape[1] // 2]
-            n_green, n_trail = _near(plan, GREEN), _near(plan, _PALETTE[1])
-            drawn = grey.std() > MIN_STD and n_green >= MIN_PIXELS and n_trail >= MIN_PIXELS
-            if drawn or time.monotonic() - t0 > WAIT_S:
+            n_green, n_trail = _near(plan, GREEN), [_near(plan, c) for c in trail_colours]
+            if previous is not None:
+                changed = float(np.mean(np.any(plan != previous, axis=-1)))
+            previous = plan
+            drawn = grey.std() > MIN_STD and n_green >= MIN_PIXELS and min(n_trail) >= MIN_PIXELS
+            if (drawn and changed < MAX_CHANGED) or time.monotonic() - t0 > WAIT_S:
                 break
             page.wait_for_timeout(POLL_S * 1000)
     elapsed = time.monotonic() - t0
     text = "\n".join(console)
     assert "App started" in text, text[-2000:]  # the WebAssembly viewer ran
     assert grey.std() > MIN_STD, f"blank screenshot after {elapsed:.0f} s: std {grey.std():.1f}"
-    assert n_green >= MIN_PIXELS and n_trail >= MIN_PIXELS, (n_green, n_trail, f"see {shot}")
-    print(f"browser test: {elapsed:.1f} s, grey std {grey.std():.1f}, green px {n_green}, trail px {n_trail}")
+    assert n_green >= MIN_PIXELS and min(n_trail) >= MIN_PIXELS, (n_green, n_trail, f"see {shot}")
+    assert changed < MAX_CHANGED, f"the page was still changing after {elapsed:.0f} s ({changed:.2%}); see {shot}"
+    print(f"browser test: {elapsed:.1f} s, grey std {grey.std():.1f}, green px {n_green}, trail px {n_trail}, "
+          f"changed {changed:.4%}")
     Path(shot).unlink()

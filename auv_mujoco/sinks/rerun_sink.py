@@ -193,9 +193,12 @@ class RerunSink:
         if not self._enabled:
             self._closed = True  # nothing to write to: every call is a no-op
             return
-        self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(self.names, self.signals,
-                                                                               network=self.network,
-                                                                               forces=self.forces))
+        if live:  # the binary stream, already the stream's sink, joins the viewers' (a file alone needs no call)
+            self.rec.set_sinks(*sinks)
+        # sent, not set_sinks(default_blueprint=): that puts it after the stream's first records in the file, and
+        # the viewer then lays the recording out by its own heuristics; active, so a viewer shows it at once
+        self.rec.send_blueprint(default_blueprint(self.names, self.signals, network=self.network,
+                                                  forces=self.forces), make_active=True, make_default=True)
         self.rec.send_recording_name(f"{scenario.name} ({scenario.controller.kind})")
         log_static(self.rec, scenario, scenario_text, network=self.network, forces=self.forces)
         self.event(
