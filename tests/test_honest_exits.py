@@ -15,6 +15,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -223,6 +224,29 @@ def tiny_sweep(tmp_path: Path) -> Path:
 def sweep_into(cli, tmp_path: Path, out: Path, *extra: str, prefix: tuple[str, ...] = ()):
     return cli("sweep", tiny_sweep(tmp_path), "--out", out, "--workers", "1", "--quiet", "--no-plot", *extra,
                prefix=prefix, timeout=300)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_after_the_last_row_is_an_interrupt_not_a_death(sig, tmp_path):
+    """The signal arrives once every run has its row (run_sweep has returned): the command still ends as an
+    interrupted sweep, exit 130 with its message, not killed by the signal (exit -15 / -1 before)."""
+    out = tmp_path / "out"
+    code = ("import os, signal, sys\n"
+            "from auv_mujoco.sweeps import campaign\n"
+            "real = campaign.run_sweep\n"
+            "def late(*a, **k):\n"
+            "    outcome = real(*a, **k)\n"
+            f"    os.kill(os.getpid(), {int(sig)})\n"
+            "    return outcome\n"
+            "campaign.run_sweep = late\n"
+            "from auv_mujoco.apps.cli import main\n"
+            f"sys.exit(main(['sweep', {str(tiny_sweep(tmp_path))!r}, '--out', {str(out)!r}, '--workers', '1', "
+            "'--quiet', '--no-plot']))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "MUJOCO_GL": "disable"})
+    assert proc.returncode == 130, (proc.returncode, proc.stderr)
+    assert "interrupted" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert (out / "results.csv").is_file()  # the sweep itself was complete
 
 
 @pytest.mark.parametrize("where", ["on", "under"])

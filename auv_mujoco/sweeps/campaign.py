@@ -372,7 +372,13 @@ def run_sweep(
 # ---------------------------------------------------------------------------------------------- CLI
 def cmd_sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand; exit 0 when every run has a row and one at least is ok, 1 when no run is ok,
-    2 bad input, 130 interrupted."""
+    2 bad input, 130 interrupted (SIGTERM and SIGHUP too, from the start to the last line printed: a signal
+    after the last row is an interrupt, not the death of the process)."""
+    with _signals_as_interrupt():
+        return _sweep_command(args)
+
+
+def _sweep_command(args: argparse.Namespace) -> int:
     from auv_mujoco.sweeps.spec import find_sweep
 
     sweep = load_sweep(args.sweep)
