@@ -353,6 +353,29 @@ def test_a_recording_that_cannot_be_written_is_bad_input_and_keeps_the_run(limit
         one_error_line(proc.stderr, "trajectory.npz: File too large")
 
 
+def test_a_sweep_log_that_cannot_grow_names_rows_jsonl_and_keeps_its_rows(tmp_path, cli):
+    """rows.jsonl beyond 2000 bytes (a row is about 930): the third row's write fails. One line names the file
+    (the folder only, before), and the rows already logged stay whole for a resume."""
+    sweep = tmp_path / "four.toml"
+    sweep.write_text(tiny_sweep(tmp_path).read_text().replace("values = [1]", "values = [1, 2, 3, 4]"))
+    out = tmp_path / "out"
+    proc = cli("sweep", sweep, "--out", out, "--workers", "1", "--quiet", "--no-plot",
+               prefix=file_size_limit(2000), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    one_error_line(proc.stderr, f"--out {out}: cannot write {out / 'rows.jsonl'}: File too large")
+    whole = [line for line in (out / "rows.jsonl").read_text().splitlines(keepends=True) if line.endswith("\n")]
+    assert len(whole) >= 1 and all(json.loads(line)["status"] == "ok" for line in whole)
+
+
+def test_bench_json_that_cannot_be_written_names_it(tmp_path, cli):
+    """bench.json (about 1.9 kB) beyond a 1000-byte limit: exit 2 naming --json and the file, after the report."""
+    path = tmp_path / "bench.json"
+    proc = cli("bench", "--duration", "0.1", "--no-startup", "--json", path, prefix=file_size_limit(1000))
+    assert proc.returncode == 2, proc.stderr
+    one_error_line(proc.stderr, f"--json {path}: cannot write ", "File too large")
+    assert not path.exists()
+
+
 def test_a_full_disk_during_overwrite_keeps_the_earlier_run(tmp_path, cli):
     out = tmp_path / "out"
     first = cli("run", "paper", "--duration", "0.05", "--no-rrd", "--quiet", "--out", out)

@@ -561,12 +561,17 @@ def _has_rerun_sink() -> bool:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    from auv_mujoco.sinks.run_dir import check_writable_file, guarded_output, write_file_atomic
+
+    path = Path(args.json) if args.json else None
+    if path is not None:  # refused now, not after minutes of measuring
+        check_writable_file(path, "--json")
     out = run_bench(args)
     print(format_report(out), flush=True)
-    if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(out, indent=2) + "\n")
+    if path is not None:
+        with guarded_output(f"--json {path}"):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_file_atomic(path, json.dumps(out, indent=2) + "\n")
         print(f"wrote {path}")
     return 0
 

@@ -34,6 +34,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from auv_mujoco.sinks.run_dir import naming
 from auv_mujoco.sweeps.drawing import Drawings
 from auv_mujoco.sweeps.spec import RunSpec, Sweep
 
@@ -75,6 +76,11 @@ class RowLog:
         return rows
 
     def append(self, row: dict[str, Any]) -> None:
+        """Append ``row`` and sync it; an OSError names rows.jsonl (a full disk's write() names no file)."""
+        with naming(self.path):
+            self._append(row)
+
+    def _append(self, row: dict[str, Any]) -> None:
         if self._file is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             cut = self.path.is_file() and self.path.stat().st_size > 0 and not self._ends_with_newline()
@@ -93,8 +99,9 @@ class RowLog:
 
     def close(self) -> None:
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            f, self._file = self._file, None
+            with naming(self.path):
+                f.close()
 
 
 def _json_default(x: Any) -> Any:
