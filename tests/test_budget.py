@@ -243,6 +243,19 @@ def test_signals_a_law_declares_in_its_constructor_are_counted(tmp_path):
     assert r.status == "ok" and r.arrays["spectrum"].shape[1:] == (5, 4)
 
 
+def test_a_fleet_whose_dense_graph_cannot_fit_is_refused_before_it_is_built(cli):
+    """The adjacency is M (M + L) floats: 100 000 followers are 80 GB of it. bench --followers refused it with a
+    MemoryError (exit 4), 1e11 followers hung; a scenario's followers are counted the same way."""
+    for n in ("100000", "100000000000"):
+        t0 = time.monotonic()
+        proc = cli("bench", "--followers", n, "--duration", "0.1", "--no-startup", timeout=60)
+        assert time.monotonic() - t0 < 20 and proc.returncode == 2, proc.stderr
+        line = one_line(proc)
+        assert line.startswith(f"auv-mujoco: error: --followers: a fleet of {n} followers would need about "), line
+    est = budget.estimate_run(load_scenario("paper"))
+    assert est.parts["graph"] == budget.GRAPH_COPIES * 8 * 5 * (5 + 3)
+
+
 def test_the_estimate_counts_the_laws_declared_signals_and_thrusters():
     """What each part scales with (the estimate from the scenario alone, without running anything)."""
     paper = load_scenario("paper")

@@ -24,6 +24,8 @@ The estimate (bytes) adds named parts, each counted from the shapes the run allo
 * ``thrusters``: the allocation's table of 2^n subset pseudo-inverses per follower (n thrusters);
 * ``recording`` (when a Rerun recording is written), held in memory until it is flushed: about
   ``RRD_FLOATS_PER_ENTITY`` floats per vehicle per recorded frame at ``[logging] rerun_rate_hz``;
+* ``graph``: the communication graph's dense adjacency, ``M (M + L)`` floats, ``GRAPH_COPIES`` times (it is
+  a model of the graph, :class:`auv_mujoco.world.graph.Graph`, quadratic in the fleet: 8 GB at 32 000 followers);
 * ``base``: a fixed ``BASE_BYTES`` for MuJoCo, the interpreter and the imports.
 
 A refusal names the scenario key behind the largest share (the parts grouped by the key that drives them): the
@@ -64,6 +66,10 @@ CHANNEL_LOG_BYTES = 48.0
 """Bytes per row of the channel's delivery log at its peak: arrival step, edge and sent time (24 bytes), held in
 chunks while deliveries() joins them into one copy (24 more); ages() then sorts that copy by edge with 16 bytes of
 indices per row, once the chunks are gone (40)."""
+
+GRAPH_COPIES = 2.5
+"""Dense (M, M + L) adjacencies alive at once while a graph is built and checked (measured: 2.1-2.2 x its size
+in the peak of building the 4000- and 8000-follower bench fleets, whose adjacency is 128 and 512 MB)."""
 
 RANGE_NOMINAL_M = 1500.0
 """The distance a range latency is counted over when no max_range_m bounds it (1 s of sound): it sets only how
@@ -194,6 +200,11 @@ def built_signals(scenario: object, laws: Sequence[object]) -> tuple[dict[str, t
     return shapes, owner
 
 
+def graph_bytes(n_followers: int, n_leaders: int) -> float:
+    """The ``graph`` part: GRAPH_COPIES dense (M, M + L) float64 adjacencies, bytes."""
+    return GRAPH_COPIES * _size(8 * n_followers * (n_followers + n_leaders))
+
+
 def _size(n_bytes: int) -> float:
     """An exact integer size as a float (inf beyond float64)."""
     try:
@@ -286,6 +297,7 @@ def estimate_run(scenario: object, *, recording: bool = False,
         "delay": "controller.neural.t_d_s",
         "thrusters": "vehicle.thrusters",
         "writing": "simulation.duration_s",
+        "graph": "followers",
         "base": "simulation.duration_s",
     }
     every_hint = "keep fewer samples with [logging] every (--every N) or shorten simulation.duration_s"
@@ -296,6 +308,7 @@ def estimate_run(scenario: object, *, recording: bool = False,
         "channel": "broadcast less often (network.broadcast_period_s) or shorten simulation.duration_s: the "
                    "channel logs every message a receiver keeps",
         "leaders": "use fewer leaders",
+        "graph": "use fewer followers (the graph's adjacency is dense: M (M + L) floats)",
         "network": "use fewer hidden neurons",
         "delay": "shorten the delay",
         "thrusters": "use fewer thrusters per vehicle",
@@ -339,6 +352,7 @@ def estimate_run(scenario: object, *, recording: bool = False,
     })
     if n_thr:
         parts["thrusters"] = m * 2.0**n_thr * n_thr * _DOF * _FLOAT
+    parts["graph"] = graph_bytes(m_i, nl_i)
     parts["base"] = BASE_BYTES
     if recording:
         rate = _f(sc.logging.rerun_rate_hz)  # type: ignore[attr-defined]
