@@ -20,6 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fixtures.scenario_files import PAPER, variant
 
@@ -489,3 +490,23 @@ def test_an_os_error_that_is_not_an_output_is_still_an_internal_error(tmp_path, 
                             "--out", str(tmp_path / "out")])
     assert code == 4
     assert "internal error: OSError" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("duration, words", [("-1", "--duration -1: example1.duration_s: must be > 0"),
+                                             ("1e12", "--duration: example1 would need about ")])
+def test_example1_refuses_a_duration_it_cannot_run(duration, words, tmp_path, cli):
+    """A negative duration was GainError, exit 4; 1e12 s (1e15 RK4 steps) a MemoryError, exit 4."""
+    proc = cli("example1", "--duration", duration, "--out", tmp_path / "e", timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    one_error_line(proc.stderr, words)
+    assert not (tmp_path / "e").exists()
+
+
+def test_the_example1_estimate_counts_every_array_it_returns():
+    import dataclasses
+
+    from controllers.example1 import Example1Params, Example1Result, run_example1
+
+    r = run_example1("pndsc", Example1Params(duration_s=0.01))
+    arrays = [f.name for f in dataclasses.fields(Example1Result) if isinstance(getattr(r, f.name), np.ndarray)]
+    assert len(arrays) == cli_module.EXAMPLE1_ARRAYS, arrays

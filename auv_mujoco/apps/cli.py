@@ -410,12 +410,29 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK if worst is None else worst
 
 
+EXAMPLE1_ARRAYS = 9
+"""Arrays of one sample per RK4 step that ``controllers.example1.run_example1`` returns (t_s and eight signals)."""
+
+
 def cmd_example1(args: argparse.Namespace) -> int:
     from auv_mujoco.sinks.run_dir import StagedRun
     from controllers.example1 import Example1Params
 
+    from auv_mujoco.errors import ConfigError
+    from controllers.gains import GainError
+
     out_dir = Path(args.out) if args.out is not None else Path("runs") / "example1"
-    params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
+    try:
+        params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
+    except GainError as e:
+        raise ConfigError(f"--duration {args.duration:g}: {e}") from None
+    from auv_mujoco.loop import budget
+
+    # two laws' EXAMPLE1_ARRAYS of n + 1 floats each, and as much again for the figure and the npz's write
+    need = 2.0 * 2 * EXAMPLE1_ARRAYS * 8 * (params.n_steps + 1)
+    budget.check_fits(budget.Estimate({"arrays": need, "base": budget.BASE_BYTES},
+                                      {"arrays": "--duration", "base": "--duration"},
+                                      {"arrays": "shorten --duration", "base": ""}), what="example1")
     with StagedRun(out_dir, overwrite=args.overwrite) as stage:  # written whole, like a run directory
         figs = _example1_files(args, params, stage)
         stage.commit()
