@@ -63,6 +63,19 @@ class Exits(Law):
         return np.zeros(3)
 
 
+class Hangs(Law):
+    """At the third step: writes the file MARK, then sleeps (or spins) for ever."""
+
+    def step(self, own, inbox):
+        self.k = getattr(self, "k", -1) + 1
+        if self.k == 2:
+            import pathlib, time
+            pathlib.Path(MARK).write_text("in step")
+            while True:
+                time.sleep(1000) if HOW == "sleeps" else None
+        return np.zeros(3)
+
+
 class ExitsWhenBuilt(Law):
     def __init__(self, params, context):
         super().__init__(params, context)
@@ -184,3 +197,31 @@ def test_metrics_name_each_laws_code_and_a_file_law_imports_its_own_helpers(tmp_
     assert [d["kind"] for d in laws] == ["pndsc", "ndsc"]
     assert all(d["package"] == "auv-mujoco" and d["module"].startswith("controllers.") for d in laws)
 
+
+
+@pytest.mark.parametrize("how", ["sleeps", "spins"])
+def test_a_second_ctrl_c_stops_a_law_that_never_returns(how, tmp_path, cli):
+    """The first signal is noted between steps, which a law stuck in step() never reaches; the second raises
+    KeyboardInterrupt where the law is: exit 130, the run written as interrupted (kill -9 was the only way out)."""
+    import signal
+    import time
+
+    mark = tmp_path / "mark"
+    law = tmp_path / "hangs.py"
+    law.write_text(LAWS.replace("MARK", repr(str(mark))).replace("HOW", repr(how)))
+    out = tmp_path / "run"
+    proc = cli.popen("run", "paper", "--controller", f"{law}:Hangs", "--duration", "1", "--no-rrd", "--quiet",
+                     "--out", out)
+    t0 = time.monotonic()
+    while not mark.exists():
+        assert proc.poll() is None and time.monotonic() - t0 < 60, proc.stderr.read() if proc.stderr else ""
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.5)
+    assert proc.poll() is None  # one signal does not reach the law
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted by Ctrl-C" in err and "Traceback" not in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["steps"] == 2

@@ -4,9 +4,11 @@ While a :class:`SignalGuard` is installed, the three signals do not kill the pro
 the first one. The closed loop learns of it through :meth:`SignalGuard.observer` (an observer updated at every
 block of control steps, which raises KeyboardInterrupt inside the loop, where it becomes status
 ``interrupted``); whatever comes after the loop (the recording, the files, the rename) runs to its end, and the
-command then exits with ``128 + signal number`` (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP). A third signal ends the
-process at once (exit 128 + signum), leaving the staging folder marked INCOMPLETE: the way out of a write that
-hangs (a full network disk).
+command then exits with ``128 + signal number`` (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP). A second signal while
+the loop still runs raises KeyboardInterrupt where the main thread is: the way out of a law that never returns
+from ``step()`` (a loop, a sleep), which the observer cannot reach; the run is then ``interrupted`` at the step
+it was in, and written as after one signal. A third signal ends the process at once (exit 128 + signum), leaving
+the staging folder marked INCOMPLETE: the way out of a write that hangs (a full network disk).
 """
 
 from __future__ import annotations
@@ -42,10 +44,11 @@ class _StopObserver:
 
     def update(self, arrays: Any, n_recorded: int) -> None:
         if self.guard.signum is not None:
+            self.guard._looping = False  # the loop is stopping: a second signal no longer interrupts
             raise KeyboardInterrupt
 
     def finish(self, result: Any) -> None:
-        pass
+        self.guard._looping = False
 
 
 class SignalGuard:
@@ -55,6 +58,7 @@ class SignalGuard:
         self.signum: int | None = None
         self.count = 0
         self._old: dict[int, Any] = {}
+        self._looping = False  # a loop fed by observer() is stepping
 
     def _handler(self, signum: int, frame: Any) -> None:
         self.count += 1
@@ -62,6 +66,9 @@ class SignalGuard:
             self.signum = signum
         if self.count >= HARD_STOP_AFTER:
             os._exit(exit_code(signum))
+        if self.count >= 2 and self._looping:  # the first did not stop the loop: a law that does not return
+            self._looping = False
+            raise KeyboardInterrupt
 
     def __enter__(self) -> Self:
         try:
@@ -82,6 +89,7 @@ class SignalGuard:
 
     def observer(self) -> _StopObserver:
         """The observer to pass to ``ClosedLoop.run(observers=...)``."""
+        self._looping = True
         return _StopObserver(self)
 
     def describe(self) -> str:

@@ -377,7 +377,12 @@ class VehicleLawCall:
                         else:
                             flat[at:at + size] = value
                     except (TypeError, ValueError):
-                        arrays[name][j, i] = value
+                        try:
+                            arrays[name][j, i] = value
+                        except (TypeError, ValueError) as e:
+                            raise ValueError(f"signals_now()[{name!r}]: {type(law).__name__}.signals declares shape "
+                                             f"{tuple(self.signals[name].shape)} of numbers, got "
+                                             f"{type(value).__name__} {value!r:.60} ({e})") from None
                 if len(values) != len(own):
                     missing = ", ".join(repr(n) for n in own if n not in values)
                     raise KeyError(f"signals_now() did not return {missing}, which {type(law).__name__}.signals "
