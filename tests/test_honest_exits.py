@@ -510,3 +510,14 @@ def test_the_example1_estimate_counts_every_array_it_returns():
     r = run_example1("pndsc", Example1Params(duration_s=0.01))
     arrays = [f.name for f in dataclasses.fields(Example1Result) if isinstance(getattr(r, f.name), np.ndarray)]
     assert len(arrays) == cli_module.EXAMPLE1_ARRAYS, arrays
+
+
+def test_a_figure_that_cannot_be_written_names_it(tmp_path, cli):
+    """compare's figures beyond a 100 kB limit (each is 120-260 kB; the thinned runs' files are a few kB): one
+    line naming the PNG (matplotlib's write() names no file: the folder was named before)."""
+    out = tmp_path / "out"
+    proc = cli("compare", "paper", "--duration", "0.5", "--every", "10", "--no-rrd", "--quiet", "--out", out,
+               prefix=file_size_limit(100_000))
+    assert proc.returncode == 2, proc.stderr
+    line = one_error_line(proc.stderr, f"--out {out}: cannot write ", "File too large")
+    assert re.search(r"/fig\d_\w+\.png: File too large", line), line

@@ -36,6 +36,7 @@ from matplotlib.lines import Line2D
 
 from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.sinks.run_dir import naming
 from controllers.dsc_law import DSC_SIGNALS
 
 if TYPE_CHECKING:
@@ -150,9 +151,12 @@ def _new_figure(name: str, **kw: Any) -> plt.Figure:
 
 def _save(fig: plt.Figure, path: Path | str) -> Path:
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=DPI)  # no bbox_inches="tight": the pixel size stays FIGSIZE * DPI
-    plt.close(fig)
+    try:
+        with naming(p):  # a full disk's write() names no file
+            p.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(p, dpi=DPI)  # no bbox_inches="tight": the pixel size stays FIGSIZE * DPI
+    finally:
+        plt.close(fig)
     return p
 
 

@@ -24,9 +24,14 @@ def save_figure(fig: Any, path: Path, *, dpi: int) -> Path:
     """``tight_layout``, the PNG, then close: every sweep figure is saved the same way."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    from auv_mujoco.sinks.run_dir import naming
+
+    try:
+        fig.tight_layout()
+        with naming(Path(path)):  # a full disk's write() names no file
+            fig.savefig(path, dpi=dpi)
+    finally:
+        plt.close(fig)
     return Path(path)
 
 
