@@ -44,11 +44,11 @@ class _StopObserver:
 
     def update(self, arrays: Any, n_recorded: int) -> None:
         if self.guard.signum is not None:
-            self.guard._looping = False  # the loop is stopping: a second signal no longer interrupts
+            self.guard.looping = False  # the loop is stopping: a second signal no longer interrupts
             raise KeyboardInterrupt
 
     def finish(self, result: Any) -> None:
-        self.guard._looping = False
+        self.guard.looping = False
 
 
 class SignalGuard:
@@ -58,7 +58,8 @@ class SignalGuard:
         self.signum: int | None = None
         self.count = 0
         self._old: dict[int, Any] = {}
-        self._looping = False  # a loop fed by observer() is stepping
+        self.looping = False
+        """A loop fed by observer() is stepping (a second signal then interrupts it where it is)."""
 
     def _handler(self, signum: int, frame: Any) -> None:
         self.count += 1
@@ -66,8 +67,8 @@ class SignalGuard:
             self.signum = signum
         if self.count >= HARD_STOP_AFTER:
             os._exit(exit_code(signum))
-        if self.count >= 2 and self._looping:  # the first did not stop the loop: a law that does not return
-            self._looping = False
+        if self.count >= 2 and self.looping:  # the first did not stop the loop: a law that does not return
+            self.looping = False
             raise KeyboardInterrupt
 
     def __enter__(self) -> Self:
@@ -89,7 +90,7 @@ class SignalGuard:
 
     def observer(self) -> _StopObserver:
         """The observer to pass to ``ClosedLoop.run(observers=...)``."""
-        self._looping = True
+        self.looping = True
         return _StopObserver(self)
 
     def describe(self) -> str:
