@@ -68,3 +68,29 @@ def test_a_sweep_folder_holds_one_sweep(tmp_path, cli, into):
     assert sorted(p.name for p in out.iterdir()) == before  # nothing of the second sweep was written
     if into == "another sweep":  # the same sweep resumes (nothing left to run)
         assert cli("sweep", first, "--out", out, "--no-plot", "--quiet").returncode == 0
+
+
+@pytest.mark.parametrize("files, option, says", [
+    (("--rrd", "same.out", "--junit", "same.out"), "--junit", "is also the file of --rrd"),
+    (("--rrd", "run/metrics.json"), "--rrd", "writes its own metrics.json"),
+    (("--rrd", "run/trajectory.npz"), "--rrd", "writes its own trajectory.npz"),
+    (("--junit", "run/scenario.toml"), "--junit", "writes its own scenario.toml"),
+    (("--junit", "link.xml", "--rrd", "real.xml"), "--junit", "is also the file of --rrd"),
+], ids=["rrd-is-junit", "rrd-is-metrics", "rrd-is-trajectory", "junit-is-scenario", "through-a-symlink"])
+def test_two_outputs_cannot_be_one_file(files, option, says, tmp_path, cli):
+    """The second replaced the first: a JUnit report where the recording should be, a recording in place of
+    metrics.json. Refused before the run (exit 2, nothing written), comparing resolved paths."""
+    (tmp_path / "link.xml").symlink_to(tmp_path / "real.xml")
+    args = [str(tmp_path / a) if not a.startswith("--") else a for a in files]
+    r = cli("check", "paper", "--duration", "0.05", "--quiet", "--out", tmp_path / "run", *args)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith(f"auv-mujoco: error: {option} ") and says in line, line
+    assert not (tmp_path / "run").exists() and not (tmp_path / "same.out").exists()
+
+
+def test_the_recording_may_be_named_in_the_run_directory(tmp_path, cli):
+    r = cli("run", "paper", "--duration", "0.05", "--quiet", "--out", tmp_path / "run",
+            "--rrd", tmp_path / "run" / "recording.rrd")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "run" / "recording.rrd").stat().st_size > 0

@@ -208,9 +208,12 @@ def _rrd_path(args: argparse.Namespace, out_dir: Path) -> Path | None:
 def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None):
     """Checks before simulating (exit 2 at once): memory, --rrd, --junit, then the locked staging folder."""
     from auv_mujoco.loop.budget import check_run
-    from auv_mujoco.sinks.run_dir import StagedRun, check_writable_file
+    from auv_mujoco.sinks.run_dir import StagedRun, check_distinct_outputs, check_writable_file
 
     check_run(scenario, recording=rrd is not None)
+    junit = getattr(args, "junit", None)
+    check_distinct_outputs(out_dir, {"--rrd": rrd if getattr(args, "rrd", None) is not None else None,
+                                     "--junit": Path(junit) if junit is not None else None})
     overwrite = getattr(args, "overwrite", False)
     if rrd is not None and getattr(args, "rrd", None) is not None:
         check_writable_file(rrd, "--rrd", overwrite=overwrite)

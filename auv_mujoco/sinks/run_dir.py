@@ -586,6 +586,29 @@ class StagedRun:
                 raise err from exc
 
 
+RUN_DIR_WRITES = (*RUN_FILES, "warnings.txt")
+"""Files a run directory may hold that no other output may be given as (``--rrd DIR/metrics.json``)."""
+
+
+def check_distinct_outputs(out_dir: Path, files: dict[str, Path | None]) -> None:
+    """Refuse (ConfigError) output files that are one file (``--rrd x --junit x``: the second replaced the
+    first), or a file the run directory ``out_dir`` writes itself (``--rrd DIR/metrics.json``: the recording
+    replaced the summary). ``files``: option -> path (None: not given); compared as resolved paths."""
+    seen: dict[Path, str] = {}
+    run_dir = Path(out_dir).resolve()
+    for option, path in files.items():
+        if path is None:
+            continue
+        real = Path(path).resolve()
+        if real.parent == run_dir and real.name in RUN_DIR_WRITES and not (
+                option == "--rrd" and real.name == "recording.rrd"):
+            raise ConfigError(f"{option} {path}: the run directory {out_dir} writes its own {real.name}; choose "
+                              "another file")
+        if real in seen:
+            raise ConfigError(f"{option} {path}: is also the file of {seen[real]}; give each output its own file")
+        seen[real] = option
+
+
 def check_writable_file(path: Path, option: str, *, overwrite: bool = True) -> None:
     """Refuse (ConfigError) a file path that cannot be created or written: ``option`` names it."""
     path = Path(path)
