@@ -112,7 +112,7 @@ def render(docs: Mapping[str, Mapping[str, Any]]) -> str:
 
     out += ["", "## Cost per control step", "",
             "The split of the total into the loop's parts (us per control step; `laws` is the per-vehicle laws'",
-            "own `step()` time, `controller` the rest of leaders, measurement and law).", ""]
+            "own `step()` and `signals_now()` time, `controller` the rest of leaders, measurement and law).", ""]
     rows = []
     for n in names:
         b = docs[n]["bench"]
@@ -124,7 +124,7 @@ def render(docs: Mapping[str, Mapping[str, Any]]) -> str:
     laws = [(n, docs[n]["bench"]["main"]) for n in names if docs[n]["bench"]["main"]["per_step_us"].get("law", 0.0) > 0]
     if laws:
         out += ["", "## Per-vehicle laws", "",
-                "Fleets that run one Python `Law` object per follower: the laws' own `step()` time, and the loop",
+                "Fleets that run one Python `Law` object per follower: the laws' own `step()` and `signals_now()` time, and the loop",
                 "around them (the total minus the laws and the plant: measurement, inboxes, recording, disturbances,",
                 "the driver), per control step.", ""]
         rows = []

@@ -51,7 +51,7 @@ PARTS = ("forces", "controller", "law", "mujoco", "recording", "disturbances", "
 LABELS = {
     "forces": "plant forces (eq. 3 callback, 4 RK4 stages)",
     "controller": "controller (leaders, measure, law)",
-    "law": "per-vehicle laws (their step() calls)",
+    "law": "per-vehicle laws (step(), signals_now())",
     "mujoco": "MuJoCo step (mj_step minus forces)",
     "recording": "recording (Recorder arrays)",
     "disturbances": "disturbances (and current)",

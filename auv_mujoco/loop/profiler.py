@@ -14,7 +14,7 @@ __all__ = ["TIMING_KEYS", "Profiler"]
 
 TIMING_KEYS = ("controller", "law", "recording", "plant", "forces", "disturbances", "loop")
 """RunResult.timings_s: wall time (s) spent in the leaders + measurement + law ("controller"; with per-vehicle
-laws, "law" is the part spent in their step() calls and "controller" the measurement and inboxes), the recorder
+laws, "law" is the part spent in their step() and signals_now() calls and "controller" the measurement and inboxes), the recorder
 ("recording"), the plant step including the force callback ("plant"), the force callback alone ("forces",
 a part of "plant"; measured only when ClosedLoop.profile is on, else 0), drawing the disturbances and the
 current ("disturbances"), and the rest of the loop ("loop": Python overhead, progress and observers)."""

@@ -36,8 +36,9 @@ reference stepper.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -347,9 +348,29 @@ class VehicleLawCall:
     def record_row(self, row: dict, s: StepState) -> None:
         """Nothing in the row: the laws' signals are written after it (record_signals)."""
 
-    def record_signals(self, k: int, t_s: float) -> None:
+    def signal_values(self, t_s: float) -> list[Mapping[str, Any]]:
+        """Every law's ``signals_now()`` of this step, in follower order: the laws' own code, which a stepper
+        times as the laws' (:meth:`record_signals` then copies the values).
+
+        Raises:
+            LawRuntimeError: a law raised (the message carries its traceback).
+        """
+        out: list[Mapping[str, Any]] = []
+        try:
+            for law in self.laws:
+                out.append(law.signals_now())
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:  # the user's code
+            name = self.names[len(out)]
+            raise LawRuntimeError(law_failure(name, f"computing its signals at t = {t_s:.3f} s", e),
+                                  follower=name, t_s=t_s) from e
+        return out
+
+    def record_signals(self, k: int, t_s: float, values: Sequence[Mapping[str, Any]] | None = None) -> None:
         """The laws' declared signals of step k into the record (after Recorder.write): each value a law returns
         at its follower's place in row k // every; NaN for a signal the follower's law does not declare.
+        ``values``: :meth:`signal_values` of this step, taken now if None.
 
         A law's ``signals_now()`` returns every signal it declares and no other (else LawRuntimeError, naming
         them). A value is copied through a flat memoryview of its array (about 0.3 us, against 0.7 us for
@@ -360,12 +381,14 @@ class VehicleLawCall:
             self._rows_of = rec.arrays
             self._rows = {name: (memoryview(rec.arrays[name].reshape(-1)), math.prod(sig.shape), not sig.shape)
                           for name, sig in self.signals.items()}
+        if values is None:
+            values = self.signal_values(t_s)
         rows, arrays, declared, undeclared = self._rows, rec.arrays, self._declared, self._undeclared
         j, m, i = k // rec.every, len(self.laws), 0
         try:
             for i, law in enumerate(self.laws):
-                values, own = law.signals_now(), declared[i]
-                for name, value in values.items():
+                given, own = values[i], declared[i]
+                for name, value in given.items():
                     if name not in own:
                         raise KeyError(f"signals_now() returned {name!r}, which {type(law).__name__}.signals "
                                        "does not declare")
@@ -383,8 +406,8 @@ class VehicleLawCall:
                             raise ValueError(f"signals_now()[{name!r}]: {type(law).__name__}.signals declares shape "
                                              f"{tuple(self.signals[name].shape)} of numbers, got "
                                              f"{type(value).__name__} {value!r:.60} ({e})") from None
-                if len(values) != len(own):
-                    missing = ", ".join(repr(n) for n in own if n not in values)
+                if len(given) != len(own):
+                    missing = ", ".join(repr(n) for n in own if n not in given)
                     raise KeyError(f"signals_now() did not return {missing}, which {type(law).__name__}.signals "
                                    "declares (return NaN for a value it does not have)")
                 for name in undeclared[i]:

@@ -204,14 +204,16 @@ class NativeVehicleStepper(_NativeStepper):
         prof.mark()
         leaders = self.leaders
         t_s = float(leaders.t[k - leaders.k_base])
-        tau = self.law.call("step", t_s)
+        law = self.law
+        tau = law.call("step", t_s)
+        values = law.signal_values(t_s) if k % self.every == 0 else None  # the laws' code: their time
         if tau_fn is not None:
             tau = applied(tau_fn(tau.copy(), fast.eta.copy(), fast.nu.copy()), tau.shape)
         prof.lap("law")
         status = fast.finish(k, tau)
-        if not status and k % self.every == 0:
+        if not status and values is not None:
             prof.mark()
-            self.law.record_signals(k, t_s)
+            law.record_signals(k, t_s, values)
             prof.lap("recording")
         return status
 
