@@ -22,8 +22,10 @@ The estimate (bytes) adds named parts, each counted from the shapes the run allo
 * ``network`` and ``delay``: the controller's weights ``M (s + 1) 3`` and hidden layer ``2 s n_in`` for s hidden
   neurons, and the ``nu(t - t_d)`` ring buffer of ``(t_d / dt + 1) M 3`` floats;
 * ``thrusters``: the allocation's table of 2^n subset pseudo-inverses per follower (n thrusters);
-* ``recording`` (when a Rerun recording is written), held in memory until it is flushed: about
-  ``RRD_FLOATS_PER_ENTITY`` floats per vehicle per recorded frame at ``[logging] rerun_rate_hz``;
+* ``recording`` (when a Rerun recording is written): the recording is encoded in memory and written at the
+  end, and the run's peak grows by ``RRD_MEMORY_FACTOR`` times its encoded size, counted as
+  ``RRD_BYTES_PER_VEHICLE_FRAME`` per vehicle per frame at ``[logging] rerun_rate_hz`` plus
+  ``RRD_BYTES_PER_FOLLOWER`` per follower (its entities' chunks);
 * ``graph``: the communication graph's dense adjacency, ``M (M + L)`` floats, ``GRAPH_COPIES`` times (it is
   a model of the graph, :class:`auv_mujoco.world.graph.Graph`, quadratic in the fleet: 8 GB at 32 000 followers);
 * ``base``: a fixed ``BASE_BYTES`` for MuJoCo, the interpreter and the imports.
@@ -50,8 +52,16 @@ BASE_BYTES = 300e6
 """MuJoCo, numpy and the interpreter (measured peak RSS of a 1 s paper run: 70 MB without a Rerun recording, 150 MB
 with one), and the few megabytes any run allocates besides its arrays."""
 
-RRD_FLOATS_PER_ENTITY = 64.0
-"""Floats the Rerun sink logs per vehicle per frame (pose, velocity, force arrows, trails), rounded up."""
+RRD_BYTES_PER_VEHICLE_FRAME = 134.0
+RRD_BYTES_PER_FOLLOWER = 115e3
+"""The encoded recording's size: per vehicle and frame, and per follower (one chunk per entity and send, each with
+its schema), fitted to the shipped recordings (paper 80 s: 4.66 MB, large 30 s: 7.05 MB; bounding the swarm's
+80.8 MB at 122 MB)."""
+RRD_MEMORY_FACTOR = 7.0
+"""The run's peak memory grows by this many times the recording's encoded size (measured: the swarm's 80.8 MB
+recording raised its peak by 562 MB, 7.0 x, over the same run without one, and its 2 s run's 70.8 MB by 610 MB,
+8.6 x, which the size's per-follower part, 116 MB there, covers: 926 MB peak against 1274 MB estimated; the
+paper and large runs by 103 and 157 MB, within the base's allowance for Rerun's libraries)."""
 
 ANALYSIS_OVERHEAD = 0.5
 """Peak temporaries of the result, the summary and the trajectory's write, per byte of the testbed's recorded and
@@ -357,7 +367,8 @@ def estimate_run(scenario: object, *, recording: bool = False,
     if recording:
         rate = _f(sc.logging.rerun_rate_hz)  # type: ignore[attr-defined]
         frames = min(n, duration * rate)
-        parts["recording"] = frames * (m + n_l) * RRD_FLOATS_PER_ENTITY * _FLOAT
+        encoded = frames * (m + n_l) * RRD_BYTES_PER_VEHICLE_FRAME + m * RRD_BYTES_PER_FOLLOWER
+        parts["recording"] = RRD_MEMORY_FACTOR * encoded
         keys["recording"] = "logging.rerun_rate_hz"
         hints["recording"] = "lower [logging] rerun_rate_hz or pass --no-rrd"
     return Estimate(parts, {p: keys[p] for p in parts}, {p: hints[p] for p in parts})
