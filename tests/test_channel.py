@@ -132,9 +132,9 @@ def test_every_loop_path_gives_the_same_run_with_a_channel(monkeypatch: pytest.M
     extra = (f'hold = "{hold}"\nbroadcast_period_s = 0.2\nbroadcast_jitter_s = 0.05\n'
              'latency = { kind = "range", processing_s = 0.05 }\nloss = { kind = "gilbert_elliott", '
              'p_good_to_bad = 0.2, p_bad_to_good = 0.5 }\n'
-             '[[network.topologies]]\nstart_s = 1.0\nedges = ["F1 <- L1", "F2 <- L2", "F3 <- L3", "F4 <- F1", '
+             '[[network.topologies]]\nstart_s = 0.5\nedges = ["F1 <- L1", "F2 <- L2", "F3 <- L3", "F4 <- F1", '
              '"F4 <- F3", "F5 <- F4", "F5 <- L2"]\n')
-    sc = scenario(extra, duration_s=1.5)
+    sc = scenario(extra, duration_s=0.8)  # 4 broadcasts before the switch, 1-2 after
     ref_loop, ref = run(sc, native="0")
     assert ref_loop.native == "none" and ref.status == "ok"
     for native, pv in (("all", False), ("0", True), ("all", True)):
@@ -144,7 +144,7 @@ def test_every_loop_path_gives_the_same_run_with_a_channel(monkeypatch: pytest.M
         assert {"eta", "tau", "z1", "msg_age_s"} <= common
         bad = [k for k in common if ref.arrays[k].tobytes() != r.arrays[k].tobytes()]
         assert bad == [], (native, pv, bad)
-    _, other = run(scenario(extra.replace(hold, "zoh" if hold != "zoh" else "dead_reckoning"), duration_s=1.5))
+    _, other = run(scenario(extra.replace(hold, "zoh" if hold != "zoh" else "dead_reckoning"), duration_s=0.8))
     assert not np.array_equal(other.arrays["tau"], ref.arrays["tau"])  # the hold reaches the law
 
 

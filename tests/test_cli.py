@@ -233,7 +233,7 @@ def test_sigint_leaves_a_readable_run_directory(tmp_path, cli):
 
 # ------------------------------------------------------------------------------------------------- others
 def test_example1_writes_its_outputs(tmp_path, cli):
-    proc = cli("example1", "--duration", "5", "--out", tmp_path / "e")
+    proc = cli("example1", "--duration", "1", "--out", tmp_path / "e")
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert set(metrics) == {"pndsc", "ndsc"}
