@@ -156,11 +156,9 @@ def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenar
     if isinstance(n_followers, bool) or not isinstance(n_followers, int) or n_followers < 1:
         raise ConfigError(f"bench: --followers must be integers >= 1, got {n_followers!r}")
     rng = np.random.default_rng(seed)
-    budget.check_fits(budget.Estimate({"graph": budget.graph_bytes(n_followers, 4), "base": budget.BASE_BYTES},
-                                      {"graph": "--followers", "base": "--followers"},
-                                      {"graph": "use fewer followers (the graph's adjacency is dense: M (M + 4) "
-                                                "floats)", "base": ""}),
-                      what=f"a fleet of {n_followers} followers")
+    budget.check_part_fits("graph", budget.graph_bytes(n_followers, 4), key="--followers",
+                           hint="use fewer followers (the graph's adjacency is dense: M (M + 4) floats)",
+                           what=f"a fleet of {n_followers} followers")
     graph = layered_graph(n_followers, 4, rng, max_in_degree=3)
     half = 0.5 * max(6.0, 2.1 * math.sqrt(n_followers))  # m
     path = Sine(start=(0.0, 0.0), velocity=(0.7, 0.0), amplitude_m=6.0, period_s=80.0)

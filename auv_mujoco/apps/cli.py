@@ -75,10 +75,13 @@ class ClosedPipeSafe:
 
 
 # ----------------------------------------------------------------------------------------------- helpers
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace, *, controller: str | None = None):
+    """The scenario of the command line, with its overrides; ``controller``: a law in place of ``--controller``
+    (each of compare's)."""
     from auv_mujoco.scenario.load import load_scenario
 
-    scenario = load_scenario(args.scenario, controller=getattr(args, "controller", None))
+    law = controller if controller is not None else getattr(args, "controller", None)
+    scenario = load_scenario(args.scenario, controller=law)
     return scenario.with_overrides(
         duration_s=getattr(args, "duration", None),
         seed=getattr(args, "seed", None),
@@ -343,8 +346,7 @@ def _compare_laws(args: argparse.Namespace) -> tuple[list[tuple[str, str, Any]],
             resolve_law(kind, key=f"--controllers {kind}")
         except ConfigError as e:
             raise UsageError(str(e)) from None
-        args.controller = kind
-        scenarios.append(_load(args))
+        scenarios.append(_load(args, controller=kind))
     names = law_dir_names(kinds)
     if args.reference is None:
         reference = names[0]
@@ -418,10 +420,10 @@ EXAMPLE1_ARRAYS = 9
 
 
 def cmd_example1(args: argparse.Namespace) -> int:
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.loop.budget import check_part_fits
     from auv_mujoco.sinks.run_dir import StagedRun
     from controllers.example1 import Example1Params
-
-    from auv_mujoco.errors import ConfigError
     from controllers.gains import GainError
 
     out_dir = Path(args.out) if args.out is not None else Path("runs") / "example1"
@@ -429,13 +431,9 @@ def cmd_example1(args: argparse.Namespace) -> int:
         params = Example1Params() if args.duration is None else Example1Params(duration_s=args.duration)
     except GainError as e:
         raise ConfigError(f"--duration {args.duration:g}: {e}") from None
-    from auv_mujoco.loop import budget
-
     # two laws' EXAMPLE1_ARRAYS of n + 1 floats each, and as much again for the figure and the npz's write
-    need = 2.0 * 2 * EXAMPLE1_ARRAYS * 8 * (params.n_steps + 1)
-    budget.check_fits(budget.Estimate({"arrays": need, "base": budget.BASE_BYTES},
-                                      {"arrays": "--duration", "base": "--duration"},
-                                      {"arrays": "shorten --duration", "base": ""}), what="example1")
+    check_part_fits("arrays", 2.0 * 2 * EXAMPLE1_ARRAYS * 8 * (params.n_steps + 1), key="--duration",
+                    hint="shorten --duration", what="example1")
     with StagedRun(out_dir, overwrite=args.overwrite) as stage:  # written whole, like a run directory
         figs = _example1_files(args, params, stage)
         stage.commit()

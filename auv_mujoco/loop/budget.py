@@ -430,6 +430,13 @@ def human(n_bytes: float) -> str:
     return f"{n_bytes:.0f} B"
 
 
+def check_part_fits(part: str, n_bytes: float, *, key: str, hint: str, what: str) -> None:
+    """:func:`check_fits` for what is not a run (bench's fleet, example1): one part of ``n_bytes`` beside the
+    fixed base; a refusal names ``key`` and gives ``hint``."""
+    check_fits(Estimate({part: n_bytes, "base": BASE_BYTES}, {part: key, "base": key},
+                        {part: hint, "base": "free memory or raise AUV_MUJOCO_MEMORY_LIMIT"}), what=what)
+
+
 def check_fits(estimate: Estimate, *, what: str = "the run", copies: float = 1.0, extra_bytes: float = 0.0,
                extra_key: str | None = None, extra_hint: str | None = None, key: str | None = None) -> None:
     """Refuse (ConfigError, exit 2) an estimate beyond :func:`memory_limit_bytes`.

@@ -340,9 +340,7 @@ class VehicleLawCall:
         except KeyboardInterrupt:  # the user's Ctrl-C, wherever it lands
             raise
         except BaseException as e:  # the user's code (SystemExit too): report it with its traceback, keep the record
-            name = self.names[i]
-            raise LawRuntimeError(law_failure(name, f"{'resetting' if what == 'reset' else 'stepping'} at "
-                                              f"t = {t_s:.3f} s", e), follower=name, t_s=t_s) from e
+            raise self._raised(i, "resetting" if what == "reset" else "stepping", t_s, e) from e
         return tau
 
     def record_row(self, row: dict, s: StepState) -> None:
@@ -362,9 +360,7 @@ class VehicleLawCall:
         except KeyboardInterrupt:
             raise
         except BaseException as e:  # the user's code
-            name = self.names[len(out)]
-            raise LawRuntimeError(law_failure(name, f"computing its signals at t = {t_s:.3f} s", e),
-                                  follower=name, t_s=t_s) from e
+            raise self._raised(len(out), "computing its signals", t_s, e) from e
         return out
 
     def record_signals(self, k: int, t_s: float, values: Sequence[Mapping[str, Any]] | None = None) -> None:
@@ -415,9 +411,12 @@ class VehicleLawCall:
         except KeyboardInterrupt:
             raise
         except BaseException as e:
-            name = self.names[i]
-            raise LawRuntimeError(law_failure(name, f"recording its signals at t = {t_s:.3f} s", e),
-                                  follower=name, t_s=t_s) from e
+            raise self._raised(i, "recording its signals", t_s, e) from e
+
+    def _raised(self, i: int, doing: str, t_s: float, e: BaseException) -> LawRuntimeError:
+        """The error of follower i's law raising ``e`` while ``doing`` at t_s (its traceback in the message)."""
+        name = self.names[i]
+        return LawRuntimeError(law_failure(name, f"{doing} at t = {t_s:.3f} s", e), follower=name, t_s=t_s)
 
 
 LawCall = FleetLawCall | VehicleLawCall
