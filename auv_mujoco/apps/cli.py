@@ -676,6 +676,7 @@ REGISTERED_COMMANDS = {
     "bench": ("auv_mujoco.apps.bench", "time the closed loop per control step and compare with a bare mj_step"),
     "sweep": ("auv_mujoco.sweeps.campaign",
               "run a Monte Carlo campaign (a sweep file) on all local cores or a Ray cluster"),
+    "export": ("auv_mujoco.apps.export", "write a run directory as an MCAP file of ROS 2 messages (Foxglove, ros2 bag)"),
 }
 """Subcommands registered by their own module: name -> (module, the one-line help its register() gives;
 tests/test_fast_start.py checks that the two agree)."""
