@@ -345,7 +345,7 @@ def test_an_interrupted_export_leaves_no_file(exported, tmp_path, monkeypatch, c
         return real(*args, **kwargs)
 
     monkeypatch.setattr(mcap_export, "batch", batch)
-    monkeypatch.setattr(mcap_export, "SAMPLES_PER_BLOCK", 50)
+    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 52 * 50)  # 52 channels: blocks of 50 samples
     assert main(["export", str(run_dir), "--mcap", str(out), "--overwrite", "--quiet"]) == 130
     assert out.read_bytes() == b"earlier"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mcap"]

@@ -48,7 +48,7 @@ __all__ = [
     "LOG_LEVELS",
     "LOG_TOPIC",
     "MARKER_TOPIC",
-    "SAMPLES_PER_BLOCK",
+    "MESSAGES_PER_BLOCK",
     "WORLD_FRAME",
     "ExportData",
     "ExportSummary",
@@ -65,9 +65,11 @@ LOGGER_NAME = "auv_mujoco"
 LOG_LEVELS = {"DEBUG": 10, "INFO": 20, "WARN": 30, "ERROR": 40, "FATAL": 50}
 """rcl_interfaces/msg/Log's levels by the events' level names."""
 
-SAMPLES_PER_BLOCK = 2048
-"""Samples encoded at once (each channel's messages of a block are built with numpy, then written in time
-order); it bounds the memory the encoded messages take (the paper's 8 vehicles: about 14 MB a block)."""
+MESSAGES_PER_BLOCK = 1 << 16
+"""About this many messages are encoded at once: each channel's messages of a block of samples are built with
+numpy, then written in time order, and progress is reported after each block. It bounds the memory the encoded
+messages take (about 20 MB for the paper's 22 channels, 2978 samples a block; 45 MB for the swarm's 3010, 21
+samples a block)."""
 
 NEEDED = ("t_s", "eta", "nu", "tau", "leaders_eta", "leaders_eta_dot", "follower_names", "leader_names")
 """The arrays of trajectory.npz the export reads (besides ``z1``, ``hull_distance_m`` and ``force_<part>``)."""
@@ -380,8 +382,9 @@ def export_mcap(run_dir: Path, path: Path, *, every: int = 1, overwrite: bool = 
                                    "epoch": "t = 0 of the simulation is the Unix epoch",
                                    "every": str(every)})
             n_ev, seq = 0, 0
-            for b0 in range(0, len(idx), SAMPLES_PER_BLOCK):
-                s = slice(b0, min(b0 + SAMPLES_PER_BLOCK, len(idx)))
+            per_block = max(1, MESSAGES_PER_BLOCK // len(channels))
+            for b0 in range(0, len(idx), per_block):
+                s = slice(b0, min(b0 + per_block, len(idx)))
                 ns = ns_all[s]
                 block = [c.encode(idx[s], ns) for c in channels]
                 for i, t_ns in enumerate(ns.tolist()):
