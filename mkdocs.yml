@@ -51,6 +51,7 @@ nav:
       - Scenario reference: scenario-reference.md
       - The run directory: run-directory.md
       - Recordings and the viewer: viewer.md
+      - MCAP export for ROS tools: mcap.md
       - Sweeps: sweeps.md
   - The model and the law:
       - Equations: equations.md
