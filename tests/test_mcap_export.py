@@ -305,6 +305,8 @@ def test_bad_input_is_one_line_naming_the_path(exported, tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
     _fails(capsys, ["export", str(empty), "--mcap", str(out)], empty, "no trajectory.npz")
+    (empty / "comparison.json").write_text("{}")
+    _fails(capsys, ["export", str(empty), "--mcap", str(out)], empty, "a compare folder")
     broken = tmp_path / "broken"
     shutil.copytree(run_dir, broken)
     (broken / "trajectory.npz").write_bytes(b"not a zip")

@@ -79,8 +79,8 @@ ODOM_COVARIANCE = 36
 
 # visualization_msgs/Marker constants (ros2_schemas.DEFINITIONS)
 _LINE_STRIP, _SPHERE_LIST, _TRIANGLE_LIST = 4, 7, 11
-# colours (r, g, b, a) from Okabe and Ito's palette for colour-blind readers: no green or red, which the plan
-# views keep for inside and outside
+# colours (r, g, b, a) from Okabe and Ito's palette, told apart with the common colour blindnesses: inside and
+# outside the hull are sky blue and orange, not green and red
 _LEADER_RGBA = (0.835, 0.369, 0.0, 1.0)  # vermilion
 _HULL_RGBA = (0.0, 0.447, 0.698, 1.0)  # blue
 _HULL_AREA_RGBA = (0.0, 0.447, 0.698, 0.15)
@@ -134,7 +134,11 @@ def read_run_dir(run_dir: Path) -> ExportData:
     npz_path, metrics_path = run_dir / "trajectory.npz", run_dir / "metrics.json"
     for p in (npz_path, metrics_path):
         if not p.is_file():
-            note = " (it is marked INCOMPLETE: a run that did not finish writing)" if (run_dir / "INCOMPLETE").exists() else ""
+            note = ""
+            if (run_dir / "INCOMPLETE").exists():
+                note = " (it is marked INCOMPLETE: a run that did not finish writing)"
+            elif (run_dir / "comparison.json").exists():
+                note = f" (a compare folder: export one of its runs, {run_dir / '<law>'})"
             raise ConfigError(f"{run_dir}: not a run directory: it has no {p.name}{note}")
     try:
         metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
