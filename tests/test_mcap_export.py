@@ -371,3 +371,19 @@ def test_the_schemas_name_every_dependency_once():
                      "MSG: geometry_msgs/Pose", "MSG: geometry_msgs/Point", "MSG: geometry_msgs/Quaternion",
                      "MSG: geometry_msgs/TwistWithCovariance", "MSG: geometry_msgs/Twist",
                      "MSG: geometry_msgs/Vector3"]
+
+
+def test_a_long_export_reports_its_progress(exported, tmp_path, monkeypatch, capsys):
+    """Progress after each block of samples (here 4 blocks of 50 of the 200 samples), on stderr; the summary line
+    on stdout names the file, the messages and the samples."""
+    from auv_mujoco.sinks import mcap_export
+
+    run_dir, _, by_topic = exported
+    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 52 * 50)  # 52 channels: blocks of 50 samples
+    out = tmp_path / "p.mcap"
+    assert main(["export", str(run_dir), "--mcap", str(out)]) == 0
+    captured = capsys.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if ln.startswith("export [")]
+    assert [ln.split("]")[1].split()[0] for ln in lines] == ["50/200", "100/200", "150/200", "200/200"]
+    n_messages = sum(len(v) for v in by_topic.values())
+    assert captured.out.strip().startswith(f"wrote {out}: {n_messages} messages on {len(by_topic)} topics, 200 samples")
