@@ -4,7 +4,8 @@ MuJoCo's world is used directly as the paper's horizontal plane: MuJoCo x = nort
 yaw hinge turns about MuJoCo +z, so the paper's psi is MuJoCo's hinge angle and R(psi) maps body to world as in
 eq. (3). MuJoCo's frame is right-handed, so its +z axis is the paper's *down* axis (north x east = down): a
 positive psi turns north towards east, as in the paper. Nothing depends on z (the motion is planar, gravity is
-off); plots show north up and east right. This is the one place where that convention is written down.
+off); plots show north up and east right. This is the one place where that convention is written down; its
+conversion to ROS's ENU and forward-left-up frames (the MCAP export) is :mod:`auv_mujoco.sinks.ros_frames`.
 """
 
 from __future__ import annotations
