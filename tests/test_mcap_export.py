@@ -122,7 +122,8 @@ def test_topics_schemas_counts_and_stamps(exported):
     a = _npz(run_dir)
     k = len(a["t_s"])
     followers, leaders = [str(n) for n in a["follower_names"]], [str(n) for n in a["leader_names"]]
-    expected = {MARKERS: "visualization_msgs/msg/MarkerArray", "/rosout": "rcl_interfaces/msg/Log"}
+    expected = {MARKERS: "visualization_msgs/msg/MarkerArray", "/rosout": "rcl_interfaces/msg/Log",
+                "/tf": "tf2_msgs/msg/TFMessage"}
     for name in followers + leaders:
         expected[f"/fleet/{name}/pose"] = "geometry_msgs/msg/PoseStamped"
         expected[f"/fleet/{name}/odom"] = "nav_msgs/msg/Odometry"
@@ -141,7 +142,8 @@ def test_topics_schemas_counts_and_stamps(exported):
             continue
         assert len(msgs) == k, f"{topic}: {len(msgs)} messages for {k} samples"
         assert np.array_equal(log_ns, want_ns), topic
-        stamps = [_stamp_ns(m[3].markers[0].header if topic == MARKERS else m[3].header) for m in msgs]
+        first = {MARKERS: lambda m: m.markers[0], "/tf": lambda m: m.transforms[0]}.get(topic, lambda m: m)
+        stamps = [_stamp_ns(first(m[3]).header) for m in msgs]
         assert np.array_equal(stamps, want_ns), f"{topic}: header stamps"
 
 
@@ -172,6 +174,22 @@ def test_poses_and_odometry_match_the_trajectory(exported):
         np.testing.assert_allclose(_xyz([o.twist.twist.angular for o in odom]), ang, rtol=0, atol=TOL)
         assert all(not any(o.pose.covariance) and not any(o.twist.covariance) for o in odom)
         assert all(len(o.pose.covariance) == 36 == len(o.twist.covariance) for o in odom)
+
+
+def test_tf_places_every_body_frame_at_its_pose(exported):
+    run_dir, _, by_topic = exported
+    a = _npz(run_dir)
+    names = [str(n) for n in a["follower_names"]] + [str(n) for n in a["leader_names"]]
+    eta = np.concatenate((a["eta"], a["leaders_eta"]), axis=1)
+    msgs = [m[3] for m in by_topic["/tf"]]
+    for i, msg in enumerate(msgs):
+        assert [t.child_frame_id for t in msg.transforms] == [f"{n}/base_link" for n in names]
+        assert {t.header.frame_id for t in msg.transforms} == {"map"}
+        assert {_stamp_ns(t.header) for t in msg.transforms} == {round(float(a["t_s"][i]) * 1e9)}
+    translation = np.array([_xyz([t.transform.translation for t in m.transforms]) for m in msgs])
+    rotation = np.array([_xyzw([t.transform.rotation for t in m.transforms]) for m in msgs])
+    np.testing.assert_allclose(translation, _enu_position(eta), rtol=0, atol=TOL)
+    np.testing.assert_allclose(rotation, _enu_quaternion(eta[..., 2]), rtol=0, atol=TOL)
 
 
 def test_wrenches_match_tau_and_the_recorded_parts(exported):
@@ -286,7 +304,7 @@ def test_the_encoding_is_byte_for_byte_mcap_ros2_supports(exported):
         encode = serialize_dynamic(name, schemas[name])[name]
         for m in (msgs[0], msgs[-1]):
             assert encode(m[3]) == m[4], f"{topic}: the bytes differ from mcap-ros2-support's encoding"
-    assert len(seen) == 5
+    assert len(seen) == 6
 
 
 def _fails(capsys, argv, *needles):
@@ -347,7 +365,7 @@ def test_an_interrupted_export_leaves_no_file(exported, tmp_path, monkeypatch, c
         return real(*args, **kwargs)
 
     monkeypatch.setattr(mcap_export, "batch", batch)
-    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 52 * 50)  # 52 channels: blocks of 50 samples
+    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 53 * 50)  # 53 channels: blocks of 50 samples
     assert main(["export", str(run_dir), "--mcap", str(out), "--overwrite", "--quiet"]) == 130
     assert out.read_bytes() == b"earlier"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mcap"]
@@ -379,7 +397,7 @@ def test_a_long_export_reports_its_progress(exported, tmp_path, monkeypatch, cap
     from auv_mujoco.sinks import mcap_export
 
     run_dir, _, by_topic = exported
-    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 52 * 50)  # 52 channels: blocks of 50 samples
+    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 53 * 50)  # 53 channels: blocks of 50 samples
     out = tmp_path / "p.mcap"
     assert main(["export", str(run_dir), "--mcap", str(out)]) == 0
     captured = capsys.readouterr()

@@ -10,6 +10,7 @@ simulation time (t = 0 is the Unix epoch, so a viewer's clock reads the simulate
 | ``/fleet/<follower>/wrench`` | geometry_msgs/msg/WrenchStamped | ``<follower>/base_link``: tau |
 | ``/fleet/<follower>/wrench/<part>`` | geometry_msgs/msg/WrenchStamped | the same: ``force_<part>`` when recorded |
 | ``/fleet/markers`` | visualization_msgs/msg/MarkerArray | ``map``: leaders, hull (outline, area), followers |
+| ``/tf`` | tf2_msgs/msg/TFMessage | each vehicle's ``<vehicle>/base_link`` in ``map`` |
 | ``/rosout`` | rcl_interfaces/msg/Log | the run's events (those of its recording's ``/events``) |
 
 The frames are converted as :mod:`auv_mujoco.sinks.ros_frames` says; the messages are encoded by
@@ -49,6 +50,7 @@ __all__ = [
     "LOG_TOPIC",
     "MARKER_TOPIC",
     "MESSAGES_PER_BLOCK",
+    "TF_TOPIC",
     "WORLD_FRAME",
     "ExportData",
     "ExportSummary",
@@ -60,6 +62,7 @@ __all__ = [
 WORLD_FRAME = "map"
 """The frame of every pose and marker: ENU, its origin the testbed's (north, east) = (0, 0)."""
 MARKER_TOPIC = "/fleet/markers"
+TF_TOPIC = "/tf"
 LOG_TOPIC = "/rosout"
 LOGGER_NAME = "auv_mujoco"
 LOG_LEVELS = {"DEBUG": 10, "INFO": 20, "WARN": 30, "ERROR": 40, "FATAL": 50}
@@ -68,7 +71,7 @@ LOG_LEVELS = {"DEBUG": 10, "INFO": 20, "WARN": 30, "ERROR": 40, "FATAL": 50}
 MESSAGES_PER_BLOCK = 1 << 16
 """About this many messages are encoded at once: each channel's messages of a block of samples are built with
 numpy, then written in time order, and progress is reported after each block. It bounds the memory the encoded
-messages take (about 20 MB for the paper's 22 channels, 2978 samples a block; 45 MB for the swarm's 3010, 21
+messages take (about 20 MB for the paper's 23 channels, 2849 samples a block; 45 MB for the swarm's 3011, 21
 samples a block)."""
 
 NEEDED = ("t_s", "eta", "nu", "tau", "leaders_eta", "leaders_eta_dot", "follower_names", "leader_names")
@@ -306,7 +309,7 @@ class _Channel:
 
 def _channels(d: ExportData) -> list[_Channel]:
     """Every per-sample channel, in the order they are registered: per vehicle pose, odom and (followers) the
-    wrenches, then the markers."""
+    wrenches, then the markers and the transforms."""
     out: list[_Channel] = []
     tokens: dict[str, str] = {}
     for name in d.follower_names + d.leader_names:
@@ -346,6 +349,21 @@ def _channels(d: ExportData) -> list[_Channel]:
                                 "follower_colors": np.where(inside[..., None], inside_rgba, outside_rgba)})
 
     out.append(_Channel(MARKER_TOPIC, "visualization_msgs/MarkerArray", markers))
+
+    names = d.follower_names + d.leader_names
+    tf_t = CdrWriter()
+    tf_t.uint32(len(names))
+    for i, name in enumerate(names):  # geometry_msgs/TransformStamped: header, child_frame_id, transform
+        tf_t.time(0, slot="stamp")
+        tf_t.string(WORLD_FRAME)
+        tf_t.string(f"{name}/base_link")
+        tf_t.float64s(np.zeros(7), slot=f"pose{i}")
+
+    def transforms(r: np.ndarray, ns: np.ndarray) -> list[bytes]:
+        poses = _pose_values(np.concatenate((d.eta[r], d.leaders_eta[r]), axis=1))  # (B, M + L, 7)
+        return batch(tf_t, {"stamp": ns} | {f"pose{i}": poses[:, i] for i in range(len(names))})
+
+    out.append(_Channel(TF_TOPIC, "tf2_msgs/TFMessage", transforms))
     return out
 
 

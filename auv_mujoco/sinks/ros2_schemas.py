@@ -28,6 +28,9 @@ DEFINITIONS: dict[str, str] = {
     "geometry_msgs/TwistWithCovariance": "Twist twist\nfloat64[36] covariance\n",
     "geometry_msgs/Wrench": "Vector3 force\nVector3 torque\n",
     "geometry_msgs/WrenchStamped": "std_msgs/Header header\nWrench wrench\n",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
     "nav_msgs/Odometry": ("std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
                           "geometry_msgs/TwistWithCovariance twist\n"),
     "sensor_msgs/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data\n",
