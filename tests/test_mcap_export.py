@@ -405,3 +405,25 @@ def test_a_long_export_reports_its_progress(exported, tmp_path, monkeypatch, cap
     assert [ln.split("]")[1].split()[0] for ln in lines] == ["50/200", "100/200", "150/200", "200/200"]
     n_messages = sum(len(v) for v in by_topic.values())
     assert captured.out.strip().startswith(f"wrote {out}: {n_messages} messages on {len(by_topic)} topics, 200 samples")
+
+
+def test_sigterm_during_an_export_leaves_no_file(exported, tmp_path, monkeypatch):
+    """SIGTERM (a CI job cancelled, `kill`) mid-export is Ctrl-C: exit 130, no temporary left, an earlier file
+    untouched. The signal is sent to this process from the progress callback after the first block."""
+    import os
+    import signal
+
+    from auv_mujoco.apps import export
+    from auv_mujoco.sinks import mcap_export
+
+    run_dir, _, _ = exported
+    out = tmp_path / "x.mcap"
+    out.write_bytes(b"earlier")
+    monkeypatch.setattr(mcap_export, "MESSAGES_PER_BLOCK", 53 * 50)  # 53 channels: blocks of 50 samples
+    monkeypatch.setattr(export._SampleProgress, "__call__", lambda self, done, total, wall_s: os.kill(
+        os.getpid(), signal.SIGTERM))
+    before = signal.getsignal(signal.SIGTERM)
+    assert main(["export", str(run_dir), "--mcap", str(out), "--overwrite"]) == 130
+    assert out.read_bytes() == b"earlier"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mcap"]
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored

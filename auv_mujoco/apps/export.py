@@ -36,11 +36,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     missing = _missing_library()
     if missing is not None:
         raise ConfigError(f"export --mcap needs the '{missing}' library: {INSTALL_HINT}")
+    from auv_mujoco.apps.signals import signals_as_interrupt
     from auv_mujoco.sinks.mcap_export import export_mcap
 
     progress = None if args.quiet else _SampleProgress()
-    summary = export_mcap(Path(args.run_dir), Path(args.mcap), every=args.every, overwrite=args.overwrite,
-                          progress=progress)
+    with signals_as_interrupt():  # SIGTERM and SIGHUP as Ctrl-C: the temporary file is removed, exit 130
+        summary = export_mcap(Path(args.run_dir), Path(args.mcap), every=args.every, overwrite=args.overwrite,
+                              progress=progress)
     if not args.quiet:
         print(f"wrote {summary.path}: {summary.n_messages} messages on {summary.n_channels} topics, "
               f"{summary.n_samples} samples, {summary.size_bytes / 1e6:.1f} MB in {summary.wall_s:.1f} s")
@@ -80,8 +82,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "in Foxglove, or with 'ros2 bag play' (MCAP storage plugin). Needs the optional "
                     f"libraries: {INSTALL_HINT}.",
         epilog="Exit codes: 0 written, 2 bad input (not a run directory, unreadable files, an output that is a "
-               "folder, unwritable or already there without --overwrite, the libraries missing), 130 Ctrl-C "
-               "(nothing is left under PATH).")
+               "folder, unwritable or already there without --overwrite, the libraries missing), 130 Ctrl-C, SIGTERM "
+               "or SIGHUP (nothing is left under PATH, an earlier file there is kept).")
     e.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (trajectory.npz, metrics.json)")
     e.add_argument("--mcap", metavar="PATH", help="the MCAP file to write (required)")
     e.add_argument("--every", type=int, default=1, metavar="N",

@@ -13,8 +13,10 @@ the staging folder marked INCOMPLETE: the way out of a write that hangs (a full 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+from collections.abc import Iterator
 from typing import Any, Self
 
 SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
@@ -25,6 +27,25 @@ HARD_STOP_AFTER = 3
 def exit_code(signum: int) -> int:
     """The exit code of a command stopped by signal ``signum``: 128 + signum (the shell's convention)."""
     return 128 + int(signum)
+
+
+@contextlib.contextmanager
+def signals_as_interrupt() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt, as Ctrl-C does, while the block runs: for commands
+    that stop cleanly on KeyboardInterrupt (a sweep keeps its finished rows, an export removes its temporary
+    file) and exit 130. Also where the shell that started the command in the background set SIGINT to be
+    ignored; in the main thread only (elsewhere nothing changes)."""
+    old = {}
+    try:
+        for sig in SIGNALS:
+            old[sig] = signal.signal(sig, signal.default_int_handler)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def signal_name(signum: int) -> str:

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import dataclasses
 import math
-import signal
 import sys
 import textwrap
 import time
@@ -26,6 +25,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, TextIO
 
+from auv_mujoco.apps.signals import signals_as_interrupt
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.sinks.run_dir import guarded_output, is_run_dir, naming, try_lock
 from auv_mujoco.sweeps.drawing import Drawings
@@ -158,25 +158,6 @@ def _duration(s: float) -> str:
 
 
 @contextlib.contextmanager
-def _signals_as_interrupt():
-    """SIGINT, SIGTERM and SIGHUP stop a sweep as Ctrl-C does (finished rows kept; exit 130).
-
-    Also where the shell that started the sweep in the background set SIGINT to be ignored; main thread only.
-    """
-    old = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            old[sig] = signal.signal(sig, signal.default_int_handler)
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
-
-
-@contextlib.contextmanager
 def _output_folder(out: Path):
     """The sweep's output folder while the block writes it: created, locked (one sweep at a time per folder),
     and an OSError of writing an output there (a full disk, a read-only file system, a folder that is a file:
@@ -305,7 +286,7 @@ def run_sweep(
         loops_s = 0.0
         t_runs = t_runs_end = time.perf_counter()
         side_by_side = min(n_workers or 1, len(tasks)) if backend == "local" else n_workers
-        with _signals_as_interrupt():
+        with signals_as_interrupt():
             try:
                 if tasks:
                     if bar is not None:
@@ -374,7 +355,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand; exit 0 when every run has a row and one at least is ok, 1 when no run is ok,
     2 bad input, 130 interrupted (SIGTERM and SIGHUP too, from the start to the last line printed: a signal
     after the last row is an interrupt, not the death of the process)."""
-    with _signals_as_interrupt():
+    with signals_as_interrupt():
         return _sweep_command(args)
 
 
