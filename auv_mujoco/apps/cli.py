@@ -215,13 +215,19 @@ def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None
 
     check_run(scenario, recording=rrd is not None)
     junit = getattr(args, "junit", None)
+    report = getattr(args, "report", None)
     check_distinct_outputs(out_dir, {"--rrd": rrd if getattr(args, "rrd", None) is not None else None,
-                                     "--junit": Path(junit) if junit is not None else None})
+                                     "--junit": Path(junit) if junit is not None else None,
+                                     "--report": Path(report) if report is not None else None})
     overwrite = getattr(args, "overwrite", False)
     if rrd is not None and getattr(args, "rrd", None) is not None:
         check_writable_file(rrd, "--rrd", overwrite=overwrite)
     if getattr(args, "junit", None) is not None:
         check_writable_file(Path(args.junit), "--junit")
+    if report is not None:
+        from auv_mujoco.apps.report import check_report_path
+
+        check_report_path(Path(report), "--report")
     return StagedRun(out_dir, overwrite=overwrite)
 
 
@@ -316,6 +322,24 @@ def cmd_check(args: argparse.Namespace) -> int:
             except OSError as e:  # checked before the run; the disk may have changed since: keep the verdict
                 print(f"auv-mujoco: error: --junit {args.junit}: cannot write: {e.strerror}", file=sys.stderr)
                 return code if code != EXIT_OK else EXIT_BAD_INPUT
+        if args.report is not None:  # written whatever the verdict: a failing check is when it is read
+            return _check_report(args, out_dir, code)
+    return code
+
+
+def _check_report(args: argparse.Namespace, out_dir: Path, code: int) -> int:
+    """check --report: the HTML report of the run directory just written; the exit code stays the verdict's
+    (2 if the report cannot be written and every check passed, as for --junit)."""
+    from auv_mujoco.apps.report import write_report
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.scenario.limits import terminal_safe
+
+    try:
+        path, _ = write_report(out_dir, Path(args.report), option="--report")
+    except ConfigError as e:  # checked before the run; the disk may have changed since: keep the verdict
+        print(f"auv-mujoco: error: {terminal_safe(str(e).splitlines()[0])}", file=sys.stderr)
+        return code if code != EXIT_OK else EXIT_BAD_INPUT
+    _say(args, f"wrote {path}")
     return code
 
 
@@ -493,6 +517,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from auv_mujoco.apps.report import write_report
+
+    if args.report_out is not None and not args.report_out.strip():
+        raise UsageError("--out: the path is empty; name a file")
+    path, took_s = write_report(Path(args.folder), None if args.report_out is None else Path(args.report_out),
+                                figures=not args.no_figures)
+    _say(args, f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, {took_s:.1f} s)")
+    return EXIT_OK
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from auv_mujoco.scenario.load import load_scenario, shipped_scenarios
 
@@ -592,6 +627,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     scenario_arg(c)
     common(c)
     c.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report")
+    c.add_argument("--report", metavar="PATH",
+                   help="also write the run's HTML report (auv-mujoco report), whether the checks pass or not")
     rrd_options(c)
     c.set_defaults(func=cmd_check)
 
@@ -649,6 +686,31 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     web_options(rp)
     rp.set_defaults(func=cmd_replay)
 
+    rep = sub.add_parser(
+        "report", help="write one self-contained HTML report of a run, compare or sweep folder",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write one HTML file that opens anywhere without a network (CSS inline, figures embedded as\n"
+                    "PNG data, no script): for a run directory, its scenario.toml and key facts, metrics.json as\n"
+                    "tables with units, the [checks] bounds with PASS/FAIL and the paper's figures drawn from\n"
+                    "trajectory.npz; for a compare folder, every law's metrics and ratios, its figures and each\n"
+                    "law's run; for a sweep folder, the sweep file, the status counts, summary.txt, the results\n"
+                    "table and its figures. A run that did not end ok, or a folder left incomplete, says so at\n"
+                    "the top.",
+        epilog="examples:\n"
+               "  auv-mujoco report runs/paper-pndsc                 # -> runs/paper-pndsc/report.html\n"
+               "  auv-mujoco report runs/paper-compare --out compare.html\n"
+               "  auv-mujoco check paper --report artifacts/paper.html   # in CI, also when a check fails\n\n"
+               "exit codes: 0 written; 2 not such a folder, a missing or unreadable file in it, another run\n"
+               "writing it, an output that is a folder or cannot be written (one line naming the path).")
+    rep.add_argument("folder", metavar="DIR", help="a run directory, a compare folder or a sweep folder")
+    rep.add_argument("--out", dest="report_out", metavar="PATH",
+                     help="the HTML file to write (default: DIR/report.html; an existing one is replaced)")
+    rep.add_argument("--no-figures", action="store_true",
+                     help="do not draw a run's figures from trajectory.npz (faster; a folder's PNG files are "
+                          "still embedded)")
+    rep.add_argument("--quiet", action="store_true", help="print nothing")
+    rep.set_defaults(func=cmd_report)
+
     s = sub.add_parser("scenarios", help="list the shipped scenarios (or print the key reference)",
                        description="List the shipped scenarios; with --reference, print every scenario key with "
                                    "its type, default and meaning.")
@@ -669,7 +731,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
-CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "scenarios", "controllers")
+CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "report", "scenarios", "controllers")
 """The subcommands defined in this module."""
 
 REGISTERED_COMMANDS = {
@@ -711,7 +773,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout, sys.stderr = streams
 
 
-PATH_OPTIONS = {"out": "folder", "rrd": "file", "junit": "file", "json": "file"}
+PATH_OPTIONS = {"out": "folder", "rrd": "file", "junit": "file", "json": "file", "report": "file"}
 """The options naming an output, and what each names."""
 
 
