@@ -27,6 +27,8 @@ import math
 import re
 import tempfile
 import tomllib
+import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -285,7 +287,8 @@ def folder_kind(path: Path) -> str:
         return "run"
     if any((path / f).exists() for f in ("trajectory.npz", "scenario.toml", INCOMPLETE)):
         why = _incomplete_note(path)
-        raise ConfigError(f"{path}: missing metrics.json" + (f" ({why})" if why else ""))
+        raise ConfigError(f"{path / 'metrics.json'}: missing: the run directory holds no summary"
+                          + (f" ({why})" if why else ""))
     raise ConfigError(f"{path}: not a run directory, a compare folder or a sweep folder (no metrics.json, "
                       "comparison.json or sweep.toml)")
 
@@ -347,6 +350,10 @@ class _Scenario:
     leader_names: tuple[str, ...]
 
 
+_NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
+"""What reading a damaged trajectory.npz raises."""
+
+
 class _Arrays(Mapping):
     """trajectory.npz's arrays, each read once when first asked for."""
 
@@ -359,7 +366,7 @@ class _Arrays(Mapping):
                 raise KeyError(key)
             try:
                 self._cache[key] = self._npz[key]
-            except (OSError, ValueError, EOFError) as e:
+            except _NPZ_ERRORS as e:
                 raise ConfigError(f"{self._path}: cannot read its array {key!r}: {e}") from None
         return self._cache[key]
 
@@ -392,7 +399,7 @@ def _recorded(run_dir: Path, metrics: Mapping[str, Any], toml: Mapping[str, Any]
     path = run_dir / "trajectory.npz"
     try:
         npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as e:
+    except _NPZ_ERRORS as e:
         raise ConfigError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
     try:
         if not isinstance(npz, Mapping) or "t_s" not in npz.files:
@@ -481,7 +488,7 @@ def checks_table(metrics: Mapping[str, Any], checks: Mapping[str, float]) -> tup
     for c in results:
         metric = CHECK_TO_METRIC[c.name]
         unit = unit_of(metric)
-        rows.append((Cell(c.name, key=c.name), Cell(metric), _cell(c.measured, metric), _cell(c.limit),
+        rows.append((Cell(c.name), Cell(metric), _cell(c.measured, metric), _cell(c.limit),
                      Cell(unit), Cell("PASS" if c.passed else "FAIL"), Cell(c.note)))
         marks.append("pass" if c.passed else "fail")
     failed = sum(not c.passed for c in results)
