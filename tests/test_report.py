@@ -418,7 +418,7 @@ def test_a_sweep_folder_has_its_table_text_and_figures(tmp_path, capsys):
     sweep.mkdir()
     (sweep / "sweep.toml").write_text('[sweep]\nscenario = "paper"\n# <b>not bold</b>\n')
     rows = [["run_id", "seed", "status", "error", "settle_time_s"],
-            *[[f"r{i:03d}", str(i), "ok" if i % 3 else "diverged", "" if i % 3 else "x < y", f"{i / 7:.6g}"]
+            *[[f"r{i:03d}", str(i), "ok" if i % 3 else "diverged", "" if i % 3 else "x < y", repr(i / 7)]
               for i in range(12)]]
     with (sweep / "results.csv").open("w", newline="") as f:
         csv.writer(f).writerows(rows)
@@ -429,12 +429,17 @@ def test_a_sweep_folder_has_its_table_text_and_figures(tmp_path, capsys):
     code, _, err = report([str(sweep)], capsys)
     assert code == 0, err
     page = _page(sweep / "report.html")
-    table = {a["data-key"]: (a.get("class"), [t for _, t in row]) for a, row in page.table("results")
-             if "data-key" in a}
+    table = {a["data-key"]: (a.get("class"), row) for a, row in page.table("results") if "data-key" in a}
     assert list(table) == [r[0] for r in rows[1:]]
     for r in rows[1:]:
         cls, cells = table[r[0]]
-        assert cells == r and cls == ("pass" if r[2] == "ok" else "fail")
+        assert cls == ("pass" if r[2] == "ok" else "fail")
+        assert len(cells) == len(r)
+        for (a, text), value in zip(cells, r, strict=True):
+            if "." in value:  # a real number: 6 significant digits shown, the file's text kept
+                assert a["data-value"] == value and text == f"{float(value):.6g}"
+            else:
+                assert text == value and "data-value" not in a
     counts = {a["data-key"]: [t for _, t in row] for a, row in page.table("status") if "data-key" in a}
     assert counts == {"diverged": ["diverged", "4"], "ok": ["ok", "8"]}
     imgs = [a["src"] for tag, a in page.elements if tag == "img"]

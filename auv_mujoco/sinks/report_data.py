@@ -46,6 +46,9 @@ REPORT_FILE = "report.html"
 MAX_SWEEP_ROWS = 500
 """Rows of a sweep's results table shown in the report (the rest are counted; results.csv holds them all)."""
 
+MAX_LIST_ROWS = 200
+"""Rows shown of a list in metrics.json (network.edges: one per edge, 2000 for the swarm)."""
+
 SNIFF_LIMIT = 64 << 20
 """Largest text file read into the report (scenario.toml, metrics.json, summary.txt...), bytes."""
 
@@ -228,6 +231,11 @@ def _jsonable(v: Any) -> bool:
     except (TypeError, ValueError):
         return False
     return True
+
+
+def _records(v: Any) -> bool:
+    """Whether ``v`` is a non-empty list of JSON objects (a table's rows)."""
+    return isinstance(v, list) and bool(v) and all(isinstance(x, Mapping) for x in v)
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
@@ -415,17 +423,93 @@ def _recorded(run_dir: Path, metrics: Mapping[str, Any], toml: Mapping[str, Any]
         npz.close()
 
 
+MAX_PLAN_FOLLOWERS = 24
+"""Followers drawn in the plan view (Fig. 3) of a report: a larger fleet is shown by this many, evenly spread
+over its list (its legend names each one; 1000 names took 50 s and overflowed the figure); the other figures
+stack or pick followers as compare's do."""
+
+
 def draw_figures(runs: Mapping[str, _RecordedRun], source: str) -> tuple[list[Figure], list[str]]:
-    """The paper's figures of ``runs`` (keyed by law), drawn with compare_figures into a temporary folder;
-    returns (figures, notes): a run too short to draw gives a note and no figure."""
+    """The paper's figures of ``runs`` (keyed by law) as ``compare`` draws them
+    (:func:`auv_mujoco.sinks.figures.compare_figures`: Fig. 3 of the pndsc run, else the first; Figs. 4 and 7
+    with every law; Figs. 5-6 of each law that records f_hat, one transient window; the laws' own signals),
+    except that Fig. 3 of a fleet above :data:`MAX_PLAN_FOLLOWERS` shows that many of its followers.
+
+    Returns:
+        (figures, notes): a run too short to draw gives a note and no figure.
+    """
     drawable = {k: r for k, r in runs.items() if len(r.arrays["t_s"]) > 1}
     if not drawable:
         return [], [f"no figures: {source} holds fewer than 2 samples"]
-    from auv_mujoco.sinks.figures import compare_figures
+    from auv_mujoco.sinks import figures as F
 
+    notes: list[str] = []
+    done: list[tuple[Path, str]] = []
     with tempfile.TemporaryDirectory(prefix="auv-mujoco-report-") as tmp:
-        paths = compare_figures(drawable, tmp)
-        return [Figure(_figure_title(p.name), p.read_bytes(), f"drawn from {source}") for p in paths], []
+        out = Path(tmp)
+        first = "pndsc" if "pndsc" in drawable else next(iter(drawable))
+        plan, shown_note = _plan_view(drawable[first])
+        done.append((F.figure_formation(plan, out / "fig3_formation.png", name=first), shown_note))
+        if any(F.has_signal(r, "z1") for r in drawable.values()):
+            done.append((F.figure_z1(drawable, out / "fig4_z1_norm.png"), ""))
+        learn = {n: (r, i) for n, r in drawable.items() if (i := _learning_follower(r)) is not None}
+        t_tr = max((F.transient_end(r.arrays["t_s"], [r.arrays["f"][:, i], r.arrays["f_hat"][:, i]])
+                    for r, i in learn.values()), default=None)
+        for n in sorted(learn, key=lambda n: F.BUILTIN_ORDER.index(n) if n in F.BUILTIN_ORDER else 2):
+            r, i = learn[n]
+            done.append((F.figure_learning(r, out / F.learning_file(n), follower=i, transient_s=t_tr, name=n), ""))
+        if any(F.has_signal(r, "tau") for r in drawable.values()):
+            done.append((F.figure_tau(drawable, out / "fig7_tau_norm.png"), ""))
+        for sig in F.law_signal_names(drawable.values()):
+            done.append((F.figure_law_signal(drawable, sig, out / f"fig_signal_{sig}.png"), ""))
+        figs = [Figure(_figure_title(p.name), p.read_bytes(), f"drawn from {source}" + (f"; {extra}" if extra else ""))
+                for p, extra in done]
+    return figs, notes
+
+
+def _learning_follower(run: _RecordedRun) -> int | None:
+    """The first follower whose f_hat was recorded (a mixed fleet may leave some NaN), or None."""
+    import numpy as np
+
+    if "f_hat" not in run.arrays or "f" not in run.arrays:
+        return None
+    fh = np.asarray(run.arrays["f_hat"])
+    rows = np.flatnonzero(np.isfinite(fh).reshape(fh.shape[0], fh.shape[1], -1).any(axis=(0, 2)))
+    return int(rows[0]) if rows.size else None
+
+
+class _Followers(Mapping):
+    """A run's arrays with the per-follower ones (axis 1) of the plan view cut to some followers."""
+
+    PER_FOLLOWER = frozenset({"eta"})
+
+    def __init__(self, arrays: Mapping[str, Any], keep: Any) -> None:
+        self._arrays, self._keep = arrays, keep
+
+    def __getitem__(self, key: str) -> Any:
+        a = self._arrays[key]
+        return a[:, self._keep] if key in self.PER_FOLLOWER else a
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._arrays)
+
+    def __len__(self) -> int:
+        return len(self._arrays)
+
+
+def _plan_view(run: _RecordedRun) -> tuple[_RecordedRun, str]:
+    """The run as Fig. 3 draws it: whole, or :data:`MAX_PLAN_FOLLOWERS` of its followers and a note saying so."""
+    import numpy as np
+
+    names = run.scenario.follower_names
+    if len(names) <= MAX_PLAN_FOLLOWERS:
+        return run, ""
+    keep = np.unique(np.linspace(0, len(names) - 1, MAX_PLAN_FOLLOWERS).round().astype(int))
+    sc = _Scenario(run.scenario.name, run.scenario.controller, tuple(names[i] for i in keep),
+                   run.scenario.leader_names)
+    view = _RecordedRun(sc, _Followers(run.arrays, keep), run.status, run.signals)
+    return view, (f"the plan view shows {len(keep)} of the {len(names)} followers, evenly spread over their list "
+                  f"({names[keep[0]]}, {names[keep[1]]}, ..., {names[keep[-1]]}); the other figures show all")
 
 
 _FIGURE_TITLES = {
@@ -511,9 +595,20 @@ def metrics_tables(metrics: Mapping[str, Any], *, prefix: str = "") -> list[Tabl
                           for k, v in scalars), tuple(k for k, _ in scalars), kind="metrics")]
     for k, v in nested:
         flat = list(_flatten(v, k + "."))
+        records = [(fk, fv) for fk, fv in flat if _records(fv)]
+        flat = [(fk, fv) for fk, fv in flat if not _records(fv)]
         tables.append(Table(f"{prefix}{k} (metrics.json)", ("key", "value", "unit"),
                             tuple((Cell(fk), _cell(fv, fk), Cell(unit_of(fk))) for fk, fv in flat),
                             tuple(fk for fk, _ in flat), kind="metrics"))
+        for fk, rows in records:  # a list of records (network.edges): a table of its own
+            cols = list(dict.fromkeys(c for r in rows for c in r))
+            shown = rows[:MAX_LIST_ROWS]
+            note = (f"the first {MAX_LIST_ROWS} of {len(rows)} (metrics.json holds them all)"
+                    if len(rows) > MAX_LIST_ROWS else "")
+            tables.append(Table(f"{prefix}{fk} (metrics.json)",
+                                tuple(c + (f" ({unit_of(c)})" if unit_of(c) else "") for c in cols),
+                                tuple(tuple(_cell(r.get(c), c) for c in cols) for r in shown), note=note,
+                                kind="records"))
     laws = metrics.get("laws")
     if isinstance(laws, list) and laws and all(isinstance(x, Mapping) for x in laws):
         cols = list(dict.fromkeys(c for x in laws for c in x))
@@ -678,9 +773,11 @@ def _draw_compare(recorded: Mapping[str, Path], summaries: Mapping[str, Any]) ->
 # ---------------------------------------------------------------------------------------------- sweep
 def _sweep_report(folder: Path) -> Report:
     notes = [n for n in (_incomplete_note(folder),) if n]
-    texts = []
+    texts, spec = [], {}
     if (folder / "sweep.toml").is_file():
-        texts.append(("sweep.toml", _read_text(folder / "sweep.toml")))
+        text, doc = _read_toml(folder / "sweep.toml")
+        texts.append(("sweep.toml", text))
+        spec = doc.get("sweep") if isinstance(doc.get("sweep"), Mapping) else {}
     n_logged = 0
     if (folder / "rows.jsonl").is_file():
         n_logged = len({r.get("run_id") for r in _jsonl(folder / "rows.jsonl")})
@@ -700,7 +797,7 @@ def _sweep_report(folder: Path) -> Report:
                       and status_col < len(r) else "" for r in shown)
         id_col = header.index("run_id") if "run_id" in header else None
         tables.append(Table("Results (results.csv: one row per run)", tuple(header),
-                            tuple(tuple(Cell(c) for c in r) for r in shown),
+                            tuple(tuple(_csv_cell(c) for c in r) for r in shown),
                             tuple(r[id_col] if id_col is not None and id_col < len(r) else "" for r in shown),
                             marks, note, kind="results"))
         if n_logged > len(rows):
@@ -721,10 +818,20 @@ def _sweep_report(folder: Path) -> Report:
     ok = bool(statuses) and statuses.get("ok", 0) > 0
     verdict = (", ".join(f"{n} {s}" for s, n in sorted(statuses.items())) + f" of {n_runs} runs") if statuses \
         else "no results table"
-    section = Section("Sweep", (("folder", folder.name), ("runs", str(n_runs or n_logged))), (), tuple(tables),
+    facts = (("sweep", str(spec.get("name") or folder.name)), ("description", str(spec.get("description") or "")),
+             ("base scenario", str(spec.get("base") or "")), ("runs", str(n_runs or n_logged)))
+    section = Section("Sweep", facts, (), tuple(tables),
                       tuple(texts), tuple(figs), "sweep")
-    return Report(f"auv-mujoco report: sweep {folder.name}", "sweep", str(folder), verdict, ok, tuple(notes),
+    return Report(f"auv-mujoco report: sweep {spec.get('name') or folder.name}", "sweep", str(folder), verdict, ok, tuple(notes),
                   (section,))
+
+
+def _csv_cell(text: str) -> Cell:
+    """A results.csv cell: a real number shown to 6 significant digits (its text kept as the cell's value),
+    anything else as it is."""
+    if re.fullmatch(r"-?\d+\.\d*(e[-+]?\d+)?|-?\d+e[-+]?\d+", text, flags=re.IGNORECASE):
+        return Cell(fmt(float(text)), text)
+    return Cell(text)
 
 
 def _jsonl(path: Path) -> list[dict[str, Any]]:

@@ -37,6 +37,7 @@ dl.facts dt{font-weight:600}dl.facts dd{margin:0}
 pre{background:#f6f8fa;border:1px solid #d0d7de;border-radius:6px;padding:8px;overflow-x:auto;font-size:.85em}
 figure{margin:12px 0}figure img{max-width:min(100%,1100px);height:auto;border:1px solid #d0d7de}
 figcaption{font-size:.9em;color:#57606a}
+details{margin:8px 0}summary{cursor:pointer;padding:2px 0}
 nav a{margin-right:12px}
 footer{margin-top:24px;font-size:.8em;color:#57606a}
 """
@@ -63,8 +64,26 @@ def _is_number(raw: str | None) -> bool:
     return True
 
 
+OPEN_ROWS = 60
+"""A table of more rows is folded (a <details> element, opened with a click; no script)."""
+OPEN_LINES = 80
+"""A text of more lines (the swarm's scenario.toml: 5000) is folded likewise."""
+
+
+def _folded(title: str, body: str, *, is_open: bool, size: str) -> str:
+    return (f"<details{' open' if is_open else ''}><summary><strong>{escape(title)}</strong> ({escape(size)})"
+            f"</summary>{body}</details>")
+
+
 def _table(t: Table) -> str:
-    out = [f"<h3>{escape(t.title)}</h3>"]
+    body = _table_body(t)
+    if len(t.rows) > OPEN_ROWS:
+        return _folded(t.title, body, is_open=False, size=t.note or f"{len(t.rows)} rows")
+    return f"<h3>{escape(t.title)}</h3>{body}"
+
+
+def _table_body(t: Table) -> str:
+    out = []
     if t.note:
         out.append(f'<p class="note">{escape(t.note)}</p>')
     out.append(f'<div class="wrap"><table{_attrs(data_table=t.kind or None)}><thead><tr>')
@@ -104,7 +123,8 @@ def _section(s: Section) -> str:
         out.append("<h3>Figures</h3>")
         out.extend(_figure(f) for f in s.figures)
     for title, text in s.texts:
-        out.append(f"<h3>{escape(title)}</h3><pre>{escape(text)}</pre>")
+        n = len(text.splitlines())
+        out.append(_folded(title, f"<pre>{escape(text)}</pre>", is_open=n <= OPEN_LINES, size=f"{n} lines"))
     out.append("</section>")
     return "".join(out)
 
