@@ -517,17 +517,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_report(args: argparse.Namespace) -> int:
-    from auv_mujoco.apps.report import write_report
-
-    if args.report_out is not None and not args.report_out.strip():
-        raise UsageError("--out: the path is empty; name a file")
-    path, took_s = write_report(Path(args.folder), None if args.report_out is None else Path(args.report_out),
-                                figures=not args.no_figures)
-    _say(args, f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, {took_s:.1f} s)")
-    return EXIT_OK
-
-
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from auv_mujoco.scenario.load import load_scenario, shipped_scenarios
 
@@ -686,31 +675,6 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     web_options(rp)
     rp.set_defaults(func=cmd_replay)
 
-    rep = sub.add_parser(
-        "report", help="write one self-contained HTML report of a run, compare or sweep folder",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Write one HTML file that opens anywhere without a network (CSS inline, figures embedded as\n"
-                    "PNG data, no script): for a run directory, its scenario.toml and key facts, metrics.json as\n"
-                    "tables with units, the [checks] bounds with PASS/FAIL and the paper's figures drawn from\n"
-                    "trajectory.npz; for a compare folder, every law's metrics and ratios, its figures and each\n"
-                    "law's run; for a sweep folder, the sweep file, the status counts, summary.txt, the results\n"
-                    "table and its figures. A run that did not end ok, or a folder left incomplete, says so at\n"
-                    "the top.",
-        epilog="examples:\n"
-               "  auv-mujoco report runs/paper-pndsc                 # -> runs/paper-pndsc/report.html\n"
-               "  auv-mujoco report runs/paper-compare --out compare.html\n"
-               "  auv-mujoco check paper --report artifacts/paper.html   # in CI, also when a check fails\n\n"
-               "exit codes: 0 written; 2 not such a folder, a missing or unreadable file in it, another run\n"
-               "writing it, an output that is a folder or cannot be written (one line naming the path).")
-    rep.add_argument("folder", metavar="DIR", help="a run directory, a compare folder or a sweep folder")
-    rep.add_argument("--out", dest="report_out", metavar="PATH",
-                     help="the HTML file to write (default: DIR/report.html; an existing one is replaced)")
-    rep.add_argument("--no-figures", action="store_true",
-                     help="do not draw a run's figures from trajectory.npz (faster; a folder's PNG files are "
-                          "still embedded)")
-    rep.add_argument("--quiet", action="store_true", help="print nothing")
-    rep.set_defaults(func=cmd_report)
-
     s = sub.add_parser("scenarios", help="list the shipped scenarios (or print the key reference)",
                        description="List the shipped scenarios; with --reference, print every scenario key with "
                                    "its type, default and meaning.")
@@ -731,13 +695,14 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
-CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "report", "scenarios", "controllers")
+CORE_COMMANDS = ("run", "check", "compare", "example1", "replay", "scenarios", "controllers")
 """The subcommands defined in this module."""
 
 REGISTERED_COMMANDS = {
     "bench": ("auv_mujoco.apps.bench", "time the closed loop per control step and compare with a bare mj_step"),
     "sweep": ("auv_mujoco.sweeps.campaign",
               "run a Monte Carlo campaign (a sweep file) on all local cores or a Ray cluster"),
+    "report": ("auv_mujoco.apps.report", "write one self-contained HTML report of a run, compare or sweep folder"),
 }
 """Subcommands registered by their own module: name -> (module, the one-line help its register() gives;
 tests/test_fast_start.py checks that the two agree)."""
