@@ -531,9 +531,14 @@ def test_the_page_opens_offline_in_chromium(checked):
             checks = page.evaluate("Array.from(document.querySelectorAll('table[data-table=checks] tr[data-key]'))"
                                    ".map(r => [r.dataset.key, r.className, r.innerText])")
             settle = page.evaluate("document.querySelector('td[data-key=settle_time_s][data-value]').innerText")
+            own, own_failed = list(attempted), list(failed)
+            probe = "http://127.0.0.1:9/probe.png"  # the net is live: a request the page made would be seen
+            page.evaluate(f"fetch({probe!r}).catch(() => 0)")
+            page.wait_for_timeout(200)
         finally:
             context.close()
-    assert attempted == [] and failed == []
+    assert own == [] and own_failed == []  # the page asked for nothing outside the file
+    assert attempted == [probe]
     assert title == "auv-mujoco report: paper (pndsc): FAIL"
     assert len(widths) == 4 and all(done and w > 0 for done, w in widths), widths
     assert [k for k, _, _ in checks] == list(tomllib.loads((path.parent.parent / "run" / "scenario.toml")
