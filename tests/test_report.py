@@ -248,6 +248,23 @@ def test_a_run_that_did_not_end_ok_says_so(edited, tmp_path, capsys):
     assert len(rows) == 4 and all(a.get("class") == "fail" for a in rows)  # a run not ok fails every bound
 
 
+def test_a_staging_folder_says_so_and_its_writer_is_respected(run_dir, tmp_path, capsys):
+    from auv_mujoco.sinks.run_dir import try_lock
+
+    staged = tmp_path / "paper.incomplete-4242"  # what a writer that died leaves (docs/run-directory.md)
+    shutil.copytree(run_dir, staged)
+    out = tmp_path / "r.html"
+    held = try_lock(tmp_path / ".paper.lock")  # a writer still at work holds the final folder's lock
+    try:
+        code, _, err = report([str(staged), "--out", str(out), "--no-figures"], capsys)
+    finally:
+        held.close()
+    assert code == 2
+    _one_line(err, str(staged), "another run is writing")
+    assert report([str(staged), "--out", str(out), "--no-figures"], capsys)[0] == 0  # once it has gone
+    assert "a staging folder that was never swapped into place" in "".join(_page(out).text)
+
+
 def test_the_default_path_is_report_html_in_the_folder(edited, capsys):
     code, said, _ = report([str(edited), "--no-figures"], capsys)
     assert code == 0

@@ -272,8 +272,11 @@ def _not_being_written(lock: Path, folder: Path) -> Iterator[None]:
 
 def folder_lock(path: Path, kind: str) -> Path:
     """The lock file of a folder of ``kind``: ``.lock`` inside a sweep folder, ``.<name>.lock`` beside a run
-    or compare folder (docs/run-directory.md)."""
-    return path / ".lock" if kind == "sweep" else path.parent / f".{path.name}.lock"
+    or compare folder (docs/run-directory.md), the final folder's for a staging folder ``<name>.incomplete-<pid>``."""
+    if kind == "sweep":
+        return path / ".lock"
+    staged = re.fullmatch(r"(.+)\.incomplete-\d+", path.name)  # a staging folder: its writer locks the final name
+    return path.parent / f".{staged.group(1) if staged else path.name}.lock"
 
 
 # ---------------------------------------------------------------------------------------------- kinds
@@ -688,7 +691,22 @@ def _verdict(status: str, passed: int, failed: int) -> tuple[str, bool]:
     return ", ".join(parts), status == "ok" and not failed
 
 
+def _example1_report(folder: Path) -> Report:
+    """``auv-mujoco example1``'s folder: metrics.json per law (PNDSC, NDSC) and the Fig. 1 analogue it drew."""
+    metrics = _read_json(folder / "metrics.json")
+    tables = [Table(f"{law} (metrics.json)", ("key", "value"),
+                    tuple((Cell(k), _cell(v, k)) for k, v in m.items()), tuple(m), kind="metrics")
+              for law, m in metrics.items() if isinstance(m, Mapping)]
+    notes = tuple(n for n in (_incomplete_note(folder),) if n)
+    section = Section("Example 1 (the paper's scalar example, Section 3)", (("laws", ", ".join(metrics)),),
+                      (), tuple(tables), (), tuple(_png_files(folder)), "example1")
+    return Report("auv-mujoco report: Example 1, PNDSC vs NDSC", "example1", str(folder), "both laws ran (Example 1 has no [checks])", not notes,
+                  notes, (section,))
+
+
 def _run_report(run_dir: Path, *, figures: bool) -> Report:
+    if (run_dir / "example1.npz").exists() and not (run_dir / "scenario.toml").exists():
+        return _example1_report(run_dir)
     section, passed, failed, status = _run_section(run_dir, "Run", figures=figures, anchor="run")
     verdict, ok = _verdict(status, passed, failed)
     facts = dict(section.facts)
