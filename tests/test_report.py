@@ -298,11 +298,13 @@ def test_not_a_folder_of_a_run(tmp_path, capsys):
     assert not list(empty.iterdir())
 
 
-@pytest.mark.parametrize("damage", ["missing", "invalid", "folder", "binary", "bad-toml", "bad-npz"])
+@pytest.mark.parametrize("damage", ["missing", "invalid", "folder", "binary", "bad-toml", "bad-npz", "not-a-number"])
 def test_a_damaged_run_directory_is_one_line(edited, tmp_path, capsys, damage):
     target = {"missing": "metrics.json", "invalid": "metrics.json", "folder": "metrics.json",
-              "binary": "metrics.json", "bad-toml": "scenario.toml", "bad-npz": "trajectory.npz"}[damage]
+              "binary": "metrics.json", "bad-toml": "scenario.toml", "bad-npz": "trajectory.npz",
+              "not-a-number": "metrics.json"}[damage]
     p = edited / target
+    metrics = json.loads((edited / "metrics.json").read_text())
     p.unlink()
     if damage == "invalid":
         p.write_text('{"status": "ok",')
@@ -314,6 +316,8 @@ def test_a_damaged_run_directory_is_one_line(edited, tmp_path, capsys, damage):
         p.write_text("name = [unclosed\n")
     elif damage == "bad-npz":
         p.write_bytes(b"PK\x03\x04 not really a zip")
+    elif damage == "not-a-number":  # a checked metric that is text
+        p.write_text(json.dumps({**metrics, "settle_time_s": "fast"}))
     out = tmp_path / "r.html"
     code, _, err = report([str(edited), "--out", str(out)], capsys)
     assert code == 2

@@ -564,6 +564,16 @@ def _checks_of(toml: Mapping[str, Any], where: Path) -> dict[str, float]:
     return out
 
 
+def _check_metrics_are_numbers(metrics: Mapping[str, Any], checks: Mapping[str, float], where: Path) -> None:
+    """Refuse a metrics.json whose checked metric is neither a number nor null (an edited or foreign file)."""
+    from auv_mujoco.analysis.summary import CHECK_TO_METRIC
+
+    for name in checks:
+        v = metrics.get(CHECK_TO_METRIC[name])
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ConfigError(f"{where}: {CHECK_TO_METRIC[name]}: not a number, got {v!r} (checked by {name})")
+
+
 def checks_table(metrics: Mapping[str, Any], checks: Mapping[str, float]) -> tuple[Table | None, int, int]:
     """The [checks] table (what ``check`` prints, one row per bound) and the numbers passed and failed."""
     if not checks:
@@ -666,6 +676,7 @@ def _run_section(run_dir: Path, title: str, *, figures: bool, anchor: str = "") 
         toml_text, toml = "", {}
         notes.append("no scenario.toml in the folder: the scenario and its checks are unknown")
     checks = _checks_of(toml, scenario_path)
+    _check_metrics_are_numbers(metrics, checks, run_dir / "metrics.json")
     ctable, passed, failed = checks_table(metrics, checks)
     tables = ([ctable] if ctable is not None else []) + metrics_tables(metrics)
     figs: list[Figure] = []
