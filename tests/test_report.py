@@ -273,6 +273,51 @@ def test_the_default_path_is_report_html_in_the_folder(edited, capsys):
     assert code == cli.main(["report", str(edited), "--no-figures", "--quiet"])  # an earlier report is replaced
 
 
+def test_a_figure_that_cannot_be_drawn_is_a_note(edited, tmp_path, capsys, monkeypatch):
+    from auv_mujoco.sinks import figures
+
+    tiny = _png(40, 30)
+
+    def fake(*args, **kw):  # a figure without matplotlib's cost: the file it was asked to write
+        path = next(a for a in args if isinstance(a, (str, Path)))
+        Path(path).write_bytes(tiny)
+        return Path(path)
+
+    def boom(*args, **kw):
+        raise RuntimeError("no such luck")
+
+    for name in ("figure_formation", "figure_learning", "figure_tau"):
+        monkeypatch.setattr(figures, name, fake)
+    monkeypatch.setattr(figures, "figure_z1", boom)
+    out = tmp_path / "r.html"
+    code, _, err = report([str(edited), "--out", str(out)], capsys)
+    assert code == 0, err
+    page = _page(out)
+    assert _figures(page) == [tiny] * 3  # Figs. 3, 6 and 7
+    assert "could not be drawn: RuntimeError: no such luck" in "".join(page.text)
+
+
+def test_check_keeps_its_verdict_when_the_report_breaks(tmp_path, capsys, monkeypatch):
+    from auv_mujoco.sinks import report_data
+
+    def broken(*args, **kw):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(report_data, "gather", broken)
+    out, page = tmp_path / "run", tmp_path / "page.html"
+    code = cli.main(["check", "paper", "--duration", "0.2", "--no-rrd", "--quiet", "--out", str(out),
+                     "--report", str(page)])
+    captured = capsys.readouterr()
+    metrics = json.loads((out / "metrics.json").read_text())
+    bounds = tomllib.loads((out / "scenario.toml").read_text())["checks"]
+    assert not all(passes(metrics, n, b) for n, b in bounds.items())  # 0.2 s: never settled
+    assert code == 1  # the failed check's code, not the report's
+    assert "FAIL" in captured.out
+    _one_line(captured.err.replace("auv-mujoco: internal error", "auv-mujoco: error: internal error"),
+              "--report", "RuntimeError: a bug")
+    assert not page.exists()
+
+
 # ---------------------------------------------------------------------------------------------- errors
 def _one_line(err: str, *needles: str) -> None:
     lines = err.strip().splitlines()

@@ -339,6 +339,13 @@ def _check_report(args: argparse.Namespace, out_dir: Path, code: int) -> int:
     except ConfigError as e:  # checked before the run; the disk may have changed since: keep the verdict
         print(f"auv-mujoco: error: {terminal_safe(str(e).splitlines()[0])}", file=sys.stderr)
         return code if code != EXIT_OK else EXIT_BAD_INPUT
+    except Exception as e:  # a bug making the report must not hide the verdict
+        if args.debug:
+            raise
+        print(f"auv-mujoco: internal error: --report {args.report}: {type(e).__name__}: "
+              f"{terminal_safe(str(e).splitlines()[0]) if str(e) else ''} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return code if code != EXIT_OK else EXIT_INTERNAL
     _say(args, f"wrote {path}")
     return code
 

@@ -448,23 +448,35 @@ def draw_figures(runs: Mapping[str, _RecordedRun], source: str) -> tuple[list[Fi
 
     notes: list[str] = []
     done: list[tuple[Path, str]] = []
+
+    def draw(name: str, make: Any, extra: str = "") -> None:
+        """One figure; one that cannot be drawn is a note in the report, not the end of it (a failing run's
+        report is the one most read)."""
+        try:
+            done.append((make(out / name), extra))
+        except ConfigError:
+            raise
+        except Exception as e:  # noqa: BLE001  (matplotlib on a run's odd arrays: said in the report)
+            notes.append(f"{_figure_title(name)} could not be drawn: {type(e).__name__}: {str(e)[:300]}")
+
     with tempfile.TemporaryDirectory(prefix="auv-mujoco-report-") as tmp:
         out = Path(tmp)
         first = "pndsc" if "pndsc" in drawable else next(iter(drawable))
         plan, shown_note = _plan_view(drawable[first])
-        done.append((F.figure_formation(plan, out / "fig3_formation.png", name=first), shown_note))
+        draw("fig3_formation.png", lambda p: F.figure_formation(plan, p, name=first), shown_note)
         if any(F.has_signal(r, "z1") for r in drawable.values()):
-            done.append((F.figure_z1(drawable, out / "fig4_z1_norm.png"), ""))
+            draw("fig4_z1_norm.png", lambda p: F.figure_z1(drawable, p))
         learn = {n: (r, i) for n, r in drawable.items() if (i := _learning_follower(r)) is not None}
         t_tr = max((F.transient_end(r.arrays["t_s"], [r.arrays["f"][:, i], r.arrays["f_hat"][:, i]])
                     for r, i in learn.values()), default=None)
         for n in sorted(learn, key=lambda n: F.BUILTIN_ORDER.index(n) if n in F.BUILTIN_ORDER else 2):
             r, i = learn[n]
-            done.append((F.figure_learning(r, out / F.learning_file(n), follower=i, transient_s=t_tr, name=n), ""))
+            draw(F.learning_file(n), lambda p, r=r, i=i, n=n: F.figure_learning(r, p, follower=i, transient_s=t_tr,
+                                                                                 name=n))
         if any(F.has_signal(r, "tau") for r in drawable.values()):
-            done.append((F.figure_tau(drawable, out / "fig7_tau_norm.png"), ""))
+            draw("fig7_tau_norm.png", lambda p: F.figure_tau(drawable, p))
         for sig in F.law_signal_names(drawable.values()):
-            done.append((F.figure_law_signal(drawable, sig, out / f"fig_signal_{sig}.png"), ""))
+            draw(f"fig_signal_{sig}.png", lambda p, sig=sig: F.figure_law_signal(drawable, sig, p))
         figs = [Figure(_figure_title(p.name), p.read_bytes(), f"drawn from {source}" + (f"; {extra}" if extra else ""))
                 for p, extra in done]
     return figs, notes
