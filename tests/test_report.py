@@ -467,6 +467,18 @@ def test_a_compare_folder_has_every_laws_row(tmp_path, capsys):
     for law in laws:  # and each law's own run, with its metrics
         assert any(tag == "section" and a.get("id") == f"law-{law}" for tag, a in page.elements)
     _assert_self_contained(page)
+    assert "every law ended ok" in "".join(page.text)
+    # a comparison stopped before its last law ran (what Ctrl-C leaves): that law's row says so, and the page
+    doc["laws"][2]["status"] = "not run"
+    del doc["summaries"]["dsc-model"]
+    (out / "comparison.json").write_text(json.dumps(doc))
+    shutil.rmtree(out / "dsc-model")
+    assert report([str(out), "--no-figures"], capsys)[0] == 0
+    page = _page(out / "report.html")
+    rows = {a["data-key"]: [t for _, t in row] for a, row in page.table("laws") if "data-key" in a}
+    assert list(rows) == laws and rows["dsc-model"][:3] == ["dsc-model", "dsc-model", "not run"]
+    text = "".join(page.text)
+    assert "the comparison stopped before dsc-model ran" in text and "not every law ended ok" in text
 
 
 def _png(width: int, height: int) -> bytes:
