@@ -20,7 +20,7 @@ __all__ = ["check_report_path", "cmd_report", "register", "write_report"]
 def check_report_path(path: Path, option: str, folder: Path | None = None) -> None:
     """Refuse (ConfigError, naming ``option``) a report path that is a folder, cannot be written, or is one of
     the files of the folder the report describes (``--out DIR/metrics.json``)."""
-    from auv_mujoco.sinks.report_data import default_path
+    from auv_mujoco.sinks.report_files import default_path
     from auv_mujoco.sinks.run_dir import RUN_DIR_WRITES, check_writable_file
 
     path = Path(path)
@@ -45,7 +45,8 @@ def write_report(folder: Path | str, out: Path | str | None = None, *, option: s
     from datetime import UTC, datetime
 
     from auv_mujoco import __version__
-    from auv_mujoco.sinks.report_data import default_path, folder_kind, gather
+    from auv_mujoco.sinks.report_data import gather
+    from auv_mujoco.sinks.report_files import default_path, folder_kind
     from auv_mujoco.sinks.report_html import render
     from auv_mujoco.sinks.run_dir import guarded_output, write_file_atomic
 

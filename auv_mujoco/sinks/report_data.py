@@ -1,5 +1,6 @@
 """What ``auv-mujoco report`` shows of a folder, gathered from its files alone, as plain data
-(:class:`Report`) that :mod:`auv_mujoco.sinks.report_html` writes out.
+(:class:`auv_mujoco.sinks.report_model.Report`) that :mod:`auv_mujoco.sinks.report_html` writes out. The files
+are read by :mod:`auv_mujoco.sinks.report_files`, the figures made by :mod:`auv_mujoco.sinks.report_figures`.
 
 Three kinds of folder (docs/run-directory.md, docs/cli.md, docs/sweeps.md):
 
@@ -21,36 +22,34 @@ at the top of the report. Every problem reading the folder is a ConfigError nami
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import re
-import tempfile
-import tomllib
-import zipfile
-import zlib
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.sinks.run_dir import INCOMPLETE, TRAJECTORY_KEYS, try_lock
+from auv_mujoco.sinks.report_figures import draw_figures, png_files, recorded
+from auv_mujoco.sinks.report_files import (
+    folder_kind,
+    folder_lock,
+    incomplete_note,
+    not_being_written,
+    read_csv,
+    read_json,
+    read_jsonl,
+    read_text,
+    read_toml,
+)
+from auv_mujoco.sinks.report_model import Cell, Figure, Report, Section, Table, fmt, value_cell
 
-__all__ = ["REPORT_FILE", "Figure", "Report", "Section", "Table", "default_path", "gather"]
-
-REPORT_FILE = "report.html"
-"""The report's default file, inside the folder it describes (no run directory, compare or sweep writes it)."""
+__all__ = ["COMPARE_COLUMNS", "METRICS", "checks_table", "gather", "metrics_tables", "unit_of"]
 
 MAX_SWEEP_ROWS = 500
 """Rows of a sweep's results table shown in the report (the rest are counted; results.csv holds them all)."""
 
 MAX_LIST_ROWS = 200
 """Rows shown of a list in metrics.json (network.edges: one per edge, 2000 for the swarm)."""
-
-SNIFF_LIMIT = 64 << 20
-"""Largest text file read into the report (scenario.toml, metrics.json, summary.txt...), bytes."""
 
 METRICS: dict[str, tuple[str, str]] = {
     "scenario": ("scenario", ""),
@@ -111,218 +110,6 @@ def unit_of(key: str) -> str:
     return next((u for s, u in _SUFFIX_UNITS if leaf.endswith(s)), "")
 
 
-# ---------------------------------------------------------------------------------------------- the data
-@dataclass(frozen=True)
-class Cell:
-    """One table cell: the text shown and, for a value read from a file, that value as JSON (``raw``)."""
-
-    text: str
-    raw: str | None = None
-    key: str | None = None
-    """What the cell holds (a metrics.json key, a check's name), for a reader of the page."""
-
-
-@dataclass(frozen=True)
-class Table:
-    title: str
-    header: tuple[str, ...]
-    rows: tuple[tuple[Cell, ...], ...]
-    row_keys: tuple[str, ...] = ()
-    """Per row, what it is (a law's name, a check's name), or empty."""
-    row_marks: tuple[str, ...] = ()
-    """Per row, "pass", "fail" or "", shown as the row's colour."""
-    note: str = ""
-    kind: str = ""
-    """What the table is ("metrics", "checks", "laws", "ratios", "results", ...), for a reader of the page."""
-
-
-@dataclass(frozen=True)
-class Figure:
-    title: str
-    png: bytes
-    source: str
-    """Where it comes from: the file it was read from, or "drawn from <file>"."""
-
-
-@dataclass(frozen=True)
-class Section:
-    title: str
-    facts: tuple[tuple[str, str], ...] = ()
-    notes: tuple[str, ...] = ()
-    """Warnings shown at the top of the section (incomplete, not ok, a figure that could not be drawn)."""
-    tables: tuple[Table, ...] = ()
-    texts: tuple[tuple[str, str], ...] = ()
-    """(title, text) shown as preformatted text (scenario.toml, summary.txt)."""
-    figures: tuple[Figure, ...] = ()
-    anchor: str = ""
-
-
-@dataclass(frozen=True)
-class Report:
-    title: str
-    kind: str
-    """"run", "compare" or "sweep"."""
-    folder: str
-    verdict: str
-    """One line: the status and the checks' result."""
-    verdict_ok: bool
-    notes: tuple[str, ...] = ()
-    sections: tuple[Section, ...] = field(default_factory=tuple)
-
-
-# ---------------------------------------------------------------------------------------------- reading
-def _read_bytes(path: Path) -> bytes:
-    try:
-        size = path.stat().st_size
-        if size > SNIFF_LIMIT:
-            raise ConfigError(f"{path}: {size} bytes, more than the {SNIFF_LIMIT >> 20} MiB a report reads")
-        return path.read_bytes()
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a folder, not a file") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e.strerror or e}") from None
-
-
-def _read_text(path: Path) -> str:
-    try:
-        return _read_bytes(path).decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(_read_text(path))
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{path}: not valid JSON: {e.msg} (line {e.lineno}, column {e.colno})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: not a JSON object")
-    return data
-
-
-def _read_toml(path: Path) -> tuple[str, dict[str, Any]]:
-    text = _read_text(path)
-    try:
-        return text, tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
-
-
-def fmt(v: Any) -> str:
-    """A value as the report shows it: numbers to 6 significant digits, null as n/a."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "n/a"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (dict, list)):
-        return json.dumps(v)
-    return str(v)
-
-
-def _cell(v: Any, key: str | None = None) -> Cell:
-    return Cell(fmt(v), json.dumps(v, allow_nan=False) if _jsonable(v) else None, key)
-
-
-def _jsonable(v: Any) -> bool:
-    try:
-        json.dumps(v, allow_nan=False)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-def _records(v: Any) -> bool:
-    """Whether ``v`` is a non-empty list of JSON objects (a table's rows)."""
-    return isinstance(v, list) and bool(v) and all(isinstance(x, Mapping) for x in v)
-
-
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            yield from _flatten(v, key + ".")
-        else:
-            yield key, v
-
-
-# ---------------------------------------------------------------------------------------------- locks
-@contextmanager
-def _not_being_written(lock: Path, folder: Path) -> Iterator[None]:
-    """Hold ``lock`` (the lock a run or a sweep holds while it writes ``folder``) while the report is made, so a
-    run that replaces the folder meanwhile cannot mix with it; a lock held by another process is refused. A
-    folder without a lock file (or whose lock cannot be opened: a read-only folder) is read as it is."""
-    if not lock.is_file():
-        yield
-        return
-    try:
-        f = try_lock(lock)
-    except OSError:
-        yield
-        return
-    if f is None:
-        raise ConfigError(f"{folder}: another run is writing this folder; wait for it to finish")
-    try:
-        yield
-    finally:
-        if f is not True:
-            f.close()
-
-
-def folder_lock(path: Path, kind: str) -> Path:
-    """The lock file of a folder of ``kind``: ``.lock`` inside a sweep folder, ``.<name>.lock`` beside a run
-    or compare folder (docs/run-directory.md), the final folder's for a staging folder ``<name>.incomplete-<pid>``."""
-    if kind == "sweep":
-        return path / ".lock"
-    staged = re.fullmatch(r"(.+)\.incomplete-\d+", path.name)  # a staging folder: its writer locks the final name
-    return path.parent / f".{staged.group(1) if staged else path.name}.lock"
-
-
-# ---------------------------------------------------------------------------------------------- kinds
-def folder_kind(path: Path) -> str:
-    """"run", "compare" or "sweep".
-
-    Raises:
-        ConfigError: no such folder, a file, or a folder that is none of the three (naming what is missing).
-    """
-    if not path.exists():
-        raise ConfigError(f"{path}: no such folder")
-    if not path.is_dir():
-        raise ConfigError(f"{path}: is a file, not a run directory, a compare folder or a sweep folder")
-    if (path / "comparison.json").exists():
-        return "compare"
-    if (path / "sweep.toml").exists() or (path / "rows.jsonl").exists():
-        return "sweep"
-    if (path / "metrics.json").exists():
-        return "run"
-    if any((path / f).exists() for f in ("trajectory.npz", "scenario.toml", INCOMPLETE)):
-        why = _incomplete_note(path)
-        raise ConfigError(f"{path / 'metrics.json'}: missing: the run directory holds no summary"
-                          + (f" ({why})" if why else ""))
-    raise ConfigError(f"{path}: not a run directory, a compare folder or a sweep folder (no metrics.json, "
-                      "comparison.json or sweep.toml)")
-
-
-def default_path(path: Path) -> Path:
-    """Where the report of ``path`` goes without ``--out``: ``path / REPORT_FILE``."""
-    return Path(path) / REPORT_FILE
-
-
-def _incomplete_note(path: Path) -> str:
-    """What says the folder is incomplete (its INCOMPLETE note, its staging-folder name), or ""."""
-    notes = []
-    marker = path / INCOMPLETE
-    if marker.is_file():
-        try:
-            text = " ".join(_read_text(marker).split())
-        except ConfigError:
-            text = ""
-        notes.append(f"the folder is marked {INCOMPLETE}" + (f": {text[:400]}" if text else ""))
-    if re.search(r"\.incomplete-\d+$", path.name):
-        notes.append("it is a staging folder that was never swapped into place")
-    return "; ".join(notes)
-
 
 def gather(path: Path | str, *, figures: bool = True) -> Report:
     """The report of a run directory, a compare folder or a sweep folder.
@@ -337,227 +124,12 @@ def gather(path: Path | str, *, figures: bool = True) -> Report:
     """
     path = Path(path)
     kind = folder_kind(path)
-    with _not_being_written(folder_lock(path, kind), path):
+    with not_being_written(folder_lock(path, kind), path):
         if kind == "run":
             return _run_report(path, figures=figures)
         if kind == "compare":
             return _compare_report(path, figures=figures)
         return _sweep_report(path)
-
-
-# ---------------------------------------------------------------------------------------------- a run
-@dataclass(frozen=True)
-class _Law:
-    kind: str
-
-
-@dataclass(frozen=True)
-class _Scenario:
-    """What the figures read of a scenario (name, controller.kind, the vehicles' names)."""
-
-    name: str
-    controller: _Law
-    follower_names: tuple[str, ...]
-    leader_names: tuple[str, ...]
-
-
-_NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
-"""What reading a damaged trajectory.npz raises."""
-
-
-class _Arrays(Mapping):
-    """trajectory.npz's arrays, each read once when first asked for."""
-
-    def __init__(self, npz: Any, path: Path) -> None:
-        self._npz, self._path, self._cache = npz, path, {}
-
-    def __getitem__(self, key: str) -> Any:
-        if key not in self._cache:
-            if key not in self._npz.files:
-                raise KeyError(key)
-            try:
-                self._cache[key] = self._npz[key]
-            except _NPZ_ERRORS as e:
-                raise ConfigError(f"{self._path}: cannot read its array {key!r}: {e}") from None
-        return self._cache[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._npz.files)
-
-    def __len__(self) -> int:
-        return len(self._npz.files)
-
-
-@dataclass(frozen=True)
-class _RecordedRun:
-    """A run as :mod:`auv_mujoco.sinks.figures` reads it (RunResult's scenario, arrays, status, signals)."""
-
-    scenario: _Scenario
-    arrays: Mapping[str, Any]
-    status: str
-    signals: tuple[str, ...]
-
-
-_TESTBED_ARRAYS = frozenset({*TRAJECTORY_KEYS, "follower_names", "leader_names", "adjacency", "msg_age_s",
-                             "link_up", "topology", "edge_sent", "edge_delivered", "edge_names", "tau_cmd",
-                             "thrust_N", "thrust_saturated"})
-
-
-@contextmanager
-def _recorded(run_dir: Path, metrics: Mapping[str, Any], toml: Mapping[str, Any]) -> Iterator[_RecordedRun]:
-    import numpy as np
-
-    path = run_dir / "trajectory.npz"
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except _NPZ_ERRORS as e:
-        raise ConfigError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
-    try:
-        if not isinstance(npz, Mapping) or "t_s" not in npz.files:
-            raise ConfigError(f"{path}: not a trajectory (no t_s array)")
-        arrays = _Arrays(npz, path)
-        names = tuple(str(n) for n in arrays["follower_names"]) if "follower_names" in npz.files else ()
-        lnames = tuple(str(n) for n in arrays["leader_names"]) if "leader_names" in npz.files else ()
-        sc = _Scenario(str(metrics.get("scenario") or toml.get("name") or run_dir.name),
-                       _Law(str(metrics.get("controller") or "")), names, lnames)
-        signals = tuple(k for k in npz.files if k not in _TESTBED_ARRAYS and not k.startswith("force_"))
-        yield _RecordedRun(sc, arrays, str(metrics.get("status") or "ok"), signals)
-    finally:
-        npz.close()
-
-
-MAX_PLAN_FOLLOWERS = 24
-"""Followers drawn in the plan view (Fig. 3) of a report: a larger fleet is shown by this many, evenly spread
-over its list (its legend names each one; 1000 names took 50 s and overflowed the figure); the other figures
-stack or pick followers as compare's do."""
-
-
-def draw_figures(runs: Mapping[str, _RecordedRun], source: str) -> tuple[list[Figure], list[str]]:
-    """The paper's figures of ``runs`` (keyed by law) as ``compare`` draws them
-    (:func:`auv_mujoco.sinks.figures.compare_figures`: Fig. 3 of the pndsc run, else the first; Figs. 4 and 7
-    with every law; Figs. 5-6 of each law that records f_hat, one transient window; the laws' own signals),
-    except that Fig. 3 of a fleet above :data:`MAX_PLAN_FOLLOWERS` shows that many of its followers.
-
-    Returns:
-        (figures, notes): a run too short to draw gives a note and no figure.
-    """
-    drawable = {k: r for k, r in runs.items() if len(r.arrays["t_s"]) > 1}
-    if not drawable:
-        return [], [f"no figures: {source} holds fewer than 2 samples"]
-    from auv_mujoco.sinks import figures as F
-
-    notes: list[str] = []
-    done: list[tuple[Path, str]] = []
-
-    def draw(name: str, make: Any, extra: str = "") -> None:
-        """One figure; one that cannot be drawn is a note in the report, not the end of it (a failing run's
-        report is the one most read)."""
-        try:
-            done.append((make(out / name), extra))
-        except ConfigError:
-            raise
-        except Exception as e:  # noqa: BLE001  (matplotlib on a run's odd arrays: said in the report)
-            notes.append(f"{_figure_title(name)} could not be drawn: {type(e).__name__}: {str(e)[:300]}")
-
-    with tempfile.TemporaryDirectory(prefix="auv-mujoco-report-") as tmp:
-        out = Path(tmp)
-        first = "pndsc" if "pndsc" in drawable else next(iter(drawable))
-        plan, shown_note = _plan_view(drawable[first])
-        draw("fig3_formation.png", lambda p: F.figure_formation(plan, p, name=first), shown_note)
-        if any(F.has_signal(r, "z1") for r in drawable.values()):
-            draw("fig4_z1_norm.png", lambda p: F.figure_z1(drawable, p))
-        learn = {n: (r, i) for n, r in drawable.items() if (i := _learning_follower(r)) is not None}
-        t_tr = max((F.transient_end(r.arrays["t_s"], [r.arrays["f"][:, i], r.arrays["f_hat"][:, i]])
-                    for r, i in learn.values()), default=None)
-        for n in sorted(learn, key=lambda n: F.BUILTIN_ORDER.index(n) if n in F.BUILTIN_ORDER else 2):
-            r, i = learn[n]
-            draw(F.learning_file(n), lambda p, r=r, i=i, n=n: F.figure_learning(r, p, follower=i, transient_s=t_tr,
-                                                                                 name=n))
-        if any(F.has_signal(r, "tau") for r in drawable.values()):
-            draw("fig7_tau_norm.png", lambda p: F.figure_tau(drawable, p))
-        for sig in F.law_signal_names(drawable.values()):
-            draw(f"fig_signal_{sig}.png", lambda p, sig=sig: F.figure_law_signal(drawable, sig, p))
-        figs = [Figure(_figure_title(p.name), p.read_bytes(), f"drawn from {source}" + (f"; {extra}" if extra else ""))
-                for p, extra in done]
-    return figs, notes
-
-
-def _learning_follower(run: _RecordedRun) -> int | None:
-    """The first follower whose f_hat was recorded (a mixed fleet may leave some NaN), or None."""
-    import numpy as np
-
-    if "f_hat" not in run.arrays or "f" not in run.arrays:
-        return None
-    fh = np.asarray(run.arrays["f_hat"])
-    rows = np.flatnonzero(np.isfinite(fh).reshape(fh.shape[0], fh.shape[1], -1).any(axis=(0, 2)))
-    return int(rows[0]) if rows.size else None
-
-
-class _Followers(Mapping):
-    """A run's arrays with the per-follower ones (axis 1) of the plan view cut to some followers."""
-
-    PER_FOLLOWER = frozenset({"eta"})
-
-    def __init__(self, arrays: Mapping[str, Any], keep: Any) -> None:
-        self._arrays, self._keep = arrays, keep
-
-    def __getitem__(self, key: str) -> Any:
-        a = self._arrays[key]
-        return a[:, self._keep] if key in self.PER_FOLLOWER else a
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._arrays)
-
-    def __len__(self) -> int:
-        return len(self._arrays)
-
-
-def _plan_view(run: _RecordedRun) -> tuple[_RecordedRun, str]:
-    """The run as Fig. 3 draws it: whole, or :data:`MAX_PLAN_FOLLOWERS` of its followers and a note saying so."""
-    import numpy as np
-
-    names = run.scenario.follower_names
-    if len(names) <= MAX_PLAN_FOLLOWERS:
-        return run, ""
-    keep = np.unique(np.linspace(0, len(names) - 1, MAX_PLAN_FOLLOWERS).round().astype(int))
-    sc = _Scenario(run.scenario.name, run.scenario.controller, tuple(names[i] for i in keep),
-                   run.scenario.leader_names)
-    view = _RecordedRun(sc, _Followers(run.arrays, keep), run.status, run.signals)
-    return view, (f"the plan view shows {len(keep)} of the {len(names)} followers, evenly spread over their list "
-                  f"({names[keep[0]]}, {names[keep[1]]}, ..., {names[keep[-1]]}); the other figures show all")
-
-
-_FIGURE_TITLES = {
-    "fig1_example1.png": "Fig. 1 analogue: Example 1",
-    "fig3_formation.png": "Fig. 3 analogue: containment in the plane",
-    "fig4_z1_norm.png": "Fig. 4 analogue: ||z1(t)||",
-    "fig5_learning_ndsc.png": "Fig. 5 analogue: NN learning, NDSC",
-    "fig6_learning_pndsc.png": "Fig. 6 analogue: NN learning, PNDSC",
-    "fig7_tau_norm.png": "Fig. 7 analogue: ||tau(t)||",
-    "summary.png": "the key metrics per axis value",
-    "pairs.png": "paired-run ratios per axis value",
-    "margins.png": "stability margins",
-}
-
-
-def _figure_title(name: str) -> str:
-    if name in _FIGURE_TITLES:
-        return _FIGURE_TITLES[name]
-    if name.startswith("fig5-6_learning_"):
-        return f"Figs. 5-6 analogue: NN learning, {name[len('fig5-6_learning_'):-4]}"
-    if name.startswith("fig_signal_"):
-        return f"the law's signal {name[len('fig_signal_'):-4]}"
-    return name
-
-
-def _png_files(folder: Path) -> list[Figure]:
-    out = []
-    for p in sorted(folder.glob("*.png"), key=lambda p: (p.name[:3] != "fig", p.name)):
-        data = _read_bytes(p)
-        if not data.startswith(b"\x89PNG\r\n\x1a\n"):
-            raise ConfigError(f"{p}: not a PNG file")
-        out.append(Figure(_figure_title(p.name), data, p.name))
-    return out
 
 
 def _checks_of(toml: Mapping[str, Any], where: Path) -> dict[str, float]:
@@ -597,7 +169,7 @@ def checks_table(metrics: Mapping[str, Any], checks: Mapping[str, float]) -> tup
     for c in results:
         metric = CHECK_TO_METRIC[c.name]
         unit = unit_of(metric)
-        rows.append((Cell(c.name), Cell(metric), _cell(c.measured, metric), _cell(c.limit),
+        rows.append((Cell(c.name), Cell(metric), value_cell(c.measured, metric), value_cell(c.limit),
                      Cell(unit), Cell("PASS" if c.passed else "FAIL"), Cell(c.note)))
         marks.append("pass" if c.passed else "fail")
     failed = sum(not c.passed for c in results)
@@ -616,14 +188,14 @@ def metrics_tables(metrics: Mapping[str, Any], *, prefix: str = "") -> list[Tabl
             continue
         (nested if isinstance(v, Mapping) else scalars).append((k, v))
     tables = [Table(f"{prefix}Metrics (metrics.json)", ("metric", "key", "value", "unit"),
-                    tuple((Cell(METRICS.get(k, (k, ""))[0]), Cell(k), _cell(v, k), Cell(unit_of(k)))
+                    tuple((Cell(METRICS.get(k, (k, ""))[0]), Cell(k), value_cell(v, k), Cell(unit_of(k)))
                           for k, v in scalars), tuple(k for k, _ in scalars), kind="metrics")]
     for k, v in nested:
         flat = list(_flatten(v, k + "."))
         records = [(fk, fv) for fk, fv in flat if _records(fv)]
         flat = [(fk, fv) for fk, fv in flat if not _records(fv)]
         tables.append(Table(f"{prefix}{k} (metrics.json)", ("key", "value", "unit"),
-                            tuple((Cell(fk), _cell(fv, fk), Cell(unit_of(fk))) for fk, fv in flat),
+                            tuple((Cell(fk), value_cell(fv, fk), Cell(unit_of(fk))) for fk, fv in flat),
                             tuple(fk for fk, _ in flat), kind="metrics"))
         for fk, rows in records:  # a list of records (network.edges): a table of its own
             cols = list(dict.fromkeys(c for r in rows for c in r))
@@ -632,7 +204,7 @@ def metrics_tables(metrics: Mapping[str, Any], *, prefix: str = "") -> list[Tabl
                     if len(rows) > MAX_LIST_ROWS else "")
             tables.append(Table(f"{prefix}{fk} (metrics.json)",
                                 tuple(c + (f" ({unit_of(c)})" if unit_of(c) else "") for c in cols),
-                                tuple(tuple(_cell(r.get(c), c) for c in cols) for r in shown), note=note,
+                                tuple(tuple(value_cell(r.get(c), c) for c in cols) for r in shown), note=note,
                                 kind="records"))
     laws = metrics.get("laws")
     if isinstance(laws, list) and laws and all(isinstance(x, Mapping) for x in laws):
@@ -679,11 +251,11 @@ def _facts(metrics: Mapping[str, Any], toml: Mapping[str, Any]) -> tuple[tuple[s
 
 def _run_section(run_dir: Path, title: str, *, figures: bool, anchor: str = "") -> tuple[Section, int, int, str]:
     """A run directory's section and its checks passed, failed, and its status."""
-    metrics = _read_json(run_dir / "metrics.json")
+    metrics = read_json(run_dir / "metrics.json")
     scenario_path = run_dir / "scenario.toml"
-    notes = [n for n in (_incomplete_note(run_dir), _status_note(metrics, "the run")) if n]
+    notes = [n for n in (incomplete_note(run_dir), _status_note(metrics, "the run")) if n]
     if scenario_path.exists():
-        toml_text, toml = _read_toml(scenario_path)
+        toml_text, toml = read_toml(scenario_path)
     else:
         toml_text, toml = "", {}
         notes.append("no scenario.toml in the folder: the scenario and its checks are unknown")
@@ -694,7 +266,7 @@ def _run_section(run_dir: Path, title: str, *, figures: bool, anchor: str = "") 
     figs: list[Figure] = []
     if figures:
         if (run_dir / "trajectory.npz").exists():
-            with _recorded(run_dir, metrics, toml) as rec:
+            with recorded(run_dir, metrics, toml) as rec:
                 figs, more = draw_figures({rec.scenario.controller.kind or "run": rec}, "trajectory.npz")
             notes.extend(more)
         else:
@@ -702,7 +274,7 @@ def _run_section(run_dir: Path, title: str, *, figures: bool, anchor: str = "") 
     texts = (("scenario.toml", toml_text),) if toml_text else ()
     warnings = run_dir / "warnings.txt"
     if warnings.is_file():
-        texts += (("warnings.txt", _read_text(warnings)),)
+        texts += (("warnings.txt", read_text(warnings)),)
     section = Section(title, _facts(metrics, toml), tuple(notes), tuple(tables), texts, tuple(figs), anchor)
     return section, passed, failed, str(metrics.get("status"))
 
@@ -716,13 +288,13 @@ def _verdict(status: str, passed: int, failed: int) -> tuple[str, bool]:
 
 def _example1_report(folder: Path) -> Report:
     """``auv-mujoco example1``'s folder: metrics.json per law (PNDSC, NDSC) and the Fig. 1 analogue it drew."""
-    metrics = _read_json(folder / "metrics.json")
+    metrics = read_json(folder / "metrics.json")
     tables = [Table(f"{law} (metrics.json)", ("key", "value"),
-                    tuple((Cell(k), _cell(v, k)) for k, v in m.items()), tuple(m), kind="metrics")
+                    tuple((Cell(k), value_cell(v, k)) for k, v in m.items()), tuple(m), kind="metrics")
               for law, m in metrics.items() if isinstance(m, Mapping)]
-    notes = tuple(n for n in (_incomplete_note(folder),) if n)
+    notes = tuple(n for n in (incomplete_note(folder),) if n)
     section = Section("Example 1 (the paper's scalar example, Section 3)", (("laws", ", ".join(metrics)),),
-                      (), tuple(tables), (), tuple(_png_files(folder)), "example1")
+                      (), tuple(tables), (), tuple(png_files(folder)), "example1")
     return Report("auv-mujoco report: Example 1, PNDSC vs NDSC", "example1", str(folder), "both laws ran (Example 1 has no [checks])", not notes,
                   notes, (section,))
 
@@ -739,7 +311,7 @@ def _run_report(run_dir: Path, *, figures: bool) -> Report:
 
 # ---------------------------------------------------------------------------------------------- compare
 def _compare_report(folder: Path, *, figures: bool) -> Report:
-    doc = _read_json(folder / "comparison.json")
+    doc = read_json(folder / "comparison.json")
     laws = doc.get("laws")
     if not isinstance(laws, list) or not all(isinstance(x, Mapping) and isinstance(x.get("name"), str)
                                              for x in laws):
@@ -748,7 +320,7 @@ def _compare_report(folder: Path, *, figures: bool) -> Report:
     ratios = doc.get("ratios") if isinstance(doc.get("ratios"), Mapping) else {}
     reference = str(doc.get("reference") or "")
     names = [str(x["name"]) for x in laws]
-    notes = [n for n in (_incomplete_note(folder),) if n]
+    notes = [n for n in (incomplete_note(folder),) if n]
     not_run = [x["name"] for x in laws if x.get("status") == "not run"]
     if not_run:
         notes.append(f"the comparison stopped before {', '.join(not_run)} ran")
@@ -762,7 +334,7 @@ def _compare_report(folder: Path, *, figures: bool) -> Report:
     for x in laws:
         s = summaries.get(x["name"]) if isinstance(summaries.get(x["name"]), Mapping) else {}
         rows.append((Cell(x["name"], key=x["name"]), Cell(fmt(x.get("kind"))),
-                     *(_cell(s.get(c) if c != "status" else x.get("status"), c) for c in cols)))
+                     *(value_cell(s.get(c) if c != "status" else x.get("status"), c) for c in cols)))
     header = ("law", "kind", *(f"{METRICS.get(c, (c, ''))[0]}" + (f" ({unit_of(c)})" if unit_of(c) else "")
                                for c in cols))
     tables = [Table("Every law's metrics (comparison.json summaries)", header, tuple(rows), tuple(names),
@@ -772,9 +344,9 @@ def _compare_report(folder: Path, *, figures: bool) -> Report:
     if ratio_keys and others:
         tables.append(Table(f"Ratios to the reference law {reference} (comparison.json ratios: law / reference)",
                             ("law", *ratio_keys),
-                            tuple((Cell(n, key=n), *(_cell(ratios[n].get(k), k) for k in ratio_keys))
+                            tuple((Cell(n, key=n), *(value_cell(ratios[n].get(k), k) for k in ratio_keys))
                                   for n in others), tuple(others), kind="ratios"))
-    figs = _png_files(folder)
+    figs = png_files(folder)
     law_sections = []
     recorded: dict[str, Any] = {}
     for n in names:
@@ -805,28 +377,28 @@ def _draw_compare(recorded: Mapping[str, Path], summaries: Mapping[str, Any]) ->
     with ExitStack() as stack:
         runs = {}
         for n, sub in recorded.items():
-            metrics = _read_json(sub / "metrics.json")
-            toml = _read_toml(sub / "scenario.toml")[1] if (sub / "scenario.toml").is_file() else {}
-            runs[n] = stack.enter_context(_recorded(sub, metrics, toml))
+            metrics = read_json(sub / "metrics.json")
+            toml = read_toml(sub / "scenario.toml")[1] if (sub / "scenario.toml").is_file() else {}
+            runs[n] = stack.enter_context(recorded(sub, metrics, toml))
         return draw_figures(runs, "the laws' trajectory.npz")
 
 
 # ---------------------------------------------------------------------------------------------- sweep
 def _sweep_report(folder: Path) -> Report:
-    notes = [n for n in (_incomplete_note(folder),) if n]
+    notes = [n for n in (incomplete_note(folder),) if n]
     texts, spec = [], {}
     if (folder / "sweep.toml").is_file():
-        text, doc = _read_toml(folder / "sweep.toml")
+        text, doc = read_toml(folder / "sweep.toml")
         texts.append(("sweep.toml", text))
         spec = doc.get("sweep") if isinstance(doc.get("sweep"), Mapping) else {}
     n_logged = 0
     if (folder / "rows.jsonl").is_file():
-        n_logged = len({r.get("run_id") for r in _jsonl(folder / "rows.jsonl")})
+        n_logged = len({r.get("run_id") for r in read_jsonl(folder / "rows.jsonl")})
     tables = []
     csv_path = folder / "results.csv"
     statuses: dict[str, int] = {}
     if csv_path.is_file():
-        header, rows = _read_csv(csv_path)
+        header, rows = read_csv(csv_path)
         status_col = header.index("status") if "status" in header else None
         for r in rows:
             if status_col is not None and status_col < len(r):
@@ -849,12 +421,12 @@ def _sweep_report(folder: Path) -> Report:
                      "same command to finish it")
     if statuses:
         tables.insert(0, Table("Runs by status", ("status", "runs"),
-                               tuple((Cell(s), _cell(n, s)) for s, n in sorted(statuses.items())),
+                               tuple((Cell(s), value_cell(n, s)) for s, n in sorted(statuses.items())),
                                tuple(sorted(statuses)), kind="status"))
     for name in ("summary.txt", "pairs.txt", "margins.txt"):
         if (folder / name).is_file():
-            texts.append((name, _read_text(folder / name)))
-    figs = _png_files(folder)
+            texts.append((name, read_text(folder / name)))
+    figs = png_files(folder)
     n_runs = sum(statuses.values())
     ok = bool(statuses) and statuses.get("ok", 0) > 0
     verdict = (", ".join(f"{n} {s}" for s, n in sorted(statuses.items())) + f" of {n_runs} runs") if statuses \
@@ -867,6 +439,20 @@ def _sweep_report(folder: Path) -> Report:
                   (section,))
 
 
+def _records(v: Any) -> bool:
+    """Whether ``v`` is a non-empty list of JSON objects (a table's rows)."""
+    return isinstance(v, list) and bool(v) and all(isinstance(x, Mapping) for x in v)
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            yield from _flatten(v, key + ".")
+        else:
+            yield key, v
+
+
 def _csv_cell(text: str) -> Cell:
     """A results.csv cell: a real number shown to 6 significant digits (its text kept as the cell's value),
     anything else as it is."""
@@ -875,23 +461,3 @@ def _csv_cell(text: str) -> Cell:
     return Cell(text)
 
 
-def _jsonl(path: Path) -> list[dict[str, Any]]:
-    out = []
-    for line in _read_text(path).splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut short by a kill, as the sweep's own log reader skips it
-        if isinstance(row, dict):
-            out.append(row)
-    return out
-
-
-def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
-    try:
-        rows = list(csv.reader(_read_text(path).splitlines()))
-    except csv.Error as e:
-        raise ConfigError(f"{path}: not valid CSV: {e}") from None
-    if not rows:
-        raise ConfigError(f"{path}: empty (no header)")
-    return rows[0], rows[1:]

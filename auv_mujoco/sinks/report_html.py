@@ -1,4 +1,4 @@
-"""A :class:`~auv_mujoco.sinks.report_data.Report` as one self-contained HTML page.
+"""A :class:`~auv_mujoco.sinks.report_model.Report` as one self-contained HTML page.
 
 Everything the page shows is in the file: the CSS in a ``<style>`` element, the figures as ``data:image/png;base64``
 URIs, no script, no font, no link to another file or site, so the page opens the same offline, from a CI
@@ -13,7 +13,7 @@ import base64
 import struct
 from html import escape
 
-from auv_mujoco.sinks.report_data import Figure, Report, Section, Table
+from auv_mujoco.sinks.report_model import Figure, Report, Section, Table
 
 __all__ = ["render"]
 
