@@ -215,13 +215,19 @@ def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None
 
     check_run(scenario, recording=rrd is not None)
     junit = getattr(args, "junit", None)
+    report = getattr(args, "report", None)
     check_distinct_outputs(out_dir, {"--rrd": rrd if getattr(args, "rrd", None) is not None else None,
-                                     "--junit": Path(junit) if junit is not None else None})
+                                     "--junit": Path(junit) if junit is not None else None,
+                                     "--report": Path(report) if report is not None else None})
     overwrite = getattr(args, "overwrite", False)
     if rrd is not None and getattr(args, "rrd", None) is not None:
         check_writable_file(rrd, "--rrd", overwrite=overwrite)
     if getattr(args, "junit", None) is not None:
         check_writable_file(Path(args.junit), "--junit")
+    if report is not None:
+        from auv_mujoco.apps.report import check_report_path
+
+        check_report_path(Path(report), "--report")
     return StagedRun(out_dir, overwrite=overwrite)
 
 
@@ -316,6 +322,31 @@ def cmd_check(args: argparse.Namespace) -> int:
             except OSError as e:  # checked before the run; the disk may have changed since: keep the verdict
                 print(f"auv-mujoco: error: --junit {args.junit}: cannot write: {e.strerror}", file=sys.stderr)
                 return code if code != EXIT_OK else EXIT_BAD_INPUT
+        if args.report is not None:  # written whatever the verdict: a failing check is when it is read
+            return _check_report(args, out_dir, code)
+    return code
+
+
+def _check_report(args: argparse.Namespace, out_dir: Path, code: int) -> int:
+    """check --report: the HTML report of the run directory just written; the exit code stays the verdict's
+    (2 if the report cannot be written and every check passed, as for --junit)."""
+    from auv_mujoco.apps.report import write_report
+    from auv_mujoco.errors import ConfigError
+    from auv_mujoco.scenario.limits import terminal_safe
+
+    try:
+        path, _ = write_report(out_dir, Path(args.report), option="--report")
+    except ConfigError as e:  # checked before the run; the disk may have changed since: keep the verdict
+        print(f"auv-mujoco: error: {terminal_safe(str(e).splitlines()[0])}", file=sys.stderr)
+        return code if code != EXIT_OK else EXIT_BAD_INPUT
+    except Exception as e:  # a bug making the report must not hide the verdict
+        if args.debug:
+            raise
+        print(f"auv-mujoco: internal error: --report {args.report}: {type(e).__name__}: "
+              f"{terminal_safe(str(e).splitlines()[0]) if str(e) else ''} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return code if code != EXIT_OK else EXIT_INTERNAL
+    _say(args, f"wrote {path}")
     return code
 
 
@@ -592,6 +623,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     scenario_arg(c)
     common(c)
     c.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report")
+    c.add_argument("--report", metavar="PATH",
+                   help="also write the run's HTML report (auv-mujoco report), whether the checks pass or not")
     rrd_options(c)
     c.set_defaults(func=cmd_check)
 
@@ -677,6 +710,7 @@ REGISTERED_COMMANDS = {
     "sweep": ("auv_mujoco.sweeps.campaign",
               "run a Monte Carlo campaign (a sweep file) on all local cores or a Ray cluster"),
     "export": ("auv_mujoco.apps.export", "write a run directory as an MCAP file of ROS 2 messages (Foxglove, ros2 bag)"),
+    "report": ("auv_mujoco.apps.report", "write one self-contained HTML report of a run, compare or sweep folder"),
 }
 """Subcommands registered by their own module: name -> (module, the one-line help its register() gives;
 tests/test_fast_start.py checks that the two agree)."""
@@ -712,7 +746,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout, sys.stderr = streams
 
 
-PATH_OPTIONS = {"out": "folder", "rrd": "file", "junit": "file", "json": "file"}
+PATH_OPTIONS = {"out": "folder", "rrd": "file", "junit": "file", "json": "file", "report": "file"}
 """The options naming an output, and what each names."""
 
 
