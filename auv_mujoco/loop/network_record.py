@@ -7,7 +7,9 @@ Arrays (K samples, E edges in the channel's CSR order, named by ``edge_names``):
         range outages show in the ages), else 0;
     topology (K,): index of the topology in force (0: network.edges, then network.topologies in order);
     edge_sent, edge_delivered (E,): transmissions on each edge and messages that arrived (an older message
-        overtaken by a newer one arrives but is not kept: the ages show what was kept).
+        overtaken by a newer one arrives but is not kept: the ages show what was kept);
+    edge_lost (E, 6), with the shared medium only: the messages lost on each edge by cause, in the order of
+        :data:`auv_mujoco.world.medium.LOSS_CAUSES` (random, collision, half_duplex, range, modem_down, link_down).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from auv_mujoco.loop.recorder import containment_error_record
 from auv_mujoco.world.channel import Channel
 from auv_mujoco.world.connectivity import isolation_intervals
+from auv_mujoco.world.medium import LOSS_CAUSES
 
 __all__ = ["network_arrays", "network_summary", "true_z1"]
 
@@ -31,9 +34,12 @@ def network_arrays(ch: Channel, t_s: np.ndarray) -> dict[str, np.ndarray]:
     idx = np.searchsorted(starts, steps, side="right") - 1
     link = np.array([(lk & up[ch.receiver] & up[ch.sender]) for _, lk, up, _ in states], dtype=float)
     tops = np.searchsorted(np.array(ch.top_steps), steps, side="right") - 1
-    return {"msg_age_s": ch.ages(t_s), "link_up": link[idx].reshape(len(steps), ch.n_edges),
-            "topology": tops.astype(float), "edge_sent": ch.sent.astype(float),
-            "edge_delivered": ch.delivered.astype(float)}
+    out = {"msg_age_s": ch.ages(t_s), "link_up": link[idx].reshape(len(steps), ch.n_edges),
+           "topology": tops.astype(float), "edge_sent": ch.sent.astype(float),
+           "edge_delivered": ch.delivered.astype(float)}
+    if ch.medium is not None:
+        out["edge_lost"] = ch.lost.astype(float)
+    return out
 
 
 def true_z1(ch: Channel, arrays: dict[str, np.ndarray]) -> np.ndarray:
@@ -64,6 +70,8 @@ def network_summary(ch: Channel, arrays: dict[str, np.ndarray], end_s: float) ->
                       "delivered_fraction": float(ch.delivered[e] / ch.sent[e]) if ch.sent[e] else None,
                       "mean_age_s": float(a.mean()) if a.size else None,
                       "max_age_s": float(a.max()) if a.size else None})
+        if ch.medium is not None:
+            edges[-1]["lost"] = {cause: int(ch.lost[e, c]) for c, cause in enumerate(LOSS_CAUSES)}
     states = ch.states
     changes = [(s * ch.dt_s, (lk & (w > 0)), up) for s, lk, up, w in states]
     iso = isolation_intervals(ch.names, ch.m, ch.receiver, ch.sender, changes, end_s)

@@ -46,8 +46,11 @@ from auv_mujoco.world.network_params import (
     HOLD_KINDS,
     LATENCY_KINDS,
     LOSS_KINDS,
+    MAC_KINDS,
+    SPREADING_KINDS,
     LatencyParams,
     LossParams,
+    MediumParams,
     NetworkEvent,
     NetworkSpec,
 )
@@ -176,6 +179,8 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (LossParams, "kind"): LOSS_KINDS,
     (NetworkSpec, "hold"): HOLD_KINDS,
     (NetworkEvent, "kind"): EVENT_KINDS,
+    (MediumParams, "mac"): MAC_KINDS,
+    (MediumParams, "spreading"): SPREADING_KINDS,
 }
 """The string fields limited to a set of names, with the constant that defines the set."""
 

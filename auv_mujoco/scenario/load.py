@@ -407,6 +407,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
     edges = _network(data.get("network"), [f.name for f in followers], [ld.name for ld in leaders])
     network = _channel_spec(data.get("network"), [f.name for f in followers], [ld.name for ld in leaders], edges,
                             simulation.duration_s)
+    _check_medium(network, followers, [ld.name for ld in leaders], simulation.control_period_s)
     logging = _section(LoggingSpec, data.get("logging"), "logging", ("logging.",))
     metrics = _section(MetricsSpec, data.get("metrics"), "metrics", ("metrics.",))
     checks = _checks(data.get("checks"))
@@ -817,9 +818,48 @@ def _channel_spec(value: Any, followers: list[str], leaders: list[str], edges: t
                 raise Issue(f"{q}.vehicle", f"unknown vehicle {v!r} ({hint})")
             events.append(NetworkEvent(ts, kind, vehicle=v))
     hold = _coerce(t["hold"], net["hold"], f"{p}.hold") if "hold" in t else net["hold"].default
+    medium = _section(net["medium"].table, t.get("medium"), f"{p}.medium")
     return NetworkSpec(channel=channel, links=tuple(links), senders=tuple(senders), quantization=quant,
                        events=tuple(sorted(events, key=lambda e: e.t_s)), topologies=tuple(tops), dwell_s=dwell,
-                       hold=hold)
+                       hold=hold, medium=medium)
+
+
+def _check_medium(net: NetworkSpec, followers: typing.Sequence[FollowerSpec], leaders: list[str], dt_s: float) -> None:
+    """What ties [network.medium] to the rest of the scenario: a modem sends one packet at a time (ALOHA: every
+    broadcast period, less its jitter, holds a packet), TDMA's order names every vehicle once, its guard covers
+    the fleet's diameter plus the rounding of a slot's start to a control step, and that diameter covers the
+    followers' initial positions."""
+    md, p = net.medium, "network.medium"
+    if not md.active:
+        return
+    nodes = [f.name for f in followers] + leaders
+    if md.mac == "aloha":
+        own = dict(net.senders)
+        for name in nodes:
+            sp = own.get(name)
+            period = sp.broadcast_period_s if sp and sp.broadcast_period_s is not None else net.channel.broadcast_period_s
+            jitter = sp.broadcast_jitter_s if sp and sp.broadcast_jitter_s is not None else net.channel.broadcast_jitter_s
+            key = (f"network.senders.{name}.broadcast_period_s" if sp and sp.broadcast_period_s is not None
+                   else "network.broadcast_period_s")
+            if period - jitter < md.packet_s:
+                raise Issue(key, f"{name}'s broadcasts must be at least a packet ({md.packet_s:g} s at "
+                            f"{md.bit_rate_bps:g} bit/s) plus the jitter ({jitter:g} s) apart with "
+                            f"[network.medium], got {period:g} s")
+        return
+    if md.tdma_order and sorted(md.tdma_order) != sorted(nodes):
+        missing = [n for n in nodes if n not in md.tdma_order]
+        extra = [n for n in md.tdma_order if n not in nodes]
+        raise Issue(f"{p}.tdma_order", f"must name every vehicle once (missing: {', '.join(missing) or 'none'}; "
+                    f"unknown: {', '.join(extra) or 'none'})")
+    need = md.fleet_diameter_m / md.sound_speed_mps + dt_s
+    if md.tdma_guard_s < need - 1e-12:
+        raise Issue(f"{p}.tdma_guard_s", f"must be >= fleet_diameter_m / sound_speed_mps + control_period_s = "
+                    f"{need:g} s, got {md.tdma_guard_s:g}")
+    xy = np.array([f.eta0[:2] for f in followers], dtype=float)
+    span = float(np.max(np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)))) if len(xy) else 0.0
+    if md.fleet_diameter_m < span:
+        raise Issue(f"{p}.fleet_diameter_m", f"must cover the followers' initial positions ({span:g} m apart), "
+                    f"got {md.fleet_diameter_m:g}")
 
 
 def _required(cls: type) -> list[str]:

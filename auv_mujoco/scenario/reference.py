@@ -37,6 +37,7 @@ from auv_mujoco.world.network_params import (
     LatencyParams,
     LinkParams,
     LossParams,
+    MediumParams,
     NetworkEvent,
     NetworkSpec,
     QuantizationParams,
@@ -220,6 +221,8 @@ def sections() -> tuple[Section, ...]:
                        "step at or after t_s.", _rows(NetworkEvent)))
     out.append(Section("network.topologies", "`[[network.topologies]]`", "A graph in force from start_s until the "
                        "next one; in time order.", _rows(TopologySpec)))
+    out.append(Section("network.medium", "`[network.medium]`", "The shared acoustic medium: packet durations, "
+                       "half-duplex modems, collisions, medium access (docs/network.md).", _rows(MediumParams)))
     crows = []
     for name, f in ctl.items():
         if name in ("gains", "neural", "initial"):

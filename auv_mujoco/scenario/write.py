@@ -187,6 +187,9 @@ _NETWORK_VALUE: dict[str, Any] = {
                          for e in n.events] or None,
     "topologies": lambda n: [{"start_s": tp.start_s, "edges": [_edge_str(*e) for e in tp.edges]}
                              for tp in n.topologies] or None,
+    "medium": lambda n: ({k: (list(v) if isinstance(v, tuple) else v)
+                          for k, v in dataclass_table(n.medium).items() if v is not None}
+                         if n.medium.active else None),
 }
 
 

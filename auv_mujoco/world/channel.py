@@ -40,6 +40,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from auv_mujoco.world.medium import (
+    CAUSE_LINK_DOWN,
+    CAUSE_MODEM_DOWN,
+    CAUSE_RANDOM,
+    CAUSE_RANGE,
+    LOSS_CAUSES,
+    Medium,
+    tdma_positions,
+    tdma_slot_start_s,
+)
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.messages import (
     MSG_ETA,
@@ -159,6 +169,15 @@ class Channel:
         # edges by sender (out-edges contiguous, CSR order within a sender)
         self.out_edges = np.argsort(self.sender, kind="stable").astype(np.int32)
         self.out_ptr = np.searchsorted(self.sender[self.out_edges], np.arange(n + 1)).astype(np.int32)
+        # the shared medium (Python only: a channel with it runs on the reference stepper)
+        md = spec.medium
+        self.medium = Medium(md, n, c.max_range_m) if md.active else None
+        self.packet_s = md.packet_s
+        self.lost = np.zeros((ne, len(LOSS_CAUSES)), dtype=np.int64)
+        """(E, causes) messages lost on each edge, by cause (LOSS_CAUSES); counted with the medium on only."""
+        tdma = md.active and md.mac == "tdma"
+        self.tdma_pos = tdma_positions(md, self.names) if tdma else None
+        self.tdma_next_s = np.full(n, -math.inf)  # each vehicle's TDMA slot of its next broadcast
         # broadcasts
         own = dict(spec.senders)
         self.period_s = np.array([own[nm].broadcast_period_s if nm in own and own[nm].broadcast_period_s is not None
@@ -190,6 +209,7 @@ class Channel:
         self.pend_min = np.full(ne, _NEVER, dtype=np.int64)
         self.pend_step = np.zeros((ne, 0), dtype=np.int64)
         self.pend_msg = np.zeros((ne, 0, MSG_SIZE))
+        self.pend_tx = np.zeros((ne, 0), dtype=np.int64)
         self._grow_pending(4)
         # the delivery log: rows log_n[0] .. are free; full logs move to _log_chunks
         self.log_cap = 0
@@ -209,9 +229,11 @@ class Channel:
         old = self.pend_cap
         step = np.zeros((self.n_edges, cap), dtype=np.int64)
         msg = np.zeros((self.n_edges, cap, MSG_SIZE))
+        tx = np.zeros((self.n_edges, cap), dtype=np.int64)  # the medium's packet of each message on the way
         step[:, :old] = self.pend_step
         msg[:, :old] = self.pend_msg
-        self.pend_step, self.pend_msg, self.pend_cap = step, msg, cap
+        tx[:, :old] = self.pend_tx
+        self.pend_step, self.pend_msg, self.pend_tx, self.pend_cap = step, msg, tx, cap
 
     def _log_room(self) -> int:
         """Free log rows one step needs at most: every message on the way and one new one per edge."""
@@ -273,17 +295,32 @@ class Channel:
         return int(math.ceil(t_s / self.dt_s - STEP_TOL))
 
     def _next_broadcast(self, j: int) -> int:
-        """Step of sender j's next broadcast (n T + jitter), n = self.tx_n[j]; -1 when it sends at every step."""
+        """Step of sender j's next broadcast (n T + jitter), n = self.tx_n[j]; -1 when it sends at every step.
+        With TDMA: the start of its first slot at or after that time and after the slot it last sent in."""
         period = self.period_s[j]
+        if self.tdma_pos is not None:
+            return self._next_slot(j, self._due_s(j) if period > 0.0 else 0.0)
         if period <= 0.0:
             return -1  # every step
+        return self.step_of(self._due_s(j))
+
+    def _due_s(self, j: int) -> float:
+        """When sender j's broadcast n = self.tx_n[j] is due: n T + U(0, jitter) (one draw of its stream)."""
+        period = self.period_s[j]
         jit = 0.0
         if self.jitter_s[j] > 0:  # U(0, jitter): numpy's uniform(0, jitter) is 0 + jitter * random()
             if self.ut_pos[j] >= self.ut_width:
                 self._refill(self.ut, self.ut_pos, self._tx_rng, j)
             jit = 0.0 + self.jitter_s[j] * self.ut[j, self.ut_pos[j]]
             self.ut_pos[j] += 1
-        return self.step_of(self.tx_n[j] * period + jit)
+        return self.tx_n[j] * period + jit
+
+    def _next_slot(self, j: int, due_s: float) -> int:
+        md = self.spec.medium
+        n_slots = len(self.names)
+        after = max(due_s, self.tdma_next_s[j] + n_slots * md.tdma_slot_s)
+        self.tdma_next_s[j] = tdma_slot_start_s(int(self.tdma_pos[j]), n_slots, md.tdma_slot_s, after)
+        return self.step_of(self.tdma_next_s[j])
 
     def python_step(self, k: int) -> int:
         """The first step >= k with a scheduled event or topology switch (n_steps when none is left): step 1 of
@@ -364,6 +401,8 @@ class Channel:
             lat[uni] = lo + (hi - lo) * u[np.flatnonzero(uni), col[uni]]
         rng = lk == 3
         lat[rng] = dist_m[rng] / self.lat_c[edges[rng]] + self.lat_proc[edges[rng]]
+        if self.medium is not None:  # delivered once its last bit has arrived (and the latency has passed)
+            lat = np.maximum(lat, dist_m / self.medium.c_mps) + self.packet_s
         steps = np.ceil(lat / self.dt_s - STEP_TOL).astype(np.int64)
         return ~lost, steps
 
@@ -411,11 +450,19 @@ class Channel:
             senders = due[self.vehicle_up[due]]
             if senders.size:
                 self._broadcast(k, t, node, senders)
-        return self._arrive(k), weights_changed
+        arrived = self._arrive(k)
+        if self.medium is not None:  # what no message still on the way can overlap
+            valid = np.arange(self.pend_cap)[None, :] < self.pend_n[:, None]
+            sent = self.pend_msg[:, :, MSG_SENT][valid]
+            self.medium.forget(float(sent.min()) if sent.size else t)
+        return arrived, weights_changed
 
     def _broadcast(self, k: int, t: float, node: np.ndarray, senders: np.ndarray) -> None:
         """Every out-edge of the senders: the checks, the losses, the latencies; what survives is on its way."""
         ptr = self.out_ptr
+        if self.medium is not None:  # every broadcast is in the water, whoever hears it
+            tx_of = np.full(len(self.names), -1, dtype=np.int64)
+            tx_of[senders] = self.medium.transmit(t, senders, node[:, :2])
         if len(senders) == len(self.names):
             edges = self.out_edges.astype(np.intp)
         else:
@@ -425,12 +472,20 @@ class Channel:
         snd, rcv = self.sender[edges], self.receiver[edges]
         ok = self.link_up[edges] & self.vehicle_up[rcv]
         dist = np.hypot(node[snd, 0] - node[rcv, 0], node[snd, 1] - node[rcv, 1])
-        ok &= dist <= self.max_range_m[edges]
+        in_range = dist <= self.max_range_m[edges]
+        if self.medium is not None:
+            for cause, lost in ((CAUSE_LINK_DOWN, ~self.link_up[edges]),
+                                (CAUSE_MODEM_DOWN, self.link_up[edges] & ~self.vehicle_up[rcv]),
+                                (CAUSE_RANGE, ok & ~in_range)):
+                np.add.at(self.lost[:, cause], edges[lost], 1)
+        ok &= in_range
         edges, dist, snd = edges[ok], dist[ok], snd[ok]
         if edges.size == 0:
             return
         np.add.at(self.sent, edges, 1)
         kept, steps = self._transmit(edges, dist)
+        if self.medium is not None:
+            np.add.at(self.lost[:, CAUSE_RANDOM], edges[~kept], 1)
         edges, steps, snd = edges[kept], steps[kept], snd[kept]
         if edges.size == 0:
             return
@@ -441,6 +496,8 @@ class Channel:
         slot = self.pend_n[edges]  # one message per edge per step: distinct edges
         self.pend_step[edges, slot] = k + steps
         self.pend_msg[edges, slot] = payload
+        if self.medium is not None:
+            self.pend_tx[edges, slot] = tx_of[snd]
         self.pend_n[edges] += 1
         self.pend_min[edges] = np.minimum(self.pend_min[edges], k + steps)
 
@@ -457,7 +514,14 @@ class Channel:
         kept_e, kept_slot, kept_sent = [], [], []
         for c in np.flatnonzero(due.any(axis=0)).tolist():  # slot by slot: each edge's messages in the order sent
             e = edges[due[:, c]]
-            e = e[self.vehicle_up[self.receiver[e]]]  # a receiver whose modem is down hears nothing: lost
+            up = self.vehicle_up[self.receiver[e]]
+            if self.medium is not None:
+                np.add.at(self.lost[:, CAUSE_MODEM_DOWN], e[~up], 1)
+            e = e[up]  # a receiver whose modem is down hears nothing: lost
+            if self.medium is not None:  # half-duplex and collisions, decided once the last bit is in
+                cause = self.medium.fate(self.pend_tx[e, c], self.receiver[e])
+                np.add.at(self.lost, (e[cause >= 0], cause[cause >= 0]), 1)
+                e = e[cause < 0]
             msg = self.pend_msg[e, c]
             self.delivered[e] += 1
             newer = msg[:, MSG_SENT] > self.held[e, MSG_SENT]
@@ -481,6 +545,7 @@ class Channel:
         dest = (np.cumsum(keep, axis=1) - 1)[rows, cols]
         self.pend_step[edges[rows], dest] = self.pend_step[edges[rows], cols]
         self.pend_msg[edges[rows], dest] = self.pend_msg[edges[rows], cols]
+        self.pend_tx[edges[rows], dest] = self.pend_tx[edges[rows], cols]
         left = keep.sum(axis=1)
         self.pend_n[edges] = left
         steps_left = np.where(slots < left[:, None], self.pend_step[edges, :width], _NEVER)

@@ -9,17 +9,21 @@ it always did.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from auv_mujoco.errors import ConfigError
+from controllers.messages import MSG_SIZE
 
-__all__ = ["EVENT_KINDS", "HOLD_KINDS", "LATENCY_KINDS", "LOSS_KINDS", "ChannelParams", "LatencyParams", "LinkParams",
-           "LossParams", "NetworkEvent", "NetworkSpec", "QuantizationParams", "SenderParams", "TopologySpec"]
+__all__ = ["EVENT_KINDS", "HOLD_KINDS", "LATENCY_KINDS", "LOSS_KINDS", "MAC_KINDS", "SPREADING_KINDS", "ChannelParams",
+           "LatencyParams", "LinkParams", "LossParams", "MediumParams", "NetworkEvent", "NetworkSpec",
+           "QuantizationParams", "SenderParams", "TopologySpec"]
 
 LATENCY_KINDS = ("none", "fixed", "uniform", "range")
 LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
 EVENT_KINDS = ("link_down", "link_up", "vehicle_down", "vehicle_up")
 HOLD_KINDS = ("zoh", "dead_reckoning")
+MAC_KINDS = ("aloha", "tdma")
+SPREADING_KINDS = ("spherical", "practical")
 
 
 def _nonneg(name: str, v: float) -> float:
@@ -186,6 +190,108 @@ class TopologySpec:
 
 
 @dataclass(frozen=True)
+class MediumParams:
+    """The shared acoustic medium (docs/network.md, "The shared medium"): packets that take time, half-duplex
+    modems, collisions at the receivers and the medium access. Off (bit_rate_bps = 0, the default): a message takes
+    no time on the water and nothing interferes, today's channel bit for bit."""
+
+    bit_rate_bps: float = field(default=0.0, metadata={
+        "doc": "Every modem's bit rate, >= 0; a message occupies the water for its size / this rate. 0: the medium "
+               "is off (every other key of this table must keep its default).", "unit": "bit/s"})
+    message_bits: int = field(default=0, metadata={
+        "doc": "Size of a message, >= 0; 0: header_bits + field_bits per field it carries (10: pose, world-frame "
+               "rate, body velocity, time sent).", "unit": "bit"})
+    field_bits: int = field(default=32, metadata={"doc": "Bits per transmitted field (message_bits = 0), >= 1.",
+                                                  "unit": "bit"})
+    header_bits: int = field(default=32, metadata={
+        "doc": "Bits of a message besides its fields (addresses, checksum; message_bits = 0), >= 0.", "unit": "bit"})
+    sound_speed_mps: float = field(default=1500.0, metadata={
+        "doc": "Speed of sound: a packet's bits reach a vehicle at the distance / this speed after they are sent "
+               "(where it overlaps others), > 0.", "unit": "m/s"})
+    half_duplex: bool = field(default=True, metadata={
+        "doc": "A modem cannot hear while it talks: a packet that reaches a vehicle while it is transmitting, for "
+               "any part of it, is lost."})
+    collisions: bool = field(default=True, metadata={
+        "doc": "Two packets that overlap at a receiver are both lost (unless capture_sir_db keeps the stronger); "
+               "every vehicle within max_range_m of the receiver interferes, whether or not it is an edge."})
+    capture_sir_db: float | None = field(default=None, metadata={
+        "doc": "Capture: a packet whose received level exceeds the power sum of the packets overlapping it by "
+               "this much survives (received level: source level less the spreading loss `spreading`); absent: "
+               "no capture.", "unit": "dB"})
+    spreading: str = field(default="practical", metadata={
+        "doc": "Spreading loss of the capture model's received level: spherical (20 log10 r) or practical "
+               "(15 log10 r)."})
+    mac: str = field(default="aloha", metadata={
+        "doc": "Medium access: aloha (a vehicle sends whenever its broadcast is due) or tdma (it sends at the start "
+               "of its next slot of a frame of one slot per vehicle)."})
+    tdma_slot_s: float = field(default=0.0, metadata={
+        "doc": "TDMA: length of a slot, >= a packet's duration + tdma_guard_s.", "unit": "s"})
+    tdma_guard_s: float = field(default=0.0, metadata={
+        "doc": "TDMA: the part of a slot left for the packet's propagation, >= fleet_diameter_m / sound_speed_mps "
+               "+ one control period (a slot starts at the first control step at or after its time).",
+        "unit": "s"})
+    tdma_order: tuple[str, ...] = field(default=(), metadata={
+        "doc": "TDMA: the vehicles in slot order, each once; empty: followers then leaders, in file order."})
+    fleet_diameter_m: float = field(default=0.0, metadata={
+        "doc": "TDMA: the largest distance between two vehicles during the run (what the guard must cover), > 0 "
+               "with tdma; it must be at least the diameter of the initial positions.", "unit": "m"})
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bit_rate_bps", _nonneg("bit_rate_bps", self.bit_rate_bps))
+        for name, low in (("message_bits", 0), ("field_bits", 1), ("header_bits", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ConfigError(f"{name}: must be an integer >= {low}, got {v!r}")
+        if not (isinstance(self.sound_speed_mps, int | float) and self.sound_speed_mps > 0):
+            raise ConfigError(f"sound_speed_mps: must be > 0, got {self.sound_speed_mps!r}")
+        if self.capture_sir_db is not None and not (isinstance(self.capture_sir_db, int | float)
+                                                    and math.isfinite(self.capture_sir_db)):
+            raise ConfigError(f"capture_sir_db: must be a finite number, got {self.capture_sir_db!r}")
+        _choice("spreading", self.spreading, SPREADING_KINDS)
+        _choice("mac", self.mac, MAC_KINDS)
+        for name in ("tdma_slot_s", "tdma_guard_s", "fleet_diameter_m"):
+            object.__setattr__(self, name, _nonneg(name, getattr(self, name)))
+        order = self.tdma_order
+        if not isinstance(order, list | tuple) or not all(isinstance(x, str) for x in order):
+            raise ConfigError(f"tdma_order: must be an array of vehicle names, got {order!r}")
+        object.__setattr__(self, "tdma_order", tuple(order))
+        if len(set(order)) != len(order):
+            raise ConfigError(f"tdma_order: names a vehicle twice: {list(order)!r}")
+        if self.bit_rate_bps == 0:
+            set_keys = [f.name for f in fields(self) if getattr(self, f.name) != f.default
+                        and f.name != "bit_rate_bps"]
+            if set_keys:
+                raise ConfigError(f"bit_rate_bps: must be > 0 when other keys of [network.medium] are set "
+                                  f"({', '.join(set_keys)})")
+        if self.mac == "tdma":
+            if self.fleet_diameter_m <= 0:
+                raise ConfigError("fleet_diameter_m: must be > 0 with mac = \"tdma\" (what the guard must cover)")
+            if self.tdma_slot_s < self.packet_s + self.tdma_guard_s:
+                raise ConfigError(f"tdma_slot_s: must be >= a packet's duration {self.packet_s:g} s + tdma_guard_s "
+                                  f"{self.tdma_guard_s:g} s, got {self.tdma_slot_s:g}")
+            if self.tdma_guard_s < self.fleet_diameter_m / self.sound_speed_mps:
+                raise ConfigError(f"tdma_guard_s: must be >= fleet_diameter_m / sound_speed_mps = "
+                                  f"{self.fleet_diameter_m / self.sound_speed_mps:g} s, got {self.tdma_guard_s:g}")
+        elif self.tdma_slot_s or self.tdma_guard_s or self.tdma_order or self.fleet_diameter_m:
+            raise ConfigError("mac: the tdma_* keys and fleet_diameter_m need mac = \"tdma\"")
+
+    @property
+    def active(self) -> bool:
+        """Whether the medium is on (packets take time, and interfere as asked)."""
+        return self.bit_rate_bps > 0
+
+    @property
+    def bits(self) -> int:
+        """A message's size: message_bits, or the header and one field_bits per transmitted field."""
+        return self.message_bits or self.header_bits + MSG_SIZE * self.field_bits
+
+    @property
+    def packet_s(self) -> float:
+        """How long a message occupies the water (0 with the medium off)."""
+        return self.bits / self.bit_rate_bps if self.active else 0.0
+
+
+@dataclass(frozen=True)
 class NetworkSpec:
     """The whole channel: defaults, per-edge and per-sender overrides, events, switching topologies, hold (the
     scenario's [network] table besides `edges`; the default channel's keys are keys of [network] itself)."""
@@ -212,8 +318,13 @@ class NetworkSpec:
     topologies: tuple[TopologySpec, ...] = field(default=(), metadata={
         "doc": "Switching topologies after t = 0 (`edges` is the one in force from 0): `[[network.topologies]]` "
                "below."})
+    medium: MediumParams = field(default_factory=MediumParams, metadata={
+        "doc": "The shared medium (packet durations, half-duplex modems, collisions, TDMA): `[network.medium]` "
+               "below."})
+
     @property
     def ideal(self) -> bool:
         """True for the ideal channel (today's runs, bit for bit): nothing above differs from the defaults."""
         return (self.channel == ChannelParams() and not self.links and not self.senders
-                and not self.quantization.active and not self.events and not self.topologies)
+                and not self.quantization.active and not self.events and not self.topologies
+                and not self.medium.active)
