@@ -161,3 +161,57 @@ def test_aloha_throughput_is_pure_aloha() -> None:
 @pytest.mark.parametrize("g", [0.1, 0.25, 1.0, 2.0])
 def test_aloha_throughput_is_pure_aloha_over_loads(g: float) -> None:
     _aloha_check(g, range(1, 9), 100)
+
+
+def _tdma_fleet(md: MediumParams, n_frames: int, span_m: float, seed: int = 3) -> Channel:
+    """6 followers and 2 leaders wandering inside a disc of diameter span_m (a new random place every step),
+    every follower hearing every other vehicle; each sends in every one of its TDMA slots."""
+    fol, lead = [f"F{i}" for i in range(1, 7)], ["L1", "L2"]
+    names = fol + lead
+    edges = [(r, s, 1.0) for r in fol for s in names if s != r]
+    spec = NetworkSpec(channel=ChannelParams(broadcast_period_s=0.0), medium=md)
+    frame = len(names) * md.tdma_slot_s
+    n_steps = round(n_frames * frame / DT)
+    ch = Channel(spec, fol, lead, edges, dt_s=DT, n_steps=n_steps, seed=seed)
+    rng = np.random.default_rng(seed)
+    node = np.zeros((len(names), MSG_SIZE))
+    ch.start(node)
+    k = ch.next_step(1)
+    while k < n_steps:
+        r = span_m / 2 * np.sqrt(rng.random(len(names)))
+        a = 2 * np.pi * rng.random(len(names))
+        node[:, 0], node[:, 1] = r * np.cos(a), r * np.sin(a)
+        node[:, MSG_SENT] = k * DT
+        ch.process(k, node)
+        k = ch.next_step(k + 1)
+    return ch
+
+
+def test_each_vehicle_sends_at_the_start_of_its_slots_in_the_given_order() -> None:
+    # slots of 0.25 s, order L1, F1, L2: L1 at 0, 0.75, 1.5, ...; F1 at 0.25, 1.0, ...; L2 at 0.5, 1.25, ...
+    # a broadcast due every 0.6 s waits for the sender's next slot after the one it last used
+    md = MediumParams(bit_rate_bps=1000.0, message_bits=100, mac="tdma", tdma_slot_s=0.25, tdma_guard_s=0.15,
+                      fleet_diameter_m=100.0, tdma_order=("L1", "F1", "L2"))
+    ch = _channel(md, {"F1": 0.6, "L1": 0.6, "L2": 0.6}, {}, n_steps=3000)
+    # L1: due 0.6 -> slot 0.75; due 1.2 -> 1.5; due 1.8 -> 2.25. L2: due 0.6 -> 1.25; 1.2 -> 2.0 (after 1.25 + 0.75);
+    # 1.8 -> 2.75. Delivered a packet (0.1 s) later, all at the same place.
+    assert _delivered(ch, "F1 <- L1") == [850, 1600, 2350]
+    assert _delivered(ch, "F1 <- L2") == [1350, 2100, 2850]
+    assert ch.lost.sum() == 0
+
+
+def test_a_tdma_schedule_whose_guard_covers_the_fleet_never_collides() -> None:
+    # 300 m across: at most 0.2 s of propagation; 0.1 s packets, a guard of 0.2 s + one control step
+    md = MediumParams(bit_rate_bps=1000.0, message_bits=100, mac="tdma", tdma_slot_s=0.301,
+                      tdma_guard_s=0.201, fleet_diameter_m=300.0)
+    ch = _tdma_fleet(md, n_frames=8, span_m=300.0)
+    assert ch.sent.min() >= 7  # every edge carried a message in nearly every frame
+    assert ch.lost.sum() == 0 and np.array_equal(ch.delivered + ch.pend_n, ch.sent)
+
+
+def test_a_fleet_wider_than_its_tdma_guard_collides() -> None:
+    # the same schedule over a fleet 5 times wider: up to 1 s of propagation, far beyond the slot
+    md = MediumParams(bit_rate_bps=1000.0, message_bits=100, mac="tdma", tdma_slot_s=0.301,
+                      tdma_guard_s=0.201, fleet_diameter_m=300.0)
+    ch = _tdma_fleet(md, n_frames=8, span_m=1500.0)
+    assert ch.lost[:, COLLISION].sum() > 0 and ch.lost[:, HALF_DUPLEX].sum() > 0

@@ -266,10 +266,10 @@ class MediumParams:
         if self.mac == "tdma":
             if self.fleet_diameter_m <= 0:
                 raise ConfigError("fleet_diameter_m: must be > 0 with mac = \"tdma\" (what the guard must cover)")
-            if self.tdma_slot_s < self.packet_s + self.tdma_guard_s:
+            if self.tdma_slot_s < self.packet_s + self.tdma_guard_s - 1e-12:  # round-off of the sum
                 raise ConfigError(f"tdma_slot_s: must be >= a packet's duration {self.packet_s:g} s + tdma_guard_s "
                                   f"{self.tdma_guard_s:g} s, got {self.tdma_slot_s:g}")
-            if self.tdma_guard_s < self.fleet_diameter_m / self.sound_speed_mps:
+            if self.tdma_guard_s < self.fleet_diameter_m / self.sound_speed_mps - 1e-12:
                 raise ConfigError(f"tdma_guard_s: must be >= fleet_diameter_m / sound_speed_mps = "
                                   f"{self.fleet_diameter_m / self.sound_speed_mps:g} s, got {self.tdma_guard_s:g}")
         elif self.tdma_slot_s or self.tdma_guard_s or self.tdma_order or self.fleet_diameter_m:
