@@ -101,3 +101,11 @@ def test_a_run_with_the_medium_runs_it_on_every_path_and_records_losses_by_cause
 def test_without_the_medium_a_lossy_run_records_no_new_array() -> None:
     _, r = _run({"broadcast_period_s": 0.08, "loss": {"kind": "bernoulli", "p": 0.2}}, "all")
     assert "edge_lost" not in r.arrays
+
+
+def test_a_run_with_the_propagation_loss_runs_it_on_the_reference_stepper() -> None:
+    net = {"broadcast_period_s": 0.05, "loss": {"kind": "propagation", "source_level_db": 95.0, "noise_psd_db": 50.0}}
+    loop, r = _run(net, "all")
+    assert r.status == "ok" and loop.native != "loop" and loop.channel.python_only
+    # a few metres apart at 95 dB: SNR = 95 - 15 log10(d) - 87 dB, a few dB, so some messages are lost, not all
+    assert 0 < r.arrays["edge_delivered"].sum() < r.arrays["edge_sent"].sum()

@@ -47,6 +47,7 @@ from auv_mujoco.world.network_params import (
     LATENCY_KINDS,
     LOSS_KINDS,
     MAC_KINDS,
+    MODULATIONS,
     SPREADING_KINDS,
     LatencyParams,
     LossParams,
@@ -181,6 +182,8 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (NetworkEvent, "kind"): EVENT_KINDS,
     (MediumParams, "mac"): MAC_KINDS,
     (MediumParams, "spreading"): SPREADING_KINDS,
+    (LossParams, "spreading"): SPREADING_KINDS,
+    (LossParams, "modulation"): MODULATIONS,
 }
 """The string fields limited to a set of names, with the constant that defines the set."""
 

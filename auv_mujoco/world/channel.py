@@ -51,6 +51,7 @@ from auv_mujoco.world.medium import (
     tdma_slot_start_s,
 )
 from auv_mujoco.world.network_params import NetworkSpec
+from auv_mujoco.world.propagation import message_loss_probability
 from controllers.messages import (
     MSG_ETA,
     MSG_ETA_DOT,
@@ -66,7 +67,7 @@ from controllers.messages import (
 __all__ = ["Channel", "edge_seed"]
 
 _LAT = {"none": 0, "fixed": 1, "uniform": 2, "range": 3}
-_LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
+_LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2, "propagation": 3}
 _MAX_DRAWS = 3
 """The most uniforms one transmission takes (Gilbert-Elliott: transition, loss; uniform latency)."""
 STEP_TOL = 1e-9
@@ -158,9 +159,12 @@ class Channel:
         self.p_bg = np.array([x.p_bad_to_good for x in loss])
         self.loss_good = np.array([x.loss_good for x in loss])
         self.loss_bad = np.array([x.loss_bad for x in loss])
-        self.draws = ((self.loss_kind == 2) * 2 + (self.loss_kind == 1) + (self.lat_kind == 2)).astype(np.int32)
+        self.draws = ((self.loss_kind == 2) * 2 + (self.loss_kind == 1) + (self.loss_kind == 3)
+                      + (self.lat_kind == 2)).astype(np.int32)
         """uniform draws per transmission on each edge, from its own stream, in this order: the Gilbert-Elliott
-        transition and loss (or the Bernoulli loss), then the uniform latency (drawn whether lost or not)."""
+        transition and loss (or the Bernoulli or propagation loss), then the uniform latency (drawn whether lost
+        or not)."""
+        self._loss_models = loss  # each edge's LossParams (the propagation loss reads them per transmission)
         if width is not None and width < _MAX_DRAWS:
             raise ValueError(f"Channel: width must hold one transmission's {_MAX_DRAWS} draws, got {width}")
         self.u_width = int(width or stream_width(ne))
@@ -178,6 +182,11 @@ class Channel:
         tdma = md.active and md.mac == "tdma"
         self.tdma_pos = tdma_positions(md, self.names) if tdma else None
         self.tdma_next_s = np.full(n, -math.inf)  # each vehicle's TDMA slot of its next broadcast
+        self.message_bits = md.bits
+        self.bit_rate_bps = md.bit_rate_bps if md.active else None
+        self.python_only = self.medium is not None or bool(np.any(self.loss_kind == 3))
+        """Whether a step of this channel needs what only `process` does (the medium, the propagation loss): its
+        runs go to the reference stepper."""
         # broadcasts
         own = dict(spec.senders)
         self.period_s = np.array([own[nm].broadcast_period_s if nm in own and own[nm].broadcast_period_s is not None
@@ -385,6 +394,10 @@ class Channel:
         if ber.any():
             lost[ber] = u[ber, 0] < self.p[edges[ber]]
             col[ber] = 1
+        prop = kind == 3
+        if prop.any():
+            lost[prop] = u[prop, 0] < self._propagation_loss(edges[prop], dist_m[prop])
+            col[prop] = 1
         ge = kind == 2
         if ge.any():  # move the chain, then lose with the state's probability
             e = edges[ge]
@@ -405,6 +418,14 @@ class Channel:
             lat = np.maximum(lat, dist_m / self.medium.c_mps) + self.packet_s
         steps = np.ceil(lat / self.dt_s - STEP_TOL).astype(np.int64)
         return ~lost, steps
+
+    def _propagation_loss(self, edges: np.ndarray, dist_m: np.ndarray) -> np.ndarray:
+        """P(lost) of one message on each edge (its loss kind "propagation") at these distances (propagation.py)."""
+        out = np.zeros(len(edges))
+        for i, e in enumerate(edges.tolist()):
+            out[i] = message_loss_probability(self._loss_models[e], float(dist_m[i]), self.message_bits,
+                                              self.bit_rate_bps)
+        return out
 
     def process(self, k: int, node: np.ndarray) -> tuple[np.ndarray, bool]:
         """Step k of the channel (see the module docstring) with every node's broadcast node (N, MSG_SIZE).

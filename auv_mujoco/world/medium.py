@@ -30,9 +30,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from auv_mujoco.world.network_params import MediumParams
+from auv_mujoco.world.propagation import spreading_loss_db
 
 __all__ = ["CAUSE_COLLISION", "CAUSE_HALF_DUPLEX", "CAUSE_LINK_DOWN", "CAUSE_MODEM_DOWN", "CAUSE_RANDOM",
-           "CAUSE_RANGE", "LOSS_CAUSES", "SPREADING_K", "Medium", "overlaps", "received_level_db", "tdma_positions",
+           "CAUSE_RANGE", "LOSS_CAUSES", "Medium", "overlaps", "received_level_db", "tdma_positions",
            "tdma_slot_start_s"]
 
 LOSS_CAUSES = ("random", "collision", "half_duplex", "range", "modem_down", "link_down")
@@ -40,13 +41,11 @@ LOSS_CAUSES = ("random", "collision", "half_duplex", "range", "modem_down", "lin
 packet at its receiver (collision), its receiver transmitting (half_duplex), its vehicles farther apart than the
 range (range), its receiver's modem down when it was sent or due (modem_down), its link down (link_down)."""
 CAUSE_RANDOM, CAUSE_COLLISION, CAUSE_HALF_DUPLEX, CAUSE_RANGE, CAUSE_MODEM_DOWN, CAUSE_LINK_DOWN = range(6)
-SPREADING_K = {"spherical": 2.0, "practical": 1.5}
-"""k of the spreading loss k 10 log10(r): spherical (20 log10 r) or practical (15 log10 r)."""
 
 
 def received_level_db(dist_m: np.ndarray, spreading: str) -> np.ndarray:
     """A packet's received level relative to the common source level: -k 10 log10(max(d, 1 m)) [dB]."""
-    return -SPREADING_K[spreading] * 10.0 * np.log10(np.maximum(dist_m, 1.0))
+    return -spreading_loss_db(dist_m, spreading)
 
 
 def overlaps(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:

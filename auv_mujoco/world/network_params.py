@@ -14,12 +14,29 @@ from dataclasses import dataclass, field, fields
 from auv_mujoco.errors import ConfigError
 from controllers.messages import MSG_SIZE
 
-__all__ = ["EVENT_KINDS", "HOLD_KINDS", "LATENCY_KINDS", "LOSS_KINDS", "MAC_KINDS", "SPREADING_KINDS", "ChannelParams",
-           "LatencyParams", "LinkParams", "LossParams", "MediumParams", "NetworkEvent", "NetworkSpec",
-           "QuantizationParams", "SenderParams", "TopologySpec"]
+__all__ = [
+    "EVENT_KINDS",
+    "HOLD_KINDS",
+    "LATENCY_KINDS",
+    "LOSS_KINDS",
+    "MAC_KINDS",
+    "MODULATIONS",
+    "SPREADING_KINDS",
+    "ChannelParams",
+    "LatencyParams",
+    "LinkParams",
+    "LossParams",
+    "MediumParams",
+    "NetworkEvent",
+    "NetworkSpec",
+    "QuantizationParams",
+    "SenderParams",
+    "TopologySpec",
+]
 
 LATENCY_KINDS = ("none", "fixed", "uniform", "range")
-LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
+LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott", "propagation")
+MODULATIONS = ("bpsk", "fsk")
 EVENT_KINDS = ("link_down", "link_up", "vehicle_down", "vehicle_up")
 HOLD_KINDS = ("zoh", "dead_reckoning")
 MAC_KINDS = ("aloha", "tdma")
@@ -83,11 +100,43 @@ class LossParams:
         "doc": "Gilbert-Elliott: probability of going from the bad to the good state at a transmission."})
     loss_good: float = field(default=0.0, metadata={"doc": "Gilbert-Elliott: loss probability in the good state."})
     loss_bad: float = field(default=1.0, metadata={"doc": "Gilbert-Elliott: loss probability in the bad state."})
+    source_level_db: float = field(default=170.0, metadata={
+        "doc": "Propagation: the modems' source level.", "unit": "dB re 1 uPa at 1 m"})
+    spreading: str = field(default="practical", metadata={
+        "doc": "Propagation: spreading loss, spherical (20 log10 r) or practical (15 log10 r)."})
+    carrier_khz: float = field(default=25.0, metadata={
+        "doc": "Propagation: carrier frequency (Thorp's absorption and the noise are taken there), > 0.",
+        "unit": "kHz"})
+    bandwidth_khz: float = field(default=5.0, metadata={"doc": "Propagation: the receiver's band, > 0.",
+                                                        "unit": "kHz"})
+    noise_psd_db: float | None = field(default=None, metadata={
+        "doc": "Propagation: a flat ambient noise power spectral density; absent: Coates's empirical turbulence, "
+               "shipping, wind and thermal noise at the carrier.", "unit": "dB re 1 uPa^2/Hz"})
+    shipping: float = field(default=0.5, metadata={"doc": "Propagation (Coates's noise): shipping activity, in "
+                                                         "[0, 1]."})
+    wind_mps: float = field(default=5.0, metadata={"doc": "Propagation (Coates's noise): wind speed, >= 0.",
+                                                    "unit": "m/s"})
+    modulation: str = field(default="bpsk", metadata={
+        "doc": "Propagation: bpsk (coherent, BER = erfc(sqrt(Eb/N0)) / 2) or fsk (non-coherent binary, "
+               "BER = exp(-Eb/N0 / 2) / 2); Eb/N0 = SNR x bandwidth / bit rate ([network.medium] bit_rate_bps; "
+               "without the medium the bit rate is the bandwidth and a message has the medium's default size)."})
 
     def __post_init__(self) -> None:
         _choice("kind", self.kind, LOSS_KINDS)
-        for name in ("p", "p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad"):
+        for name in ("p", "p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad", "shipping"):
             object.__setattr__(self, name, _prob(name, getattr(self, name)))
+        _choice("spreading", self.spreading, SPREADING_KINDS)
+        _choice("modulation", self.modulation, MODULATIONS)
+        for name in ("carrier_khz", "bandwidth_khz"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0 or not math.isfinite(v):
+                raise ConfigError(f"{name}: must be a number > 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        object.__setattr__(self, "wind_mps", _nonneg("wind_mps", self.wind_mps))
+        for name in ("source_level_db", "noise_psd_db"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)):
+                raise ConfigError(f"{name}: must be a finite number, got {v!r}")
 
 
 @dataclass(frozen=True)
