@@ -33,6 +33,7 @@ from auv_mujoco.world.network_params import (
     LatencyParams,
     LinkParams,
     LossParams,
+    MediumParams,
     NetworkEvent,
     NetworkSpec,
     QuantizationParams,
@@ -90,7 +91,7 @@ def _accepted_keys() -> dict[str, set[str]]:
     from auv_mujoco.world.network_params import LatencyParams, LossParams, QuantizationParams
 
     for table, cls in (("network.latency", LatencyParams), ("network.loss", LossParams),
-                       ("network.quantization", QuantizationParams)):
+                       ("network.quantization", QuantizationParams), ("network.medium", MediumParams)):
         accepted[table] = set(field_specs(cls))
     accepted["network.senders.<name>"] = {"broadcast_period_s", "broadcast_jitter_s"}
     accepted["network.links"] = set(load.LINK_KEYS)
@@ -133,7 +134,7 @@ def test_every_key_the_loader_accepts_has_a_meaning_and_no_other_key_is_document
 
 
 NETWORK_CLASSES = [NetworkSpec, ChannelParams, LatencyParams, LossParams, QuantizationParams, SenderParams, LinkParams,
-                   NetworkEvent, TopologySpec]
+                   NetworkEvent, TopologySpec, MediumParams]
 
 DOCUMENTED_CLASSES = [
     Scenario,
@@ -176,6 +177,7 @@ PAGE_SECTIONS = [
     ("`[[network.links]]`", LinkParams, ()),
     ("`[[network.events]]`", NetworkEvent, ()),
     ("`[[network.topologies]]`", TopologySpec, ()),
+    ("`[network.medium]`", MediumParams, ()),
     ("`[controller]`", ControllerSpec, ("gains", "neural", "initial")),
     ("`[controller.gains]`", Gains, ()),
     ("`[controller.neural]`", NeuralConfig, ()),

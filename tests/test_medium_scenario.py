@@ -1,5 +1,6 @@
-"""[network.medium] in a scenario: bad input names its key, a run with the medium is never run by the native loop
-(which has no medium: it would skip it), the native and reference paths agree, and losses are recorded by cause."""
+"""[network.medium] in a scenario: bad input names its key, the native loop hands every step at which the medium
+(or the propagation loss) acts to Python, so the native and reference paths agree bit for bit, and losses are
+recorded by cause."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 import auv_mujoco.loop.closed_loop as cl
+from auv_mujoco import native
 from auv_mujoco.apps.cli import EXIT_BAD_INPUT, main
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.scenario.load import loads_scenario, parse_scenario
@@ -84,7 +86,8 @@ def _run(network: dict, native: str):
 
 def test_a_run_with_the_medium_runs_it_on_every_path_and_records_losses_by_cause() -> None:
     loop, r = _run(MEDIUM, "all")
-    assert r.status == "ok" and loop.native != "loop"  # the native loop has no medium: never chosen
+    # the native loop stops at every step the medium acts in, and Python runs it there: never skipped
+    assert r.status == "ok" and loop.native == ("loop" if native.library() is not None else "none")
     _, ref = _run(MEDIUM, "0")
     for key in ref.arrays:
         assert np.array_equal(r.arrays[key], ref.arrays[key]), key
@@ -103,9 +106,23 @@ def test_without_the_medium_a_lossy_run_records_no_new_array() -> None:
     assert "edge_lost" not in r.arrays
 
 
-def test_a_run_with_the_propagation_loss_runs_it_on_the_reference_stepper() -> None:
+def test_a_run_with_the_propagation_loss_is_the_same_on_every_path() -> None:
     net = {"broadcast_period_s": 0.05, "loss": {"kind": "propagation", "source_level_db": 95.0, "noise_psd_db": 50.0}}
     loop, r = _run(net, "all")
-    assert r.status == "ok" and loop.native != "loop" and loop.channel.python_only
+    assert r.status == "ok" and loop.channel.python_only
+    _, ref = _run(net, "0")
+    for key in ref.arrays:
+        assert np.array_equal(r.arrays[key], ref.arrays[key]), key
     # a few metres apart at 95 dB: SNR = 95 - 15 log10(d) - 87 dB, a few dB, so some messages are lost, not all
     assert 0 < r.arrays["edge_delivered"].sum() < r.arrays["edge_sent"].sum()
+
+
+def test_per_vehicle_laws_hear_the_same_medium(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The native per-vehicle stepper (C measures and fills the inboxes, Python runs the medium's steps) gives the
+    batched reference's record bit for bit."""
+    _, ref = _run(MEDIUM, "0")
+    monkeypatch.setattr(cl, "fleet_law", lambda *a: None)
+    loop, r = _run(MEDIUM, "all")
+    assert loop.laws is not None
+    for key in ("eta", "nu", "tau", "msg_age_s", "edge_lost", "edge_delivered"):
+        assert np.array_equal(r.arrays[key], ref.arrays[key]), key

@@ -677,7 +677,8 @@ def test_the_tables_derived_from_the_dataclasses_accept_the_file_format_keys():
                                        "heading")
     assert load.CONTROLLER_KEYS == ("kind", "params", "nominal_mass_scale", "gains", "neural", "initial")
     assert load.NETWORK_KEYS == ("edges", "broadcast_period_s", "broadcast_jitter_s", "max_range_m", "latency", "loss",
-                                 "quantization", "dwell_s", "hold", "senders", "links", "events", "topologies")
+                                 "quantization", "dwell_s", "hold", "senders", "links", "events", "topologies",
+                                 "medium")
     assert load.LINK_KEYS == ("edge", "latency", "loss", "max_range_m")
     assert load.EVENT_KEYS == ("t_s", "kind", "edge", "vehicle")
     assert load.TOPOLOGY_KEYS == ("start_s", "edges")

@@ -185,7 +185,6 @@ class ChannelNetwork:
         self.leaders = leaders
         self.fanout = fanout
         self._next = 0
-        self.in_c = not channel.python_only  # the medium, the propagation loss: no C counterpart, the reference runs it
 
     def start(self, eta: np.ndarray, nu: np.ndarray, fanout: Fanout | None) -> None:
         """Every receiver holds its in-neighbours' state at t = 0; the inboxes start from it."""

@@ -213,6 +213,8 @@ class Channel:
         self.sent = np.zeros(ne, dtype=np.int64)
         self.delivered = np.zeros(ne, dtype=np.int64)
         # the messages on the way: per edge, pend_n slots in the order sent (arrival step, message)
+        self.reallocated = 0
+        """How many times an array was replaced (a native view must then be made anew)."""
         self.pend_cap = 0
         self.pend_n = np.zeros(ne, dtype=np.int64)
         self.pend_min = np.full(ne, _NEVER, dtype=np.int64)
@@ -230,8 +232,6 @@ class Channel:
             (0, self.link_up.copy(), self.vehicle_up.copy(), self.weight.copy())]
         """(step, link_up (E,), modem up (N,), weight (E,)) from step 0 on: one entry per step at which an event or
         a topology switch took effect (what the recorded link_up, topology and the isolation intervals are from)."""
-        self.reallocated = 0
-        """How many times service() replaced an array (a native view must then be made anew)."""
 
     # ------------------------------------------------------------------ buffers
     def _grow_pending(self, cap: int) -> None:
@@ -243,6 +243,7 @@ class Channel:
         msg[:, :old] = self.pend_msg
         tx[:, :old] = self.pend_tx
         self.pend_step, self.pend_msg, self.pend_tx, self.pend_cap = step, msg, tx, cap
+        self.reallocated += old > 0  # a native view of the old arrays must be made anew
 
     def _log_room(self) -> int:
         """Free log rows one step needs at most: every message on the way and one new one per edge."""
@@ -253,6 +254,7 @@ class Channel:
         self._drain_log()
         cap = max(1024, 4 * self._log_room())
         if cap > self.log_cap:
+            self.reallocated += self.log_cap > 0
             self.log_cap = cap
             self.log_step = np.zeros(cap, dtype=np.int64)
             self.log_edge = np.zeros(cap, dtype=np.int64)
@@ -332,8 +334,13 @@ class Channel:
         return self.step_of(self.tdma_next_s[j])
 
     def python_step(self, k: int) -> int:
-        """The first step >= k with a scheduled event or topology switch (n_steps when none is left): step 1 of
-        the module docstring, which only `process` does."""
+        """The first step >= k that only `process` can run (n_steps when none is left): a scheduled event or a
+        topology switch (step 1 of the module docstring), or, for a python_only channel (the medium, the
+        propagation loss), every step at which the channel does anything."""
+        return self.next_step(k) if self.python_only else self._event_step(k)
+
+    def _event_step(self, k: int) -> int:
+        """The first step >= k with a scheduled event or topology switch (n_steps when none is left)."""
         cand = [self.n_steps]
         if self._ev_pos < len(self._events):
             cand.append(self._events[self._ev_pos][0])
@@ -345,7 +352,7 @@ class Channel:
         """The first step >= k at which the channel does anything (n_steps when nothing is left)."""
         if np.any(self.next_tx < 0):
             return k
-        cand = [self.python_step(k), int(self.next_tx.min())]
+        cand = [self._event_step(k), int(self.next_tx.min())]
         if self.n_edges:
             cand.append(int(min(self.pend_min.min(), self.n_steps)))
         return max(k, min(cand))
