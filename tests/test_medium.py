@@ -170,7 +170,7 @@ def _tdma_fleet(md: MediumParams, n_frames: int, span_m: float, seed: int = 3) -
     names = fol + lead
     edges = [(r, s, 1.0) for r in fol for s in names if s != r]
     spec = NetworkSpec(channel=ChannelParams(broadcast_period_s=0.0), medium=md)
-    frame = len(names) * md.tdma_slot_s
+    frame = len(names) * md.slot_s
     n_steps = round(n_frames * frame / DT)
     ch = Channel(spec, fol, lead, edges, dt_s=DT, n_steps=n_steps, seed=seed)
     rng = np.random.default_rng(seed)
@@ -201,9 +201,10 @@ def test_each_vehicle_sends_at_the_start_of_its_slots_in_the_given_order() -> No
 
 
 def test_a_tdma_schedule_whose_guard_covers_the_fleet_never_collides() -> None:
-    # 300 m across: at most 0.2 s of propagation; 0.1 s packets, a guard of 0.2 s + one control step
-    md = MediumParams(bit_rate_bps=1000.0, message_bits=100, mac="tdma", tdma_slot_s=0.301,
-                      tdma_guard_s=0.201, fleet_diameter_m=300.0)
+    # 300 m across: at most 0.2 s of propagation; 0.1 s packets, a guard of 0.2 s + one control step, the slot
+    # exactly a packet and the guard (tdma_slot_s = 0)
+    md = MediumParams(bit_rate_bps=1000.0, message_bits=100, mac="tdma", tdma_guard_s=0.201, fleet_diameter_m=300.0)
+    assert md.slot_s == pytest.approx(0.301)
     ch = _tdma_fleet(md, n_frames=8, span_m=300.0)
     assert ch.sent.min() >= 7  # every edge carried a message in nearly every frame
     assert ch.lost.sum() == 0 and np.array_equal(ch.delivered + ch.pend_n, ch.sent)

@@ -50,7 +50,6 @@ def _text(extra: str) -> str:
      "fleet_diameter_m = 1.0"), "network.medium.fleet_diameter_m"),
     (("[network.medium]\nbit_rate_bps = 1000.0\nmac = \"tdma\"\ntdma_slot_s = 0.5\ntdma_guard_s = 0.05\n"
      "fleet_diameter_m = 30.0\ntdma_order = [\"F1\", \"F2\"]"), "network.medium.tdma_order"),
-    ("[network.medium]\nbit_rate_bps = 1000.0\ntdma_slot_s = 0.5", "network.medium.mac"),
 ])
 def test_bad_medium_input_names_the_key(extra: str, key: str) -> None:
     with pytest.raises(ConfigError) as info:

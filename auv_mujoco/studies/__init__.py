@@ -17,6 +17,14 @@ def _margins(out_dir: Path, sweep: Any, records: list[dict[str, Any]], *, plot: 
     return write_margins(out_dir, sweep, records, plot=plot, drawings=drawings)
 
 
-FIGURES: dict[str, Callable[..., tuple[str, list[Path]]]] = {"margins": _margins}
+def _medium_margins(out_dir: Path, sweep: Any, records: list[dict[str, Any]], *, plot: bool, drawings: Any = None
+                    ) -> tuple[str, list[Path]]:
+    from auv_mujoco.studies.margins import MEDIUM_KEYS, MEDIUM_LABELS, write_margins
+
+    return write_margins(out_dir, sweep, records, plot=plot, drawings=drawings, keys=MEDIUM_KEYS,
+                         labels=MEDIUM_LABELS)
+
+
+FIGURES: dict[str, Callable[..., tuple[str, list[Path]]]] = {"margins": _margins, "medium_margins": _medium_margins}
 """``[sweep] figure`` names: ``write(out_dir, sweep, records, plot=..., drawings=...)`` -> (summary text, files
 written); with ``drawings`` (:class:`auv_mujoco.sweeps.drawing.Drawings`) the figures are added to them."""

@@ -33,7 +33,7 @@ import numpy as np
 from auv_mujoco.sweeps.design import Axis, Sweep
 from auv_mujoco.sweeps.drawing import Drawings
 
-__all__ = ["HULL_BOUND_M", "KEYS", "cell_verdicts", "margins_text", "write_margins"]
+__all__ = ["HULL_BOUND_M", "KEYS", "LABELS", "MEDIUM_KEYS", "MEDIUM_LABELS", "cell_verdicts", "margins_text", "write_margins"]
 
 HULL_BOUND_M = 0.05
 """A cell contains when its worst steady-state hull distance is at most this, m (the paper scenario's [checks]
@@ -42,6 +42,15 @@ HULL_METRICS = ("max_hull_distance_after_transient_m", "max_hull_distance_m")
 """The hull distance used, the first a record has."""
 KEYS = {"law": "controller.kind", "latency": "network.latency.value_s", "period": "network.broadcast_period_s",
         "loss": "network.loss.p"}
+LABELS = {"law": "{}", "loss": "loss p = {}", "row": "latency", "row_unit": "s", "csv": ("law", "loss_p", "latency_s")}
+"""How the four dimensions are named in the text, the figure and the CSV: a law, a panel ("loss p = 0.2"), the rows
+(their name and unit) and the CSV's first three columns. Another campaign (the medium's: MAC, bit rate) passes its
+own keys and labels."""
+MEDIUM_KEYS = {"law": "network.medium.mac", "latency": "network.medium.bit_rate_bps",
+               "period": "network.broadcast_period_s", "loss": "network.loss.p"}
+MEDIUM_LABELS = {"law": "{}", "loss": "loss p = {}", "row": "bit rate", "row_unit": "bit/s",
+                 "csv": ("mac", "loss_p", "bit_rate_bps")}
+"""The shared medium's campaign (sweeps/medium_margins.toml): one map per MAC, bit rate x broadcast period."""
 VERDICTS = ("contained", "outside", "never settled", "diverged", "failed", "not run")
 _MARK = {"never settled": "o", "diverged": "x", "failed": "x"}
 
@@ -67,12 +76,12 @@ def _num(v: Any) -> float:
     return x
 
 
-def cell_verdicts(sweep: Sweep, records: list[dict[str, Any]], *, hull_bound_m: float = HULL_BOUND_M
-                  ) -> dict[tuple[int, int, int, int], dict[str, Any]]:
+def cell_verdicts(sweep: Sweep, records: list[dict[str, Any]], *, hull_bound_m: float = HULL_BOUND_M,
+                  keys: dict[str, str] = KEYS) -> dict[tuple[int, int, int, int], dict[str, Any]]:
     """(law, loss, latency, period) value indices -> {"verdict", "runs", "z1" (worst max_z1_norm or nan),
     "hull_m" (worst hull distance of HULL_METRICS or nan)}, for every cell of the grid (``not run`` where none
     ran)."""
-    dims = [_levels(sweep, KEYS[k]) for k in ("law", "loss", "latency", "period")]
+    dims = [_levels(sweep, keys[k]) for k in ("law", "loss", "latency", "period")]
     pools: dict[tuple[int, ...], list[dict[str, Any]]] = {}
     for rec in records:
         idx = []
@@ -115,16 +124,18 @@ def cell_verdicts(sweep: Sweep, records: list[dict[str, Any]], *, hull_bound_m: 
 
 
 def margins_text(sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, Any]], *,
-                 hull_bound_m: float = HULL_BOUND_M) -> str:
+                 hull_bound_m: float = HULL_BOUND_M, keys: dict[str, str] = KEYS, labels: dict[str, Any] = LABELS
+                 ) -> str:
     """Per law and loss rate: the verdict counts and, per broadcast period, the largest latency up to which
     every run contained (the boundary in words)."""
-    law_l = _levels(sweep, KEYS["law"])[2]
-    loss_l = _levels(sweep, KEYS["loss"])[2]
-    _, lats, lat_l = _levels(sweep, KEYS["latency"])
-    per_l = _levels(sweep, KEYS["period"])[2]
+    law_l = _levels(sweep, keys["law"])[2]
+    loss_l = _levels(sweep, keys["loss"])[2]
+    _, lats, lat_l = _levels(sweep, keys["latency"])
+    per_l = _levels(sweep, keys["period"])[2]
+    row, unit = labels["row"], labels["row_unit"]
     lines = [(f"Network margins: contained = every run of the cell settled (||z1|| below settle_fraction "
               f"||z1(0)||) and every follower stayed within {hull_bound_m:g} m of the leaders' hull in the steady "
-              "state; the boundary per broadcast period is the largest latency up to which every sampled cell "
+              f"state; the boundary per broadcast period is the largest {row} up to which every sampled cell "
               "contained (cells not run are skipped).")]
     order = np.argsort([_num(v) for v in lats])
     for a, law in enumerate(law_l):
@@ -134,7 +145,7 @@ def margins_text(sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, 
                 if (ia, ib) == (a, b):
                     counts[c["verdict"]] += 1
             shown = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
-            lines.append(f"\n{law}, loss p = {loss}: {shown}")
+            lines.append(f"\n{labels['law'].format(law)}, {labels['loss'].format(loss)}: {shown}")
             for d, per in enumerate(per_l):
                 best, broken = None, None
                 for c in order:
@@ -146,9 +157,10 @@ def margins_text(sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, 
                         break
                     best = lat_l[c]
                 ztxt = ", ".join(f"{cells[(a, b, int(c), d)]['z1']:.3g}" for c in order)
-                where = (f"contained up to latency {best} s" if best is not None else "not contained at any latency")
-                lost = f"; lost at {broken[0]} s ({broken[1]})" if broken else ""
-                lines.append(f"  period {per} s: {where}{lost}  [max ||z1|| by latency: {ztxt}]")
+                where = (f"contained up to {row} {best} {unit}" if best is not None
+                         else f"not contained at any {row}")
+                lost = f"; lost at {broken[0]} {unit} ({broken[1]})" if broken else ""
+                lines.append(f"  period {per} s: {where}{lost}  [max ||z1|| by {row}: {ztxt}]")
     return "\n".join(lines)
 
 
@@ -175,7 +187,7 @@ def _boundary(ax: Any, good: np.ndarray, ran: np.ndarray) -> None:
 
 
 def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, Any]],
-          hull_bound_m: float) -> Path:
+          hull_bound_m: float, keys: dict[str, str] = KEYS, labels: dict[str, Any] = LABELS) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -184,10 +196,10 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
 
     from auv_mujoco.sweeps.drawing import save_figure
 
-    _, laws, law_l = _levels(sweep, KEYS["law"])
-    _, losses, loss_l = _levels(sweep, KEYS["loss"])
-    _, lats, lat_l = _levels(sweep, KEYS["latency"])
-    _, periods, per_l = _levels(sweep, KEYS["period"])
+    _, laws, law_l = _levels(sweep, keys["law"])
+    _, losses, loss_l = _levels(sweep, keys["loss"])
+    _, lats, lat_l = _levels(sweep, keys["latency"])
+    _, periods, per_l = _levels(sweep, keys["period"])
     ny, nx = len(lats), len(periods)
     nrow, ncol = 2 * len(laws), len(losses)
     fig, grid = plt.subplots(nrow, ncol, figsize=(3.2 * ncol + 1.6, 2.6 * nrow + 1.2), squeeze=False)
@@ -222,9 +234,9 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
                 ax.set_yticks(range(ny), lat_l, fontsize=8)
                 ax.set_xlim(-0.5, nx - 0.5)
                 ax.set_ylim(-0.5, ny - 0.5)
-                ax.set_title(f"{law}, loss p = {loss}: {title}", fontsize=8)
+                ax.set_title(f"{labels['law'].format(law)}, {labels['loss'].format(loss)}: {title}", fontsize=8)
                 if b == 0:
-                    ax.set_ylabel("latency (s)")
+                    ax.set_ylabel(f"{labels['row']} ({labels['row_unit']})")
                 if 2 * a + r == nrow - 1:
                     ax.set_xlabel("broadcast period (s)")
                 if b == ncol - 1:
@@ -236,26 +248,27 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
 
 
 def write_margins(out_dir: Path, sweep: Sweep, records: list[dict[str, Any]], *, plot: bool = True,
-                  hull_bound_m: float = HULL_BOUND_M, drawings: Drawings | None = None) -> tuple[str, list[Path]]:
+                  hull_bound_m: float = HULL_BOUND_M, drawings: Drawings | None = None, keys: dict[str, str] = KEYS,
+                  labels: dict[str, Any] = LABELS) -> tuple[str, list[Path]]:
     """margins.txt, margins.csv and (plot) margins.png in out_dir; returns the text and the files written. With
     ``drawings``, margins.png is added to them (drawn by their ``draw()``) instead of drawn here."""
     out_dir = Path(out_dir)
-    cells = cell_verdicts(sweep, records, hull_bound_m=hull_bound_m)
-    text = margins_text(sweep, cells, hull_bound_m=hull_bound_m)
+    cells = cell_verdicts(sweep, records, hull_bound_m=hull_bound_m, keys=keys)
+    text = margins_text(sweep, cells, hull_bound_m=hull_bound_m, keys=keys, labels=labels)
     (out_dir / "margins.txt").write_text(text + "\n", encoding="utf-8")
-    _, _, law_l = _levels(sweep, KEYS["law"])
-    _, _, loss_l = _levels(sweep, KEYS["loss"])
-    _, _, lat_l = _levels(sweep, KEYS["latency"])
-    _, _, per_l = _levels(sweep, KEYS["period"])
+    _, _, law_l = _levels(sweep, keys["law"])
+    _, _, loss_l = _levels(sweep, keys["loss"])
+    _, _, lat_l = _levels(sweep, keys["latency"])
+    _, _, per_l = _levels(sweep, keys["period"])
     with (out_dir / "margins.csv").open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["law", "loss_p", "latency_s", "period_s", "runs", "verdict", "max_z1_norm", "max_hull_distance_m"])
+        w.writerow([*labels["csv"], "period_s", "runs", "verdict", "max_z1_norm", "max_hull_distance_m"])
         for (a, b, i, j), c in cells.items():
             w.writerow([law_l[a], loss_l[b], lat_l[i], per_l[j], c["runs"], c["verdict"],
                         "" if math.isnan(c["z1"]) else c["z1"], "" if math.isnan(c["hull_m"]) else c["hull_m"]])
     files = [out_dir / "margins.txt", out_dir / "margins.csv"]
     if plot:
         path = out_dir / "margins.png"
-        files.append(drawings.add(_plot, path, sweep, cells, hull_bound_m) if drawings is not None
-                     else _plot(path, sweep, cells, hull_bound_m))
+        files.append(drawings.add(_plot, path, sweep, cells, hull_bound_m, keys, labels) if drawings is not None
+                     else _plot(path, sweep, cells, hull_bound_m, keys, labels))
     return text, files

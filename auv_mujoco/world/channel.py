@@ -329,8 +329,8 @@ class Channel:
     def _next_slot(self, j: int, due_s: float) -> int:
         md = self.spec.medium
         n_slots = len(self.names)
-        after = max(due_s, self.tdma_next_s[j] + n_slots * md.tdma_slot_s)
-        self.tdma_next_s[j] = tdma_slot_start_s(int(self.tdma_pos[j]), n_slots, md.tdma_slot_s, after)
+        after = max(due_s, self.tdma_next_s[j] + n_slots * md.slot_s)
+        self.tdma_next_s[j] = tdma_slot_start_s(int(self.tdma_pos[j]), n_slots, md.slot_s, after)
         return self.step_of(self.tdma_next_s[j])
 
     def python_step(self, k: int) -> int:

@@ -274,7 +274,7 @@ class MediumParams:
         "doc": "Medium access: aloha (a vehicle sends whenever its broadcast is due) or tdma (it sends at the start "
                "of its next slot of a frame of one slot per vehicle)."})
     tdma_slot_s: float = field(default=0.0, metadata={
-        "doc": "TDMA: length of a slot, >= a packet's duration + tdma_guard_s.", "unit": "s"})
+        "doc": "TDMA: length of a slot, >= a packet's duration + tdma_guard_s; 0: exactly that.", "unit": "s"})
     tdma_guard_s: float = field(default=0.0, metadata={
         "doc": "TDMA: the part of a slot left for the packet's propagation, >= fleet_diameter_m / sound_speed_mps "
                "+ one control period (a slot starts at the first control step at or after its time).",
@@ -315,14 +315,12 @@ class MediumParams:
         if self.mac == "tdma":
             if self.fleet_diameter_m <= 0:
                 raise ConfigError("fleet_diameter_m: must be > 0 with mac = \"tdma\" (what the guard must cover)")
-            if self.tdma_slot_s < self.packet_s + self.tdma_guard_s - 1e-12:  # round-off of the sum
+            if self.tdma_slot_s and self.tdma_slot_s < self.packet_s + self.tdma_guard_s - 1e-12:  # round-off
                 raise ConfigError(f"tdma_slot_s: must be >= a packet's duration {self.packet_s:g} s + tdma_guard_s "
                                   f"{self.tdma_guard_s:g} s, got {self.tdma_slot_s:g}")
             if self.tdma_guard_s < self.fleet_diameter_m / self.sound_speed_mps - 1e-12:
                 raise ConfigError(f"tdma_guard_s: must be >= fleet_diameter_m / sound_speed_mps = "
                                   f"{self.fleet_diameter_m / self.sound_speed_mps:g} s, got {self.tdma_guard_s:g}")
-        elif self.tdma_slot_s or self.tdma_guard_s or self.tdma_order or self.fleet_diameter_m:
-            raise ConfigError("mac: the tdma_* keys and fleet_diameter_m need mac = \"tdma\"")
 
     @property
     def active(self) -> bool:
@@ -333,6 +331,11 @@ class MediumParams:
     def bits(self) -> int:
         """A message's size: message_bits, or the header and one field_bits per transmitted field."""
         return self.message_bits or self.header_bits + MSG_SIZE * self.field_bits
+
+    @property
+    def slot_s(self) -> float:
+        """TDMA: a slot's length (tdma_slot_s, or a packet and the guard when it is 0)."""
+        return self.tdma_slot_s or self.packet_s + self.tdma_guard_s
 
     @property
     def packet_s(self) -> float:
