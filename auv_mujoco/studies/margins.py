@@ -48,7 +48,7 @@ LABELS = {"law": "{}", "loss": "loss p = {}", "row": "latency", "row_unit": "s",
 own keys and labels."""
 MEDIUM_KEYS = {"law": "network.medium.mac", "latency": "network.medium.bit_rate_bps",
                "period": "network.broadcast_period_s", "loss": "network.loss.p"}
-MEDIUM_LABELS = {"law": "{}", "loss": "loss p = {}", "row": "bit rate", "row_unit": "bit/s",
+MEDIUM_LABELS = {"law": "{}", "loss": "", "row": "bit rate", "row_unit": "bit/s",
                  "csv": ("mac", "loss_p", "bit_rate_bps")}
 """The shared medium's campaign (sweeps/medium_margins.toml): one map per MAC, bit rate x broadcast period."""
 VERDICTS = ("contained", "outside", "never settled", "diverged", "failed", "not run")
@@ -145,7 +145,7 @@ def margins_text(sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, 
                 if (ia, ib) == (a, b):
                     counts[c["verdict"]] += 1
             shown = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
-            lines.append(f"\n{labels['law'].format(law)}, {labels['loss'].format(loss)}: {shown}")
+            lines.append(f"\n{_panel(labels, law, loss)}: {shown}")
             for d, per in enumerate(per_l):
                 best, broken = None, None
                 for c in order:
@@ -162,6 +162,12 @@ def margins_text(sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[str, 
                 lost = f"; lost at {broken[0]} {unit} ({broken[1]})" if broken else ""
                 lines.append(f"  period {per} s: {where}{lost}  [max ||z1|| by {row}: {ztxt}]")
     return "\n".join(lines)
+
+
+def _panel(labels: dict[str, Any], law: str, loss: str) -> str:
+    """A panel's name: its law and its loss level ("pndsc, loss p = 0.2"); no loss part if its label is empty."""
+    name = labels["law"].format(law)
+    return f"{name}, {labels['loss'].format(loss)}" if labels["loss"] else name
 
 
 def _boundary(ax: Any, good: np.ndarray, ran: np.ndarray) -> None:
@@ -234,7 +240,7 @@ def _plot(path: Path, sweep: Sweep, cells: dict[tuple[int, int, int, int], dict[
                 ax.set_yticks(range(ny), lat_l, fontsize=8)
                 ax.set_xlim(-0.5, nx - 0.5)
                 ax.set_ylim(-0.5, ny - 0.5)
-                ax.set_title(f"{labels['law'].format(law)}, {labels['loss'].format(loss)}: {title}", fontsize=8)
+                ax.set_title(f"{_panel(labels, law, loss)}: {title}", fontsize=8)
                 if b == 0:
                     ax.set_ylabel(f"{labels['row']} ({labels['row_unit']})")
                 if 2 * a + r == nrow - 1:
