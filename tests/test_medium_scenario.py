@@ -125,3 +125,25 @@ def test_per_vehicle_laws_hear_the_same_medium(monkeypatch: pytest.MonkeyPatch) 
     assert loop.laws is not None
     for key in ("eta", "nu", "tau", "msg_age_s", "edge_lost", "edge_delivered"):
         assert np.array_equal(r.arrays[key], ref.arrays[key]), key
+
+
+def test_the_medium_margins_map_each_mac_over_bit_rate_and_period(tmp_path: Path) -> None:
+    """The study of sweeps/medium_margins.toml: cells pooled by MAC, bit rate and period (synthetic records: each
+    verdict is set by hand), the boundary in words per MAC, and the CSV's columns."""
+    from auv_mujoco.studies.margins import MEDIUM_KEYS, MEDIUM_LABELS, write_margins
+    from auv_mujoco.sweeps.spec import load_sweep
+
+    sweep = load_sweep(ROOT / "sweeps" / "medium_margins.toml")
+
+    def rec(mac, rate, per, hull):
+        return {"mac": mac, "bit_rate_bps": rate, "period_s": per, "status": "ok", "settle_time_s": 1.0,
+                "max_z1_norm": 0.5, "max_hull_distance_after_transient_m": hull}
+
+    recs = [rec(m, r, p, 0.0 if (m == "tdma" and p <= 0.5) else 1.0) for m in ("aloha", "tdma")
+            for r in (4800.0, 9600.0, 19200.0) for p in (0.1, 0.2, 0.5, 1.0)]
+    text, _ = write_margins(tmp_path, sweep, recs, plot=False, keys=MEDIUM_KEYS, labels=MEDIUM_LABELS)
+    assert "\naloha: 12 outside" in text and "\ntdma: 9 contained, 3 outside" in text
+    assert "period 0.5 s: contained up to bit rate 19200 bit/s" in text
+    assert "period 1 s: not contained at any bit rate" in text
+    header = (tmp_path / "margins.csv").read_text().splitlines()[0]
+    assert header.startswith("mac,loss_p,bit_rate_bps,period_s,runs,verdict")
