@@ -175,7 +175,9 @@ class Channel:
         self.out_ptr = np.searchsorted(self.sender[self.out_edges], np.arange(n + 1)).astype(np.int32)
         # the shared medium (Python only: a channel with it runs on the reference stepper)
         md = spec.medium
-        self.medium = Medium(md, n, c.max_range_m) if md.active else None
+        # every vehicle interferes within the largest range an edge can carry a message over (so every message's
+        # own packet is in the medium's records)
+        self.medium = Medium(md, n, float(np.max(rng_m, initial=c.max_range_m))) if md.active else None
         self.packet_s = md.packet_s
         self.lost = np.zeros((ne, len(LOSS_CAUSES)), dtype=np.int64)
         """(E, causes) messages lost on each edge, by cause (LOSS_CAUSES); counted with the medium on only."""

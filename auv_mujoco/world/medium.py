@@ -3,8 +3,9 @@
 Every broadcast of a vehicle whose modem is up puts one packet in the water, from its step's time t for
 ``packet_s`` = size / bit rate. At a vehicle r at distance d (the positions at t), its bits arrive over
 [t + d / c, t + d / c + packet_s] (c: the medium's speed of sound); every vehicle within the interference range
-(the [network] max_range_m) receives it, an edge of the graph or not. A message on an edge is delivered when its
-last bit has arrived (and its latency model's delay, if longer than the propagation, has passed), and is lost:
+(the largest max_range_m of [network] and [[network.links]]) receives it, an edge of the graph or not. A message
+on an edge is delivered when its last bit has arrived (and its latency model's delay, if longer than the
+propagation, has passed), and is lost:
 
 * half-duplex: when its receiver transmits during any part of that interval (its own packets
   [t_r, t_r + packet_s]);
@@ -114,7 +115,10 @@ class Medium:
         p, T = self.params, self.packet_s
         key = self.rec_tx * self.n + self.rec_node
         order = np.argsort(key, kind="stable")
-        at = order[np.searchsorted(key[order], np.asarray(tx) * self.n + np.asarray(receivers))]
+        want = np.asarray(tx) * self.n + np.asarray(receivers)
+        at = order[np.minimum(np.searchsorted(key[order], want), len(order) - 1)]
+        if not np.array_equal(key[at], want):
+            raise RuntimeError("Medium.fate: a packet that was never heard at its receiver (sent out of range)")
         start, level = self.rec_start_s[at], self.rec_level_db[at]
         end = start + T
         if p.half_duplex:  # the receiver's own packets, [t, t + T] at its own modem

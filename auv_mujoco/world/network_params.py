@@ -262,7 +262,8 @@ class MediumParams:
                "any part of it, is lost."})
     collisions: bool = field(default=True, metadata={
         "doc": "Two packets that overlap at a receiver are both lost (unless capture_sir_db keeps the stronger); "
-               "every vehicle within max_range_m of the receiver interferes, whether or not it is an edge."})
+               "every vehicle within max_range_m (the largest of [network] and [[network.links]]) of the receiver interferes, "
+               "whether or not it is an edge."})
     capture_sir_db: float | None = field(default=None, metadata={
         "doc": "Capture: a packet whose received level exceeds the power sum of the packets overlapping it by "
                "this much survives (received level: source level less the spreading loss `spreading`); absent: "
