@@ -216,3 +216,24 @@ def test_a_fleet_wider_than_its_tdma_guard_collides() -> None:
                       tdma_guard_s=0.201, fleet_diameter_m=300.0)
     ch = _tdma_fleet(md, n_frames=8, span_m=1500.0)
     assert ch.lost[:, COLLISION].sum() > 0 and ch.lost[:, HALF_DUPLEX].sum() > 0
+
+
+def test_an_edge_with_a_longer_range_than_the_default_is_heard_and_interfered_with() -> None:
+    # [network] max_range_m = 100 m, F1 <- L1's own 400 m: L1 at 150 m and L2 at 300 m still reach F1, and L2,
+    # beyond the default range but within the largest, still interferes (the same collision as above)
+    from auv_mujoco.world.network_params import LinkParams
+
+    spec = NetworkSpec(channel=ChannelParams(broadcast_period_s=1.0, max_range_m=100.0),
+                       senders=tuple((n, SenderParams(broadcast_period_s=p)) for n, p in QUIET.items()),
+                       links=(LinkParams("F1", "L1", max_range_m=400.0), LinkParams("F1", "L2", max_range_m=400.0)),
+                       medium=MEDIUM)
+    ch = Channel(spec, ["F1"], ["L1", "L2"], [("F1", "L1", 1.0), ("F1", "L2", 1.0)], dt_s=DT, n_steps=N, seed=1)
+    node = np.zeros((3, MSG_SIZE))
+    for i, name in enumerate(ch.names):
+        node[i, :2] = XY[name]
+    ch.start(node)
+    for k in range(1, N):
+        node[:, MSG_SENT] = k * DT
+        ch.process(k, node)
+    assert _delivered(ch, "F1 <- L1") == [1200, 2200, 3200] and _delivered(ch, "F1 <- L2") == [1600, 2900]
+    assert ch.lost[:, COLLISION].tolist() == [1, 1]
