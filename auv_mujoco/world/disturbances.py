@@ -38,7 +38,7 @@ def stream(seed: int, *key: str | int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(entropy=int(seed), spawn_key=spawn_key))
 
 
-def _native_core():
+def _native_core():  # noqa: ANN202 - the loader's NativeLibrary, or None (AUV_MUJOCO_NATIVE=0, no extension)
     from auv_mujoco import native
 
     return native.library() if native.native_mode() != "off" else None
