@@ -29,7 +29,9 @@ control steps. Every piece of state is therefore a flat numpy array the C code r
 stream's uniforms are drawn ahead into a buffer (the same stream, in order, whatever the buffer's width), each
 edge holds its messages on the way in slots kept in the order they were sent, and the kept messages go to a
 delivery log. When a buffer runs short the C step stops before the step and `service` refills, grows or drains
-it. Steps 1 (events, topology switches) stay here: the native loop stops at them (`python_step`).
+it. Steps 1 (events, topology switches) stay here: the native loop stops at them (`python_step`), and at every
+step a channel with the shared medium (auv_mujoco/world/medium.py) or the propagation loss
+(auv_mujoco/world/propagation.py) acts in: neither has a C counterpart, so `process` runs those steps whole.
 """
 
 from __future__ import annotations
