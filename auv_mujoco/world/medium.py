@@ -126,18 +126,25 @@ class Medium:
             deaf = (own & overlaps(start[:, None], end[:, None], self.tx_t_s[None, :],
                                    self.tx_t_s[None, :] + T)).any(axis=1)
             out[deaf] = CAUSE_HALF_DUPLEX
-        if p.collisions:
-            other = ((self.rec_node[None, :] == np.asarray(receivers)[:, None])
-                     & (self.rec_tx[None, :] != np.asarray(tx)[:, None]))
-            hit = other & overlaps(start[:, None], end[:, None], self.rec_start_s[None, :],
-                                   self.rec_start_s[None, :] + T)
-            if p.capture_sir_db is None:
-                lost = hit.any(axis=1)
-            else:
-                power = np.where(hit, 10.0 ** (self.rec_level_db[None, :] / 10.0), 0.0).sum(axis=1)
-                with np.errstate(divide="ignore"):
-                    sir_db = level - 10.0 * np.log10(power)
-                lost = hit.any(axis=1) & ~(sir_db >= p.capture_sir_db)
+        if p.collisions:  # per message, the packets heard at its receiver starting within 2 T of it, then exactly
+            by_start = np.lexsort((self.rec_start_s, self.rec_node))
+            node_s, start_s = self.rec_node[by_start], self.rec_start_s[by_start]
+            ptr = np.searchsorted(node_s, np.arange(self.n + 1))
+            lost = np.zeros(len(tx), dtype=bool)
+            for i, (t_i, r_i) in enumerate(zip(np.asarray(tx).tolist(), np.asarray(receivers).tolist(), strict=True)):
+                lo, hi = ptr[r_i], ptr[r_i + 1]
+                a = lo + np.searchsorted(start_s[lo:hi], start[i] - 2 * T, side="left")
+                b = lo + np.searchsorted(start_s[lo:hi], start[i] + 2 * T, side="right")
+                cand = by_start[a:b]
+                cand = cand[self.rec_tx[cand] != t_i]
+                hit = cand[overlaps(start[i], end[i], self.rec_start_s[cand], self.rec_start_s[cand] + T)]
+                if hit.size == 0:
+                    continue
+                if p.capture_sir_db is None:
+                    lost[i] = True
+                else:  # the interferers' powers summed in the order heard (by start time)
+                    power = float(np.sum(10.0 ** (self.rec_level_db[hit] / 10.0)))
+                    lost[i] = not (level[i] - 10.0 * math.log10(power) >= p.capture_sir_db)
             out[lost & (out < 0)] = CAUSE_COLLISION
         return out
 
