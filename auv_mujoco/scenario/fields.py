@@ -46,8 +46,12 @@ from auv_mujoco.world.network_params import (
     HOLD_KINDS,
     LATENCY_KINDS,
     LOSS_KINDS,
+    MAC_KINDS,
+    MODULATIONS,
+    SPREADING_KINDS,
     LatencyParams,
     LossParams,
+    MediumParams,
     NetworkEvent,
     NetworkSpec,
 )
@@ -176,6 +180,10 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (LossParams, "kind"): LOSS_KINDS,
     (NetworkSpec, "hold"): HOLD_KINDS,
     (NetworkEvent, "kind"): EVENT_KINDS,
+    (MediumParams, "mac"): MAC_KINDS,
+    (MediumParams, "spreading"): SPREADING_KINDS,
+    (LossParams, "spreading"): SPREADING_KINDS,
+    (LossParams, "modulation"): MODULATIONS,
 }
 """The string fields limited to a set of names, with the constant that defines the set."""
 
