@@ -39,8 +39,8 @@ from typing import Any
 
 from controllers.interface import Law, LawError
 
-__all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "LawInfo", "available", "batched_form", "is_file_kind", "make_params",
-           "native_kind", "normalise_kind", "resolve"]
+__all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "LawInfo", "available", "batched_form", "is_file_kind", "load_member",
+           "make_params", "native_kind", "normalise_kind", "resolve"]
 
 ENTRY_POINT_GROUP = "auv_mujoco.controllers"
 
@@ -88,16 +88,17 @@ def _check_class(obj: Any, kind: str, key: str) -> type[Law]:
     return obj
 
 
-def _member(mod: Any, name: str, where: str, kind: str, key: str) -> type[Law]:
-    """The Law class ``name`` of a loaded module (``where`` names it in the message)."""
+def _member(mod: Any, name: str, where: str, kind: str, key: str, check: Any = _check_class) -> Any:
+    """The Law class ``name`` of a loaded module (``where`` names it in the message), or with ``check = None``
+    whatever object that name is."""
     try:
         obj = getattr(mod, name)
     except AttributeError:
         raise LawError(f"{key}: {where} has no {name!r}") from None
-    return _check_class(obj, kind, key)
+    return obj if check is None else check(obj, kind, key)
 
 
-def _import_path(target: str, kind: str, key: str) -> type[Law]:
+def _import_path(target: str, kind: str, key: str, check: Any = _check_class) -> Any:
     module, _, name = target.partition(":")
     if not module or not name:
         raise LawError(f"{key}: {kind!r} is not a law name: expected a built-in ({', '.join(BUILTIN)}), an "
@@ -106,7 +107,7 @@ def _import_path(target: str, kind: str, key: str) -> type[Law]:
         mod = importlib.import_module(module)
     except Exception as e:  # the user's module: any error in it is reported, in one line
         raise LawError(f"{key}: cannot import {module!r}: {type(e).__name__}: {e}") from e
-    return _member(mod, name, f"module {module!r}", kind, key)
+    return _member(mod, name, f"module {module!r}", kind, key, check)
 
 
 def _owned_safely(path: Path) -> str | None:
@@ -140,7 +141,7 @@ def _private_group(gid: int, uid: int) -> bool:
     return user.pw_gid == gid and set(group.gr_mem) <= {user.pw_name}
 
 
-def _import_file(target: str, kind: str, key: str, base_dir: Path | None) -> type[Law]:
+def _import_file(target: str, kind: str, key: str, base_dir: Path | None, check: Any = _check_class) -> Any:
     file_part, _, name = target.rpartition(":")
     path = Path(file_part).expanduser()
     if not path.is_absolute():
@@ -168,7 +169,18 @@ def _import_file(target: str, kind: str, key: str, base_dir: Path | None) -> typ
         except Exception as e:
             del sys.modules[mod_name]
             raise LawError(f"{key}: cannot import {path.name}: {type(e).__name__}: {e}") from e
-    return _member(mod, name, path.name, kind, key)
+    return _member(mod, name, path.name, kind, key, check)
+
+
+def load_member(kind: str, *, base_dir: Path | None = None, key: str) -> Any:
+    """The object a ``"file.py:Name"`` or ``"pkg.module:Name"`` names, loaded as a law's file or import path is
+    (the same ownership checks on a file), without the checks of a law (for other plug-ins, e.g. a current
+    field). Errors are LawError starting with ``key``."""
+    if not isinstance(kind, str) or ":" not in kind:
+        raise LawError(f"{key}: {kind!r}: expected 'package.module:Name' or 'file.py:Name'")
+    if is_file_kind(kind):
+        return _import_file(kind, kind, key, base_dir, None)
+    return _import_path(kind, kind, key, None)
 
 
 def normalise_kind(kind: Any, *, base_dir: Path | None = None, key: str = "controller.kind") -> str:

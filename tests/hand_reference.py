@@ -287,7 +287,7 @@ def check_plant(arrays, scenario, *, atol=STATE_ATOL) -> None:
     worst = 0.0
     for k in range(K):
         for i in range(m):
-            vc = cur[k] if active else None
+            vc = (cur[k, i] if cur.ndim == 3 else cur[k]) if active else None  # a spatial field: each its own
             nu_c = None if vc is None else rot(eta[k, i, 2]).T @ np.array([vc[0], vc[1], 0.0])
             f = f_unknown(nu[k, i], tau[k, i], tau_w[k, i], vehs[i], mbar[i], nu_c)
             _close(f"f[{k},{i}]", arrays["f"][k, i], f, rtol=1e-9)

@@ -133,7 +133,8 @@ def _random_plant(mode: str, n: int = 4, *, current=None, seed: int = 3) -> Plan
 
 
 @needs_native
-@pytest.mark.parametrize("current", [None, np.array([0.3, -0.2, 0.0])])
+@pytest.mark.parametrize("current", [None, np.array([0.3, -0.2, 0.0]),
+                                     np.array([[0.3, -0.2, 0.0], [-0.1, 0.4, 0.0], [0.0, 0.0, 0.0], [0.25, 0.05, 0.0]])])
 def test_native_forces_equal_the_python_callback(current):
     """One evaluation at a random state, then 4000 RK4 steps with piecewise-constant random inputs."""
     nat, ref = _random_plant("all", current=current), _random_plant("off", current=current)

@@ -328,7 +328,8 @@ def estimate_run(scenario: object, *, recording: bool = False,
     if math.isfinite(ratio) and isinstance(every_i, int):
         n_steps = round(ratio)  # Simulation.n_control_steps, as the loop sizes the recorder
         n = _size(n_steps)
-        shapes = record_shapes(n_steps, m_i, nl_i, every_i, signals, n_thr)
+        shapes = record_shapes(n_steps, m_i, nl_i, every_i, signals, n_thr,
+                               sc.current.active and sc.current.spatial)  # type: ignore[attr-defined]
         k = shapes["t_s"][0]
         record = _size(layout(shapes)[1])
         derived_arr = derived_shapes(k, m_i, z1=channel or signals is not None, forces=sc.records_forces)  # type: ignore[attr-defined]

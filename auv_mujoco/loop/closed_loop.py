@@ -50,7 +50,7 @@ from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.scenario.model import Scenario
 from auv_mujoco.world.channel import Channel
-from auv_mujoco.world.currents import Current
+from auv_mujoco.world.currents import make_current
 from auv_mujoco.world.disturbance_kinds import make_disturbance
 from auv_mujoco.world.graph import Graph, build_graph
 from auv_mujoco.world.leaders import evaluate_all
@@ -218,7 +218,8 @@ class ClosedLoop:
 
     @property
     def v_c(self) -> np.ndarray:
-        """(3,) the world-frame current of the present control step (zeros in still water; after start())."""
+        """(3,) the world-frame current of the present control step (zeros in still water), or (M, 3) each
+        vehicle's with a spatial field (after start())."""
         return self.inputs.v_c
 
     def leaders_at(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -247,14 +248,20 @@ class ClosedLoop:
         sim = sc.simulation
         self.disturbance = make_disturbance(sc.follower_names, [f.disturbance for f in sc.followers],
                                             dt_s=self.dt_s, seed=sim.seed)
-        self.current = Current(sc.current, dt_s=self.dt_s, seed=sim.seed) if sc.current.active else None
+        model = make_current(sc.current, dt_s=self.dt_s, seed=sim.seed)
+        spatial = model is not None and sc.current.spatial
+        self.current = None if spatial else model
+        """The time model of the current (uniform or tidal), or None (still water, or a spatial field)."""
+        self.current_field = model if spatial else None
+        """The spatial current field (V_c at each vehicle's position), or None."""
         self.recorder = Recorder(n, m, nl, every=sc.logging.every, n_thrusters=plant.n_thrusters,
-                                 signals=None if self.laws is None else {k: v.shape for k, v in self.signals.items()})
+                                 signals=None if self.laws is None else {k: v.shape for k, v in self.signals.items()},
+                                 current_per_vehicle=spatial)
         self.leaders = LeadersTable(self.trajectories, n, self.dt_s)  # a window of the table, moved per block
         eta0 = np.array([f.eta0 for f in sc.followers], dtype=float)
         nu0 = np.array([f.nu0 for f in sc.followers], dtype=float)
         plant.reset(eta0, nu0, self.leaders.at(0)[0] if nl else None)
-        self.inputs = Inputs(self.disturbance, self.current, plant)
+        self.inputs = Inputs(self.disturbance, self.current, plant, self.current_field)
         eta, nu = plant.state()
         if self.channel is not None:  # fresh streams for every run (same edges, in the same order)
             self._network: IdealNetwork | ChannelNetwork = ChannelNetwork(self._new_channel(), self.leaders,
@@ -276,7 +283,7 @@ class ClosedLoop:
         plant.reset_forces_timer()
         stages = reference_stages(leaders=self.leaders, plant=self.plant, network=self._network, law=self._law,
                                   recorder=self.recorder, inputs=self.inputs, mass_nominal=self.mass_nominal,
-                                  substeps=sim.substeps, names=sc.follower_names)
+                                  substeps=sim.substeps, names=sc.follower_names, dt_s=self.dt_s)
         self._fast = self._native_loop() if runs_in_c(stages) else None
         self._stepper = self._choose_stepper(self._fast, stages)
 

@@ -44,12 +44,13 @@ _ALIGN = 64
 
 
 def record_shapes(n_steps: int, n_followers: int, n_leaders: int, every: int = 1,
-                  signals: dict[str, tuple[int, ...]] | None = None, n_thrusters: int = 0
-                  ) -> dict[str, tuple[int, ...]]:
+                  signals: dict[str, tuple[int, ...]] | None = None, n_thrusters: int = 0,
+                  current_per_vehicle: bool = False) -> dict[str, tuple[int, ...]]:
     """The arrays a :class:`Recorder` allocates, name -> shape, in the order of the map: ceil(n_steps / every)
     samples of the testbed's signals (the DSC layout when ``signals`` is None, else BASE_3 and the laws' declared
     signals, each (K, M, *shape)), and the thrusters' when ``n_thrusters`` > 0. Pure: the memory estimate
-    (:mod:`auv_mujoco.loop.budget`) counts the same shapes before anything is allocated."""
+    (:mod:`auv_mujoco.loop.budget`) counts the same shapes before anything is allocated. ``current_world`` is
+    (K, 3), or (K, M, 3) with ``current_per_vehicle`` (a spatial current field)."""
     k = -(-n_steps // every)  # ceil
     m, nl = n_followers, n_leaders
     shapes: dict[str, tuple[int, ...]] = {"t_s": (k,)}
@@ -59,7 +60,7 @@ def record_shapes(n_steps: int, n_followers: int, n_leaders: int, every: int = 1
         shapes["w_hat_dot_norm"] = (k, m)
     shapes["leaders_eta"] = (k, nl, DOF)
     shapes["leaders_eta_dot"] = (k, nl, DOF)
-    shapes["current_world"] = (k, DOF)
+    shapes["current_world"] = (k, m, DOF) if current_per_vehicle else (k, DOF)
     for name, shape in (signals or {}).items():
         shapes[name] = (k, m, *shape)
     if n_thrusters:
@@ -101,13 +102,15 @@ class Recorder:
     signals: dict[str, tuple[int, ...]] | None = None
     """The laws' declared signals (name -> per-follower shape) on top of BASE_3; None: the DSC layout."""
     n_thrusters: int = 0
+    current_per_vehicle: bool = False
+    """current_world is (K, M, 3) (a spatial field) instead of (K, 3)."""
     arrays: dict[str, np.ndarray] = field(init=False)
     count: int = field(init=False, default=0)
     _filled: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
         shapes = record_shapes(self.n_steps, self.n_followers, self.n_leaders, self.every, self.signals,
-                               self.n_thrusters)
+                               self.n_thrusters, self.current_per_vehicle)
         self.arrays = allocate(shapes)
         self._filled = shapes["t_s"][0]  # rows from here on are NaN (none yet: they are zero until written)
 
@@ -171,7 +174,8 @@ def force_arrays(arrays: dict[str, np.ndarray], fleet: FleetParams) -> dict[str,
     cur = arrays["current_world"]
     nu_c = None
     if np.any(cur):
-        nu_c = world_to_body(eta[..., 2], np.broadcast_to(cur[:, None, :], eta.shape).copy())
+        per_vehicle = cur if cur.ndim == 3 else cur[:, None, :]
+        nu_c = world_to_body(eta[..., 2], np.broadcast_to(per_vehicle, eta.shape).copy())
         nu_c[..., 2] = 0.0
     parts = wrench_components(nu, arrays["tau"], arrays["tau_w"], fleet, nu_c)
     return {f"force_{k}": v for k, v in parts.items()}

@@ -12,6 +12,7 @@ once, in ``ClosedLoop.start``; a stage that does not apply, the channel of an id
     record       the sample of t_k into the Recorder                             RecordStage
     plant        integrate [t_k, t_k+1) with the force and the disturbance held  PlantStage
     inputs       draw the next disturbance and current                           InputsStage
+    field        a spatial current field at each vehicle's new position (Python)  CurrentFieldStage
 
 The record comes before the plant step because it samples the state at t_k, which the step overwrites, and
 because a step that diverges must leave the record up to and including its own row. Every stage reads and writes
@@ -50,6 +51,7 @@ from auv_mujoco.loop.recorder import Recorder
 from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import unknown_dynamics
 from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.current_models import CurrentField
 from auv_mujoco.world.currents import Current
 from auv_mujoco.world.disturbance_kinds import Disturbance
 from auv_mujoco.world.graph import Graph
@@ -108,15 +110,29 @@ def bad_command(names: Sequence[str], t_s: float, bad: int) -> DivergenceError:
 
 # ---------------------------------------------------------------------------------------------- inputs
 class Inputs:
-    """The disturbance tau_w and the ocean current V_c held over the present control step, and their draws."""
+    """The disturbance tau_w and the ocean current V_c held over the present control step, and their draws.
 
-    def __init__(self, disturbance: Disturbance, current: Current | None, plant: Plant) -> None:
-        self.disturbance, self.current, self.plant = disturbance, current, plant
+    The current is a time model (``current``: uniform or tidal, the same V_c (3,) at every vehicle, drawn here)
+    or a spatial field (``field``: V_c (M, 3) at each vehicle's position, which :meth:`evaluate_field` updates,
+    called by the :class:`CurrentFieldStage`), or neither (still water)."""
+
+    def __init__(self, disturbance: Disturbance, current: Current | None, plant: Plant,
+                 field: CurrentField | None = None) -> None:
+        self.disturbance, self.current, self.plant, self.field = disturbance, current, plant, field
         self.v_c = current.velocity_world if current is not None else np.zeros(DOF)
-        """(3,) the world-frame current of the present step (zeros in still water)."""
+        """(3,) the world-frame current of the present step (zeros in still water), or (M, 3) each vehicle's
+        with a spatial field."""
         plant.set_current(self.v_c if current is not None else None)
+        if field is not None:
+            self.evaluate_field(0.0)
         self.tau_w = disturbance.value
         """(M, 3) the disturbance of the present step."""
+
+    def evaluate_field(self, t_s: float) -> None:
+        """V_c of the spatial field at each vehicle's present position and t_s, given to the plant."""
+        x_m, y_m = self.plant.position_xy()
+        self.v_c = self.field.velocity_world(x_m, y_m, t_s)
+        self.plant.set_current(self.v_c)
 
     def advance(self) -> None:
         """The next step's disturbance and current (the plant is given the current)."""
@@ -555,6 +571,19 @@ class InputsStage:
         self.advance()
 
 
+class CurrentFieldStage:
+    """A spatial current field: V_c at each vehicle's position after the plant step, at t_k+1, held over the next
+    step. Python only (no ``in_c``): a scenario with a spatial field runs the reference stepper."""
+
+    key = "disturbances"
+
+    def __init__(self, inputs: Inputs, dt_s: float) -> None:
+        self.inputs, self.dt_s = inputs, dt_s
+
+    def __call__(self, s: StepState) -> None:
+        self.inputs.evaluate_field((s.k + 1) * self.dt_s)
+
+
 Stage = Callable[[StepState], None]
 """A stage: called with the step's state; its ``key`` attribute names its part of the profile, and ``in_c = True``
 says that the native steppers run its counterpart in C (a stage without it runs only in the reference loop)."""
@@ -568,12 +597,16 @@ def runs_in_c(stages: Sequence[Stage]) -> bool:
 
 
 def reference_stages(*, leaders: LeadersTable, plant: Plant, network: Network, law: LawCall, recorder: Recorder,
-                     inputs: Inputs, mass_nominal: np.ndarray, substeps: int, names: Sequence[str]) -> list[Stage]:
-    """The reference loop's control step, stage by stage (the module docstring's list)."""
+                     inputs: Inputs, mass_nominal: np.ndarray, substeps: int, names: Sequence[str],
+                     dt_s: float = 0.0) -> list[Stage]:
+    """The reference loop's control step, stage by stage (the module docstring's list; the field stage only with
+    a spatial current field, whose times are multiples of dt_s)."""
     stages: list[Stage] = [LeadersStage(leaders, plant), StateStage(plant)]
     if isinstance(network, ChannelNetwork):
         stages.append(network)
     stages += [MeasurementStage(law), LawStage(law), ActuationStage(plant, names),
                RecordStage(recorder, plant, inputs, mass_nominal, law), PlantStage(plant, inputs, substeps),
                InputsStage(inputs)]
+    if inputs.field is not None:
+        stages.append(CurrentFieldStage(inputs, dt_s))
     return stages

@@ -159,7 +159,7 @@ void auv_forces(const mjModel *m, mjData *d) {
     double xd = d->qvel[da[0]], yd = d->qvel[da[1]], r = d->qvel[da[2]];
     double nu[3] = {c * xd + s * yd, -s * xd + c * yd, r};
     double nuc[3], acc[3];
-    if (p->has_current) current_body(p->current, c, s, nuc);
+    if (p->has_current) current_body(p->has_current == 2 ? p->current_each + 3 * i : p->current, c, s, nuc);
     nu_dot_i(p, i, nu, p->has_current ? nuc : NULL, p->tau + 3 * i, p->tau_w + 3 * i, acc);
     acc[0] -= nu[2] * nu[1]; /* + S(r) nu */
     acc[1] += nu[2] * nu[0];

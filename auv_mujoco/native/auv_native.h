@@ -93,7 +93,8 @@ typedef struct {
   double *tau;            /* (M, 3) body-frame thrust held over the step */
   double *tau_w;          /* (M, 3) disturbance held over the step */
   double *current;        /* (3,) world-frame current V_c */
-  int has_current;
+  double *current_each;   /* (M, 3) each vehicle's world-frame current (a spatial field) */
+  int has_current;        /* 0: none; 1: current; 2: current_each */
   double *scratch;        /* (3 M): psi, cos, sin */
   auv_thrusters *thrusters; /* NULL: the commands are applied as they are */
   double forces_s;        /* output: wall time inside the callback (while profile is on) */

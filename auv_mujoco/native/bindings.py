@@ -91,12 +91,13 @@ class PlantBinding:
         tau, tau_w: (M, 3) float64 buffers of the held thrust and disturbance, owned by the plant, which writes
             them in place only.
         current: (3,) float64 buffer of the world-frame current, same rule.
+        current_each: (M, 3) float64 buffer of each vehicle's world-frame current (a spatial field), same rule.
         thrusters: the plant's ThrusterBank (auv_mujoco.plant.thrusters), or None.
     """
 
     def __init__(self, lib: NativeLibrary, *, data: Any, qpos_adr: np.ndarray, dof_adr: np.ndarray, body: Any,
                  fleet: Any, mj_mass: np.ndarray, tau: np.ndarray, tau_w: np.ndarray, current: np.ndarray,
-                 thrusters: Any = None) -> None:
+                 current_each: np.ndarray, thrusters: Any = None) -> None:
         self.lib = lib
         ffi = lib.ffi
         n = int(np.shape(tau)[0])
@@ -108,13 +109,15 @@ class PlantBinding:
             "qadr": _i32(qpos_adr), "dadr": _i32(dof_adr), "body": _i32(body), "mass": _f64(fleet.mass), "rigid": _f64(fleet.rigid),
             "added": _f64(fleet.added), "d_lin": _f64(fleet.d_lin), "d_quad": _f64(fleet.d_quad),
             "mj_mass": _f64(mj_mass), "tau": tau, "tau_w": tau_w, "current": current, "has_current": 0,
+            "current_each": current_each,
             "scratch": self.scratch, "thrusters": None if self.thrusters is None else self.thrusters.struct,
         }, self._keep)
         self.callback = lib.forces
 
-    def set_current(self, on: bool) -> None:
-        """Whether the callback applies the current in the current buffer."""
-        self.struct.has_current = int(on)
+    def set_current(self, mode: int) -> None:
+        """Which current the callback applies: 0 none, 1 the (3,) current buffer, 2 each vehicle's row of the
+        (M, 3) current_each buffer."""
+        self.struct.has_current = int(mode)
 
     def set_profile(self, on: bool) -> None:
         """Time the callback (see forces_s)."""

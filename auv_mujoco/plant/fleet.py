@@ -83,6 +83,7 @@ class Plant:
         self._tau = np.zeros((self.n, DOF))
         self._tau_w = np.zeros((self.n, DOF))
         self._current_buf = np.zeros(DOF)
+        self._current_each = np.zeros((self.n, DOF))  # a field's V_c at each vehicle
         self._tau_view, self._tau_w_view = _read_only(self._tau), _read_only(self._tau_w)
         self._current_world: np.ndarray | None = None
         self._profile = False
@@ -123,7 +124,7 @@ class Plant:
             self._native = native.PlantBinding(
                 lib, data=self.data, qpos_adr=scene.qpos_adr, dof_adr=scene.dof_adr, fleet=self.fleet,
                 body=scene.hull_body, mj_mass=self._mj_mass, tau=self._tau, tau_w=self._tau_w, current=self._current_buf,
-                thrusters=self._thrusters)
+                current_each=self._current_each, thrusters=self._thrusters)
         self._callback = self._native.callback if self._native is not None else self.reference_forces
 
     @property
@@ -148,8 +149,11 @@ class Plant:
 
     @property
     def current_world(self) -> np.ndarray | None:
-        """The world-frame current V_c (3,) held until changed (read-only), or None for still water."""
-        return None if self._current_world is None else _read_only(self._current_buf)
+        """The world-frame current V_c held until changed (read-only): (3,) the same for every vehicle, or (M, 3)
+        each vehicle's (a spatial field); None for still water."""
+        if self._current_world is None:
+            return None
+        return _read_only(self._current_buf if self._current_world.ndim == 1 else self._current_each)
 
     @property
     def mj_mass(self) -> np.ndarray:
@@ -231,6 +235,11 @@ class Plant:
         q[:, 2] = wrap_angle(q[:, 2])
         return q, nu
 
+    def position_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of every follower's world position x (north) and y (east), m, (M,) each."""
+        q = np.asarray(self._qpos3())
+        return q[:, 0].copy(), q[:, 1].copy()
+
     def set_leaders(self, leader_eta: np.ndarray) -> None:
         """Pose the mocap leaders: leader_eta (L, 3) [x, y, psi]."""
         if len(self.scene.leader_mocap) == 0:
@@ -268,12 +277,16 @@ class Plant:
         return world_to_body(psi, np.broadcast_to(self._current_world, (self.n, DOF)))
 
     def set_current(self, velocity_world: np.ndarray | None) -> None:
-        """World-frame current V_c = [vx, vy, 0] (m/s), or None for still water; held until changed."""
+        """World-frame current V_c = [vx, vy, 0] (m/s): (3,) the same at every vehicle, or (M, 3) one row per
+        vehicle; None for still water. Held until changed."""
         self._current_world = None if velocity_world is None else np.array(velocity_world, dtype=float)
-        if self._current_world is not None:
-            self._current_buf[:] = self._current_world
+        cw = self._current_world
+        if cw is not None:
+            if cw.shape not in ((DOF,), (self.n, DOF)):
+                raise ValueError(f"set_current: expected shape ({DOF},) or ({self.n}, {DOF}), got {cw.shape}")
+            (self._current_buf if cw.ndim == 1 else self._current_each)[:] = cw
         if self._native is not None:
-            self._native.set_current(self._current_world is not None)
+            self._native.set_current(0 if cw is None else cw.ndim)
 
     def step(self, tau: np.ndarray, tau_w: np.ndarray, nstep: int = 1) -> None:
         """Advance nstep physics steps with tau (M, 3) body-frame thrust and tau_w (M, 3) held constant.

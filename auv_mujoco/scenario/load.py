@@ -72,7 +72,8 @@ from auv_mujoco.validation import join_key as _join
 from auv_mujoco.validation import key_part as _key
 from auv_mujoco.validation import one_line as _one_line
 from auv_mujoco.world.connectivity import unreachable
-from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.currents import CurrentParams, is_user_kind, make_current
+from auv_mujoco.world.currents import kind_keys as current_kind_keys
 from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.graph import build_graph
@@ -87,7 +88,7 @@ from auv_mujoco.world.network_params import (
 from controllers.dsc_law import DSCLaw
 from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.interface import LawError
-from controllers.registry import make_params, normalise_kind, resolve
+from controllers.registry import is_file_kind, make_params, normalise_kind, resolve
 
 __all__ = [
     "load_scenario",
@@ -391,7 +392,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
     dbase = _coerce_table(DisturbanceParams, _table(data.get("disturbance"), "disturbance"), "disturbance")
     _disturbance_keys_of_its_kind(dbase, dbase, "disturbance")
     _construct(DisturbanceParams, dbase, "disturbance", ("disturbance.",))
-    current = _section(CurrentParams, data.get("current"), "current", ("current.",))
+    current = _current(data.get("current"), base_dir)
 
     seen: dict[str, str] = {}
     ctable = _table(data.get("controller"), "controller")
@@ -483,6 +484,28 @@ def _disturbance_keys_of_its_kind(given: Mapping[str, Any], merged: Mapping[str,
         if key != "kind" and key not in reads:
             raise Issue(_join(path, key), f"not read by kind {kind!r} (its keys: {', '.join(reads) or 'none'})")
     return reads
+
+
+def _current(value: Any, base_dir: Path | None) -> CurrentParams:
+    """[current]: every key written is one its kind reads; a grid's file and a user's field file are made
+    absolute (relative to the scenario's folder), and a user's field is loaded once to check it."""
+    table = _coerce_table(CurrentParams, _table(value, "current"), "current")
+    kind = table.get("kind", field_specs(CurrentParams)["kind"].default)
+    _construct(CurrentParams, {"kind": kind}, "current", ("current.",))  # its own check of the kind
+    reads = current_kind_keys(kind)
+    for key in table:
+        if key != "kind" and key not in reads:
+            raise Issue(_join("current", key), f"not read by kind {kind!r} (its keys: {', '.join(reads) or 'none'})")
+    if is_file_kind(kind):
+        file_part, _, name = kind.rpartition(":")
+        path = Path(file_part).expanduser()
+        table["kind"] = f"{((base_dir or Path.cwd()) / path).resolve()}:{name}"
+    if isinstance(table.get("file"), str) and table["file"]:
+        table["file"] = str(((base_dir or Path.cwd()) / Path(table["file"]).expanduser()).resolve())
+    current = _construct(CurrentParams, table, "current", ("current.",))
+    if is_user_kind(current.kind):
+        make_current(current, dt_s=1.0, seed=0)
+    return current
 
 
 def resolve_law(kind: Any, *, key: str = "--controller") -> str:

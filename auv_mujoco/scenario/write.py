@@ -17,6 +17,8 @@ from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.scenario.fields import dataclass_table, file_keys, plain
 from auv_mujoco.scenario.load import valid_name
 from auv_mujoco.scenario.model import AgentSpec, ControllerSpec, Scenario
+from auv_mujoco.world.currents import CurrentParams
+from auv_mujoco.world.currents import kind_keys as current_kind_keys
 from auv_mujoco.world.disturbance_kinds import KINDS as DISTURBANCE_KINDS
 from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import TRAJECTORY_KINDS, Offset, Trajectory
@@ -67,6 +69,16 @@ def _top_disturbance_table(p: DisturbanceParams) -> dict[str, Any]:
     return out
 
 
+def _current_table(p: CurrentParams) -> dict[str, Any]:
+    """[current]: the keys its kind reads, and ``kind`` unless it is the default (a uniform current is written
+    as it was before kinds existed)."""
+    full = dataclass_table(p)
+    out = {k: v for k, v in full.items() if k in current_kind_keys(p.kind)}
+    if p.kind != CurrentParams().kind:
+        out = {"kind": p.kind, **out}
+    return out
+
+
 def dump_scenario(scenario: Scenario) -> str:
     """The fully resolved scenario (every default written out) as TOML; ``loads_scenario`` reads it back.
 
@@ -91,7 +103,7 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     if not vbase.thrusters:  # the ideal actuator: no [[vehicle.thrusters]] (files without thrusters unchanged)
         del doc["vehicle"]["thrusters"]
     doc["disturbance"] = _top_disturbance_table(dbase)
-    doc["current"] = dataclass_table(s.current)
+    doc["current"] = _current_table(s.current)
     followers = []
     for f in s.followers:
         entry: dict[str, Any] = {"name": f.name, "eta0": plain(f.eta0), "nu0": plain(f.nu0)}
