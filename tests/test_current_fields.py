@@ -156,7 +156,7 @@ def test_each_vehicle_gets_the_field_at_its_own_position_and_time():
     sc = ff.scenario(current=VORTEX, **{"simulation.duration_s": 0.05})
     loop = ClosedLoop(sc)
     arrays = loop.run().arrays
-    assert loop.native != "loop"  # a Python-only stage: the reference stepper (the force callback may be C)
+    assert loop.native in ("loop", "none")  # the C loop evaluates the vortex itself (or no C core at all)
     cur, eta, t = arrays["current_world"], arrays["eta"], arrays["t_s"]
     assert cur.shape == (len(t), 4, 3)
     kw = {"c": (8.0, 1.0), "gamma": 14.0, "rc": 4.0, "drift": (0.05, -0.03)}
@@ -292,7 +292,9 @@ def test_a_user_field_from_a_file(tmp_path):
     d = ff.data(current={"kind": "field.py:Ramp"}, **{"simulation.duration_s": 0.02})
     sc = parse_scenario(d, source=str(tmp_path / "s.toml"), base_dir=tmp_path)
     assert sc.current.kind == f"{tmp_path / 'field.py'}:Ramp"
-    arrays = ClosedLoop(sc).run().arrays
+    loop = ClosedLoop(sc)
+    arrays = loop.run().arrays
+    assert loop.native != "loop"  # a Python-only field stage: the reference stepper
     eta, t = arrays["eta"], arrays["t_s"]
     want = np.stack([0.01 * eta[..., 1], 0.02 * eta[..., 0] + 0.1 * t[:, None]], axis=-1)
     np.testing.assert_allclose(arrays["current_world"][..., :2], want, rtol=1e-14, atol=1e-16)
@@ -327,3 +329,66 @@ def test_a_tidal_current_is_a_time_model_on_the_native_path():
     np.testing.assert_allclose(arrays["current_world"][:, 0], vx, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(arrays["current_world"][:, 1], vy, rtol=1e-12, atol=1e-15)
     hr.check_plant(arrays, sc)
+
+
+# ------------------------------------------------------------------------------------------- the C core
+def _same(a, b, bitwise, what):
+    """Bit for bit when the native core uses numpy's exp/tanh loops (native_lib.bitwise), else to 1e-13."""
+    if bitwise:
+        assert np.array_equal(a, b, equal_nan=True), (what, np.nanmax(np.abs(a - b)))
+    else:
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15, err_msg=what)
+
+
+@pytest.mark.parametrize("kind", ["vortex", "shear"])
+def test_the_c_field_is_the_python_field(native_lib, kind):
+    """auv_field_eval (C) against vortex_world / shear_field (numpy) at random points, the centre itself and
+    points on both sides of the series' threshold q = 1e-3."""
+    p = CurrentParams(kind=kind, centre_m=(2.0, -1.0), circulation_m2ps=-9.0, core_radius_m=3.0,
+                      drift_mps=(0.07, 0.02), speed_mps=0.6, direction_rad=0.4, width_m=2.5, orientation_rad=2.0)
+    field = make_current(p, dt_s=0.01, seed=0)
+    rng = np.random.default_rng(4)
+    n = 257
+    t = 3.7
+    cx, cy = 2.0 + 0.07 * t, -1.0 + 0.02 * t
+    r = np.concatenate([[0.0, 3.0 * math.sqrt(1e-3) * (1 - 1e-9), 3.0 * math.sqrt(1e-3) * (1 + 1e-9)],
+                        rng.uniform(0, 30, n - 3)])
+    th = rng.uniform(-math.pi, math.pi, n)
+    x, y = cx + r * np.cos(th), cy + r * np.sin(th)
+    out = np.zeros((n, 3))
+    ffi, lib = native_lib.ffi, native_lib.lib
+    scratch = np.zeros(2 * n)
+    keep = [field.c_params, x, y, scratch, out]
+    lib.auv_field_eval(native_lib.math, field.c_kind, ffi.cast("const double *", keep[0].ctypes.data),
+                       ffi.cast("const double *", x.ctypes.data), ffi.cast("const double *", y.ctypes.data), t, n,
+                       ffi.cast("double *", scratch.ctypes.data), ffi.cast("double *", out.ctypes.data))
+    _same(out, field.velocity_world(x, y, t), native_lib.bitwise, kind)
+    assert np.abs(out).max() > 0.1
+
+
+@pytest.mark.parametrize("law", ["pndsc", "cre"])
+def test_a_field_runs_in_c_as_in_the_reference(native_lib, law):
+    """A drifting vortex through the native loop (batched PNDSC: NativeFleetStepper; per-vehicle CRE:
+    NativeVehicleStepper), through step() and through the reference stepper: the same record."""
+    from auv_mujoco import native
+
+    sc = ff.scenario(current=VORTEX, **{"simulation.duration_s": 0.08, "controller.kind": law,
+                                        **({"controller.gains": None, "controller.neural": None}
+                                           if law == "cre" else {})})
+    runs = {}
+    for mode in ("all", "off"):
+        with native.override(mode):
+            loop = ClosedLoop(sc)
+            runs[mode] = loop.run().arrays
+            runs[mode + "-kind"] = loop.native
+    assert runs["all-kind"] == "loop" and runs["off-kind"] == "none"
+    with native.override("all"):
+        loop = ClosedLoop(sc)
+        loop.start()
+        while not loop.done:
+            loop.step()
+        stepped = loop.result().arrays
+    assert runs["all"]["current_world"].shape == (80, 4, 3)
+    for key in runs["off"]:
+        assert np.array_equal(stepped[key], runs["all"][key], equal_nan=True), key
+        _same(runs["all"][key], runs["off"][key], native_lib.bitwise, key)

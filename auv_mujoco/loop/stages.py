@@ -135,11 +135,15 @@ class Inputs:
         self.plant.set_current(self.v_c)
 
     def advance(self) -> None:
-        """The next step's disturbance and current (the plant is given the current)."""
+        """The next step's disturbance and current (the plant is given the current). A spatial field's V_c is
+        read back from the plant, where the C core puts it on the native paths (the field stage follows this
+        one on the reference path)."""
         self.tau_w = self.disturbance.advance()
         if self.current is not None:
             self.v_c = self.current.advance()
             self.plant.set_current(self.v_c)
+        elif self.field is not None:
+            self.v_c = self.plant.current_world.copy()
 
     def fill_block(self, tau_w_seq: np.ndarray, current_seq: np.ndarray | None, n: int) -> None:
         """Rows 0 .. n - 1 of a native block's sequences: the present step's values, then the next n - 1 draws."""
@@ -155,6 +159,8 @@ class Inputs:
         self.tau_w = tau_w_seq[j].copy()
         if current_seq is not None:
             self.v_c = current_seq[j].copy()
+        elif self.field is not None:
+            self.v_c = self.plant.current_world.copy()
 
 
 # ---------------------------------------------------------------------------------------------- networks
@@ -573,12 +579,15 @@ class InputsStage:
 
 class CurrentFieldStage:
     """A spatial current field: V_c at each vehicle's position after the plant step, at t_k+1, held over the next
-    step. Python only (no ``in_c``): a scenario with a spatial field runs the reference stepper."""
+    step."""
 
     key = "disturbances"
 
     def __init__(self, inputs: Inputs, dt_s: float) -> None:
         self.inputs, self.dt_s = inputs, dt_s
+        self.in_c = getattr(inputs.field, "c_kind", 0) > 0
+        """The C core evaluates the analytic fields (vortex, shear) itself, bit for bit; others are Python
+        only, and their scenarios run the reference stepper."""
 
     def __call__(self, s: StepState) -> None:
         self.inputs.evaluate_field((s.k + 1) * self.dt_s)

@@ -133,6 +133,39 @@ static void current_body(const double *V, double c, double s, double out[3]) {
   out[2] = V[2];
 }
 
+/* The spatial current fields: auv_mujoco.world.current_fields.vortex_world and shear_field, the same operations
+ * in the same order, with numpy's exp and tanh (auv_math), so the two agree bit for bit. */
+void auv_field_eval(const auv_math *math, int kind, const double *p, const double *x, const double *y, double t,
+                    int n, double *scratch, double *out) {
+  double *a = scratch, *b = scratch + n;
+  if (kind == AUV_FIELD_VORTEX) {
+    const double cx = p[0] + p[2] * t, cy = p[1] + p[3] * t;
+    for (int i = 0; i < n; i++) {
+      double dx = x[i] - cx, dy = y[i] - cy;
+      a[i] = -((dx * dx + dy * dy) / p[5]);
+    }
+    vapply(&math->exp, exp, a, b, n);
+    for (int i = 0; i < n; i++) {
+      double dx = x[i] - cx, dy = y[i] - cy;
+      double q = -a[i];
+      double g = q >= 1e-3 ? (1.0 - b[i]) / q : 1.0 - q * (0.5 - q * (1.0 / 6.0 - q / 24.0));
+      double w = p[4] * g;
+      out[3 * i] = p[2] - w * dy;
+      out[3 * i + 1] = p[3] + w * dx;
+      out[3 * i + 2] = 0.0;
+    }
+  } else if (kind == AUV_FIELD_SHEAR) {
+    for (int i = 0; i < n; i++) a[i] = ((x[i] - p[0]) * p[2] + (y[i] - p[1]) * p[3]) / p[4];
+    vapply(&math->tanh, tanh, a, b, n);
+    for (int i = 0; i < n; i++) {
+      double u = p[5] * b[i];
+      out[3 * i] = u * p[6];
+      out[3 * i + 1] = u * p[7];
+      out[3 * i + 2] = 0.0;
+    }
+  }
+}
+
 static _Thread_local auv_plant *active_plant = NULL;
 
 /* Make p the plant the callback serves in this thread (NULL: none). Returns the previous one. */
@@ -733,8 +766,9 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
     for (int i = 0; i < n; i++) {
       long long o = (j * n + i) * 3;
       double nuc[3], acc[3];
-      if (vc) current_body(vc, cs[i], sn[i], nuc);
-      nu_dot_i(p, i, L->nu + 3 * i, vc ? nuc : NULL, tau + 3 * i, tau_w + 3 * i, acc);
+      const double *vci = L->field_kind ? p->current_each + 3 * i : vc; /* a field: each vehicle's own */
+      if (vci) current_body(vci, cs[i], sn[i], nuc);
+      nu_dot_i(p, i, L->nu + 3 * i, vci ? nuc : NULL, tau + 3 * i, tau_w + 3 * i, acc);
       for (int a = 0; a < 3; a++) {
         L->r_eta[o + a] = L->eta[3 * i + a];
         L->r_nu[o + a] = L->nu[3 * i + a];
@@ -764,7 +798,10 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
     const long long r = (k - L->k_base) * 3 * nl;
     memcpy(L->r_leaders_eta + j * 3 * nl, L->phi_tab + r, sizeof(double) * 3 * nl);
     memcpy(L->r_leaders_eta_dot + j * 3 * nl, L->phi_dot_tab + r, sizeof(double) * 3 * nl);
-    for (int a = 0; a < 3; a++) L->r_current[j * 3 + a] = vc ? vc[a] : 0.0;
+    if (L->field_kind)
+      memcpy(L->r_current + j * 3 * n, p->current_each, sizeof(double) * 3 * n);
+    else
+      for (int a = 0; a < 3; a++) L->r_current[j * 3 + a] = vc ? vc[a] : 0.0;
     L->rec_count = j + 1;
   }
   double t2 = now_s();
@@ -799,6 +836,15 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
     L->status = 2;
     L->warned = warned;
     return 2;
+  }
+  if (L->field_kind) { /* the field at each vehicle's new position, held over the next step (CurrentFieldStage) */
+    double *fx = L->field_scratch, *fy = L->field_scratch + n;
+    for (int i = 0; i < n; i++) {
+      fx[i] = L->d->qpos[p->qadr[3 * i]];
+      fy[i] = L->d->qpos[p->qadr[3 * i + 1]];
+    }
+    auv_field_eval(L->math, L->field_kind, L->field_p, fx, fy, (double)(k + 1) * L->field_dt, n,
+                   L->field_scratch + 2 * n, p->current_each);
   }
   L->k_done = k + 1;
   return 0;

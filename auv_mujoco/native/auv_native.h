@@ -55,6 +55,15 @@ typedef struct {
   auv_func sin, cos, tanh, exp;
 } auv_math;
 
+/* The spatial current fields the C core evaluates (auv_mujoco.world.current_models.FIELD_IN_C). */
+#define AUV_FIELD_NONE 0
+#define AUV_FIELD_VORTEX 1
+#define AUV_FIELD_SHEAR 2
+
+/* V (n, 3) of field `kind` (parameters p) at the positions x, y (n,) at time t; scratch (2 n). */
+void auv_field_eval(const auv_math *math, int kind, const double *p, const double *x, const double *y, double t,
+                    int n, double *scratch, double *out);
+
 /* The followers' thrusters (reference: auv_mujoco.plant.thrusters.ThrusterBank; docs/thrusters.md): allocation
  * of the law's body-frame command, exact first-order dynamics over a control period, rate limit and bounds.
  * Arrays are padded to n_max thrusters per vehicle; a vehicle with count 0 applies its command as it is. */
@@ -193,6 +202,12 @@ typedef struct {
   const double *tau_w_seq;              /* (B, M, 3) disturbance of steps seq_k0 .. seq_k0 + B - 1 */
   const double *current_seq;            /* (B, 3) current of the same steps, or NULL without current */
   long long seq_k0;
+  /* a spatial current field evaluated after each step at every vehicle's new position and t_k+1, into
+   * plant->current_each (auv_mujoco.world.current_fields; 0: none) */
+  int field_kind;         /* AUV_FIELD_VORTEX or AUV_FIELD_SHEAR */
+  const double *field_p;  /* its parameters (vortex_params, shear_params) */
+  double field_dt;        /* the control period: t_k+1 = (k + 1) field_dt */
+  double *field_scratch;  /* (4 M): x, y, then auv_field_eval's scratch */
   /* recorder arrays (trajectory.npz layout) */
   double *r_t, *r_eta, *r_nu, *r_tau, *r_tau_w, *r_f, *r_f_hat, *r_z1, *r_z2, *r_nu_d, *r_nu_hat, *r_wnorm;
   double *r_leaders_eta, *r_leaders_eta_dot, *r_current;

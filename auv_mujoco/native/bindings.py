@@ -332,6 +332,9 @@ class LoopBinding:
         self.max_block = int(max_block)
         self.tau_w_seq = np.zeros((self.max_block, m, DOF))
         self.current_seq = np.zeros((self.max_block, DOF)) if loop.current is not None else None
+        field = loop.current_field  # a spatial field the C core evaluates (stages.runs_in_c), or None
+        self.field_p = np.zeros(1) if field is None else _f64(field.c_params)
+        self.field_scratch = np.zeros(4 * m)
         self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, DOF)) for _ in range(4))
         self.scratch = np.zeros(DOF * m)
         rec = loop.recorder.arrays
@@ -372,6 +375,8 @@ class LoopBinding:
             "phi_tab": table.phi, "phi_dot_tab": table.phi_dot, "t_tab": table.t, "k_base": table.k_base,
             "mass_nominal": _f64(loop.mass_nominal),
             "tau_w_seq": self.tau_w_seq, "current_seq": self.current_seq, "seq_k0": 0,
+            "field_kind": 0 if field is None else int(field.c_kind), "field_p": self.field_p,
+            "field_dt": float(loop.dt_s), "field_scratch": self.field_scratch,
             **{field: rec.get(name) for field, name in RECORDED.items()}, **fanout,
             **{field: rec.get(name) for field, name in RECORDED_THRUSTERS.items()},
             "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,

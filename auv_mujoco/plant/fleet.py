@@ -285,6 +285,8 @@ class Plant:
             if cw.shape not in ((DOF,), (self.n, DOF)):
                 raise ValueError(f"set_current: expected shape ({DOF},) or ({self.n}, {DOF}), got {cw.shape}")
             (self._current_buf if cw.ndim == 1 else self._current_each)[:] = cw
+            if cw.ndim == 2:  # the buffer itself: the C loop writes a field's next values there
+                self._current_world = self._current_each
         if self._native is not None:
             self._native.set_current(0 if cw is None else cw.ndim)
 

@@ -31,33 +31,68 @@ def _out(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
     return out
 
 
+VORTEX_SERIES_BELOW = 1e-3
+"""Below this q = r^2 / r_c^2 the vortex uses the series of (1 - exp(-q)) / q (relative error < q^4 / 120, about
+1e-14); above it the closed form loses less than 1e-16 / q, 1e-13."""
+
+
+def vortex_params(*, centre_m: tuple[float, float], circulation_m2ps: float, core_radius_m: float,
+                  drift_mps: tuple[float, float]) -> np.ndarray:
+    """The numbers :func:`vortex_world` uses (the C core's ``field_p`` too): [c_x, c_y, V_dx, V_dy,
+    Gamma / (2 pi r_c^2), r_c^2]."""
+    return np.array([centre_m[0], centre_m[1], drift_mps[0], drift_mps[1],
+                     circulation_m2ps / (2.0 * math.pi * core_radius_m * core_radius_m),
+                     core_radius_m * core_radius_m])
+
+
+def vortex_world(x_m: np.ndarray, y_m: np.ndarray, t_s: float, p: np.ndarray) -> np.ndarray:
+    """The Lamb-Oseen vortex of parameters p (:func:`vortex_params`) at the positions, at time t_s.
+
+    The water turns about the centre at the angular rate w = Gamma / (2 pi r^2) (1 - exp(-q)) = p[4] g(q),
+    g(q) = (1 - exp(-q)) / q, q = r^2 / r_c^2; g(0) = 1 (solid-body rotation on the axis). The C core
+    (``auv_field_eval``) repeats these operations in this order, with numpy's exp.
+    """
+    dx = np.asarray(x_m, dtype=float) - (p[0] + p[2] * t_s)
+    dy = np.asarray(y_m, dtype=float) - (p[1] + p[3] * t_s)
+    q = (dx * dx + dy * dy) / p[5]
+    e = np.exp(-q)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(q >= VORTEX_SERIES_BELOW, (1.0 - e) / q, 1.0 - q * (0.5 - q * (1.0 / 6.0 - q / 24.0)))
+    w = p[4] * g
+    return _out(p[2] - w * dy, p[3] + w * dx)
+
+
 def lamb_oseen_world(x_m: np.ndarray, y_m: np.ndarray, t_s: float, *, centre_m: tuple[float, float],
                      circulation_m2ps: float, core_radius_m: float, drift_mps: tuple[float, float]) -> np.ndarray:
-    """The Lamb-Oseen vortex's water velocity (M, 3) at the positions, at time t_s (see the module docstring).
+    """The Lamb-Oseen vortex's water velocity (M, 3) at the positions, at time t_s (see the module docstring)."""
+    return vortex_world(x_m, y_m, t_s, vortex_params(centre_m=centre_m, circulation_m2ps=circulation_m2ps,
+                                                     core_radius_m=core_radius_m, drift_mps=drift_mps))
 
-    At r = 0 the swirl is 0 (its limit); near the axis the series r / r_c^2 (1 - r^2 / (2 r_c^2)) is used, where
-    1 - exp(-q) would lose digits.
-    """
-    dx = np.asarray(x_m, dtype=float) - (centre_m[0] + drift_mps[0] * t_s)
-    dy = np.asarray(y_m, dtype=float) - (centre_m[1] + drift_mps[1] * t_s)
-    r2 = dx * dx + dy * dy
-    q = r2 / (core_radius_m * core_radius_m)
-    # swirl / r = Gamma / (2 pi r^2) (1 - exp(-q)) = Gamma / (2 pi r_c^2) (1 - exp(-q)) / q
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.where(q > 1e-8, -np.expm1(-q) / np.where(q > 1e-8, q, 1.0), 1.0 - 0.5 * q)
-    w = circulation_m2ps / (2.0 * math.pi * core_radius_m * core_radius_m) * g  # angular rate of the water, rad/s
-    return _out(drift_mps[0] - w * dy, drift_mps[1] + w * dx)
+
+def shear_params(*, centre_m: tuple[float, float], speed_mps: float, direction_rad: float, width_m: float,
+                 orientation_rad: float) -> np.ndarray:
+    """The numbers :func:`shear_world` uses (the C core's ``field_p`` too): [c_x, c_y, e_orient (2), w, U,
+    e_dir (2)]."""
+    ox, oy = _unit(orientation_rad)
+    dx, dy = _unit(direction_rad)
+    return np.array([centre_m[0], centre_m[1], ox, oy, width_m, speed_mps, dx, dy])
+
+
+def shear_field(x_m: np.ndarray, y_m: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The shear layer of parameters p (:func:`shear_params`): U tanh(s / w) e_dir, s = (x - c) . e_orient (the C
+    core repeats these operations in this order, with numpy's tanh)."""
+    s = (np.asarray(x_m, dtype=float) - p[0]) * p[2] + (np.asarray(y_m, dtype=float) - p[1]) * p[3]
+    u = p[5] * np.tanh(s / p[4])
+    return _out(u * p[6], u * p[7])
 
 
 def shear_world(x_m: np.ndarray, y_m: np.ndarray, t_s: float, *, centre_m: tuple[float, float], speed_mps: float,
                 direction_rad: float, width_m: float, orientation_rad: float) -> np.ndarray:
     """The shear layer's water velocity (M, 3): speed tanh(s / width) along direction_rad, s the distance from
     the centre along orientation_rad (steady: t_s is unused)."""
-    ox, oy = _unit(orientation_rad)
-    s = (np.asarray(x_m, dtype=float) - centre_m[0]) * ox + (np.asarray(y_m, dtype=float) - centre_m[1]) * oy
-    u = speed_mps * np.tanh(s / width_m)
-    dx, dy = _unit(direction_rad)
-    return _out(u * dx, u * dy)
+    del t_s
+    return shear_field(x_m, y_m, shear_params(centre_m=centre_m, speed_mps=speed_mps, direction_rad=direction_rad,
+                                              width_m=width_m, orientation_rad=orientation_rad))
 
 
 def tidal_world(t_s: float, *, speed_mps: float, direction_rad: float, amplitude_mps: float, period_s: float,

@@ -21,7 +21,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.world.current_fields import lamb_oseen_world, shear_world, tidal_world
+from auv_mujoco.world.current_fields import shear_field, shear_params, tidal_world, vortex_params, vortex_world
+
+FIELD_IN_C = {"vortex": 1, "shear": 2}
+"""The fields the C core evaluates too (``auv_loop.field_kind``: AUV_FIELD_VORTEX, AUV_FIELD_SHEAR)."""
 
 
 class CurrentField(Protocol):
@@ -52,37 +55,36 @@ def tidal_of(p: Any) -> Callable[[float], np.ndarray]:
 
 
 class Vortex:
-    """The Lamb-Oseen vortex of ``[current]`` p (:func:`~auv_mujoco.world.current_fields.lamb_oseen_world`)."""
+    """The Lamb-Oseen vortex of ``[current]`` p (:func:`~auv_mujoco.world.current_fields.vortex_world`); the C core
+    evaluates it too (``c_kind``, ``c_params``)."""
 
-    steady = False
+    c_kind = FIELD_IN_C["vortex"]
 
     def __init__(self, p: Any) -> None:
-        self.steady = p.drift_mps == (0.0, 0.0)
-        self._kw = {"centre_m": p.centre_m, "circulation_m2ps": p.circulation_m2ps,
-                    "core_radius_m": p.core_radius_m, "drift_mps": p.drift_mps}
+        self.c_params = vortex_params(centre_m=p.centre_m, circulation_m2ps=p.circulation_m2ps,
+                                      core_radius_m=p.core_radius_m, drift_mps=p.drift_mps)
 
     def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:
-        return lamb_oseen_world(x_m, y_m, t_s, **self._kw)
+        return vortex_world(x_m, y_m, t_s, self.c_params)
 
 
 class Shear:
-    """The shear layer of ``[current]`` p (:func:`~auv_mujoco.world.current_fields.shear_world`)."""
+    """The shear layer of ``[current]`` p (:func:`~auv_mujoco.world.current_fields.shear_field`); the C core
+    evaluates it too."""
 
-    steady = True
+    c_kind = FIELD_IN_C["shear"]
 
     def __init__(self, p: Any) -> None:
-        self._kw = {"centre_m": p.centre_m, "speed_mps": p.speed_mps, "direction_rad": p.direction_rad,
-                    "width_m": p.width_m, "orientation_rad": p.orientation_rad}
+        self.c_params = shear_params(centre_m=p.centre_m, speed_mps=p.speed_mps, direction_rad=p.direction_rad,
+                                     width_m=p.width_m, orientation_rad=p.orientation_rad)
 
-    def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:
-        return shear_world(x_m, y_m, t_s, **self._kw)
+    def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:  # noqa: ARG002
+        return shear_field(x_m, y_m, self.c_params)
 
 
 class UserField:
     """A user's field object, its answers checked: ``velocity_world(x_m, y_m, t_s)`` must give M rows of
     [vx, vy] or [vx, vy, 0], finite."""
-
-    steady = False
 
     def __init__(self, obj: Any, kind: str) -> None:
         self._obj, self._kind = obj, kind
