@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 import textwrap
 
+import fleet_fixtures as ff
+import hand_reference as hr
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import fleet_fixtures as ff
-import hand_reference as hr
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.loop.recorder import force_arrays
@@ -190,7 +190,7 @@ def test_a_passive_vehicle_in_a_shear_layer_follows_its_streamline():
     the vehicle across the layer. About 0.1 m, against paths of 5 to 9 m."""
     cur = {"kind": "shear", "centre_m": [-2.5, -4.5], "speed_mps": 0.5, "direction_rad": 0.0, "width_m": 2.0,
            "orientation_rad": math.pi / 2}
-    sc, loop, a = _passive(cur, duration_s=30.0)
+    sc, _, a = _passive(cur, duration_s=30.0)
     t, eta = a["t_s"], a["eta"]
     j0 = int(np.searchsorted(t, 12.0))
 
@@ -222,7 +222,7 @@ def test_a_passive_vehicle_in_a_vortex_follows_its_streamline_within_the_inertia
     gamma, rc, c = 60.0, 6.0, (12.0, 30.0)
     cur = {"kind": "vortex", "centre_m": list(c), "circulation_m2ps": gamma, "core_radius_m": rc,
            "drift_mps": [0.0, 0.0]}
-    sc, loop, a = _passive(cur, duration_s=40.0)
+    sc, _, a = _passive(cur, duration_s=40.0)
     t, eta, nu = a["t_s"], a["eta"], a["nu"]
     j0 = int(np.searchsorted(t, 15.0))
     tau_max = max(max(f.vehicle.m11_kg / f.vehicle.d_lin[0], f.vehicle.m22_kg / f.vehicle.d_lin[1])
@@ -260,7 +260,7 @@ def test_a_passive_vehicle_matches_an_independent_ode_of_eq3_in_the_field():
     gamma, rc, c = 60.0, 6.0, (12.0, 30.0)
     cur = {"kind": "vortex", "centre_m": list(c), "circulation_m2ps": gamma, "core_radius_m": rc,
            "drift_mps": [0.02, 0.01]}
-    sc, loop, a = _passive(cur, duration_s=20.0)
+    sc, _, a = _passive(cur, duration_s=20.0)
     kw = {"c": c, "gamma": gamma, "rc": rc, "drift": (0.02, 0.01)}
     t, eta = a["t_s"], a["eta"]
     zero = np.zeros(3)
@@ -270,7 +270,7 @@ def test_a_passive_vehicle_matches_an_independent_ode_of_eq3_in_the_field():
         def rhs(tt, s, veh=veh):
             q, qd = s[:3], s[3:]
             vc = vortex_hand(q[0], q[1], tt, **kw)
-            return np.concatenate([qd, hr._world_acc(q, qd, zero, zero, veh, vc)])  # noqa: SLF001
+            return np.concatenate([qd, hr._world_acc(q, qd, zero, zero, veh, vc)])
 
         f = sc.followers[i]
         s0 = np.concatenate([f.eta0, hr.rot(f.eta0[2]) @ np.asarray(f.nu0)])

@@ -13,7 +13,7 @@ from conftest import release
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOOR = re.compile(r"^\s*([A-Za-z0-9_.\-]+)(?:\[[^\]]*\])?\s*(?:>=\s*([0-9][0-9.]*)|==\s*([0-9][0-9.]*)\.\*)")
-TESTED_EXTRAS = ("gym", "pettingzoo")
+TESTED_EXTRAS = ("gym", "pettingzoo", "ocean")
 
 
 def _norm(name: str) -> str:

@@ -248,6 +248,8 @@ class ClosedLoop:
         sim = sc.simulation
         self.disturbance = make_disturbance(sc.follower_names, [f.disturbance for f in sc.followers],
                                             dt_s=self.dt_s, seed=sim.seed)
+        if hasattr(getattr(self, "current_field", None), "close"):  # a grid's file, opened by the last start()
+            self.current_field.close()
         model = make_current(sc.current, dt_s=self.dt_s, seed=sim.seed)
         spatial = model is not None and sc.current.spatial
         self.current = None if spatial else model

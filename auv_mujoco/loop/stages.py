@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from auv_mujoco.errors import CommandError, DivergenceError, LawRuntimeError
+from auv_mujoco.errors import CommandError, ConfigError, DivergenceError, LawRuntimeError
 from auv_mujoco.loop.fanout import Fanout, broadcasts
 from auv_mujoco.loop.laws import law_failure
 from auv_mujoco.loop.leaders_table import LeadersTable
@@ -51,6 +51,7 @@ from auv_mujoco.loop.recorder import Recorder
 from auv_mujoco.plant.fleet import Plant
 from auv_mujoco.plant.hydrodynamics import unknown_dynamics
 from auv_mujoco.world.channel import Channel
+from auv_mujoco.world.current_grid import OutsideGrid
 from auv_mujoco.world.current_models import CurrentField
 from auv_mujoco.world.currents import Current
 from auv_mujoco.world.disturbance_kinds import Disturbance
@@ -131,7 +132,11 @@ class Inputs:
     def evaluate_field(self, t_s: float) -> None:
         """V_c of the spatial field at each vehicle's present position and t_s, given to the plant."""
         x_m, y_m = self.plant.position_xy()
-        self.v_c = self.field.velocity_world(x_m, y_m, t_s)
+        try:
+            self.v_c = self.field.velocity_world(x_m, y_m, t_s)
+        except OutsideGrid as e:
+            who = f"{self.plant.names[e.vehicle]} " if e.vehicle >= 0 else ""
+            raise ConfigError(f"current.out_of_grid: at t = {t_s:.3f} s {who}{e} (out_of_grid = \"error\")") from None
         self.plant.set_current(self.v_c)
 
     def advance(self) -> None:

@@ -503,8 +503,10 @@ def _current(value: Any, base_dir: Path | None) -> CurrentParams:
     if isinstance(table.get("file"), str) and table["file"]:
         table["file"] = str(((base_dir or Path.cwd()) / Path(table["file"]).expanduser()).resolve())
     current = _construct(CurrentParams, table, "current", ("current.",))
-    if is_user_kind(current.kind):
-        make_current(current, dt_s=1.0, seed=0)
+    if is_user_kind(current.kind) or current.kind == "grid":  # load it once: its errors are the file's
+        model = make_current(current, dt_s=1.0, seed=0)
+        if hasattr(model, "close"):
+            model.close()
     return current
 
 

@@ -21,7 +21,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.world.current_fields import shear_field, shear_params, tidal_world, vortex_params, vortex_world
+from auv_mujoco.world.current_fields import (
+    shear_field,
+    shear_params,
+    tidal_world,
+    vortex_params,
+    vortex_world,
+)
 
 FIELD_IN_C = {"vortex": 1, "shear": 2}
 """The fields the C core evaluates too (``auv_loop.field_kind``: AUV_FIELD_VORTEX, AUV_FIELD_SHEAR)."""
@@ -78,7 +84,7 @@ class Shear:
         self.c_params = shear_params(centre_m=p.centre_m, speed_mps=p.speed_mps, direction_rad=p.direction_rad,
                                      width_m=p.width_m, orientation_rad=p.orientation_rad)
 
-    def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:  # noqa: ARG002
+    def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:
         return shear_field(x_m, y_m, self.c_params)
 
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
-from auv_mujoco.world import current_models
+from auv_mujoco.world import current_grid, current_models
 from auv_mujoco.world.disturbances import stream
 
 
@@ -92,6 +92,13 @@ register(CurrentKind(
     "the ellipse `amplitude_mps` along `axis_rad`, minor/major `ellipse`, `period_s`, `phase_rad`",
     lambda p, dt_s, seed: current_models.TimeCurrent(current_models.tidal_of(p), dt_s),
     ("speed_mps", "direction_rad", "amplitude_mps", "period_s", "phase_rad", "ellipse", "axis_rad"), False))
+
+
+register(CurrentKind(
+    "grid", "an ocean model's currents from a NetCDF file (`file`, `u_variable`, `v_variable`, `depth_m`, "
+    "`origin_deg`, `start_time`, `out_of_grid`), linear in space and time (docs/currents.md)",
+    lambda p, dt_s, seed: current_grid.GridField(p),
+    ("file", "u_variable", "v_variable", "depth_m", "origin_deg", "start_time", "out_of_grid"), True))
 
 
 def is_user_kind(kind: str) -> bool:
@@ -195,6 +202,34 @@ class CurrentParams:
                                "unit": "rad"}
     )
 
+    file: str = field(
+        default="",
+        metadata={"doc": "grid: the NetCDF file (CF conventions), relative to the scenario's folder."},
+    )
+    u_variable: str = field(
+        default="uo", metadata={"doc": "grid: the eastward velocity's variable (units m s-1)."}
+    )
+    v_variable: str = field(
+        default="vo", metadata={"doc": "grid: the northward velocity's variable (units m s-1)."}
+    )
+    depth_m: float = field(
+        default=0.0, metadata={"doc": "grid: the depth layer to read, by its value (the plant is planar).",
+                               "unit": "m"}
+    )
+    origin_deg: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={"doc": "grid: [latitude, longitude] of the world origin, for a file on longitude/latitude.",
+                  "unit": "deg"},
+    )
+    start_time: str = field(
+        default="", metadata={"doc": "grid: the file's time at t = 0, ISO 8601 (empty: its first time)."}
+    )
+    out_of_grid: str = field(
+        default="error",
+        metadata={"doc": "grid: a vehicle outside the grid (or a time outside the file): " + ", ".join(
+            f"`{k}`" for k in current_grid.OUT_OF_GRID) + " (stop the run; the nearest edge; still water)."},
+    )
+
     def __post_init__(self) -> None:
         if not isinstance(self.kind, str) or not (self.kind in KINDS or is_user_kind(self.kind)):
             raise ConfigError(f"current.kind: unknown kind {self.kind!r} (known: {', '.join(KINDS)}, or "
@@ -209,6 +244,18 @@ class CurrentParams:
         _finite("current.period_s", self.period_s, positive=True)
         _finite("current.phase_rad", self.phase_rad)
         _finite("current.axis_rad", self.axis_rad)
+        for name in ("file", "u_variable", "v_variable", "start_time", "out_of_grid"):
+            if not isinstance(getattr(self, name), str):
+                raise ConfigError(f"current.{name}: must be a string, got {getattr(self, name)!r}")
+        if self.out_of_grid not in current_grid.OUT_OF_GRID:
+            raise ConfigError(f"current.out_of_grid: must be one of {', '.join(current_grid.OUT_OF_GRID)}, got "
+                              f"{self.out_of_grid!r}")
+        _finite("current.depth_m", self.depth_m)
+        lat, lon = _pair("current.origin_deg", self.origin_deg)
+        if abs(lat) >= 89.0 or abs(lon) > 360.0:
+            raise ConfigError(f"current.origin_deg: latitude must be within (-89, 89) and longitude within "
+                              f"[-360, 360] degrees, got {self.origin_deg!r}")
+        object.__setattr__(self, "origin_deg", (lat, lon))
         if abs(_finite("current.ellipse", self.ellipse)) > 1:
             raise ConfigError(f"current.ellipse: must be in [-1, 1], got {self.ellipse!r}")
         _finite("current.speed_mps", self.speed_mps, nonnegative=True)
