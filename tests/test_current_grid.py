@@ -90,32 +90,22 @@ def test_a_grid_sampled_from_the_vortex_gives_the_vortex_run(tmp_path, geographi
     assert dx <= path_bound, (dx, path_bound)
 
 
-def test_the_grid_reads_only_a_window(tmp_path, monkeypatch):
-    """The file is read in windows of WINDOW_SLICES time slices of one layer, never whole."""
+def test_the_grid_reads_only_a_window(tmp_path):
+    """The file is read in windows of at most WINDOW_SLICES time slices, over a box around the vehicles, never
+    whole: 9 slices of 33 x 33 cells, two vehicles 1 m apart sweeping 8 m over 4 s."""
     from auv_mujoco.world import current_grid
 
     _small_grid(tmp_path / "g.nc", geographic=False)
     field = make_current(CurrentParams(kind="grid", file=str(tmp_path / "g.nc")), dt_s=0.1, seed=0)
-    reads = []
-    original = field._window
-
-    def counted(i):
-        before = field._w0
-        original(i)
-        if field._w0 != before:
-            reads.append(field._wu.shape)
-    monkeypatch.setattr(field, "_window", counted)
+    shapes = []
     for t in np.arange(0.0, 4.0, 0.1):
-        field.velocity_world(np.array([0.0]), np.array([0.0]), float(t))
-    assert all(r[0] <= current_grid.WINDOW_SLICES for r in reads)
-    assert 2 <= len(reads) <= 4  # 9 slices, windows of 4 moving forward
+        x = np.array([-6.0, -5.0]) + 2.0 * t
+        field.velocity_world(x, np.array([0.0, 0.5]), float(t))
+        shapes.append(field._wu.shape)  # noqa: SLF001 -- what is held
+    assert max(s[0] for s in shapes) <= current_grid.WINDOW_SLICES
+    assert max(s[1] * s[2] for s in shapes) < 33 * 33 / 2  # a box, not the whole slice
+    assert 3 <= field.reads <= 16  # moved along with time and the vehicles, not once per call
     field.close()
-
-
-def _rewrite(src, dst, change):
-    ds = xr.open_dataset(src, engine="h5netcdf").load()
-    ds = change(ds)
-    ds.to_netcdf(dst, engine="h5netcdf")
 
 
 BAD_FILES = [

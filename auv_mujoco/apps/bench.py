@@ -176,7 +176,7 @@ def fleet_scenario(base: Scenario, n_followers: int, *, seed: int = 0) -> Scenar
     return Scenario(
         name=f"fleet{n_followers}", followers=tuple(followers), leaders=leaders, edges=graph.edges(),
         description=f"bench fleet: {n_followers} followers, 4 leaders, layered graph (1-3 in-neighbours)",
-        controller=base.controller, simulation=base.simulation, logging=base.logging,
+        controller=base.controller, simulation=base.simulation, logging=base.logging, current=base.current,
         # the base scenario's channel (bench paper_acoustic --followers ...), without what names its own vehicles
         network=dataclasses.replace(base.network, links=(), senders=(), events=(), topologies=()),
     )

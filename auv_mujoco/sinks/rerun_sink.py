@@ -59,6 +59,7 @@ from auv_mujoco.sinks.rerun_layout import (
     plan_xy,
     time_index,
 )
+from auv_mujoco.sinks.rerun_current import log_current
 from auv_mujoco.sinks.rerun_forces import has_forces, log_forces
 from auv_mujoco.sinks.rerun_network import has_channel, log_network, log_network_static
 from auv_mujoco.sinks.rerun_viewer import replay, start_viewer, viewer_available
@@ -250,6 +251,7 @@ class RerunSink:
             log_network(self.rec, self.scenario, a, np.concatenate(self._sent_idx), edge_names)
         if self.forces and has_forces(a) and self._sent_idx:
             log_forces(self.rec, self.scenario, a, np.concatenate(self._sent_idx))
+        log_current(self.rec, self.scenario, a)  # the current's arrows (auv_mujoco.sinks.rerun_current)
         for t, text, level in derived_events(result, self.scenario):
             self.event(t, text, level)
         for ev in events:

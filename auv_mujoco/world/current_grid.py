@@ -9,8 +9,9 @@ radians). Time is CF time (``units = "seconds since ..."``, decoded by xarray); 
 ``start_time`` (ISO 8601; empty: the file's first time). The plant is planar: one depth layer is chosen by value
 (``depth_m``).
 
-The file is opened once and read in windows of a few time slices (:data:`WINDOW_SLICES`) of that one layer, so
-memory does not grow with the file. Between slices V is linear in time; within a slice it is bilinear in space
+The file is opened once and read in windows: a few time slices (:data:`WINDOW_SLICES`) of that one layer, over
+the box of cells around the fleet (with a margin), read again when the time or a vehicle leaves it; so memory
+does not grow with the file. Between slices V is linear in time; within a slice it is bilinear in space
 (the linear interpolation of a rectilinear grid). A vehicle outside the grid, or a time outside the file, follows
 ``out_of_grid``: ``error`` (the run stops, exit 2, naming the vehicle), ``clamp`` (the nearest edge of the grid,
 or the first or last time) or ``zero`` (still water there). A masked cell (NaN, e.g. land) in a vehicle's stencil
@@ -32,7 +33,7 @@ from auv_mujoco.errors import ConfigError
 EARTH_RADIUS_M = 6371008.8
 """The mean Earth radius (IUGG) of the local tangent-plane conversion."""
 
-WINDOW_SLICES = 4
+WINDOW_SLICES = 2
 """Time slices read from the file at once (the window moves forward as the run goes)."""
 
 OUT_OF_GRID = ("error", "clamp", "zero")
@@ -156,26 +157,40 @@ class GridField:
             raise ConfigError("current.file: the grid needs at least 2 points in each horizontal direction")
         self._w0 = -1  # first time slice of the window held
         self._wu = self._wv = np.zeros((0,))
+        self._wbox = (0, -1, 0, -1)  # its cells (world indices x0, x1, y0, y1)
+        self.reads = 0
+        """How many windows have been read from the file."""
 
     def close(self) -> None:
         self._ds.close()
 
     # ------------------------------------------------------------------ the window
-    def _window(self, i: int) -> None:
-        """Slices i, i + 1 (and up to WINDOW_SLICES in all) in memory, as (n, x, y) arrays of world axes."""
-        if self._w0 >= 0 and self._w0 <= i and i + 1 < self._w0 + self._wu.shape[0]:
+    def _window(self, i: int, box: tuple[int, int, int, int]) -> None:
+        """Slices i, i + 1 (up to WINDOW_SLICES in all) of the cells box = (x0, x1, y0, y1) (world indices,
+        inclusive; widened by a margin) in memory, as (n, x, y) arrays in world axes. Kept while the time and
+        every vehicle's stencil stay inside."""
+        x0, x1, y0, y1 = box
+        w = self._wbox
+        if (self._w0 >= 0 and self._w0 <= i and i + 1 < self._w0 + self._wu.shape[0]
+                and w[0] <= x0 and x1 <= w[1] and w[2] <= y0 and y1 <= w[3]):
             return
-        n_t = self.t_s.size
+        n_t, nx, ny = self.t_s.size, self.x_m.size, self.y_m.size
         i0 = max(0, min(i, n_t - 2)) if n_t > 1 else 0
         i1 = min(n_t, i0 + WINDOW_SLICES)
-        u = np.asarray(self._u[i0:i1].values, dtype=float)
-        v = np.asarray(self._v[i0:i1].values, dtype=float)
+        mx, my = max(8, x1 - x0), max(8, y1 - y0)  # room for the fleet to move before the next read
+        x0, x1, y0, y1 = max(0, x0 - mx), min(nx - 1, x1 + mx), max(0, y0 - my), min(ny - 1, y1 + my)
+        # the file's own index ranges (an axis stored decreasing is flipped)
+        fx = slice(nx - 1 - x1, nx - x0) if self._flip[0] else slice(x0, x1 + 1)
+        fy = slice(ny - 1 - y1, ny - y0) if self._flip[1] else slice(y0, y1 + 1)
+        u = np.asarray(self._u[i0:i1, fx, fy].values, dtype=float)
+        v = np.asarray(self._v[i0:i1, fx, fy].values, dtype=float)
         if self._flip[0]:
             u, v = u[:, ::-1], v[:, ::-1]
         if self._flip[1]:
             u, v = u[:, :, ::-1], v[:, :, ::-1]
         # world frame: x north (the file's v), y east (the file's u)
-        self._w0, self._wu, self._wv = i0, v, u
+        self._w0, self._wu, self._wv, self._wbox = i0, v, u, (x0, x1, y0, y1)
+        self.reads += 1
 
     # ------------------------------------------------------------------ evaluation
     def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray:
@@ -193,7 +208,6 @@ class GridField:
                 t_s = min(max(t_s, ts[0]), ts[-1])
             i = int(min(np.searchsorted(ts, t_s, side="right") - 1, ts.size - 2))
             a = (t_s - ts[i]) / (ts[i + 1] - ts[i])
-        self._window(i)
         gx, gy = self.x_m, self.y_m
         outside = (x < gx[0]) | (x > gx[-1]) | (y < gy[0]) | (y > gy[-1])
         if outside.any() and self.policy == "error":
@@ -205,7 +219,9 @@ class GridField:
         iy = np.clip(np.searchsorted(gy, yc, side="right") - 1, 0, gy.size - 2)
         fx = (xc - gx[ix]) / (gx[ix + 1] - gx[ix])
         fy = (yc - gy[iy]) / (gy[iy + 1] - gy[iy])
+        self._window(i, (int(ix.min()), int(ix.max()) + 1, int(iy.min()), int(iy.max()) + 1))
         j = i - self._w0
+        ix, iy = ix - self._wbox[0], iy - self._wbox[2]
         for comp, data in ((0, self._wu), (1, self._wv)):
             val = np.zeros(x.size)
             for dj, wt in ((0, 1.0 - a), (1, a)):
