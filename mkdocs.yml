@@ -63,6 +63,7 @@ nav:
       - Claims robustness: claims-robustness.md
   - Beyond the paper:
       - The network: network.md
+      - Ocean currents: currents.md
       - Thrusters: thrusters.md
       - Learning: learning.md
   - Development:

@@ -177,7 +177,7 @@ class GridField:
         n_t, nx, ny = self.t_s.size, self.x_m.size, self.y_m.size
         i0 = max(0, min(i, n_t - 2)) if n_t > 1 else 0
         i1 = min(n_t, i0 + WINDOW_SLICES)
-        mx, my = max(8, x1 - x0), max(8, y1 - y0)  # room for the fleet to move before the next read
+        mx, my = max(8, (x1 - x0) // 4), max(8, (y1 - y0) // 4)  # room for the fleet to move before a new read
         x0, x1, y0, y1 = max(0, x0 - mx), min(nx - 1, x1 + mx), max(0, y0 - my), min(ny - 1, y1 + my)
         # the file's own index ranges (an axis stored decreasing is flipped)
         fx = slice(nx - 1 - x1, nx - x0) if self._flip[0] else slice(x0, x1 + 1)
