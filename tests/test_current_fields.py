@@ -392,3 +392,18 @@ def test_a_field_runs_in_c_as_in_the_reference(native_lib, law):
     for key in runs["off"]:
         assert np.array_equal(stepped[key], runs["all"][key], equal_nan=True), key
         _same(runs["all"][key], runs["off"][key], native_lib.bitwise, key)
+
+
+@pytest.mark.parametrize("current", [VORTEX, {"kind": "tidal", "amplitude_mps": 0.2, "period_s": 600.0},
+                                     {"kind": "shear", "speed_mps": 0.3, "width_m": 4.0}, {}])
+def test_a_written_scenario_reads_back_with_its_current(current):
+    """dump_scenario writes the keys of the current's kind only (and no kind for the default uniform one), and
+    loading that text gives the same CurrentParams."""
+    from auv_mujoco.scenario.write import dump_scenario
+
+    sc = ff.scenario(current=current)
+    text = dump_scenario(sc)
+    again = loads_scenario(text)
+    assert again.current == sc.current
+    if not current:
+        assert "kind" not in text.split("[current]")[1].split("[")[0]
