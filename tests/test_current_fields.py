@@ -179,7 +179,6 @@ def test_the_force_parts_use_each_vehicles_current():
         np.testing.assert_allclose(both["force_current"][:, i], alone, rtol=1e-13, atol=1e-12)
 
 
-@pytest.mark.slow
 def test_a_passive_vehicle_in_a_shear_layer_follows_its_streamline():
     """No thrust, no disturbance, a steady shear layer: once the relative velocity has decayed (t0 = 12 s >
     4 m/d_lin of the slowest axis of the fleet, 3.5 s) each vehicle moves with the water. Its path over [t0,
@@ -211,7 +210,6 @@ def test_a_passive_vehicle_in_a_shear_layer_follows_its_streamline():
         assert err.max() < bound, (i, err.max(), bound)
 
 
-@pytest.mark.slow
 def test_a_passive_vehicle_in_a_vortex_follows_its_streamline_within_the_inertial_lag():
     """A steady Lamb-Oseen vortex. On a curved streamline the vehicle needs a relative velocity to accelerate
     with the water: |nu_r| <= max_axis(m / d_lin) |a|, a = v_theta^2 / r the water's centripetal acceleration
@@ -251,7 +249,6 @@ def test_a_passive_vehicle_in_a_vortex_follows_its_streamline_within_the_inertia
         assert err.max() <= bound, (i, err.max(), bound)
 
 
-@pytest.mark.slow
 def test_a_passive_vehicle_matches_an_independent_ode_of_eq3_in_the_field():
     """Tighter than the streamline: solve_ivp of eq. (3) (hand_reference.accel) with V_c = V(x(t)) evaluated
     continuously. The loop holds V_c over each 10 ms control step at the position at its start, so it lags the
