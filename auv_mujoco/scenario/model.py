@@ -492,7 +492,8 @@ class Scenario:
     )
     description: str = field(default="", metadata={"doc": "Free text."})
     current: CurrentParams = field(
-        default_factory=CurrentParams, metadata={"doc": "Ocean current acting on every follower."}
+        default_factory=CurrentParams,
+        metadata={"doc": "Ocean current acting on the followers, each at its own position (docs/currents.md)."}
     )
     controller: ControllerSpec = field(
         default_factory=ControllerSpec, metadata={"doc": "The containment law every follower runs."}
