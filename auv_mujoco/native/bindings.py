@@ -91,12 +91,13 @@ class PlantBinding:
         tau, tau_w: (M, 3) float64 buffers of the held thrust and disturbance, owned by the plant, which writes
             them in place only.
         current: (3,) float64 buffer of the world-frame current, same rule.
+        current_each: (M, 3) float64 buffer of each vehicle's world-frame current (a spatial field), same rule.
         thrusters: the plant's ThrusterBank (auv_mujoco.plant.thrusters), or None.
     """
 
     def __init__(self, lib: NativeLibrary, *, data: Any, qpos_adr: np.ndarray, dof_adr: np.ndarray, body: Any,
                  fleet: Any, mj_mass: np.ndarray, tau: np.ndarray, tau_w: np.ndarray, current: np.ndarray,
-                 thrusters: Any = None) -> None:
+                 current_each: np.ndarray, thrusters: Any = None) -> None:
         self.lib = lib
         ffi = lib.ffi
         n = int(np.shape(tau)[0])
@@ -108,13 +109,15 @@ class PlantBinding:
             "qadr": _i32(qpos_adr), "dadr": _i32(dof_adr), "body": _i32(body), "mass": _f64(fleet.mass), "rigid": _f64(fleet.rigid),
             "added": _f64(fleet.added), "d_lin": _f64(fleet.d_lin), "d_quad": _f64(fleet.d_quad),
             "mj_mass": _f64(mj_mass), "tau": tau, "tau_w": tau_w, "current": current, "has_current": 0,
+            "current_each": current_each,
             "scratch": self.scratch, "thrusters": None if self.thrusters is None else self.thrusters.struct,
         }, self._keep)
         self.callback = lib.forces
 
-    def set_current(self, on: bool) -> None:
-        """Whether the callback applies the current in the current buffer."""
-        self.struct.has_current = int(on)
+    def set_current(self, mode: int) -> None:
+        """Which current the callback applies: 0 none, 1 the (3,) current buffer, 2 each vehicle's row of the
+        (M, 3) current_each buffer."""
+        self.struct.has_current = int(mode)
 
     def set_profile(self, on: bool) -> None:
         """Time the callback (see forces_s)."""
@@ -329,6 +332,9 @@ class LoopBinding:
         self.max_block = int(max_block)
         self.tau_w_seq = np.zeros((self.max_block, m, DOF))
         self.current_seq = np.zeros((self.max_block, DOF)) if loop.current is not None else None
+        field = loop.current_field  # a spatial field the C core evaluates (stages.runs_in_c), or None
+        self.field_p = np.zeros(1) if field is None else _f64(field.c_params)
+        self.field_scratch = np.zeros(4 * m)
         self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, DOF)) for _ in range(4))
         self.scratch = np.zeros(DOF * m)
         rec = loop.recorder.arrays
@@ -369,6 +375,8 @@ class LoopBinding:
             "phi_tab": table.phi, "phi_dot_tab": table.phi_dot, "t_tab": table.t, "k_base": table.k_base,
             "mass_nominal": _f64(loop.mass_nominal),
             "tau_w_seq": self.tau_w_seq, "current_seq": self.current_seq, "seq_k0": 0,
+            "field_kind": 0 if field is None else int(field.c_kind), "field_p": self.field_p,
+            "field_dt": float(loop.dt_s), "field_scratch": self.field_scratch,
             **{field: rec.get(name) for field, name in RECORDED.items()}, **fanout,
             **{field: rec.get(name) for field, name in RECORDED_THRUSTERS.items()},
             "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,
