@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +18,12 @@ def test_thruster_runs_record_and_draw_their_forces(tmp_path: Path, cli) -> None
     assert all(a[f"force_{p}"].shape == a["tau"].shape for p in parts)
     np.testing.assert_array_equal(a["force_thrust"], a["tau"])  # the achieved force is the thrust part
     summary = summarize_rrd(tmp_path / "t" / "recording.rrd")
+    # one screen: siblings may share a line, "/world/forces/{added_coriolis, ..., thrusters}"
+    forces = " ".join(x for x in summary.splitlines() if x.startswith("/world/forces/"))
     for p in (*parts, "thrusters"):
-        assert f"/world/forces/{p}" in summary, p
-    assert "/thrusters/saturated/F1/port" in summary
+        assert f"/world/forces/{p} " in forces + " " or re.search(rf"/world/forces/\{{[^}}]*\b{p}\b", forces), p
+    saturated = [x for x in summary.splitlines() if x.startswith("/thrusters/saturated/<name>/port")]
+    assert saturated and "F1" in saturated[0]  # /thrusters/saturated/F1/port
 
 
 def test_without_thrusters_no_forces_unless_asked(tmp_path: Path, cli) -> None:

@@ -166,7 +166,8 @@ def ratio_table(ratios: dict[str, dict[str, Any]], reference: str, names: list[s
 
 
 def _simulate_and_write(args: argparse.Namespace, scenario, dest: Path, *, stage, guard, rrd: Path | None,
-                        spawn: bool, label: str, on_summary=None, live_url: str | None = None):
+                        spawn: bool, label: str, on_summary=None, live_url: str | None = None,
+                        realtime: float | None = None):
     """Run one scenario and write its files into ``dest`` (inside the staging folder ``stage``).
 
     ``on_summary(result, summary, sink)`` runs before the recording is closed (the check events); ``live_url``
@@ -176,7 +177,7 @@ def _simulate_and_write(args: argparse.Namespace, scenario, dest: Path, *, stage
 
     result, summary = simulate_into(scenario, dest, stage=stage, guard=guard, rrd=rrd, spawn=spawn,
                                     progress=_progress(args, scenario, label), quiet=getattr(args, "quiet", False),
-                                    on_summary=on_summary, live_url=live_url)
+                                    on_summary=on_summary, live_url=live_url, realtime=realtime)
     for line in (summary.get("network") or {}).get("warnings", ()):  # a follower cut off from every leader
         print(f"auv-mujoco: warning: {line} (metrics.json: network.isolated)", file=sys.stderr)
     return result, summary
@@ -225,6 +226,17 @@ def _prepare(args: argparse.Namespace, scenario, out_dir: Path, rrd: Path | None
     return StagedRun(out_dir, overwrite=overwrite)
 
 
+def _realtime(args: argparse.Namespace) -> float | None:
+    """run --realtime [FACTOR]: the pacing factor, or None; only with a live viewer (--serve or --spawn)."""
+    if getattr(args, "realtime", None) is None:
+        return None
+    from auv_mujoco.sinks.pacing import check_factor
+
+    if not (args.serve or args.spawn):
+        raise UsageError("--realtime: paces a live view; use it with --serve (or --spawn)")
+    return check_factor(args.realtime)
+
+
 # ----------------------------------------------------------------------------------------------- commands
 def cmd_run(args: argparse.Namespace) -> int:
     from auv_mujoco.apps.signals import SignalGuard
@@ -233,6 +245,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         with SignalGuard() as guard:
             scenario = _load(args)
+            realtime = _realtime(args)
             out_dir = Path(args.out) if args.out is not None else _default_out(scenario, scenario.controller.kind)
             rrd = _rrd_path(args, out_dir)
             with _prepare(args, scenario, out_dir, rrd) as stage:
@@ -245,7 +258,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                            f"{scenario.simulation.duration_s:g} s, seed {scenario.simulation.seed}) -> {out_dir}")
                 result, summary = _simulate_and_write(
                     args, scenario, stage.path, stage=stage, guard=guard, rrd=rrd, spawn=args.spawn,
-                    label=scenario.controller.kind, live_url=viewer.grpc_url if viewer is not None else None)
+                    label=scenario.controller.kind, live_url=viewer.grpc_url if viewer is not None else None,
+                    realtime=realtime)
                 stage.commit()
             code = _status_exit(result, guard)
             _say(args, summary_table({scenario.controller.kind: summary}))
@@ -583,6 +597,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
     r.add_argument("--serve", action="store_true",
                    help="serve Rerun's web viewer for the live run (open the printed URL; Ctrl-C stops it)")
+    r.add_argument("--realtime", nargs="?", const="1", metavar="FACTOR",
+                   help="with --serve or --spawn: pace the run to wall-clock time, FACTOR simulated seconds per "
+                        "second (default 1); only sleeps, the numbers are the same")
     web_options(r)
     r.set_defaults(func=cmd_run)
 

@@ -71,6 +71,28 @@ class _Signals:
         pass
 
 
+class _Pacing:
+    """``run --realtime``: the loop held back to wall-clock time (auv_mujoco.sinks.pacing.Pacer), before the
+    recording's observer, so that a live viewer gets each piece when its simulated time comes."""
+
+    def __init__(self, factor: float) -> None:
+        self.factor = factor
+
+    def start(self, loop: Any) -> list[Any]:
+        from auv_mujoco.sinks.pacing import Pacer
+
+        return [Pacer(self.factor)]
+
+    def ran(self, result: Any) -> None:
+        pass
+
+    def finish(self, result: Any, summary: dict[str, Any]) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 class _Recording:
     """recording.rrd: streamed while the run goes on (a live viewer), else written in one batch after the run
     (cheaper than streaming it), also after a divergence or a signal."""
@@ -105,7 +127,11 @@ class _Recording:
     def finish(self, result: Any, summary: dict[str, Any]) -> None:
         if self.on_summary is not None:
             self.on_summary(result, summary, self.sink)
-        if self.sink is not None:
+        if self.sink is not None:  # the recording's /summary: metrics.json's numbers and the [checks] results
+            from auv_mujoco.analysis.summary import evaluate_checks
+
+            checks = evaluate_checks(summary, self.scenario.checks) if self.scenario.checks else []
+            self.sink.log_summary(summary, checks)
             self.sink.close()
             self.sink = None
 
@@ -119,7 +145,7 @@ class _Recording:
 def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Path | None, spawn: bool,
                   progress: Any = None, quiet: bool = False,
                   on_summary: Callable[[Any, dict[str, Any], Any], None] | None = None,
-                  live_url: str | None = None) -> tuple[Any, dict]:
+                  live_url: str | None = None, realtime: float | None = None) -> tuple[Any, dict]:
     """Simulate ``scenario`` and write trajectory.npz, metrics.json, scenario.toml (and the recording).
 
     Args:
@@ -133,6 +159,8 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
         progress: the progress callback.
         on_summary: ``f(result, summary, sink)`` called before the recording is closed.
         live_url: the gRPC address of a served web viewer (``run --serve``) to stream the run to.
+        realtime: pace the loop to this many simulated seconds per wall second (``run --realtime``); None:
+            as fast as it goes. Pacing only sleeps: the numbers are the same.
 
     Returns:
         (result, summary).
@@ -149,6 +177,7 @@ def simulate_into(scenario: Any, dest: Path, *, stage: Any, guard: Any, rrd: Pat
     sinks = [  # the run directory's files before the recording's: a recording that cannot be written keeps them
         signals,
         RunDirSink(dest, toml_text),
+        *([_Pacing(realtime)] if realtime is not None else []),
         _Recording(scenario, rrd_tmp, spawn=spawn, live_url=live_url, toml_text=toml_text, quiet=quiet,
                    on_summary=on_summary),
     ]

@@ -7,7 +7,8 @@ Entities (only when the run records its forces, ``[logging] forces``; with thrus
 |---|---|---|
 | `/world/forces/<part>` | Arrows2D, one per follower | `force_<part>` of trajectory.npz (thrust, damping, added_coriolis, added_mass, current, disturbance) in the world frame, from the vehicle, FORCE_M_PER_N m per N |
 | `/world/forces/thrusters` | Arrows2D, one per thruster | each thruster's thrust along its axis, from its mount |
-| `/thrusters/saturated/<follower>/<thruster>` | Scalars | fraction of the run so far with that thruster's share clipped |
+| `/thrusters/saturated/<follower>/<thruster>` | Scalars | fraction of the samples of trajectory.npz since the previous drawn one with that thruster's share clipped (as it happens: each sample is 0 or 1, averaged over each recording interval) |
+| `/fleet/saturated` | Scalars | for a fleet (``fleet``), the fraction of all its thrusters saturated, averaged the same way |
 
 Each part is its own entity, so the viewer's blueprint panel switches them on and off one by one.
 """
@@ -20,12 +21,12 @@ import numpy as np
 import rerun as rr
 
 from auv_mujoco.plant.hydrodynamics import WRENCH_COMPONENTS
-from auv_mujoco.sinks.rerun_layout import plan_xy, time_index
+from auv_mujoco.sinks.rerun_layout import follower_color, plan_xy, time_index
 
 if TYPE_CHECKING:
     from auv_mujoco.scenario.model import Scenario
 
-__all__ = ["FORCE_COLORS", "FORCE_M_PER_N", "has_forces", "log_forces"]
+__all__ = ["FORCE_COLORS", "FORCE_M_PER_N", "has_forces", "interval_means", "log_forces"]
 
 FORCE_M_PER_N = 1.0 / 200.0
 """Arrow length per newton in the plan view (a 150 N thruster: 0.75 m; the hull is about 2 m long)."""
@@ -46,7 +47,18 @@ def _body_to_world_xy(psi: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
 
-def log_forces(rec: rr.RecordingStream, scenario: Scenario, arrays: dict[str, Any], idx: np.ndarray) -> None:
+def interval_means(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Mean of ``x`` (K, ...) over the samples after the previous index of ``idx`` up to and including each one
+    (the first: over samples 0..idx[0]); ``idx`` increasing."""
+    c = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    hi = np.asarray(idx) + 1
+    lo = np.concatenate([[0], hi[:-1]])
+    n = (hi - lo).reshape(-1, *([1] * (x.ndim - 1)))
+    return (c[hi] - c[lo]) / np.maximum(n, 1)
+
+
+def log_forces(rec: rr.RecordingStream, scenario: Scenario, arrays: dict[str, Any], idx: np.ndarray, *,
+               fleet: bool = False) -> None:
     """Send the force arrows and the saturation fractions at the recorder samples idx (the sink's rate grid)."""
     idx = np.asarray(idx, dtype=np.intp)
     if idx.size == 0 or not has_forces(arrays):
@@ -84,9 +96,14 @@ def log_forces(rec: rr.RecordingStream, scenario: Scenario, arrays: dict[str, An
         colors=np.tile(np.array(FORCE_COLORS["thrust"], np.uint8), (int(sel.sum()), 1)),
     ).partition([int(real.sum())] * k))
     sat = np.nan_to_num(np.asarray(arrays["thrust_saturated"], dtype=float))  # every sample, not only idx
-    frac = np.cumsum(sat, axis=0) / np.arange(1, len(sat) + 1)[:, None, None]
+    frac = interval_means(sat, idx)  # (k, M, n)
+    if fleet:
+        share = (frac * real[None]).sum(axis=(1, 2)) / max(int(real.sum()), 1)
+        rec.send_columns("/fleet/saturated", indexes=times, columns=rr.Scalars.columns(scalars=share))
+        return
     for i, f in enumerate(scenario.followers):
         for q, t in enumerate(f.vehicle.thrusters):
             name = t.name or f"T{q + 1}"
-            rec.send_columns(f"/thrusters/saturated/{f.name}/{name}", indexes=times,
-                             columns=rr.Scalars.columns(scalars=frac[idx, i, q]))
+            path = f"/thrusters/saturated/{f.name}/{name}"
+            rec.log(path, rr.SeriesLines(names=f"{f.name} {name}", colors=follower_color(i)), static=True)
+            rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=frac[:, i, q]))

@@ -51,6 +51,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.sinks.rerun_plan import FILL_DRAW_ORDER, HULL_FILL_COLOR
 from controllers.dsc_law import DSC_SIGNALS
 
 if TYPE_CHECKING:
@@ -60,12 +61,18 @@ __all__ = [
     "AGE_STALE_S",
     "APPLICATION_ID",
     "AXES",
+    "FOLLOWER_PALETTE",
     "HULL_TOL_M",
     "LEARNING_WINDOW_S",
+    "PER_FOLLOWER_MAX",
     "PER_FOLLOWER_PARENTS",
     "TIMELINE",
+    "TRANSIENT_VIEW_S",
+    "Z1_COLOR",
     "default_blueprint",
     "event_level",
+    "fleet_mode",
+    "follower_color",
     "heading_vectors",
     "legend_document",
     "log_static",
@@ -94,17 +101,38 @@ GREEN = (30, 170, 60, 255)
 """Colour of a follower inside the leaders' hull (RGBA)."""
 RED = (220, 40, 40, 255)
 """Colour of a follower outside the leaders' hull (RGBA)."""
-_LEADER = (40, 90, 220, 255)
-_TARGET = (250, 160, 20, 255)
-_HULL = (90, 130, 255, 255)
-_F_COLOR = (30, 30, 30)
-_FHAT_COLOR = (230, 110, 0)
-_PALETTE = (  # matplotlib tab10, so that the figures and the viewer agree
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
-)
-_COLOR_NAMES = ("blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan")
-"""Names of the _PALETTE colours, for the legend."""
+_LEADER = (245, 245, 245, 255)
+_LEADER_TRAIL = (150, 150, 150, 255)
+_TARGET = (160, 160, 160, 255)
+_HULL = (130, 150, 190, 255)
+_F_COLOR = (200, 200, 200)
+Z1_COLOR = (0, 230, 230)
+"""The ||z1|| series' colour (cyan): no other entity uses it (the browser test looks for it in the plots)."""
+_TAU_COLOR = (200, 200, 200)
+FOLLOWER_PALETTE = ((230, 159, 0), (86, 180, 233), (240, 228, 66), (0, 114, 178), (204, 121, 167))
+"""Per-follower colours (trails, hull distance, membership, age, saturation, signals): the Okabe-Ito colours
+that colour-blind readers tell apart, without its bluish green and vermillion (the membership colours are
+green and red) and black (the viewer's background is dark)."""
+_COLOR_NAMES = ("orange", "sky blue", "yellow", "blue", "purple")
+"""Names of the FOLLOWER_PALETTE colours, for the legend."""
+PER_FOLLOWER_MAX = 20
+"""Fleets of at most this many followers get per-follower entities (a trail, series and learning tab each);
+larger ones are drawn as one batch with fleet-level series (:mod:`auv_mujoco.sinks.rerun_fleet`). See
+docs/viewer.md for the measurement behind the number."""
+TRANSIENT_VIEW_S = 5.0
+"""The metric plots show the whole run beside its first this many seconds (the transient), s."""
+
+
+def follower_color(i: int) -> tuple[int, int, int]:
+    """The colour of the i-th follower (0-based) in every series and its trail."""
+    return FOLLOWER_PALETTE[i % len(FOLLOWER_PALETTE)]
+
+
+def fleet_mode(n_followers: int) -> bool:
+    """True when a fleet this large is recorded with fleet-level series (more than PER_FOLLOWER_MAX)."""
+    return n_followers > PER_FOLLOWER_MAX
+
+
 _ARROW_M = 1.0
 AGE_STALE_S = 2.0
 """Age of information drawn red on the links (and beyond), s; 0 s is green, AGE_STALE_S / 2 yellow."""
@@ -141,29 +169,63 @@ def event_level(level: str) -> Any:
         raise ConfigError(f"rerun event level: must be one of {', '.join(_LEVELS)}, got {level!r}") from None
 
 
-def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, Any] | None = None, *,
-                      network: bool = False, forces: bool = False) -> rrb.Blueprint:
-    """Plan views (paths; formation now) and the legend on the left, time series (metrics, learning per
-    follower, the laws' own signals) and the event log on the right.
+def _series_pair(name: str, origin: str, transient_s: float | None) -> rrb.Container | rrb.View:
+    """One time series over the whole run, and beside it (``transient_s``) the same over its first seconds."""
+    whole = rrb.TimeSeriesView(
+        name=f"{name}: whole run", origin=origin,
+        time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                         end=rrb.TimeRangeBoundary.infinite()),
+        axis_x=rrb.TimeAxis(link=rrb.components.LinkAxis.Independent,
+                            view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                    end=rrb.TimeRangeBoundary.infinite())))
+    if transient_s is None:
+        return whole
+    first = rrb.TimeSeriesView(
+        name=f"first {transient_s:g} s", origin=origin,
+        time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                                         end=rrb.TimeRangeBoundary.absolute(seconds=transient_s)),
+        axis_x=rrb.TimeAxis(link=rrb.components.LinkAxis.Independent,
+                            view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                                                    end=rrb.TimeRangeBoundary.absolute(seconds=transient_s))))
+    return rrb.Horizontal(whole, first, column_shares=[3, 2], name=name)
 
-    With ``network`` (a run with a non-ideal channel) the formation-now view shares a tab group with a plan
-    view of the links coloured by age (``/world/links``, the tab shown first; the other plan views leave the
-    links out), and an "Age of information (s)" tab of ``/network/age`` follows the ||z1|| tab.
+
+def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, Any] | None = None, *,
+                      network: bool = False, forces: bool = False, fleet: bool | None = None,
+                      duration_s: float | None = None, clearance: bool = False) -> rrb.Blueprint:
+    """Plan views (paths; formation now) and the legend on the left, time series (metrics, learning per
+    follower, the laws' own signals) and the summary, event log and scenario on the right.
+
+    Each metric tab shows the whole run beside its first ``TRANSIENT_VIEW_S`` seconds (when the run is longer
+    than twice that). With ``network`` (a run with a non-ideal channel) the formation-now view shares a tab
+    group with a plan view of the links coloured by age (``/world/links``, the tab shown first; the other plan
+    views leave the links out), and an age-of-information tab follows the ||z1|| tab.
 
     Args:
         follower_names: one learning tab per follower when given; otherwise a single view of ``/learning``.
         signals: the laws' declared signals (name -> controllers.interface.Signal): one tab each, of
-            ``/signals/<name>`` (a series per follower and component).
+            ``/signals/<name>`` (a series per follower and component); none for a fleet.
         network: add the channel's views (links, age of information); a run without a channel has none.
         forces: add a plan view of the forces on each vehicle (``/world/forces/<part>``, each part its own
-            entity to switch on and off; the other plan views leave them out) and a "Thruster saturation" tab.
+            entity to switch on and off; the other plan views leave them out) and a thruster-saturation tab.
+        fleet: fleet-level series instead of per-follower tabs (:mod:`auv_mujoco.sinks.rerun_fleet`); default:
+            more than ``PER_FOLLOWER_MAX`` followers.
+        duration_s: the run's duration, s (the transient views; None: none).
+        clearance: a fleet's run records clearance (``/fleet/clearance`` gets a tab).
     """
+    if fleet is None:
+        fleet = fleet_mode(len(follower_names))
+    transient = TRANSIENT_VIEW_S if duration_s is not None and duration_s > 2 * TRANSIENT_VIEW_S else None
     window = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-LEARNING_WINDOW_S),
                                   end=rrb.TimeRangeBoundary.cursor_relative())
     whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.infinite())
-    if follower_names:
-        learning: rrb.Container | rrb.View = rrb.Tabs(*[
+    if fleet:
+        learning: rrb.Container | rrb.View = rrb.Vertical(*[
+            rrb.TimeSeriesView(name=f"fleet: abs(f_{ax} - f_hat_{ax}), worst and median ({'N m' if ax == 'r' else 'N'})",
+                               origin=f"/fleet/f_error/{ax}", time_ranges=whole) for ax in AXES])
+    elif follower_names:
+        learning = rrb.Tabs(*[
             rrb.Vertical(*[rrb.TimeSeriesView(name=f"{n}: f_{ax} vs f_hat_{ax} ({'N m' if ax == 'r' else 'N'})",
                                               origin=f"/learning/{n}/{ax}", time_ranges=window,
                                               plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))
@@ -171,15 +233,14 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
             for n in follower_names
         ])
     else:
-        learning = rrb.TimeSeriesView(name="f vs f_hat", origin="/learning", time_ranges=window)
+        learning = rrb.TimeSeriesView(name="f vs f_hat (N; r: N m)", origin="/learning", time_ranges=window)
     no_forces = ["- $origin/forces/**"] if forces else []
-    no_links = ({"contents": ["+ $origin/**", *(["- $origin/links/**"] if network else []), *no_forces]}
-                if network or forces else {})
-    paths = rrb.Spatial2DView(name="Plan view: paths (north up, east right; m)", origin="/world", **no_links)
-    no_trails = [f"- $origin/followers/{n}/trail" for n in follower_names]
+    no_links = ["- $origin/links/**"] if network else []
+    paths = rrb.Spatial2DView(name="Plan view: paths (north up, east right; m; hover: north, east)", origin="/world",
+                              contents=["+ $origin/**", *no_links, *no_forces])
+    no_trails = ["- $origin/leaders/trail", *(f"- $origin/followers/{n}/trail" for n in follower_names if not fleet)]
     now = rrb.Spatial2DView(name="Plan view: formation now (north up, east right; m)", origin="/world",
-                            contents=["+ $origin/**", *no_trails, *(["- $origin/links/**"] if network else []),
-                                      *no_forces])
+                            contents=["+ $origin/**", *no_trails, *no_links, *no_forces])
     tabs = [now]
     if network:
         tabs.insert(0, rrb.Spatial2DView(name="Plan view: links, coloured by age (north up, east right; m)",
@@ -187,39 +248,42 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
     if forces:
         tabs.insert(0, rrb.Spatial2DView(
             name="Plan view: forces on each vehicle, 1 m per 200 N (switch each part in the blueprint)",
-            origin="/world", contents=["+ $origin/**", *no_trails, *(["- $origin/links/**"] if network else [])]))
+            origin="/world", contents=["+ $origin/**", *no_trails, *no_links]))
+    legend = rrb.TextDocumentView(name="Legend", origin="/legend")
     if len(tabs) > 1:
-        left = rrb.Vertical(paths, rrb.Tabs(*tabs), rrb.TextDocumentView(name="Legend", origin="/legend"),
-                            row_shares=[4, 4, 1.5])
+        left = rrb.Vertical(paths, rrb.Tabs(*tabs), legend, row_shares=[4, 4, 1.5])
     else:
-        left = rrb.Vertical(paths, now, rrb.TextDocumentView(name="Legend", origin="/legend"), row_shares=[4, 4, 1])
-    series = [("||z1||", "/metrics/z1_norm"), ("||tau||", "/metrics/tau_norm"),
-              ("Hull distance (m)", "/metrics/hull_distance"), ("Inside hull (0/1)", "/metrics/inside_hull")]
-    if network:
-        series.insert(1, ("Age of information (s)", "/network/age"))
-    if forces:
-        series.append(("Thruster saturation (fraction of time so far)", "/thrusters/saturated"))
+        left = rrb.Vertical(paths, now, legend, row_shares=[4, 4, 1])
+    if fleet:
+        series = [("Inside hull: fraction of the fleet (0-1)", "/fleet/inside_fraction"),
+                  ("Hull distance: worst, median (m)", "/fleet/hull_distance"),
+                  ("||z1|| (m; rad)", "/metrics/z1_norm"), ("||tau|| (N; N m)", "/metrics/tau_norm")]
+        if network:
+            series.insert(2, ("Age of information: worst, median (s)", "/fleet/age"))
+        if forces:
+            series.append(("Thrusters saturated: fraction of the fleet's (0-1)", "/fleet/saturated"))
+        if clearance:
+            series.append(("Clearance: worst, median (m)", "/fleet/clearance"))
+    else:
+        series = [("||z1|| (m; rad)", "/metrics/z1_norm"), ("||tau|| (N; N m)", "/metrics/tau_norm"),
+                  ("Hull distance (m)", "/metrics/hull_distance"), ("Inside hull (0/1)", "/metrics/inside_hull")]
+        if network:
+            series.insert(1, ("Age of information (s)", "/network/age"))
+        if forces:
+            series.append(("Thruster saturation (fraction of each interval, 0-1)", "/thrusters/saturated"))
+    own = [] if fleet else [rrb.TimeSeriesView(name=f"{name} ({getattr(sig, 'unit', '') or '-'})",
+                                               origin=f"/signals/{name}", time_ranges=whole)
+                            for name, sig in (signals or {}).items() if name not in LEARNING_SIGNALS]
     return rrb.Blueprint(
         rrb.Horizontal(
             left,
             rrb.Vertical(
-                rrb.Tabs(*[
-                    rrb.TimeSeriesView(name=name, origin=origin, time_ranges=whole,
-                                       axis_x=rrb.TimeAxis(link=rrb.components.LinkAxis.Independent,
-                                                           view_range=rr.TimeRange(
-                                                               start=rrb.TimeRangeBoundary.infinite(),
-                                                               end=rrb.TimeRangeBoundary.infinite())))
-                    for name, origin in series
-                ]),
+                rrb.Tabs(*[_series_pair(name, origin, transient) for name, origin in series]),
                 learning,
-                rrb.Tabs(
-                    *[rrb.TimeSeriesView(name=f"{name} ({getattr(sig, 'unit', '') or '-'})",
-                                         origin=f"/signals/{name}", time_ranges=whole)
-                      for name, sig in (signals or {}).items() if name not in LEARNING_SIGNALS],
-                    rrb.TextLogView(name="Events", origin="/events"),
-                    rrb.TextDocumentView(name="Scenario", origin="/scenario"),
-                ),
-                row_shares=[2, 2, 1],
+                rrb.Tabs(rrb.TextDocumentView(name="Summary", origin="/summary"), *own,
+                         rrb.TextLogView(name="Events", origin="/events"),
+                         rrb.TextDocumentView(name="Scenario", origin="/scenario"), active_tab="Summary"),
+                row_shares=[2, 2, 1.6],
             ),
             column_shares=[3, 2],
         ),
@@ -227,21 +291,30 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
     )
 
 
-def legend_document(follower_names: Sequence[str], *, network: bool = False, forces: bool = False) -> str:
+def legend_document(follower_names: Sequence[str], *, network: bool = False, forces: bool = False,
+                    fleet: bool | None = None, grid_m: float | None = None) -> str:
     """The Markdown of ``/legend``: what the plan view's marks and colours mean (and the links' age scale)."""
-    trails = ", ".join(f"{n} {_COLOR_NAMES[i % len(_COLOR_NAMES)]}" for i, n in enumerate(follower_names))
-    text = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
-            f"name); trails {trails}. **Leaders**: blue, labelled; **hull**: blue outline; "
-            "**targets** phi_d: orange dots.\n")
+    if fleet is None:
+        fleet = fleet_mode(len(follower_names))
+    if fleet:
+        who = (f"**{len(follower_names)} followers** (one batch; hover for the name and north/east): dot and "
+               "heading arrow green inside the leaders' hull, red outside; no trails at this fleet size. ")
+    else:
+        trails = ", ".join(f"{n} {_COLOR_NAMES[i % len(_COLOR_NAMES)]}" for i, n in enumerate(follower_names))
+        who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
+               f"name and north/east); trails and series {trails}. ")
+    grid = f"**grid** every {grid_m:g} m" if grid_m else "**grid** lines (hover for north/east)"
+    text = (who + "**Leaders**: white, labelled, grey trails; **hull**: shaded; **targets** phi_d: grey dots; "
+            f"**start**: magenta dots; {grid}.\n")
     if network:
         text += ("\n**Links** (sender -> receiver, drawn just right of the line between them; hover for the edge and "
-                 "age): colour = age of the message the receiver holds, **green 0 s -> yellow "
+                 "age): colour = age of the message the receiver holds on it, **green 0 s -> yellow "
                  f"{AGE_STALE_S / 2:g} s -> red >= {AGE_STALE_S:g} s**; dashed grey: link or modem down; absent: "
                  "not in the topology in force.\n")
     if forces:
         text += ("\n**Forces** (1 m per 200 N, from each vehicle; the forces view, one entity per part): thrust blue "
                  "(and per thruster from its mount), damping orange, added-mass Coriolis purple, added-mass reaction "
-                 "magenta, current teal, disturbance grey.\n")
+                 "magenta-red, current teal, disturbance grey.\n")
     return text
 
 
@@ -257,6 +330,7 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     """Log what never changes: the scenario document, labels, radii, colours and series styles (``network``: the
     legend explains the links too)."""
     names, leader_names = tuple(scenario.follower_names), tuple(scenario.leader_names)
+    fleet = fleet_mode(len(names))
     rec.log("/scenario", rr.TextDocument(scenario_document(scenario, scenario_text),
                                          media_type=rr.MediaType.MARKDOWN), static=True)
     nl = len(leader_names)
@@ -265,19 +339,23 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.2],
                                                       colors=[_LEADER], show_labels=True), static=True)
     rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
+    rec.log("/world/leaders/trail", rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],
                                                        show_labels=False), static=True)
-    rec.log("/world/targets", rr.Points2D.from_fields(radii=[0.15], colors=[_TARGET]), static=True)
-    for i, n in enumerate(names):
-        col = _PALETTE[i % len(_PALETTE)]
-        rec.log(f"/world/followers/{n}",
-                rr.Points2D.from_fields(labels=[n], radii=[0.2], show_labels=False), static=True)
+    rec.log("/world/hull/fill", rr.LineStrips2D.from_fields(colors=[HULL_FILL_COLOR], draw_order=FILL_DRAW_ORDER,
+                                                            labels=["leaders' hull"], show_labels=False), static=True)
+    rec.log("/world/targets", rr.Points2D.from_fields(radii=[0.12], colors=[_TARGET]), static=True)
+    if fleet:
+        rec.log("/world/followers", rr.Points2D.from_fields(radii=[0.2], show_labels=False), static=True)
+    for i, n in enumerate(() if fleet else names):
+        col = follower_color(i)
+        rec.log(f"/world/followers/{n}", rr.Points2D.from_fields(radii=[0.2], show_labels=False), static=True)
         rec.log(f"/world/followers/{n}/trail", rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]),
                 static=True)
         rec.log(f"/metrics/hull_distance/{n}", rr.SeriesLines(names=n, colors=col), static=True)
         rec.log(f"/metrics/inside_hull/{n}", rr.SeriesLines(names=f"{n} inside", colors=col), static=True)
         for ax in AXES:
             rec.log(f"/learning/{n}/{ax}", rr.SeriesLines(names=[f"f_{ax}", f"f_hat_{ax}"],
-                                                          colors=[_F_COLOR, _FHAT_COLOR]), static=True)
-    rec.log("/metrics/z1_norm", rr.SeriesLines(names="||z1||", colors=(31, 119, 180)), static=True)
-    rec.log("/metrics/tau_norm", rr.SeriesLines(names="||tau||", colors=(214, 39, 40)), static=True)
+                                                          colors=[_F_COLOR, col]), static=True)
+    rec.log("/metrics/z1_norm", rr.SeriesLines(names="||z1||", colors=Z1_COLOR), static=True)
+    rec.log("/metrics/tau_norm", rr.SeriesLines(names="||tau||", colors=_TAU_COLOR), static=True)

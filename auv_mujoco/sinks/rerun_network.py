@@ -16,13 +16,14 @@ The links are drawn at the end of a run (the channel's ages are computed from it
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
 
-from auv_mujoco.sinks.rerun_layout import AGE_STALE_S, plan_xy, time_index
+from auv_mujoco.sinks.rerun_layout import AGE_STALE_S, follower_color, plan_xy, time_index
 
 if TYPE_CHECKING:
     from auv_mujoco.scenario.model import Scenario
@@ -108,20 +109,24 @@ def _segments(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
     return np.stack([p_from + off, p_to + off], axis=-2)
 
 
-def log_network_static(rec: rr.RecordingStream, scenario: Scenario, edge_names: Sequence[str]) -> None:
-    """The series names of /network/age/<follower> (one per in-edge: "from <sender>") and the link styles."""
-    for n, es in in_edges(edge_names, scenario.follower_names).items():
+def log_network_static(rec: rr.RecordingStream, scenario: Scenario, edge_names: Sequence[str], *,
+                       fleet: bool = False) -> None:
+    """The series names of /network/age/<follower> (one per in-edge: "from <sender>", in the follower's colour;
+    none for a ``fleet``, whose /fleet/age is styled by auv_mujoco.sinks.rerun_fleet) and the link styles."""
+    for i, (n, es) in enumerate(() if fleet else in_edges(edge_names, scenario.follower_names).items()):
         if es:
             rec.log(f"/network/age/{n}", rr.SeriesLines(
-                names=[f"{n} from {str(edge_names[e]).split('<-')[1].strip()}" for e in es]), static=True)
+                names=[f"{n} from {str(edge_names[e]).split('<-')[1].strip()}" for e in es],
+                colors=[follower_color(i)] * len(es)), static=True)
     rec.log("/world/links", rr.LineStrips2D.from_fields(radii=[0.04], show_labels=False), static=True)
     rec.log("/world/links/down", rr.LineStrips2D.from_fields(radii=[0.035], colors=[LINK_DOWN], show_labels=False),
             static=True)
 
 
 def log_network(rec: rr.RecordingStream, scenario: Scenario, arrays: dict[str, Any], idx: np.ndarray,
-                edge_names: Sequence[str]) -> None:
-    """Send /world/links, /world/links/down and /network/age/<follower> at the recorder samples idx.
+                edge_names: Sequence[str], *, fleet: bool = False) -> None:
+    """Send /world/links, /world/links/down and /network/age/<follower> (``fleet``: /fleet/age, the worst and
+    median age over the edges in force) at the recorder samples idx.
 
     Args:
         rec: the recording.
@@ -162,6 +167,13 @@ def log_network(rec: rr.RecordingStream, scenario: Scenario, arrays: dict[str, A
                   if labelled else {})
         rec.send_columns("/world/links/down", indexes=times, columns=rr.LineStrips2D.columns(
             strips=dashes, **labels).partition((down.sum(axis=1) * _DASHES).tolist()))
+    if fleet:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a sample with no message yet: all-NaN rows
+            held = np.where(in_force, age, np.nan)
+            worst_median = np.stack([np.nanmax(held, axis=1), np.nanmedian(held, axis=1)], axis=1)
+        rec.send_columns("/fleet/age", indexes=times, columns=rr.Scalars.columns(scalars=worst_median))
+        return
     for n, es in in_edges(edge_names, scenario.follower_names).items():
         if es:
             rec.send_columns(f"/network/age/{n}", indexes=times, columns=rr.Scalars.columns(scalars=age[:, es]))

@@ -44,6 +44,8 @@ from auv_mujoco.analysis import metrics
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.recorder import containment_error_record
 from auv_mujoco.sinks.rerun_events import derived_events
+from auv_mujoco.sinks.rerun_fleet import log_fleet, log_fleet_static
+from auv_mujoco.sinks.rerun_forces import has_forces, log_forces
 from auv_mujoco.sinks.rerun_layout import (
     APPLICATION_ID,
     AXES,
@@ -54,13 +56,16 @@ from auv_mujoco.sinks.rerun_layout import (
     TIMELINE,
     default_blueprint,
     event_level,
+    fleet_mode,
     heading_vectors,
+    legend_document,
     log_static,
     plan_xy,
     time_index,
 )
-from auv_mujoco.sinks.rerun_forces import has_forces, log_forces
 from auv_mujoco.sinks.rerun_network import has_channel, log_network, log_network_static
+from auv_mujoco.sinks.rerun_plan import hull_fill_strips, log_grid, log_start
+from auv_mujoco.sinks.rerun_summary import provisional_document, summary_document
 from auv_mujoco.sinks.rerun_viewer import replay, start_viewer, viewer_available
 from auv_mujoco.sinks.rrd_read import summarize_rrd
 from auv_mujoco.sinks.run_dir import OutputError, naming, write_bytes_durably
@@ -148,7 +153,10 @@ class RerunSink:
         self.interval_s = float(interval_s)
         self.close_on_finish = close_on_finish
         self.names = tuple(scenario.follower_names)
-        self.signals = {k: v for k, v in (signals or {}).items() if k not in LEARNING_SIGNALS}
+        self.fleet = fleet_mode(len(self.names))
+        """More than PER_FOLLOWER_MAX followers: one batch in the plan view, fleet-level series, no follower
+        trails (auv_mujoco.sinks.rerun_fleet)."""
+        self.signals = {k: v for k, v in (signals or {}).items() if k not in LEARNING_SIGNALS and not self.fleet}
         """The laws' declared signals (name -> controllers.interface.Signal), drawn under /signals/<name>."""
         self.leader_names = tuple(scenario.leader_names)
         self.rrd_path = Path(rrd_path) if rrd_path is not None else None
@@ -159,9 +167,17 @@ class RerunSink:
         self._scanned = 0  # recorder samples looked at so far
         self._last_tick = -1  # rate-grid tick of the last kept sample
         self._last_trail_tick = -1
+        self._label_tick = -1
+        self._labels: list[str] | None = None  # the hover labels of the last row sent
         self._trail_n = 0
         n_trail = math.ceil(scenario.simulation.duration_s * self.trail_rate_hz) + 2
-        self._trail = np.full((n_trail, len(self.names), 2), np.nan)
+        self._trail_m = 0 if self.fleet else len(self.names)  # followers with a trail (then the leaders)
+        self._trail = np.full((n_trail, self._trail_m + len(self.leader_names), 2), np.nan)
+        self._lo = np.full(2, np.inf)  # plan-coordinate box of what was drawn (the grid), m
+        self._hi = np.full(2, -np.inf)
+        self._grid_box: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        self.grid_m: float | None = None
+        """The grid's spacing, m (once the first sample is drawn)."""
         self._last_sent: int | None = None  # recorder index of the last kept sample
         self.network = has_channel(scenario)
         """The run has a non-ideal channel: its links and ages are drawn (auv_mujoco.sinks.rerun_network)."""
@@ -198,9 +214,15 @@ class RerunSink:
         # sent, not set_sinks(default_blueprint=): that puts it after the stream's first records in the file, and
         # the viewer then lays the recording out by its own heuristics; active, so a viewer shows it at once
         self.rec.send_blueprint(default_blueprint(self.names, self.signals, network=self.network,
-                                                  forces=self.forces), make_active=True, make_default=True)
+                                                  forces=self.forces, fleet=self.fleet,
+                                                  duration_s=scenario.simulation.duration_s),
+                                make_active=True, make_default=True)
         self.rec.send_recording_name(f"{scenario.name} ({scenario.controller.kind})")
         log_static(self.rec, scenario, scenario_text, network=self.network, forces=self.forces)
+        if self.fleet:
+            log_fleet_static(self.rec)
+        self._log_document("/summary", provisional_document(
+            scenario.name, kind, scenario.simulation.seed, "running", None))
         self.event(
             0.0,
             f"run start: scenario {scenario.name!r}, controller {scenario.controller.kind}, "
@@ -223,8 +245,8 @@ class RerunSink:
         if self.stream and not self._closed:
             self._ingest(arrays, int(n_recorded))
 
-    def finish(self, result: RunResult, *, events: Iterable[tuple[float, str] | tuple[float, str, str]] = ()
-               ) -> None:
+    def finish(self, result: RunResult, *, events: Iterable[tuple[float, str] | tuple[float, str, str]] = (),
+               summary: Mapping[str, Any] | None = None, checks: Iterable[Any] = ()) -> None:
         """Log the remaining samples, the derived events and ``events``; flush (close if ``close_on_finish``).
 
         Works for complete, diverged and interrupted runs (and for runs with no sample at all).
@@ -232,6 +254,9 @@ class RerunSink:
         Args:
             result: the run's result (complete arrays, including target_eta and hull_distance_m).
             events: extra (t_s, text[, level]) entries for ``/events``, e.g. check results.
+            summary: the run's summary (metrics.json) for ``/summary``; None: the status only, until
+                :meth:`log_summary`.
+            checks: the ``[checks]`` results (auv_mujoco.analysis.summary.CheckResult) for ``/summary``.
         """
         if self._finished or not self._enabled:
             self._finished = True
@@ -246,10 +271,17 @@ class RerunSink:
             self._send_trail(a, np.array([self._last_sent]), force=True)  # the trail ends at the last point
         if self.network and "msg_age_s" in a and self._sent_idx:
             edge_names = tuple(result.edge_names) or tuple(str(e) for e in a.get("edge_names", ()))
-            log_network_static(self.rec, self.scenario, edge_names)
-            log_network(self.rec, self.scenario, a, np.concatenate(self._sent_idx), edge_names)
+            log_network_static(self.rec, self.scenario, edge_names, fleet=self.fleet)
+            log_network(self.rec, self.scenario, a, np.concatenate(self._sent_idx), edge_names, fleet=self.fleet)
         if self.forces and has_forces(a) and self._sent_idx:
-            log_forces(self.rec, self.scenario, a, np.concatenate(self._sent_idx))
+            log_forces(self.rec, self.scenario, a, np.concatenate(self._sent_idx), fleet=self.fleet)
+        self._log_grid()
+        sc = self.scenario
+        if summary is not None:
+            self.log_summary(summary, checks)
+        else:
+            self._log_document("/summary", provisional_document(sc.name, sc.controller.kind, sc.simulation.seed,
+                                                                result.status, result.error))
         for t, text, level in derived_events(result, self.scenario):
             self.event(t, text, level)
         for ev in events:
@@ -259,6 +291,28 @@ class RerunSink:
             self.close()
         else:
             self._flush()
+
+    def log_summary(self, summary: Mapping[str, Any], checks: Iterable[Any] = ()) -> None:
+        """Log ``/summary`` from the run's summary (metrics.json) and its ``[checks]`` results; before
+        :meth:`close` only (a closed or disabled sink ignores it)."""
+        self._log_document("/summary", summary_document(summary, list(checks)))
+
+    def _log_document(self, path: str, text: str) -> None:
+        if self._enabled and not self._closed:
+            self.rec.log(path, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _log_grid(self) -> None:
+        """The grid over everything drawn so far, and the legend that names its spacing (static: each call
+        replaces the last); skipped when the box has not changed."""
+        if not np.all(np.isfinite(self._lo)):
+            return
+        box = (tuple(self._lo), tuple(self._hi))
+        if box == self._grid_box:
+            return
+        self._grid_box = box
+        self.grid_m = log_grid(self.rec, self._lo, self._hi)
+        self._log_document("/legend", legend_document(self.names, network=self.network, forces=self.forces,
+                                                      fleet=self.fleet, grid_m=self.grid_m))
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         """Log one line to ``/events`` at simulated time ``t_s`` (s); before :meth:`close` only.
@@ -354,11 +408,21 @@ class RerunSink:
         fxy = plan_xy(eta[..., :2])  # (k, M, 2)
         heading = heading_vectors(eta[..., 2])
         colors = np.where(inside[..., None], np.array(GREEN, np.uint8), np.array(RED, np.uint8))
+        self._extend_box(fxy, lxy, idx)
+        labels = self._hover_labels(a, idx)  # (k, M) str objects
         ones = [1] * k
+        if self.fleet:
+            rec.send_columns("/world/followers", indexes=times, columns=[
+                *rr.Points2D.columns(positions=fxy.reshape(-1, 2), colors=colors.reshape(-1, 4),
+                                     labels=labels.reshape(-1)).partition([m] * k),
+                *rr.Arrows2D.columns(origins=fxy.reshape(-1, 2), vectors=heading.reshape(-1, 2),
+                                     colors=colors.reshape(-1, 4)).partition([m] * k),
+            ])
+            log_fleet(rec, a, idx, hull)
         f, f_hat = a["f"][idx], (a["f_hat"][idx] if "f_hat" in a else None)
-        for i, n in enumerate(self.names):
+        for i, n in enumerate(() if self.fleet else self.names):
             rec.send_columns(f"/world/followers/{n}", indexes=times, columns=[
-                *rr.Points2D.columns(positions=fxy[:, i], colors=colors[:, i]).partition(ones),
+                *rr.Points2D.columns(positions=fxy[:, i], colors=colors[:, i], labels=labels[:, i]).partition(ones),
                 *rr.Arrows2D.columns(origins=fxy[:, i], vectors=heading[:, i], colors=colors[:, i]
                                      ).partition(ones),
             ])
@@ -390,6 +454,43 @@ class RerunSink:
         if self.network or self.forces:
             self._sent_idx.append(np.asarray(idx))
 
+    def _hover_labels(self, a: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
+        """(k, M) hover labels "F1 (t = 12.20 s): north 3.21 m, east -1.00 m" (the plan view's coordinates are
+        (east, -north)): formatted on the trail grid only (formatting is the cost), each row holding those of
+        the latest trail-grid sample at or before it."""
+        t = np.asarray(a["t_s"][idx], dtype=float)
+        ticks = np.floor(t * self.trail_rate_hz + 1e-6).astype(np.int64)
+        prev = np.concatenate([[self._label_tick], ticks[:-1]])
+        new = np.flatnonzero(ticks > prev)
+        if self._labels is None and (new.size == 0 or new[0] != 0):
+            new = np.concatenate([[0], new])  # the first row ever gets its own
+        if ticks.size:
+            self._label_tick = max(self._label_tick, int(ticks.max()))
+        out = np.empty((len(idx), len(self.names)), dtype=object)
+        src = np.full(len(idx), -1)
+        src[new] = new
+        src = np.maximum.accumulate(src)  # the latest formatted row (-1: the previous batch's last)
+        xy = a["eta"][idx[new], :, :2].tolist()
+        rows = {int(r): [f"{n} (t = {t[r]:.2f} s): north {x:.2f} m, east {y:.2f} m"
+                         for n, (x, y) in zip(self.names, p, strict=True)] for r, p in zip(new, xy, strict=True)}
+        for r in range(len(idx)):
+            out[r] = rows[int(src[r])] if src[r] >= 0 else self._labels
+        if len(idx):
+            self._labels = out[-1].tolist()
+        return out
+
+    def _extend_box(self, fxy: np.ndarray, lxy: np.ndarray, idx: np.ndarray) -> None:
+        """Grow the drawn box by these plan positions; at the first sample, log the start markers and a grid."""
+        pts = np.concatenate([fxy.reshape(-1, 2), lxy.reshape(-1, 2)])
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if pts.size:
+            self._lo, self._hi = np.minimum(self._lo, pts.min(axis=0)), np.maximum(self._hi, pts.max(axis=0))
+        if self._last_sent is None and int(idx[0]) == 0:
+            m = len(self.names)
+            log_start(self.rec, np.concatenate([fxy[0], lxy[: len(self.leader_names)]]),
+                      self.names + self.leader_names, radius_m=0.12 if m <= 100 else 0.08)
+            self._log_grid()
+
     def _send_trail(self, a: dict[str, np.ndarray], idx: np.ndarray, *, force: bool = False) -> None:
         """Append the samples of ``idx`` on the trail grid to the trail and log one strip per new point."""
         t = a["t_s"][idx]
@@ -402,7 +503,8 @@ class RerunSink:
             self._last_trail_tick = max(self._last_trail_tick, int(ticks.max()))
         if rows.size == 0:
             return
-        pts = a["eta"][idx[rows], :, :2]  # (r, M, 2)
+        pts = np.concatenate([a["eta"][idx[rows], : self._trail_m, :2], a["leaders_eta"][idx[rows], :, :2]],
+                             axis=1)  # (r, followers with a trail + L, 2)
         need = self._trail_n + len(rows)
         if need > len(self._trail):  # longer than the scenario said (never in practice): grow
             grown = np.full((2 * need, *self._trail.shape[1:]), np.nan)
@@ -415,10 +517,25 @@ class RerunSink:
         times = time_index(t[rows])
         # row r is the trail up to point ends[r], padded with its last point to one length (one numpy array)
         pick = np.minimum(np.arange(need)[None, :], (ends - 1)[:, None])  # (rows, need)
-        for i, n in enumerate(self.names):
+        for i, n in enumerate(self.names[: self._trail_m]):
             strips = self._trail[pick, i]  # (rows, need, 2)
             self.rec.send_columns(f"/world/followers/{n}/trail", indexes=times,
                                   columns=rr.LineStrips2D.columns(strips=strips).partition([1] * len(rows)))
+        nl = len(self.leader_names)
+        if nl:
+            strips = self._trail[pick][:, :, self._trail_m:].transpose(0, 2, 1, 3)  # (rows, L, need, 2)
+            self.rec.send_columns("/world/leaders/trail", indexes=times, columns=rr.LineStrips2D.columns(
+                strips=strips.reshape(-1, need, 2)).partition([nl] * len(rows)))
+        self._send_shade(a, idx[rows], times)
+
+    def _send_shade(self, a: dict[str, np.ndarray], idx: np.ndarray, times: list[Any]) -> None:
+        """The hull's shade, on the trail grid (cheap at any run length)."""
+        k = len(idx)
+        polygons = plan_xy(metrics.hull_polygons(a["leaders_eta"][idx][..., :2]))
+        fill, fill_r = hull_fill_strips(polygons)  # (k, n, 2, 2): drawn as one zig-zag strip per sample
+        fill[:, 1::2] = fill[:, 1::2, ::-1]
+        self.rec.send_columns("/world/hull/fill", indexes=times, columns=rr.LineStrips2D.columns(
+            strips=fill.reshape(k, -1, 2), radii=fill_r).partition([1] * k))
 
 
 def write_recording(
@@ -429,6 +546,8 @@ def write_recording(
     events: Iterable[tuple[float, str] | tuple[float, str, str]] = (),
     rate_hz: float | None = None,
     recording_id: str | None = None,
+    summary: Mapping[str, Any] | None = None,
+    checks: Iterable[Any] = (),
 ) -> Path:
     """Record a finished run to ``path`` in one go (same content as a :class:`RerunSink` during the run).
 
@@ -439,11 +558,12 @@ def write_recording(
         events: extra (t_s, text[, level]) lines for ``/events`` (e.g. check results).
         rate_hz: recording rate, Hz (default ``scenario.logging.rerun_rate_hz``).
         recording_id: Rerun recording id.
+        summary: the run's summary (metrics.json) and checks: its ``[checks]`` results, for ``/summary``.
 
     Returns:
         The path written.
     """
     sink = RerunSink(result.scenario, result.graph, rrd_path=path, rate_hz=rate_hz,
                      scenario_text=scenario_text, recording_id=recording_id, close_on_finish=True)
-    sink.finish(result, events=events)
+    sink.finish(result, events=events, summary=summary, checks=checks)
     return Path(path)

@@ -113,13 +113,14 @@ def replay(path: Path | str, *, spawn_viewer: bool | None = None, wait_s: float 
     recs = reader.recordings()
     app_id, rec_id = (recs[0].application_id, recs[0].recording_id) if recs else ("auv_mujoco", None)
     prefix = f"/world/{PER_FOLLOWER_PARENTS[0]}/"  # /world/followers/<name>, in the recording's order
-    names = list(dict.fromkeys(ch.entity_path[len(prefix):].split("/")[0] for ch in reader.stream()
-                               if ch.entity_path.startswith(prefix)))
+    paths = [ch.entity_path for ch in reader.stream()]
+    names = list(dict.fromkeys(p[len(prefix):].split("/")[0] for p in paths if p.startswith(prefix)))
+    fleet = any(p.startswith("/fleet/") for p in paths)  # a large fleet: fleet-level series, no names
     rec = rr.RecordingStream(app_id, recording_id=rec_id)
     url, message = start_viewer(rec)
     if url is None:
         return f"{message}; showing a summary instead.\n{summary}"
-    rec.connect_grpc(url, default_blueprint=default_blueprint(names))
+    rec.connect_grpc(url, default_blueprint=default_blueprint(names, fleet=fleet))
     try:
         send_rrd(path, rec, timeout_s=wait_s)
     except RuntimeError as e:
