@@ -348,3 +348,134 @@ def test_viewer_that_cannot_start_is_one_line(monkeypatch):
     url, msg = rerun_viewer.start_viewer(rec, port=1)  # port 1: nothing listens there
     assert url is None and "did not open port 1" in msg
     assert calls[0]["connect"] is False and calls[0]["port"] == 1 and calls[0]["recording"] is rec
+
+
+# ------------------------------------------------------------------------------------------ plan-view geometry
+def test_grid_spacing_is_the_next_1_2_5_step():
+    from auv_mujoco.sinks.rerun_plan import grid_spacing_m, grid_strips
+
+    # extent / 10 rounded up to 1, 2 or 5 x 10^k, by hand
+    for extent, step in ((12.0, 2.0), (60.0, 10.0), (9.9, 1.0), (30.0, 5.0), (0.3, 0.05), (100.0, 10.0)):
+        assert grid_spacing_m(extent) == pytest.approx(step), extent
+    strips, labels, step = grid_strips(np.array([-3.0, -7.0]), np.array([9.0, 2.0]))
+    assert step == 2.0 and len(strips) == len(labels)
+    xs = sorted({float(s[0, 0]) for s in strips if s[0, 0] == s[1, 0]})  # vertical lines: east = x
+    assert xs[0] <= -3.0 - 2.0 + 1e-9 and xs[-1] >= 9.0 + 2.0 - 1e-9 and np.allclose(np.diff(xs), 2.0)
+    assert "east 0 m" in labels and "north 0 m" in labels and "north 6 m" in labels  # plan y = -north
+
+
+def test_hull_fill_covers_a_triangle_by_hand():
+    """Strokes of a right triangle (0,0), (4,0), (0,2) in plan coordinates: at height y the triangle spans
+    x in [0, 4 - 2 y], so the strokes' lengths sum to the area / spacing, and none leaves the triangle."""
+    from auv_mujoco.sinks.rerun_plan import hull_fill_strips
+
+    tri = np.array([[[0.0, 0.0], [4.0, 0.0], [0.0, 2.0], [0.0, 0.0]]])
+    n = 20
+    strips, radius = hull_fill_strips(tri, n)
+    h = 2.0 / n
+    assert radius[0] == pytest.approx(h / 2)
+    y = strips[0, :, 0, 1]
+    np.testing.assert_allclose(y, (np.arange(n) + 0.5) * h)
+    np.testing.assert_allclose(strips[0, :, 0, 0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(strips[0, :, 1, 0], 4.0 - 2.0 * y, atol=1e-12)  # the hypotenuse x = 4 - 2 y
+    area = np.sum(strips[0, :, 1, 0] - strips[0, :, 0, 0]) * h  # midpoint rule: exact for a linear width
+    assert area == pytest.approx(0.5 * 4.0 * 2.0, rel=1e-12)
+    nan_poly = tri.copy()
+    nan_poly[0, 1] = np.nan  # a diverged leader: zero-length strokes, no NaN sent
+    s2, r2 = hull_fill_strips(nan_poly, n)
+    assert np.isfinite(s2).all() and np.ptp(s2[0, :, :, 0]) == 0.0
+
+
+def test_fleet_reductions_against_numpy():
+    from auv_mujoco.sinks.rerun_fleet import inside_fraction, worst_and_median
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 2.0, (7, 31))
+    got = worst_and_median(x)
+    np.testing.assert_array_equal(got[:, 0], x.max(axis=1))
+    np.testing.assert_array_equal(got[:, 1], np.median(x, axis=1))
+    np.testing.assert_array_equal(worst_and_median(x, worst="min")[:, 0], x.min(axis=1))
+    x[2, 5] = np.nan  # a diverged follower is the worst, and counts as outside
+    assert np.isnan(worst_and_median(x)[2, 0]) and np.isfinite(worst_and_median(x)[2, 1])
+    hull = np.array([[0.0, 0.0, 0.5, np.nan], [0.0, 1e-7, 1e-6, 2e-6]])
+    np.testing.assert_array_equal(inside_fraction(hull), [0.5, 0.75])  # <= 1e-6 m is inside, by hand
+
+
+def test_saturation_is_the_fraction_of_each_interval():
+    from auv_mujoco.sinks.rerun_forces import interval_means
+
+    sat = np.array([1, 0, 0, 1, 1, 1, 0, 0, 0, 0], dtype=float)[:, None, None]
+    idx = np.array([0, 4, 9])  # intervals: [0], (0, 4] = 0,0,1,1, (4, 9] = 1,0,0,0,0
+    np.testing.assert_allclose(interval_means(sat, idx)[:, 0, 0], [1.0, 0.5, 0.2])
+
+
+def test_summary_document_lists_each_check():
+    from auv_mujoco.analysis.summary import CheckResult
+    from auv_mujoco.sinks.rerun_summary import summary_document
+
+    s = {"scenario": "paper", "controller": "pndsc", "seed": 7, "status": "ok", "settle_time_s": 1.35,
+         "max_hull_distance_m": 0.0, "max_z1_norm": None, "n_followers": 5, "n_leaders": 3}
+    checks = [CheckResult("settle_time_s", 1.35, 10.0, True), CheckResult("max_target_error_m", 0.3, 0.2, False)]
+    text = summary_document(s, checks)
+    assert text.startswith("# FAIL: paper (pndsc)")
+    assert "| **PASS** | settle_time_s | 1.35 | 10 |" in text and "| **FAIL** | max_target_error_m | 0.3 | 0.2 |" in text
+    assert "**seed** 7" in text and "| settle time | 1.35 | s |" in text and "max ||z1||" not in text  # null: left out
+    assert summary_document(s, checks[:1]).startswith("# PASS")
+    assert summary_document({**s, "status": "diverged"}, checks[:1]).startswith("# FAIL")
+    assert "No `[checks]`" in summary_document(s)
+
+
+def test_cli_recording_has_the_summary_of_metrics_json(tmp_path):
+    import json
+
+    from auv_mujoco.apps.cli import main
+
+    assert main(["check", "paper", "--duration", "3", "--out", str(tmp_path / "r"), "--quiet"]) in (0, 1)
+    data = read_rrd(tmp_path / "r" / "recording.rrd")
+    text = data["/summary"]["static"]["TextDocument:text"][0]
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert f"**seed** {m['seed']}" in text and f"**status** {m['status']}" in text
+    assert "| **FAIL** | settle_time_s |" in text or "| **PASS** | settle_time_s |" in text
+    assert f"| max target error | {m['max_target_error_m']:.4g} | m |" in text
+
+
+def test_a_fleet_is_one_batch_with_fleet_series(tmp_path):
+    """Above PER_FOLLOWER_MAX followers: no per-follower entity, /world/followers holds every follower each
+    sample, and the fleet series equal the reductions of the run's own arrays."""
+    from auv_mujoco.apps.bench import fleet_scenario
+    from auv_mujoco.sinks.rerun_layout import PER_FOLLOWER_MAX
+
+    m = PER_FOLLOWER_MAX + 5
+    sc = fleet_scenario(paper_like(), m)
+    sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration_s=1.0),
+                             logging=dataclasses.replace(sc.logging, rerun_rate_hz=10.0))
+    result = simulate(sc)
+    p = rerun_log.write_recording(result, tmp_path / "fleet.rrd")
+    data = read_rrd(p)
+    assert not any(e.startswith(("/world/followers/", "/metrics/hull_distance/", "/learning/")) for e in data)
+    pos = data["/world/followers"]["columns"]["Points2D:positions"]
+    t = data["/world/followers"]["t"]
+    assert len(t) == 10 and all(len(row) == m for row in pos)
+    a = result.arrays
+    k = np.searchsorted(a["t_s"], t - 1e-9)
+    np.testing.assert_allclose(np.array(pos)[:, :, 0], a["eta"][k, :, 1], atol=1e-5)  # east
+    frac = np.array(data["/fleet/inside_fraction"]["columns"]["Scalars:scalars"])[:, 0]
+    np.testing.assert_allclose(frac, np.mean(a["hull_distance_m"][k] <= 1e-6, axis=1))
+    hd = np.array(data["/fleet/hull_distance"]["columns"]["Scalars:scalars"])
+    np.testing.assert_allclose(hd[:, 0], a["hull_distance_m"][k].max(axis=1), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(hd[:, 1], np.median(a["hull_distance_m"][k], axis=1), rtol=1e-12, atol=1e-12)
+    s = rerun_log.summarize_rrd(p)
+    assert len(s.splitlines()) <= 23 and max(map(len, s.splitlines())) <= 120
+
+
+def test_replay_summary_fits_one_screen_with_many_names(tmp_path):
+    """20 followers (per-follower entities, the most there can be): one screen, names abbreviated."""
+    from auv_mujoco.apps.bench import fleet_scenario
+    from auv_mujoco.sinks.rerun_layout import PER_FOLLOWER_MAX
+
+    sc = fleet_scenario(paper_like(), PER_FOLLOWER_MAX)
+    sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration_s=0.2))
+    p = rerun_log.write_recording(simulate(sc), tmp_path / "many.rrd")
+    lines = rerun_log.summarize_rrd(p).splitlines()
+    assert len(lines) <= 23 and max(map(len, lines)) <= 120, "\n".join(lines)
+    assert any(f"({PER_FOLLOWER_MAX} in all)" in x for x in lines)

@@ -17,6 +17,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from auv_mujoco.apps.cli import main
@@ -311,3 +312,44 @@ def test_sweep_records_a_diverged_run(tmp_path, capsys):
     assert f"sweep run {row['run_id']}: diverged" in events
     assert any(e.startswith("diverged at t =") or "diverged" in e for e in events[:-1])
     capsys.readouterr()
+
+
+def test_pacer_sleeps_until_the_wall_clock_catches_up():
+    """A fake clock: the sleeps bring wall time to simulated time / factor, never below it, never ahead."""
+    from auv_mujoco.sinks.pacing import Pacer
+
+    now = [100.0]
+    slept: list[float] = []
+
+    def sleep(s):
+        slept.append(s)
+        now[0] += s
+
+    p = Pacer(2.0, clock=lambda: now[0], sleep=sleep)
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    now[0] += 0.1  # 0.1 s of computation for the first 3 samples (2 s simulated): sleep to 1 s of wall time
+    p.update({"t_s": t}, 3)
+    assert slept == [pytest.approx(0.9)] and now[0] == pytest.approx(101.0)
+    now[0] += 5.0  # slower than real time: no sleep
+    p.update({"t_s": t}, 5)
+    assert len(slept) == 1 and p.slept_s == pytest.approx(0.9)
+    p.update({"t_s": t}, 0)  # nothing recorded yet: nothing to do
+    for bad in (0, -1, float("nan"), "x", True):
+        with pytest.raises(ConfigError, match="--realtime"):
+            Pacer(bad)
+
+
+def test_realtime_paces_without_changing_the_numbers(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    base = ["run", "paper", "--duration", "0.6", "--no-rrd", "--quiet"]
+    assert main([*base, "--out", str(tmp_path / "fast")]) == 0
+    t0 = time.monotonic()
+    assert main([*base, "--out", str(tmp_path / "paced"), "--spawn", "--realtime", "1"]) == 0
+    assert time.monotonic() - t0 >= 0.6  # 0.6 s simulated at 1 x: at least 0.6 s of wall time
+    a, b = np.load(tmp_path / "fast" / "trajectory.npz"), np.load(tmp_path / "paced" / "trajectory.npz")
+    assert a.files == b.files and all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a.files)
+    assert main([*base, "--out", str(tmp_path / "x"), "--realtime", "2"]) == 2  # nothing live to pace
+    assert main([*base, "--out", str(tmp_path / "y"), "--spawn", "--realtime", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--realtime: paces a live view" in err and "--realtime: must be a finite number > 0" in err

@@ -101,19 +101,22 @@ GREEN = (30, 170, 60, 255)
 """Colour of a follower inside the leaders' hull (RGBA)."""
 RED = (220, 40, 40, 255)
 """Colour of a follower outside the leaders' hull (RGBA)."""
-_LEADER = (245, 245, 245, 255)
-_LEADER_TRAIL = (150, 150, 150, 255)
-_TARGET = (160, 160, 160, 255)
-_HULL = (130, 150, 190, 255)
-_F_COLOR = (200, 200, 200)
-Z1_COLOR = (0, 230, 230)
-"""The ||z1|| series' colour (cyan): no other entity uses it (the browser test looks for it in the plots)."""
-_TAU_COLOR = (200, 200, 200)
-FOLLOWER_PALETTE = ((230, 159, 0), (86, 180, 233), (240, 228, 66), (0, 114, 178), (204, 121, 167))
-"""Per-follower colours (trails, hull distance, membership, age, saturation, signals): the Okabe-Ito colours
-that colour-blind readers tell apart, without its bluish green and vermillion (the membership colours are
-green and red) and black (the viewer's background is dark)."""
-_COLOR_NAMES = ("orange", "sky blue", "yellow", "blue", "purple")
+_LEADER = (0, 0, 0, 255)
+_LEADER_TRAIL = (110, 110, 110, 255)
+_TARGET = (150, 150, 150, 255)
+_HULL = (90, 100, 130, 255)
+_F_COLOR = (120, 120, 120)
+Z1_COLOR = (140, 0, 255)
+"""The ||z1|| series' colour (violet): no other entity uses it (the browser test looks for it in the plots)."""
+_TAU_COLOR = (100, 100, 100)
+PLAN_BACKGROUND = (255, 255, 255)
+"""The plan views' background (white, whatever the viewer's theme): the colours are chosen against it."""
+FOLLOWER_PALETTE = ((230, 159, 0), (86, 180, 233), (0, 114, 178), (204, 121, 167), (51, 34, 136))
+"""Per-follower colours (trails, hull distance, membership, age, saturation, signals): Okabe-Ito's orange,
+sky blue, blue and reddish purple and Tol's indigo, which readers with the common colour blindness tell apart;
+not Okabe-Ito's bluish green and vermillion (the membership colours are green and red), black (the leaders)
+or yellow (unreadable on the white plan view)."""
+_COLOR_NAMES = ("orange", "sky blue", "blue", "pink", "indigo")
 """Names of the FOLLOWER_PALETTE colours, for the legend."""
 PER_FOLLOWER_MAX = 20
 """Fleets of at most this many followers get per-follower entities (a trail, series and learning tab each);
@@ -236,19 +239,21 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
         learning = rrb.TimeSeriesView(name="f vs f_hat (N; r: N m)", origin="/learning", time_ranges=window)
     no_forces = ["- $origin/forces/**"] if forces else []
     no_links = ["- $origin/links/**"] if network else []
+    bg = rrb.Background(kind=rrb.components.BackgroundKind.SolidColor, color=PLAN_BACKGROUND)
     paths = rrb.Spatial2DView(name="Plan view: paths (north up, east right; m; hover: north, east)", origin="/world",
-                              contents=["+ $origin/**", *no_links, *no_forces])
+                              contents=["+ $origin/**", *no_links, *no_forces], background=bg)
     no_trails = ["- $origin/leaders/trail", *(f"- $origin/followers/{n}/trail" for n in follower_names if not fleet)]
     now = rrb.Spatial2DView(name="Plan view: formation now (north up, east right; m)", origin="/world",
-                            contents=["+ $origin/**", *no_trails, *no_links, *no_forces])
+                            contents=["+ $origin/**", *no_trails, *no_links, *no_forces], background=bg)
     tabs = [now]
     if network:
         tabs.insert(0, rrb.Spatial2DView(name="Plan view: links, coloured by age (north up, east right; m)",
-                                         origin="/world", contents=["+ $origin/**", *no_trails, *no_forces]))
+                                         origin="/world", contents=["+ $origin/**", *no_trails, *no_forces],
+                                         background=bg))
     if forces:
         tabs.insert(0, rrb.Spatial2DView(
             name="Plan view: forces on each vehicle, 1 m per 200 N (switch each part in the blueprint)",
-            origin="/world", contents=["+ $origin/**", *no_trails, *no_links]))
+            origin="/world", contents=["+ $origin/**", *no_trails, *no_links], background=bg))
     legend = rrb.TextDocumentView(name="Legend", origin="/legend")
     if len(tabs) > 1:
         left = rrb.Vertical(paths, rrb.Tabs(*tabs), legend, row_shares=[4, 4, 1.5])
@@ -304,7 +309,7 @@ def legend_document(follower_names: Sequence[str], *, network: bool = False, for
         who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
                f"name and north/east); trails and series {trails}. ")
     grid = f"**grid** every {grid_m:g} m" if grid_m else "**grid** lines (hover for north/east)"
-    text = (who + "**Leaders**: white, labelled, grey trails; **hull**: shaded; **targets** phi_d: grey dots; "
+    text = (who + "**Leaders**: black, labelled, grey trails; **hull**: shaded; **targets** phi_d: grey dots; "
             f"**start**: magenta dots; {grid}.\n")
     if network:
         text += ("\n**Links** (sender -> receiver, drawn just right of the line between them; hover for the edge and "

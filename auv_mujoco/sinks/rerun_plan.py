@@ -9,8 +9,8 @@ start markers. Pure functions of plan coordinates (:func:`auv_mujoco.sinks.rerun
 | `/world/start` | Points2D, static | where each vehicle started (followers and leaders); hover: "F1 start" |
 
 Rerun 0.41's 2-D view has no filled polygon and its line colours are drawn opaque, so the hull is shaded
-by strokes as wide as their spacing in a colour just lighter than the dark background, drawn under
-everything else (``draw_order``).
+by strokes as wide as their spacing in a colour just darker than the plan views' white background, drawn
+under everything else (``draw_order``).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ __all__ = [
 
 HULL_FILL_LINES = 32
 """Horizontal strokes that shade the hull (the paper's 12 m triangle: one per 0.375 m)."""
-HULL_FILL_COLOR = (48, 58, 78, 255)
-"""The hull's shade (RGBA): a little lighter and bluer than the viewer's dark background."""
-GRID_COLOR = (70, 70, 70, 255)
+HULL_FILL_COLOR = (222, 228, 240, 255)
+"""The hull's shade (RGBA): a pale blue-grey on the plan views' white background."""
+GRID_COLOR = (225, 225, 225, 255)
 START_COLOR = (255, 0, 255, 255)
 """The start markers' colour (magenta): used by nothing else in the recording (the browser test looks for it)."""
 _GRID_LINES = 10
@@ -67,7 +67,7 @@ def grid_strips(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, list[str], 
     y = np.arange(math.floor(lo[1] / step) - 1, math.ceil(hi[1] / step) + 2) * step
     vertical = np.stack([np.stack([x, np.full_like(x, y[0])], -1), np.stack([x, np.full_like(x, y[-1])], -1)], 1)
     horizontal = np.stack([np.stack([np.full_like(y, x[0]), y], -1), np.stack([np.full_like(y, x[-1]), y], -1)], 1)
-    labels = [f"east {v:g} m" for v in x] + [f"north {-v:g} m" for v in y]  # plan y is -north
+    labels = [f"east {v + 0.0:g} m" for v in x] + [f"north {0.0 - v:g} m" for v in y]  # plan y is -north
     return np.concatenate([vertical, horizontal]), labels, step
 
 
