@@ -382,7 +382,7 @@ def test_hull_fill_covers_a_triangle_by_hand():
     assert area == pytest.approx(0.5 * 4.0 * 2.0, rel=1e-12)
     nan_poly = tri.copy()
     nan_poly[0, 1] = np.nan  # a diverged leader: zero-length strokes, no NaN sent
-    s2, r2 = hull_fill_strips(nan_poly, n)
+    s2, _ = hull_fill_strips(nan_poly, n)
     assert np.isfinite(s2).all() and np.ptp(s2[0, :, :, 0]) == 0.0
 
 

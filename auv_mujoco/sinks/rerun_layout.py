@@ -5,39 +5,49 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | entity | archetype | content (SI units) |
 |---|---|---|
 | `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
-| `/legend` | TextDocument, static | what the plan view's colours and marks mean (shown under it) |
+| `/summary` | TextDocument, static | scenario, law, seed, status, each `[checks]` bound PASS/FAIL, key metrics (:mod:`auv_mujoco.sinks.rerun_summary`) |
+| `/legend` | TextDocument, static | what the plan view's colours and marks mean, the grid's spacing (shown under it) |
 | `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
+| `/world/leaders/trail` | LineStrips2D | the leaders' paths so far, updated at `trail_rate_hz` (5 Hz) |
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
+| `/world/hull/fill`, `/world/grid`, `/world/start` | LineStrips2D, Points2D | the hull's shade, the metric grid, the start markers: :mod:`auv_mujoco.sinks.rerun_plan` |
 | `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
-| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; label on hover |
+| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; hover label with the name and north/east |
 | `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz) |
 | `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
 | `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
 | `/metrics/hull_distance/<name>` | Scalars | planar distance to the leaders' hull, m (0 inside) |
 | `/metrics/inside_hull/<name>` | Scalars | 1 if hull_distance <= `HULL_TOL_M` = 1e-6 m, else 0 |
-| `/learning/<name>/{u,v,r}` | Scalars, 2 series | `f` (true unknown dynamics), `f_hat` (network); N or N m |
+| `/learning/<name>/{u,v,r}` | Scalars, 2 series | `f` (true unknown dynamics, grey), `f_hat` (network, the follower's colour); N or N m |
 | `/events` | TextLog | run start, settle time, all inside the hull, divergence, run end, checks; with a channel its events (links and modems down/up, topology switches) and the isolation warnings |
 | `/world/links`, `/world/links/down`, `/network/age/<name>` | LineStrips2D, Scalars | with a non-ideal channel only: see :mod:`auv_mujoco.sinks.rerun_network` |
 
-Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
-(:func:`log_static`).
+A fleet of more than ``PER_FOLLOWER_MAX`` (20) followers has no ``<name>`` entity: ``/world/followers`` draws
+them all as one batch (no trails) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
+(:mod:`auv_mujoco.sinks.rerun_fleet`).
 
-Readability of the plan view (checked on screenshots of the web viewer, ``auv-mujoco screenshot``): once
-the followers are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their
-names are not drawn (``show_labels=False``: hovering a follower shows its name) and each follower is known
-by its trail's colour, listed in the legend under the plan views; the dot and heading arrow stay green
+Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
+(:func:`log_static`). Each follower has one colour (``FOLLOWER_PALETTE``) in its trail and in every series.
+
+Readability of the plan view (checked on screenshots of the web viewer in headless Chromium): the plan views
+have a white background whatever the viewer's theme, and the colours are chosen against it. Once the followers
+are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their names are not drawn
+(``show_labels=False``: hovering a follower shows its name and its north/east position) and each follower is
+known by its trail's colour, listed in the legend under the plan views; the dot and heading arrow stay green
 (inside the hull) or red (outside). The leaders, several metres apart, keep their labels. Two plan views:
-"paths" shows everything (the whole trails, so the formation is small after a long run) and "formation
-now" the same without the trails, so that Rerun's automatic bounds frame the leaders' hull and the
-followers at the time cursor. The learning plots
-show a window of the last ``LEARNING_WINDOW_S`` seconds before the time cursor (the first second's
-transient of f, thousands of N, would otherwise flatten the rest of the run), one plot per axis u, v, r
-(N, N, N m); the metric plots show the whole run.
+"paths" shows everything (the whole trails, the grid, the start markers, so the formation is small after a
+long run) and "formation now" the same without those, so that Rerun's automatic bounds frame the leaders' hull
+and the followers at the time cursor. The learning plots show a window of the last ``LEARNING_WINDOW_S``
+seconds before the time cursor (the first second's transient of f, thousands of N, would otherwise flatten
+the rest of the run), one plot per axis u, v, r (N, N, N m); each metric plot shows the whole run beside its
+first ``TRANSIENT_VIEW_S`` seconds.
 
 Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coordinates (y points *down*,
 rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
 ``(east, -north) = (y, -x)``; a heading psi (from north, clockwise towards east) is the arrow
-``(sin psi, -cos psi)``. Read on screen, right is east and up is north.
+``(sin psi, -cos psi)``. Read on screen, right is east and up is north; Rerun's own hover shows the logged
+(east, -north), so each follower's hover label gives its north and east in metres (formatted on the trail
+grid, 5 Hz, with the time it refers to: formatting every sample would cost a quarter of the recording's time).
 """
 
 from __future__ import annotations
@@ -242,7 +252,10 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
     bg = rrb.Background(kind=rrb.components.BackgroundKind.SolidColor, color=PLAN_BACKGROUND)
     paths = rrb.Spatial2DView(name="Plan view: paths (north up, east right; m; hover: north, east)", origin="/world",
                               contents=["+ $origin/**", *no_links, *no_forces], background=bg)
-    no_trails = ["- $origin/leaders/trail", *(f"- $origin/followers/{n}/trail" for n in follower_names if not fleet)]
+    # "formation now" frames the hull at the time cursor: the trails, the grid and the start markers, which span
+    # the whole run, are in the paths view only (its grid is the scale)
+    no_trails = ["- $origin/leaders/trail", "- $origin/grid", "- $origin/start",
+                 *(f"- $origin/followers/{n}/trail" for n in follower_names if not fleet)]
     now = rrb.Spatial2DView(name="Plan view: formation now (north up, east right; m)", origin="/world",
                             contents=["+ $origin/**", *no_trails, *no_links, *no_forces], background=bg)
     tabs = [now]

@@ -113,8 +113,9 @@ def log_grid(rec: rr.RecordingStream, lo: np.ndarray, hi: np.ndarray) -> float:
     return step
 
 
-def log_start(rec: rr.RecordingStream, positions: np.ndarray, names: Sequence[str], radius_m: float) -> None:
-    """Log the static start markers: ``positions`` (n, 2) in plan coordinates, one per name."""
-    rec.log("/world/start", rr.Points2D(np.asarray(positions, dtype=float), radii=[radius_m], colors=[START_COLOR],
+def log_start(rec: rr.RecordingStream, positions: np.ndarray, names: Sequence[str], radius_ui: float) -> None:
+    """Log the static start markers: ``positions`` (n, 2) in plan coordinates, one per name, ``radius_ui``
+    screen points wide at any zoom (Rerun: a negative radius is in UI points)."""
+    rec.log("/world/start", rr.Points2D(np.asarray(positions, dtype=float), radii=[-radius_ui], colors=[START_COLOR],
                                         labels=[f"{n} start" for n in names], show_labels=False), static=True)
 

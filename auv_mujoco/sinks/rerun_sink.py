@@ -52,6 +52,7 @@ from auv_mujoco.sinks.rerun_layout import (
     GREEN,
     HULL_TOL_M,
     LEARNING_SIGNALS,
+    PER_FOLLOWER_MAX,
     RED,
     TIMELINE,
     default_blueprint,
@@ -488,7 +489,7 @@ class RerunSink:
         if self._last_sent is None and int(idx[0]) == 0:
             m = len(self.names)
             log_start(self.rec, np.concatenate([fxy[0], lxy[: len(self.leader_names)]]),
-                      self.names + self.leader_names, radius_m=0.12 if m <= 100 else 0.08)
+                      self.names + self.leader_names, radius_ui=4.0 if m <= PER_FOLLOWER_MAX else 1.0)
             self._log_grid()
 
     def _send_trail(self, a: dict[str, np.ndarray], idx: np.ndarray, *, force: bool = False) -> None:
