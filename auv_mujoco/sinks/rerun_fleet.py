@@ -59,10 +59,14 @@ def inside_fraction(hull_m: np.ndarray) -> np.ndarray:
     return np.mean(np.asarray(hull_m) <= HULL_TOL_M, axis=1)
 
 
-def log_fleet_static(rec: rr.RecordingStream) -> None:
-    """The fleet series' names and colours."""
+def log_fleet_static(rec: rr.RecordingStream, *, network: bool = False, forces: bool = False,
+                     learning: bool = True) -> None:
+    """The names and colours of the fleet series this run has (``/fleet/clearance``'s come with its data)."""
+    skip = {"/fleet/clearance", *(() if network else ("/fleet/age",)), *(() if forces else ("/fleet/saturated",)),
+            *(() if learning else (f"/fleet/f_error/{ax}" for ax in AXES))}
     for path, (names, colors) in FLEET_SERIES.items():
-        rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
+        if path not in skip:
+            rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
 
 
 def log_fleet(rec: rr.RecordingStream, a: dict[str, Any], idx: np.ndarray, hull_m: np.ndarray) -> None:
@@ -78,5 +82,7 @@ def log_fleet(rec: rr.RecordingStream, a: dict[str, Any], idx: np.ndarray, hull_
             rec.send_columns(f"/fleet/f_error/{ax}", indexes=times,
                              columns=rr.Scalars.columns(scalars=worst_and_median(err[..., j])))
     if CLEARANCE_KEY in a:
+        names, colors = FLEET_SERIES["/fleet/clearance"]
+        rec.log("/fleet/clearance", rr.SeriesLines(names=names, colors=colors), static=True)
         rec.send_columns("/fleet/clearance", indexes=times, columns=rr.Scalars.columns(
             scalars=worst_and_median(np.asarray(a[CLEARANCE_KEY])[idx], worst="min")))

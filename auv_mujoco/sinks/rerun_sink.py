@@ -58,6 +58,7 @@ from auv_mujoco.sinks.rerun_layout import (
     default_blueprint,
     event_level,
     fleet_mode,
+    follower_color,
     heading_vectors,
     legend_document,
     log_static,
@@ -221,7 +222,13 @@ class RerunSink:
         self.rec.send_recording_name(f"{scenario.name} ({scenario.controller.kind})")
         log_static(self.rec, scenario, scenario_text, network=self.network, forces=self.forces)
         if self.fleet:
-            log_fleet_static(self.rec)
+            log_fleet_static(self.rec, network=self.network, forces=self.forces)
+        for name, sig in self.signals.items():  # a series per component, in the follower's colour
+            width = int(np.prod(getattr(sig, "shape", ()) or (1,)))
+            for i, n in enumerate(self.names):
+                self.rec.log(f"/signals/{name}/{n}", rr.SeriesLines(
+                    names=[n] if width == 1 else [f"{n}[{c}]" for c in range(width)],
+                    colors=[follower_color(i)] * width), static=True)
         self._log_document("/summary", provisional_document(
             scenario.name, kind, scenario.simulation.seed, "running", None))
         self.event(

@@ -40,16 +40,19 @@ def _names_text(names: list[str], room: int) -> str:
     return ", ".join(shown) + f", ... ({len(names)} in all)"
 
 
-def _merge_siblings(items: list[tuple[str, dict[str, Any]]], room: int) -> list[tuple[str, dict[str, Any]]]:
+def _merge_siblings(items: list[tuple[str, dict[str, Any]]], room: int,
+                    followers: set[str]) -> list[tuple[str, dict[str, Any]]]:
     """While there are more than ``room`` groups: the largest set of leaves of one parent becomes one line,
-    ``/parent/{a, b, c}`` (their rows, static flags, archetypes and names joined)."""
+    ``/parent/{a, b, c}`` (their rows, static flags, archetypes and names joined); sets of follower names
+    (a law's signals, ``/signals/<signal>/F1``) last."""
     while len(items) > room:
         parents: dict[str, list[int]] = {}
         for i, (k, _) in enumerate(items):
             head, _, leaf = k.rpartition("/")
             if head and not leaf.startswith("{"):
                 parents.setdefault(head, []).append(i)
-        best = max(parents.items(), key=lambda kv: len(kv[1]), default=None)
+        best = max(parents.items(), default=None, key=lambda kv: (
+            not all(items[i][0].rpartition("/")[2] in followers for i in kv[1]), len(kv[1])))
         if best is None or len(best[1]) < 2:
             break
         head, members = best
@@ -128,6 +131,8 @@ def summarize_rrd(path: Path | str) -> str:
         parts = k.split("/")
         name = None
         for i in range(1, len(parts)):
+            if parts[1] == "signals" and parts[i] in followers:  # a law's own signals keep their paths
+                break
             if parts[i] in followers or (i < len(parts) - 1 and parts[i] in PER_FOLLOWER_PARENTS):
                 j = i if parts[i] in followers else i + 1
                 name, parts[j] = parts[j], "<name>"
@@ -142,7 +147,7 @@ def summarize_rrd(path: Path | str) -> str:
     width = 36
     lines.append(f"{'entity':<{width}}  {'samples':>9}  {'static':>6}  archetypes")
     room = SCREEN_LINES - 1 - len(lines)  # and the line that replay adds (how to open it in a browser)
-    items = _merge_siblings(list(groups.items()), room)
+    items = _merge_siblings(list(groups.items()), room, followers)
     if len(items) > room:
         items, left_out = items[: room - 1], len(items) - (room - 1)
     else:
