@@ -22,8 +22,8 @@ def test_thruster_runs_record_and_draw_their_forces(tmp_path: Path, cli) -> None
     forces = " ".join(x for x in summary.splitlines() if x.startswith("/world/forces/"))
     for p in (*parts, "thrusters"):
         assert f"/world/forces/{p} " in forces + " " or re.search(rf"/world/forces/\{{[^}}]*\b{p}\b", forces), p
-    saturated = [x for x in summary.splitlines() if x.startswith("/thrusters/saturated/<name>/port")]
-    assert saturated and "F1" in saturated[0]  # /thrusters/saturated/F1/port
+    saturated = [x for x in summary.splitlines() if x.startswith("/thrusters/saturated/<name>/")]
+    assert saturated and re.search(r"\bport\b", saturated[0]) and "F1" in saturated[0]  # .../F1/port
 
 
 def test_without_thrusters_no_forces_unless_asked(tmp_path: Path, cli) -> None:

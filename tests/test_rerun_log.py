@@ -486,3 +486,28 @@ def test_replay_summary_fits_one_screen_with_many_names(tmp_path):
     lines = rerun_log.summarize_rrd(p).splitlines()
     assert len(lines) <= 23 and max(map(len, lines)) <= 120, "\n".join(lines)
     assert any(f"({PER_FOLLOWER_MAX} in all)" in x for x in lines)
+
+
+def test_trail_segments_make_the_whole_path(tmp_path):
+    """The trail's last row (the open segment) after the completed segments of .../trail/done is the path on
+    the 5-Hz trail grid, point for point, and no row holds more than TRAIL_SEGMENT points."""
+    sc = paper_like(duration_s=25.0, rate_hz=10.0)  # 126 trail points: two complete segments of 50 and the rest
+    result = simulate(sc)
+    data = read_rrd(rerun_log.write_recording(result, tmp_path / "trail.rrd"))
+    a = result.arrays
+    for name, col, path in (("F2", 1, "/world/followers/F2/trail"), ("L1", 0, "/world/leaders/trail")):
+        open_rows = data[path]["columns"]["LineStrips2D:strips"]
+        done = data[f"{path}/done"]["columns"]["LineStrips2D:strips"][-1]
+        assert max(len(s) for row in open_rows for s in row) <= rerun_log.TRAIL_SEGMENT, name
+        nl = len(sc.leader_names) if name.startswith("L") else 1
+        j = col if nl > 1 else 0  # a follower's entity holds its own strip only; the leaders' one strip each
+        pieces = [np.array(s) for s in done[j::nl]] + [np.array(open_rows[-1][j])]
+        pts = np.concatenate([pieces[0]] + [p[1:] for p in pieces[1:]])  # segments share their end points
+        ticks = np.floor(a["t_s"] * 5.0 + 1e-6)
+        first = np.flatnonzero(np.diff(np.concatenate([[-1], ticks])) > 0)  # first sample of each 0.2 s
+        first = first[np.isin(first, np.searchsorted(a["t_s"], data["/metrics/z1_norm"]["t"] - 1e-9))]
+        eta = a["eta"][:, col] if nl == 1 else a["leaders_eta"][:, col]
+        ref = rerun_log.plan_xy(eta[first, :2])
+        last = np.searchsorted(a["t_s"], data["/metrics/z1_norm"]["t"][-1:] - 1e-9)  # the trail ends at the last drawn
+        ref = np.concatenate([ref, rerun_log.plan_xy(eta[last, :2])]) if len(pts) == len(ref) + 1 else ref
+        np.testing.assert_allclose(pts, ref, atol=1e-5)  # float32

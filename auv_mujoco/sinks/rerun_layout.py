@@ -8,12 +8,12 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/summary` | TextDocument, static | scenario, law, seed, status, each `[checks]` bound PASS/FAIL, key metrics (:mod:`auv_mujoco.sinks.rerun_summary`) |
 | `/legend` | TextDocument, static | what the plan view's colours and marks mean, the grid's spacing (shown under it) |
 | `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
-| `/world/leaders/trail` | LineStrips2D | the leaders' paths so far, updated at `trail_rate_hz` (5 Hz) |
+| `/world/leaders/trail` | LineStrips2D | the leaders' paths so far, updated at `trail_rate_hz` (5 Hz), segmented as the followers' |
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
 | `/world/hull/fill`, `/world/grid`, `/world/start` | LineStrips2D, Points2D | the hull's shade, the metric grid, the start markers: :mod:`auv_mujoco.sinks.rerun_plan` |
 | `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
 | `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; hover label with the name and north/east |
-| `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz) |
+| `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz): the open segment of up to `TRAIL_SEGMENT` points; the completed ones in `.../trail/done` (a row each time one completes) |
 | `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
 | `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
 | `/metrics/hull_distance/<name>` | Scalars | planar distance to the leaders' hull, m (0 inside) |
@@ -254,8 +254,8 @@ def default_blueprint(follower_names: Sequence[str] = (), signals: Mapping[str, 
                               contents=["+ $origin/**", *no_links, *no_forces], background=bg)
     # "formation now" frames the hull at the time cursor: the trails, the grid and the start markers, which span
     # the whole run, are in the paths view only (its grid is the scale)
-    no_trails = ["- $origin/leaders/trail", "- $origin/grid", "- $origin/start",
-                 *(f"- $origin/followers/{n}/trail" for n in follower_names if not fleet)]
+    no_trails = ["- $origin/leaders/trail/**", "- $origin/grid", "- $origin/start",
+                 *(f"- $origin/followers/{n}/trail/**" for n in follower_names if not fleet)]
     now = rrb.Spatial2DView(name="Plan view: formation now (north up, east right; m)", origin="/world",
                             contents=["+ $origin/**", *no_trails, *no_links, *no_forces], background=bg)
     tabs = [now]
@@ -357,7 +357,8 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.2],
                                                       colors=[_LEADER], show_labels=True), static=True)
     rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
-    rec.log("/world/leaders/trail", rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
+    for path in ("/world/leaders/trail", "/world/leaders/trail/done"):
+        rec.log(path, rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],
                                                        show_labels=False), static=True)
     rec.log("/world/hull/fill", rr.LineStrips2D.from_fields(colors=[HULL_FILL_COLOR], draw_order=FILL_DRAW_ORDER,
@@ -368,8 +369,8 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     for i, n in enumerate(() if fleet else names):
         col = follower_color(i)
         rec.log(f"/world/followers/{n}", rr.Points2D.from_fields(radii=[0.2], show_labels=False), static=True)
-        rec.log(f"/world/followers/{n}/trail", rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]),
-                static=True)
+        for path in (f"/world/followers/{n}/trail", f"/world/followers/{n}/trail/done"):
+            rec.log(path, rr.LineStrips2D.from_fields(colors=[col], radii=[0.03]), static=True)
         rec.log(f"/metrics/hull_distance/{n}", rr.SeriesLines(names=n, colors=col), static=True)
         rec.log(f"/metrics/inside_hull/{n}", rr.SeriesLines(names=f"{n} inside", colors=col), static=True)
         for ax in AXES:

@@ -27,6 +27,14 @@ results with :meth:`RerunSink.event` and then call :meth:`RerunSink.close`, whic
 footer: an .rrd passes ``rerun rrd verify`` only once closed). Alternatively pass them as ``finish(result,
 events=[(t_s, text, level), ...])`` to a sink built with ``close_on_finish=True``. A sink that is never closed
 writes no file; :func:`write_recording` closes. ``event`` after ``close`` raises and leaves the file valid.
+
+The summary: ``/summary`` (:mod:`auv_mujoco.sinks.rerun_summary`) says "running" from the start, the status
+after ``finish``, and the run's summary with its ``[checks]`` results once the caller passes them
+(``finish(result, summary=..., checks=...)`` or :meth:`RerunSink.log_summary` before :meth:`close`; the CLI's
+run directory does, after metrics.json is written).
+
+Cost: the hull's shade and the followers' hover labels are made on the trail grid (5 Hz), not at every
+recorded sample: at 50 Hz they would double the 80-s paper recording's time.
 """
 
 from __future__ import annotations
@@ -90,6 +98,10 @@ __all__ = [  # the layout, viewer and reading names are re-exported for callers 
     "write_recording",
 ]
 
+
+TRAIL_SEGMENT = 50
+"""Points of a trail segment (10 s at 5 Hz): each trail row holds at most this many, the rest of the trail is in
+the completed segments, logged once each."""
 
 FLUSH_TIMEOUT_S = 10.0
 """How long closing waits for Rerun to encode what was logged (and a live viewer to take it), s."""
@@ -172,6 +184,7 @@ class RerunSink:
         self._label_tick = -1
         self._labels: list[str] | None = None  # the hover labels of the last row sent
         self._trail_n = 0
+        self._segments_done = 0  # complete trail segments logged to .../trail/done
         n_trail = math.ceil(scenario.simulation.duration_s * self.trail_rate_hz) + 2
         self._trail_m = 0 if self.fleet else len(self.names)  # followers with a trail (then the leaders)
         self._trail = np.full((n_trail, self._trail_m + len(self.leader_names), 2), np.nan)
@@ -523,17 +536,38 @@ class RerunSink:
         self._trail_n = need
         self._trail_idx_last = int(idx[rows[-1]])
         times = time_index(t[rows])
-        # row r is the trail up to point ends[r], padded with its last point to one length (one numpy array)
-        pick = np.minimum(np.arange(need)[None, :], (ends - 1)[:, None])  # (rows, need)
-        for i, n in enumerate(self.names[: self._trail_m]):
-            strips = self._trail[pick, i]  # (rows, need, 2)
-            self.rec.send_columns(f"/world/followers/{n}/trail", indexes=times,
-                                  columns=rr.LineStrips2D.columns(strips=strips).partition([1] * len(rows)))
+        # row r is the open piece of the trail, from the start of its segment to point ends[r], padded with its
+        # last point to one length (one numpy array); the completed segments of TRAIL_SEGMENT points are in
+        # .../trail/done, a row each time one completes (so a row costs at most TRAIL_SEGMENT points, not the
+        # whole trail)
+        start = ((ends - 1) // TRAIL_SEGMENT) * TRAIL_SEGMENT
+        width = int((ends - start).max())
+        pick = np.minimum(start[:, None] + np.arange(width)[None, :], (ends - 1)[:, None])  # (rows, width)
+        paths = [f"/world/followers/{n}/trail" for n in self.names[: self._trail_m]]
+        for i, path in enumerate(paths):
+            self.rec.send_columns(path, indexes=times, columns=rr.LineStrips2D.columns(
+                strips=self._trail[pick, i]).partition([1] * len(rows)))
         nl = len(self.leader_names)
         if nl:
-            strips = self._trail[pick][:, :, self._trail_m:].transpose(0, 2, 1, 3)  # (rows, L, need, 2)
+            strips = self._trail[pick][:, :, self._trail_m:].transpose(0, 2, 1, 3)  # (rows, L, width, 2)
             self.rec.send_columns("/world/leaders/trail", indexes=times, columns=rr.LineStrips2D.columns(
-                strips=strips.reshape(-1, need, 2)).partition([nl] * len(rows)))
+                strips=strips.reshape(-1, width, 2)).partition([nl] * len(rows)))
+        done = (need - 1) // TRAIL_SEGMENT  # complete segments: j holds points j S .. (j + 1) S
+        if done > self._segments_done:  # row r of .../trail/done: every segment complete at its time
+            js = np.arange(self._segments_done, done)
+            at = time_index(t[rows[[int(np.flatnonzero(ends > (j + 1) * TRAIL_SEGMENT)[0]) for j in js]]])
+            seg = np.stack([self._trail[j * TRAIL_SEGMENT: (j + 1) * TRAIL_SEGMENT + 1] for j in range(done)])
+            counts = (js + 1).tolist()  # (done, S + 1, V, 2) above; row of js[q] holds segments 0 .. js[q]
+            for i, path in enumerate(paths):
+                strips = np.concatenate([seg[: c, :, i] for c in counts])
+                self.rec.send_columns(f"{path}/done", indexes=at, columns=rr.LineStrips2D.columns(
+                    strips=strips).partition(counts))
+            if nl:
+                strips = np.concatenate([seg[: c, :, self._trail_m:].transpose(0, 2, 1, 3).reshape(-1, *seg.shape[1:2], 2)
+                                         for c in counts])
+                self.rec.send_columns("/world/leaders/trail/done", indexes=at, columns=rr.LineStrips2D.columns(
+                    strips=strips).partition([c * nl for c in counts]))
+            self._segments_done = done
         self._send_shade(a, idx[rows], times)
 
     def _send_shade(self, a: dict[str, np.ndarray], idx: np.ndarray, times: list[Any]) -> None:
