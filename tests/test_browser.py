@@ -7,14 +7,14 @@ the welcome screen, nor a page still loading the recording can pass:
 
 * the console shows the WebAssembly viewer started;
 * the plan views (left 3/5, below the top bar) hold at least MIN_PIXELS of the start markers' magenta
-  (``START_COLOR``, used by no other entity: the paper's 8 markers of 4 UI points are about 400 px) and of
-  the membership green (the followers inside the hull at the time cursor, the end of the run);
+  (``START_COLOR``, used by no other entity) and of the membership green (the followers inside the hull at
+  the time cursor, the end of the run); measured on the loaded page of this 10-s run: 222 and 1358 px;
 * the plot panes (right 2/5) hold at least MIN_PIXELS of the ||z1|| violet (``Z1_COLOR``, used by no other
-  entity): the metric plots were drawn with data;
+  entity): the metric plots were drawn with data (measured: 622 px);
 * the summary pane (the lower right, shown first in its tab group) holds the checks table of the run's final
   summary: its striped row background, egui's (238, 238, 237) in the light theme headless Chromium uses, at
-  least MIN_TABLE_PIXELS (measured: 5700 px for the paper's 4 checks; 0 on the provisional summary a recording
-  holds until the run's summary is written, and on a page that has not received it);
+  least MIN_TABLE_PIXELS (measured: 12500 px on this run's, 5700 on the 80-s run's; 0 on the provisional
+  summary a recording holds until the run's summary is written, as on a page that has not received it yet);
 * the page has stopped changing: two screenshots POLL_S apart differ in fewer than MAX_CHANGED of the plan
   views' pixels.
 
