@@ -42,7 +42,7 @@ from auv_mujoco.sinks.rerun_events import derived_events
 from auv_mujoco.sinks.rerun_layout import HULL_TOL_M
 from auv_mujoco.sinks.ros2_schemas import schema_name, schema_text
 from auv_mujoco.sinks.ros_frames import body_to_flu, position_enu, quaternion_enu
-from auv_mujoco.sinks.run_dir import guarded_output, naming
+from auv_mujoco.sinks.run_dir import fsync_dir, guarded_output, naming
 
 __all__ = [
     "LOGGER_NAME",
@@ -431,20 +431,6 @@ def export_mcap(run_dir: Path, path: Path, *, every: int = 1, overwrite: bool = 
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_folder(path.parent)
+    fsync_dir(path.parent)
     return ExportSummary(path=path, n_messages=n_messages, n_channels=len(channels) + 1, n_samples=len(idx),
                          size_bytes=path.stat().st_size, wall_s=time.perf_counter() - t0)
-
-
-def _fsync_folder(folder: Path) -> None:
-    """The rename made durable (Linux: fsync of the folder; elsewhere where a folder cannot be opened, nothing)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)

@@ -347,7 +347,7 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), str(b))
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     """Make a rename in ``path`` durable (a no-op where directories cannot be opened)."""
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -367,7 +367,7 @@ def _fsync_tree(path: Path) -> None:
         if p.is_file():
             with open(p, "rb") as f:
                 os.fsync(f.fileno())
-    _fsync_dir(path)
+    fsync_dir(path)
 
 
 def _earlier(path: Path) -> str:
@@ -544,7 +544,7 @@ class StagedRun:
             shutil.rmtree(old, ignore_errors=True)
         else:
             self.path.rename(out)
-        _fsync_dir(parent)
+        fsync_dir(parent)
         for tmp, final in self._extra:
             if tmp.exists():
                 os.replace(tmp, final)
