@@ -64,6 +64,7 @@ nav:
   - Beyond the paper:
       - The network: network.md
       - Thrusters: thrusters.md
+      - Vehicles with bodies: bodies.md
       - Learning: learning.md
   - Development:
       - Design: design.md

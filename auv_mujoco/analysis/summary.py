@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.analysis import metrics
+from auv_mujoco.analysis.clearance import collisions
 from auv_mujoco.loop.closed_loop import RunResult
 from auv_mujoco.scenario.model import CHECK_KEYS
 from controllers.registry import law_source
@@ -64,6 +65,8 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
       w_hat_dot_l2: truncated L2 norm of What_dot, sqrt(sum_i int ||What_dot_i||_F^2 dt).
       f_rms_error_transient / _after_transient: RMS over followers and axes of f_hat - f over
         [0, transient_s] and [transient_s, end]; f_rms_* the RMS of f over the same windows (relative errors).
+      min_clearance_m, collision_count, overlap_time_s: the smallest hull-to-hull clearance over the run, the
+        contacts begun and the time with some hulls overlapping (auv_mujoco.analysis.clearance.collisions).
     """
     sc, a = result.scenario, result.arrays
     t = a["t_s"]
@@ -135,6 +138,8 @@ def compute_summary(result: RunResult) -> dict[str, Any]:
             "f_rms_error_after_transient": _finite_or_none(window_rms(err, ~trans)),
         }
     )
+    if "clearance_m" in a:
+        out.update(collisions(a["clearance_m"], t))
     if "thrust_N" in a:
         out.update(thruster_summary(result))
     return out
@@ -195,7 +200,10 @@ CHECK_TO_METRIC = {
     "max_w_hat_dot_l2": "w_hat_dot_l2",
     "max_saturation_fraction": "thrust_saturation_fraction",
     "max_thrust_energy_J": "thrust_energy_J",
+    "min_clearance_m": "min_clearance_m",
 }
+LOWER_CHECKS = ("min_clearance_m",)
+"""Checks that are lower limits (measured >= limit); every other check is an upper limit."""
 THRUSTER_CHECKS = ("max_saturation_fraction", "max_thrust_energy_J")
 """Checks measured only when the followers have thrusters (absent otherwise: the check fails, saying so)."""
 assert set(CHECK_TO_METRIC) == set(CHECK_KEYS)
@@ -235,7 +243,7 @@ def _why_undefined(metric: str, summary: dict[str, Any]) -> str:
 
 
 def evaluate_checks(summary: dict[str, Any], checks: dict[str, float]) -> list[CheckResult]:
-    """Each bound is an upper limit: measured <= limit. An undefined measurement (a run that never settled,
+    """Each bound is an upper limit, measured <= limit, except LOWER_CHECKS' (measured >= limit). An undefined measurement (a run that never settled,
     or that stopped early) fails, with the reason."""
     out = []
     status = summary.get("status", "ok")
@@ -245,6 +253,8 @@ def evaluate_checks(summary: dict[str, Any], checks: dict[str, float]) -> list[C
             out.append(CheckResult(name, value, limit, False, f"run {status}"))
         elif value is None:
             out.append(CheckResult(name, None, limit, False, _why_undefined(CHECK_TO_METRIC[name], summary)))
+        elif name in LOWER_CHECKS:
+            out.append(CheckResult(name, float(value), limit, bool(value >= limit), "lower limit"))
         else:
             out.append(CheckResult(name, float(value), limit, bool(value <= limit)))
     return out

@@ -255,6 +255,7 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
         tmp.cleanup()
     if result.status != "ok":
         raise ConfigError(f"bench: scenario {scenario.name!r} did not run to the end: {result.error}")
+    clearance_us = clearance_per_sample_us(result.arrays, loop.hull_semi_axes)
     k = result.steps
     wall = result.wall_time_s
     t = result.timings_s
@@ -284,7 +285,18 @@ def measure(scenario: Scenario, *, mode: str | None = None, rerun: bool = False)
         "ratio_to_bare": total / (bare * substeps),
         "split_sum_us": sum(per[p] for p in PARTS),
         "peak_rss_mb": peak_rss_mb(), "recorded_mb": rec_mb,
+        "clearance_per_sample_us": clearance_us, "clearance_over_step": clearance_us / total,
     }
+
+
+def clearance_per_sample_us(arrays: dict[str, Any], hull_semi_axes: tuple[Any, Any]) -> float:
+    """Wall time of the hull clearance (auv_mujoco.analysis.clearance, computed from the record after the run)
+    per recorded sample, us: timed again here, on the run's own record."""
+    from auv_mujoco.analysis.clearance import clearance_record
+
+    t0 = time.perf_counter()
+    clearance_record(arrays["eta"], arrays["leaders_eta"], *hull_semi_axes)
+    return (time.perf_counter() - t0) / max(len(arrays["t_s"]), 1) * 1e6
 
 
 _STARTUP = r"""
@@ -413,12 +425,15 @@ def format_main(r: dict[str, Any]) -> list[str]:
            f"plus {r['start_s']:.2f} s in start())")
     bare = f"{r['bare_mj_step_us']:9.2f} us per physics step ({r['substeps']} per control step)"
     mem = f"{r['peak_rss_mb']:9.0f} MB  (recorded arrays {r['recorded_mb']:.1f} MB)"
+    clear = (f"{r['clearance_per_sample_us']:9.2f} us = {r['clearance_over_step']:.2f} x the control step "
+             "(target <= 1.2 x)")
     rows = (
         ("  split (measured parts) / total", f"{r['split_sum_us'] / p['total']:9.3f}"),
         ("real-time factor", rtf),
         ("bare mj_step, same scene and integrator", bare),
         ("closed loop / bare mj_step", f"{r['ratio_to_bare']:9.2f} x   (target <= 6 x)"),
         ("peak memory (ru_maxrss of this process)", mem),
+        ("hull clearance after the run, per sample", clear),
     )
     if p.get("law"):  # per-vehicle laws: what the loop costs around them (issue target: <= 20 us for 5 followers)
         plant = p["forces"] + p["mujoco"]
@@ -443,7 +458,7 @@ def format_paths(rows: list[dict[str, Any]]) -> list[str]:
 def format_fleet(rows: list[dict[str, Any]]) -> list[str]:
     base = rows[0]
     header = (f"  {'followers':>9}{'us/step':>10}{'forces':>8}{'ctrl':>8}{'mujoco':>8}{'rec':>7}{'x bare':>8}"
-              f"{'us/foll.':>9}{'x first':>9}{'RTF':>8}{'rss MB':>8}{'rec MB':>8}")
+              f"{'us/foll.':>9}{'x first':>9}{'RTF':>8}{'rss MB':>8}{'rec MB':>8}{'clear.':>9}{'x step':>7}")
     lines = [f"fleet scaling (layered graph, 1-3 in-neighbours, 4 leaders, recording every {base['logging_every']}):",
              header]
     for r in rows:
@@ -452,13 +467,16 @@ def format_fleet(rows: list[dict[str, Any]]) -> list[str]:
             f"  {r['followers']:>9}{p['total']:10.1f}{p['forces']:8.1f}{p['controller']:8.1f}{p['mujoco']:8.1f}"
             f"{p['recording']:7.1f}{r['ratio_to_bare']:8.2f}{p['total'] / r['followers']:9.2f}"
             f"{p['total'] / base['per_step_us']['total']:9.2f}{r['real_time_factor']:8.1f}"
-            f"{r['peak_rss_mb']:8.0f}{r['recorded_mb']:8.0f}")
+            f"{r['peak_rss_mb']:8.0f}{r['recorded_mb']:8.0f}{r['clearance_per_sample_us']:9.0f}"
+            f"{r['clearance_over_step']:7.2f}")
     if len(rows) > 1:
         last = rows[-1]
         growth = last["per_step_us"]["total"] / base["per_step_us"]["total"]
         size = last["followers"] / base["followers"]
         lines.append(f"  cost per control step x{growth:.2f} for x{size:g} followers (linear would be x{size:g}; "
                      f"target <= x{1.2 * size:g}, e.g. 1000 followers <= 12 x the cost of 100)")
+    lines.append("  clear.: the hull clearance per recorded sample, us (after the run); x step: that over the control "
+                 "step (target <= 1.2 x)")
     return lines
 
 

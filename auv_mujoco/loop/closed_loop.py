@@ -47,6 +47,7 @@ from auv_mujoco.loop.stages import (
 )
 from auv_mujoco.loop.steppers import Clock, NativeFleetStepper, NativeVehicleStepper, ReferenceStepper
 from auv_mujoco.plant.fleet import Plant
+from auv_mujoco.plant.hulls import follower_semi_axes, leader_semi_axes
 from auv_mujoco.plant.scene import build_scene
 from auv_mujoco.scenario.model import Scenario
 from auv_mujoco.world.channel import Channel
@@ -168,8 +169,10 @@ class ClosedLoop:
         self.graph = build_graph(sc.follower_names, sc.leader_names, sc.edges)
         params = [f.vehicle for f in sc.followers]
         self.scene = build_scene(sc.follower_names, sc.leader_names, params, timestep_s=sim.timestep_s,
-                                 integrator=sim.integrator)
+                                 integrator=sim.integrator, physics=sc.physics)
         self.plant = Plant(self.scene, params, control_period_s=sim.control_period_s)
+        self.hull_semi_axes = (follower_semi_axes(params), leader_semi_axes(len(sc.leaders)))
+        """The vehicles' planar hulls, (M, 2) and (L, 2) semi-axes, m (auv_mujoco.plant.hulls): the clearance's."""
         dt = sim.control_period_s
         self.dt_s = dt
         self.n_steps = sim.n_control_steps
@@ -357,7 +360,7 @@ class ClosedLoop:
             arrays.update(network_arrays(self.channel, arrays["t_s"]))
         elif self.laws is not None:  # eq. (58) from the true states (the DSC fleet law records its own, the same)
             arrays["z1"] = containment_error_record(arrays["eta"], arrays["leaders_eta"], self.graph.adjacency)
-        arrays.update(derived_signals(arrays, self.graph))
+        arrays.update(derived_signals(arrays, self.graph, self.hull_semi_axes))
         if self.scenario.records_forces:
             arrays.update(force_arrays(arrays, self.plant.fleet))
         if self.channel is not None:

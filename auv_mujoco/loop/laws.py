@@ -28,7 +28,7 @@ from controllers.registry import make_params, resolve
 __all__ = ["RESERVED", "build_laws", "fleet_law", "law_failure", "law_signals"]
 
 RESERVED = frozenset({"t_s", "eta", "nu", "tau", "tau_w", "f", "z1", "leaders_eta", "leaders_eta_dot",
-                      "current_world", "target_eta", "hull_distance_m"})
+                      "current_world", "target_eta", "hull_distance_m", "clearance_m"})
 """The testbed's own arrays of trajectory.npz: a law cannot declare a signal with one of these names."""
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auv_mujoco.analysis import metrics
+from auv_mujoco.analysis.clearance import clearance_record
 from auv_mujoco.frames import world_to_body
 from auv_mujoco.plant.hydrodynamics import WRENCH_COMPONENTS, wrench_components
 from auv_mujoco.plant.params import FleetParams
@@ -134,14 +135,20 @@ class Recorder:
         return {k: v[: self.count] for k, v in self.arrays.items()}
 
 
-def derived_signals(arrays: dict[str, np.ndarray], graph: Graph) -> dict[str, np.ndarray]:
-    """Targets phi_d (eq. 8) and each follower's planar distance to the leaders' convex hull (0 inside)."""
+def derived_signals(arrays: dict[str, np.ndarray], graph: Graph,
+                    hull_semi_axes: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Targets phi_d (eq. 8), each follower's planar distance to the leaders' convex hull (0 inside) and, given
+    the vehicles' hull semi-axes ((M, 2) followers', (L, 2) leaders'), each follower's clearance (the smallest
+    signed hull-to-hull distance to any other vehicle: :func:`auv_mujoco.analysis.clearance.clearance_record`)."""
     leaders = arrays["leaders_eta"]
     target = graph.targets(leaders) if len(leaders) else np.zeros_like(arrays["eta"])
     hull = metrics.hull_distance(arrays["eta"][..., :2], leaders[..., :2]) if len(leaders) else np.zeros(
         arrays["eta"].shape[:2]
     )
-    return {"target_eta": target, "hull_distance_m": hull}
+    out = {"target_eta": target, "hull_distance_m": hull}
+    if hull_semi_axes is not None:
+        out["clearance_m"] = clearance_record(arrays["eta"], leaders, *hull_semi_axes)
+    return out
 
 
 def containment_error_record(eta: np.ndarray, leaders_eta: np.ndarray, adjacency: np.ndarray,
@@ -179,8 +186,8 @@ def force_arrays(arrays: dict[str, np.ndarray], fleet: FleetParams) -> dict[str,
 
 def derived_shapes(n_samples: int, n_followers: int, *, z1: bool, forces: bool) -> dict[str, tuple[int, ...]]:
     """The arrays the loop's result computes from the record after the run (the channel's own are
-    :func:`auv_mujoco.loop.network_record.network_arrays`), name -> shape: target_eta and hull_distance_m
-    (:func:`derived_signals`), z1 from the true states when ``z1`` (a run of per-vehicle laws or over a channel:
+    :func:`auv_mujoco.loop.network_record.network_arrays`), name -> shape: target_eta, hull_distance_m and
+    clearance_m (:func:`derived_signals`), z1 from the true states when ``z1`` (a run of per-vehicle laws or over a channel:
     :func:`containment_error_record`), and ``force_<part>`` (:func:`force_arrays`) when ``forces``."""
     k, m = n_samples, n_followers
     shapes: dict[str, tuple[int, ...]] = {}
@@ -188,6 +195,7 @@ def derived_shapes(n_samples: int, n_followers: int, *, z1: bool, forces: bool) 
         shapes["z1"] = (k, m, DOF)
     shapes["target_eta"] = (k, m, DOF)
     shapes["hull_distance_m"] = (k, m)
+    shapes["clearance_m"] = (k, m)
     if forces:
         shapes.update({f"force_{part}": (k, m, DOF) for part in WRENCH_COMPONENTS})
     return shapes

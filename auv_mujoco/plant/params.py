@@ -66,6 +66,20 @@ class VehicleParams:
     rigid_inertia_kgm2: float = field(
         default=60.0, metadata={"doc": "Rigid-body yaw inertia, <= m33_kgm2.", "unit": "kg m^2"}
     )
+    hull_length_m: float | None = field(
+        default=None,
+        metadata={
+            "doc": "Length of the hull (its planar outline is an ellipse of this length and `hull_beam_m`, "
+            "centred on the centre of mass; docs/bodies.md); absent: the model's (`models/auv`: 2 m). Used by the "
+            "clearance and, with `physics.contacts`, the contact geom.",
+            "unit": "m",
+        },
+    )
+    hull_beam_m: float | None = field(
+        default=None,
+        metadata={"doc": "Width (beam) of the hull; absent: the model's (`models/auv`: 0.5 m).",
+                  "unit": "m"},
+    )
     thrusters: tuple[ThrusterParams, ...] = field(
         default=(),
         metadata={
@@ -90,6 +104,10 @@ class VehicleParams:
             raise ConfigError(
                 f"rigid_mass_kg: must be <= m11_kg and m22_kg (added mass >= 0), got {self.rigid_mass_kg}"
             )
+        for name in ("hull_length_m", "hull_beam_m"):
+            if getattr(self, name) is not None:
+                _check_finite(name, getattr(self, name), positive=True)
+                object.__setattr__(self, name, float(getattr(self, name)))
         if not isinstance(self.thrusters, (tuple, list)) or not all(
             isinstance(t, ThrusterParams) for t in self.thrusters
         ):

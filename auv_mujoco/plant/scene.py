@@ -24,6 +24,8 @@ import numpy as np
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import DOF
+from auv_mujoco.plant.contacts import PhysicsSpec, apply_contacts
+from auv_mujoco.plant.hulls import resize_hulls
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.resources import model_path
 
@@ -211,6 +213,7 @@ def build_scene(
     timestep_s: float = 0.001,
     integrator: str = "RK4",
     initial_xy: np.ndarray | None = None,
+    physics: PhysicsSpec | None = None,
 ) -> Scene:
     """Compose the scene.
 
@@ -221,6 +224,7 @@ def build_scene(
         timestep_s: physics timestep.
         integrator: "RK4" (default, exact with per-stage force injection), "Euler" or "implicitfast".
         initial_xy: (M, 2) where to place the attachment frames (cosmetic: qpos is set by the plant).
+        physics: contacts between the hulls (auv_mujoco.plant.contacts; None or off: none, the model untouched).
     """
     follower_names, leader_names = tuple(follower_names), tuple(leader_names)
     for n in follower_names:
@@ -243,6 +247,9 @@ def build_scene(
 
     xml = compose_mjcf(follower_names, leader_names, params, timestep_s=timestep_s, integrator=integrator,
                        initial_xy=initial_xy)
+    xml = resize_hulls(xml, follower_names, params)
+    if physics is not None:
+        xml = apply_contacts(xml, follower_names, physics, timestep_s)
     model = mujoco.MjSpec.from_string(xml).compile()
 
     qpos_adr = np.array(

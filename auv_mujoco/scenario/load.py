@@ -14,7 +14,7 @@ got (5, -1, 5)``; list entries are indexed from 0 (``followers[1].eta0``).
 Shape of a file (see docs/scenario-reference.md for every key)::
 
     name = "paper"
-    [simulation] [vehicle] [disturbance] [current] [logging] [metrics] [checks]
+    [simulation] [physics] [vehicle] [disturbance] [current] [logging] [metrics] [checks]
     [[followers]]  name, eta0, nu0, vehicle = {overrides of [vehicle]}, disturbance = {overrides}
     [paths.<name>] kind = "line" | "circle" | "sine" | "spline" + that kind's parameters
     [[leaders]]    name + EITHER kind + parameters (its own path)
@@ -43,6 +43,7 @@ import numpy as np
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import DOF
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.scene import check_name
 from auv_mujoco.plant.thrusters import ThrusterParams
@@ -385,6 +386,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
         raise Issue("name", "must not be empty")
     description = _str(data.get("description", field_specs(Scenario)["description"].default), "description")
     simulation = _section(SimulationSpec, data.get("simulation"), "simulation", ("simulation.",))
+    physics = _section(PhysicsSpec, data.get("physics"), "physics", ("physics.",))
 
     vbase = _coerce_table(VehicleParams, _table(data.get("vehicle"), "vehicle"), "vehicle")
     _construct(VehicleParams, vbase, "vehicle")
@@ -421,6 +423,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
         controller=controller,
         network=network,
         simulation=simulation,
+        physics=physics,
         logging=logging,
         metrics=metrics,
         checks=checks,

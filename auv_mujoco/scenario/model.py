@@ -14,6 +14,7 @@ from typing import Any
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import DOF
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.scenario import limits
 from auv_mujoco.world.currents import CurrentParams
@@ -449,6 +450,8 @@ CHECK_KEYS = {
     "(needs thrusters; docs/thrusters.md)",
     "max_thrust_energy_J": "sum over thrusters of int |thrust x speed along its axis| dt (J) <= bound (needs "
     "thrusters)",
+    "min_clearance_m": "smallest hull-to-hull clearance of any follower over the run (m) >= bound: a lower "
+    "limit (docs/bodies.md)",
 }
 
 
@@ -502,6 +505,10 @@ class Scenario:
         metadata={"doc": "The acoustic channel (the [network] keys besides `edges`; default: the ideal network)."},
     )
     simulation: SimulationSpec = field(default_factory=SimulationSpec, metadata={"doc": "Time settings."})
+    physics: PhysicsSpec = field(
+        default_factory=PhysicsSpec,
+        metadata={"doc": "What MuJoCo simulates beyond eq. (3): contacts between the hulls (off by default)."},
+    )
     logging: LoggingSpec = field(default_factory=LoggingSpec, metadata={"doc": "What is recorded."})
     metrics: MetricsSpec = field(
         default_factory=MetricsSpec, metadata={"doc": "How the summary metrics are defined."}

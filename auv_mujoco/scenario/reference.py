@@ -13,6 +13,7 @@ import json
 import math
 from typing import Any
 
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain, table_fields
@@ -143,6 +144,7 @@ def sections() -> tuple[Section, ...]:
             (_row(sc["name"]), _row(sc["description"])),
         ),
         Section("simulation", "`[simulation]`", sc["simulation"].doc, _rows(SimulationSpec)),
+        Section("physics", "`[physics]`", sc["physics"].doc, _rows(PhysicsSpec)),
         Section("vehicle", "`[vehicle]`", TOP_TABLES["vehicle"], _rows(VehicleParams)),
         Section(
             "vehicle.thrusters",

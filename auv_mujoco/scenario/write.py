@@ -13,6 +13,7 @@ from typing import Any
 import tomli_w
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.scenario.fields import dataclass_table, file_keys, plain
 from auv_mujoco.scenario.load import valid_name
@@ -85,6 +86,8 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     s = scenario
     doc: dict[str, Any] = {"name": s.name, "description": s.description}
     doc["simulation"] = dataclass_table(s.simulation)
+    if s.physics != PhysicsSpec():  # files without contacts unchanged
+        doc["physics"] = dataclass_table(s.physics)
     vbase = _most_common([f.vehicle for f in s.followers], VehicleParams())
     dbase = _most_common([f.disturbance for f in s.followers], DisturbanceParams())
     doc["vehicle"] = dataclass_table(vbase)

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from auv_mujoco.analysis import metrics
+from auv_mujoco.sinks.rerun_contacts import contact_events
 from auv_mujoco.sinks.rerun_layout import HULL_TOL_M
 
 if TYPE_CHECKING:
@@ -70,6 +71,7 @@ def derived_events(result: RunResult, scenario: Scenario) -> list[tuple[float, s
                         f"{worst[-1]:.4g} m)")
                 out.append((t_end, text, "WARN"))
     out += network_events(getattr(result, "network", None), end_s=t_end)
+    out += contact_events(result, sc)
     if result.status == "diverged":
         out.append((t_end, f"diverged: {result.error}", "ERROR"))
     elif result.status == "interrupted":

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 TRAJECTORY_KEYS = (
     "t_s", "eta", "nu", "tau", "tau_w", "f", "f_hat", "z1", "z2", "w_hat_dot_norm", "leaders_eta",
-    "leaders_eta_dot", "target_eta", "hull_distance_m", "nu_d", "nu_hat", "current_world",
+    "leaders_eta_dot", "target_eta", "hull_distance_m", "clearance_m", "nu_d", "nu_hat", "current_world",
 )
 """The arrays of trajectory.npz, in this order (f_hat, z2, w_hat_dot_norm, nu_d, nu_hat: the DSC laws' signals,
 absent for a law that does not declare them); a per-vehicle law's declared signals follow, by name."""
