@@ -160,11 +160,11 @@ def test_overlapping_pairs_match_the_shortest_separating_translation():
         assert -depth - TOL_M - 1e-4 <= sd[k] <= -depth + 1e-4, (k, sd[k], -depth)
 
 
-def _grid_signed_distance(ca, pa, aba, cb, pb, abb, n=12000):
+def _grid_signed_distance(ca, pa, aba, cb, pb, abb, n=6000):
     """max over n directions of the gap between the hulls' supports (closed form sqrt(a^2 cos^2 + b^2 sin^2)):
     the signed distance's definition on a grid. It is never above the maximum and at most G (pi / n)^2 / 2
     below it (the nearest grid direction is within pi / n of the best one, where the gap's slope is 0), with
-    |gap''| <= G = the largest radii of curvature (a^2 / b) plus |d| + a1 + a2: below 80 m for the pairs that
+    |gap''| <= G = the largest radii of curvature (a^2 / b) plus |d| + a1 + a2: below 20 m for the pairs that
     are a follower's nearest here, so < 3e-6 m."""
     th = np.linspace(0, 2 * math.pi, n, endpoint=False)
     nx, ny = np.cos(th), np.sin(th)
@@ -203,10 +203,10 @@ def test_grid_definition_agrees_with_the_brute_forces():
     assert a < -0.05 and abs(a + b) < 1e-4
 
 
-@pytest.mark.parametrize("spread", [6.0, 40.0])  # dense (pairs found by the first search) and sparse (lone)
-def test_clearance_record_is_the_minimum_over_all_vehicles(spread):
+@pytest.mark.parametrize(("spread", "m"), [(6.0, 10), (40.0, 10)])  # pairs found by the first search, and
+def test_clearance_record_is_the_minimum_over_all_vehicles(spread, m):   # followers alone
     rng = np.random.default_rng(int(spread))
-    k, m, nl = 2, 10, 3
+    k, nl = 2, 3
     eta = np.concatenate((rng.uniform(-spread, spread, (k, m, 2)), rng.uniform(-4, 4, (k, m, 1))), axis=2)
     lead = np.concatenate((rng.uniform(-spread, spread, (k, nl, 2)), np.zeros((k, nl, 1))), axis=2)
     semi_f, semi_l = np.tile(AUV, (m, 1)), np.tile(DISC, (nl, 1))
@@ -270,3 +270,19 @@ def test_hull_from_the_vehicle_table():
 
     semi = follower_semi_axes([VehicleParams(), VehicleParams(hull_length_m=3.0), VehicleParams(hull_beam_m=0.8)])
     np.testing.assert_array_equal(semi, [[1.0, 0.25], [1.5, 0.25], [1.0, 0.4]])
+
+
+def test_a_nearest_vehicle_in_a_diagonal_cell_is_found():
+    """The neighbour search's grid has cells of 2 a_max + SEARCH_M = 2.5 m from the smallest coordinate (here the
+    leader's, -10 m, so 0 is a cell boundary): A and B face each other across the corner at the origin, in
+    diagonally adjacent cells, 0.26 m apart; C, in the cell beside A's, is nearer than SEARCH_M but farther than B.
+    A's clearance is its distance to B."""
+    a, b, c = (-0.8, -0.8, math.pi / 4), (0.8, 0.8, math.pi / 4), (0.75, -1.2, 0.0)
+    eta = np.array([[a, b, c]])
+    lead = np.array([[[-10.0, -10.0, 0.0]]])
+    got = clearance_record(eta, lead, np.tile(AUV, (3, 1)), np.tile(DISC, (1, 1)))
+    ref = _brute_clearance(eta[0], lead[0], np.tile(AUV, (3, 1)), np.tile(DISC, (1, 1)))
+    assert 0.26 < ref[0] < 0.27 and ref[0] < _grid_signed_distance(np.array(a[:2]), a[2], np.array(AUV),
+                                                                  np.array(c[:2]), c[2], np.array(AUV)) < 0.5
+    np.testing.assert_array_less(got[0], ref + 3e-6)
+    np.testing.assert_array_less(ref - TOL_M - 1e-9, got[0])

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario import load
@@ -40,6 +41,7 @@ from auv_mujoco.world.network_params import (
     TopologySpec,
 )
 from controllers.gains import Gains, InitialState, NeuralConfig
+from controllers.safety import SafetyParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,6 +62,7 @@ def test_scenario_reference_page_is_exactly_the_generator_output():
 
 SECTION_TABLES = {
     "simulation": SimulationSpec,
+    "physics": PhysicsSpec,
     "vehicle": VehicleParams,
     "vehicle.thrusters": ThrusterParams,
     "disturbance": DisturbanceParams,
@@ -67,6 +70,7 @@ SECTION_TABLES = {
     "controller.gains": Gains,
     "controller.neural": NeuralConfig,
     "controller.initial": InitialState,
+    "controller.safety": SafetyParams,
     "agent": AgentSpec,
     "agent.reward": RewardSpec,
     "logging": LoggingSpec,
@@ -77,7 +81,7 @@ SECTION_TABLES = {
 
 def _accepted_keys() -> dict[str, set[str]]:
     """Every key the loader accepts, per table, from the very lists its unknown-key checks use."""
-    sub_tables = {"controller": {"gains", "neural", "initial"}, "agent": {"reward"}}
+    sub_tables = {"controller": {"gains", "neural", "initial", "safety"}, "agent": {"reward"}}
     accepted = {table: set(field_specs(cls)) - sub_tables.get(table, set()) for table, cls in SECTION_TABLES.items()}
     accepted[""] = {"name", "description"}  # the other top-level keys are tables, checked below
     accepted["followers"] = set(load.FOLLOWER_KEYS)
@@ -158,9 +162,10 @@ def test_every_scenario_field_carries_its_meaning_beside_it(cls):
 
 
 PAGE_SECTIONS = [
-    ("Top level", Scenario, ("followers", "leaders", "current", "controller", "network", "simulation", "logging",
-                             "metrics", "checks", "agent")),
+    ("Top level", Scenario, ("followers", "leaders", "current", "controller", "network", "simulation", "physics",
+                             "logging", "metrics", "checks", "agent")),
     ("`[simulation]`", SimulationSpec, ()),
+    ("`[physics]`", PhysicsSpec, ()),
     ("`[vehicle]`", VehicleParams, ()),
     ("`[[vehicle.thrusters]]`", ThrusterParams, ()),
     ("`[disturbance]`", DisturbanceParams, ()),
@@ -176,10 +181,11 @@ PAGE_SECTIONS = [
     ("`[[network.links]]`", LinkParams, ()),
     ("`[[network.events]]`", NetworkEvent, ()),
     ("`[[network.topologies]]`", TopologySpec, ()),
-    ("`[controller]`", ControllerSpec, ("gains", "neural", "initial")),
+    ("`[controller]`", ControllerSpec, ("gains", "neural", "initial", "safety")),
     ("`[controller.gains]`", Gains, ()),
     ("`[controller.neural]`", NeuralConfig, ()),
     ("`[controller.initial]`", InitialState, ()),
+    ("`[controller.safety]`", SafetyParams, ()),
     ("`[agent]`", AgentSpec, ("reward",)),
     ("`[agent.reward]`", RewardSpec, ()),
     ("`[logging]`", LoggingSpec, ()),

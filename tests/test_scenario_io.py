@@ -614,7 +614,7 @@ REFERENCED = [
     (InitialState, {}, ()),
     (LoggingSpec, {}, ()),
     (MetricsSpec, {}, ()),
-    (ControllerSpec, {}, ("gains", "neural", "initial")),  # sections of their own, checked above
+    (ControllerSpec, {}, ("gains", "neural", "initial", "safety")),  # sections of their own, checked above
     (FollowerSpec, {}, ("vehicle", "disturbance")),  # inline overrides (test_reference_table_other_keys)
     (Offset, {"offset_body": "offset", "offset_end_body": "offset_end"}, ("base",)),  # base: the `path` key
     *((cls, {}, ()) for cls in TRAJECTORY_KINDS.values()),
@@ -671,11 +671,11 @@ def test_the_tables_derived_from_the_dataclasses_accept_the_file_format_keys():
 
     assert set(load.TOP_KEYS) == {"name", "description", "simulation", "vehicle", "disturbance", "current",
                                   "followers", "paths", "leaders", "network", "controller", "logging", "metrics",
-                                  "checks", "agent"}
+                                  "checks", "agent", "physics"}
     assert load.FOLLOWER_KEYS == ("name", "eta0", "nu0", "vehicle", "disturbance", "controller")
     assert load.SHARED_LEADER_KEYS == ("name", "path", "offset", "offset_end", "morph_start_s", "morph_duration_s",
                                        "heading")
-    assert load.CONTROLLER_KEYS == ("kind", "params", "nominal_mass_scale", "gains", "neural", "initial")
+    assert load.CONTROLLER_KEYS == ("kind", "params", "nominal_mass_scale", "safety", "gains", "neural", "initial")
     assert load.NETWORK_KEYS == ("edges", "broadcast_period_s", "broadcast_jitter_s", "max_range_m", "latency", "loss",
                                  "quantization", "dwell_s", "hold", "senders", "links", "events", "topologies")
     assert load.LINK_KEYS == ("edge", "latency", "loss", "max_range_m")

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from auv_mujoco.errors import ConfigError, LawRuntimeError
+from auv_mujoco.plant.hulls import hull_half_length_m
 from auv_mujoco.scenario.model import Scenario
 from auv_mujoco.world.graph import Graph
 from controllers.dsc import NeuralDSC
@@ -24,6 +25,7 @@ from controllers.dsc_law import DSC_SIGNALS, DSCLaw, DSCParams
 from controllers.gains import GainError
 from controllers.interface import Law, LawContext, LawError, Signal, VehicleModel
 from controllers.registry import make_params, resolve
+from controllers.safety import SafeLaw
 
 __all__ = ["RESERVED", "build_laws", "fleet_law", "law_failure", "law_signals"]
 
@@ -40,6 +42,8 @@ def fleet_law(sc: Scenario, mass_nominal: np.ndarray, dt_s: float) -> NeuralDSC 
     """The vectorised law of the whole fleet, or None when the followers need per-vehicle objects."""
     specs = [sc.controller_of(i) for i in range(len(sc.followers))]
     first = specs[0]
+    if any(s.safety is not None for s in specs):  # the filter wraps per-vehicle laws (controllers.safety)
+        return None
     if any(s.kind != first.kind or s.gains != first.gains or s.neural != first.neural or s.initial != first.initial
            for s in specs):
         return None
@@ -91,7 +95,8 @@ def build_laws(sc: Scenario, graph: Graph, mass_nominal: np.ndarray, dt_s: float
             neighbours=tuple(names[j] for j in js), weights=tuple(float(a[i, j]) for j in js),
             leaders=tuple(bool(j >= m) for j in js), seed=sc.simulation.seed)
         try:
-            laws.append(cls(params, ctx))
+            law = cls(params, ctx)
+            laws.append(law if spec.safety is None else SafeLaw(law, spec.safety, hull_half_length_m(v)))
         except (LawError, GainError, ValueError) as e:
             raise ConfigError(f"{key}: {cls.__name__}: {e}") from None
         except KeyboardInterrupt:

@@ -59,6 +59,11 @@ def follower_semi_axes(params: Sequence[VehicleParams]) -> np.ndarray:
     return out
 
 
+def hull_half_length_m(params: VehicleParams) -> float:
+    """The radius of a follower's bounding disc: its larger semi-axis, m."""
+    return float(follower_semi_axes([params])[0].max())
+
+
 def leader_semi_axes(n_leaders: int) -> np.ndarray:
     """(L, 2) semi-axes of each leader's hull, m: the leader model's marker disc."""
     return np.tile(np.asarray(model_semi_axes("leader"), dtype=float), (n_leaders, 1))

@@ -89,6 +89,7 @@ from controllers.dsc_law import DSCLaw
 from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.interface import LawError
 from controllers.registry import make_params, normalise_kind, resolve
+from controllers.safety import SafetyParams
 
 __all__ = [
     "load_scenario",
@@ -857,6 +858,8 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
     neural = _section(NeuralConfig, t.get("neural"), f"{p}.neural", ("neural.",))
     initial = _section(InitialState, t.get("initial"), f"{p}.initial", ("initial.",))
     params = dict(_table(t.get("params"), f"{p}.params"))
+    safety = None if t.get("safety") is None else _section(SafetyParams, t.get("safety"), f"{p}.safety",
+                                                           ("safety.",))
     if issubclass(cls, DSCLaw):
         if params and not dataclasses.fields(cls.Extra):
             raise Issue(f"{p}.params", f"{kind} takes no [controller.params]: its parameters are "
@@ -871,7 +874,7 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
         except LawError as e:
             raise _issue_of(str(e)) from None
     return ControllerSpec(kind=kind, params=params, gains=gains, neural=neural, nominal_mass_scale=scale,
-                          initial=initial)
+                          initial=initial, safety=safety)
 
 
 def _issue_of(msg: str) -> Issue:

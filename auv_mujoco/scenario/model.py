@@ -22,6 +22,7 @@ from auv_mujoco.world.disturbance_kinds import DisturbanceParams
 from auv_mujoco.world.leaders import Trajectory
 from auv_mujoco.world.network_params import NetworkSpec
 from controllers.gains import Gains, InitialState, NeuralConfig
+from controllers.safety import SafetyParams
 
 FORCES_LOGGING = ("auto", "on", "off")
 """logging.forces: record the wrench's parts always, never, or when the followers have thrusters."""
@@ -114,6 +115,10 @@ class ControllerSpec:
         metadata={
             "doc": "The controller's nominal mass is scale * diag(M) of each follower (1: exact), > 0.",
         },
+    )
+    safety: SafetyParams | None = field(
+        default=None,
+        metadata={"doc": "A control-barrier-function filter around the law (docs/bodies.md): absent, none."},
     )
     gains: Gains = field(
         default_factory=Gains, metadata={"doc": "Gains of eqs. (58)-(65) (paper Section 5 values)."}

@@ -46,6 +46,7 @@ from auv_mujoco.world.network_params import (
 )
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.registry import BUILTIN
+from controllers.safety import SafetyParams
 
 __all__ = ["Row", "Section", "reference_table", "sections"]
 
@@ -224,7 +225,7 @@ def sections() -> tuple[Section, ...]:
                        "next one; in time order.", _rows(TopologySpec)))
     crows = []
     for name, f in ctl.items():
-        if name in ("gains", "neural", "initial"):
+        if name in ("gains", "neural", "initial", "safety"):
             continue
         if name == "kind":
             crows.append(
@@ -239,6 +240,7 @@ def sections() -> tuple[Section, ...]:
         Section("controller", "`[controller]`", sc["controller"].doc, tuple(crows)),
         Section("controller.gains", "`[controller.gains]`", ctl["gains"].doc, _rows(Gains)),
         Section("controller.neural", "`[controller.neural]`", ctl["neural"].doc, _rows(NeuralConfig)),
+        Section("controller.safety", "`[controller.safety]`", ctl["safety"].doc, _rows(SafetyParams)),
         Section("controller.initial", "`[controller.initial]`", ctl["initial"].doc, _rows(InitialState)),
     ]
     arows = [

@@ -209,6 +209,8 @@ def _controller_table(c: ControllerSpec) -> dict[str, Any]:
         out["params"] = {k: plain(v) for k, v in c.params.items()}
     out.update({"nominal_mass_scale": plain(c.nominal_mass_scale), "gains": dataclass_table(c.gains),
                 "neural": dataclass_table(c.neural), "initial": dataclass_table(c.initial)})
+    if c.safety is not None:
+        out["safety"] = dataclass_table(c.safety)
     return out
 
 

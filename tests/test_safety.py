@@ -1,0 +1,111 @@
+"""The safety filter (controllers.safety): its QP against hand and enumerated solutions, and a scenario built
+to collide run with and without it, the law unchanged."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from auv_mujoco.errors import ConfigError
+from auv_mujoco.loop.closed_loop import ClosedLoop
+from auv_mujoco.scenario.load import loads_scenario
+from controllers.registry import resolve
+from controllers.safety import SafetyParams, project
+
+COLLIDE = """
+name = "collide"
+[simulation]
+duration_s = {duration}
+[[followers]]
+name = "F1"
+eta0 = [-4.0, 0.3, 0.0]
+[[followers]]
+name = "F2"
+eta0 = [4.0, -0.3, 3.141592653589793]
+[[leaders]]
+name = "L1"
+kind = "line"
+start = [0.0, 0.0]
+velocity = [0.0, 0.0]
+heading = 0.0
+{safety}
+[network]
+edges = ["F1 <- L1", "F2 <- L1", "F1 <- F2", "F2 <- F1"]
+"""
+SAFETY = "[controller.safety]\nmargin_m = 0.2\n"
+
+
+def test_single_constraint_is_the_closed_form_projection():
+    g, c = np.array([[2.0, 1.0]]), np.array([5.0])
+    x, active = project(np.array([0.0, 0.0]), g, c)
+    # the nearest point of the half-plane 2 x + y >= 5 to the origin: 5 / |g|^2 g = (2, 1)
+    np.testing.assert_allclose(x, [2.0, 1.0], atol=1e-12)
+    assert active == 1
+    x0 = np.array([3.0, 3.0])  # feasible: returned as it is
+    assert project(x0, g, c)[0] is x0
+
+
+def _enumerated_qp(x0, g, c):
+    """min |x - x0|^2 s.t. g x >= c, by trying every set of active constraints (KKT: x = x0 + g_A^T lam,
+    lam >= 0, g_A x = c_A) and keeping the feasible one nearest x0."""
+    best, best_d = None, math.inf
+    for k in range(len(c) + 1):
+        for act in itertools.combinations(range(len(c)), k):
+            a = g[list(act)]
+            if k:
+                try:
+                    lam = np.linalg.solve(a @ a.T, c[list(act)] - a @ x0)
+                except np.linalg.LinAlgError:
+                    continue
+                if np.any(lam < -1e-12):
+                    continue
+                x = x0 + a.T @ lam
+            else:
+                x = x0
+            if np.all(g @ x >= c - 1e-9) and np.sum((x - x0) ** 2) < best_d:
+                best, best_d = x, float(np.sum((x - x0) ** 2))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_several_constraints_match_the_enumerated_qp(seed):
+    rng = np.random.default_rng(seed)
+    g = rng.normal(size=(3, 2))
+    x_feasible = rng.normal(size=2)
+    c = g @ x_feasible - rng.uniform(0, 1, 3)  # feasible set not empty
+    x0 = rng.normal(scale=3.0, size=2)
+    x, _ = project(x0, g, c)
+    # both are exact up to the round-off of 2 x 2 solves of well-conditioned random constraints
+    np.testing.assert_allclose(x, _enumerated_qp(x0, g, c), atol=1e-9)
+
+
+def _run(safety: str, duration: float = 4.0):
+    loop = ClosedLoop(loads_scenario(COLLIDE.format(duration=duration, safety=safety)))
+    return loop, loop.run().arrays
+
+
+@pytest.mark.slow  # two 4 s runs of per-vehicle PNDSC laws in Python: about 5 s of CPU
+def test_the_filter_keeps_the_margin_on_a_scenario_built_to_collide():
+    # both followers' Lemma 2 target is the one leader: the law drives them into each other
+    _, plain = _run("")
+    assert np.min(plain["clearance_m"]) < -0.3
+    loop, safe = _run(SAFETY)
+    # the barrier keeps the bounding discs (radius 1 m) 0.2 m apart, so the hulls (inside them) are at least that
+    # far; sampled at dt = 0.01 s with closing speeds below 2 m/s, a step can overshoot by < 0.02 m
+    assert np.min(safe["clearance_m"]) >= 0.2 - 0.02
+    # the law is unchanged: the filter wraps the law the scenario names, built as without it, and changes
+    # only the surge and sway forces of its command
+    assert [type(law.inner) for law in loop.laws] == [resolve("pndsc")] * 2
+    corr = safe["safety_correction"]
+    assert np.all(corr[..., 2] == 0.0) and np.any(corr[..., :2] != 0.0)
+
+
+def test_bad_safety_values_name_the_key():
+    with pytest.raises(ConfigError, match=r"controller\.safety\.k1"):
+        loads_scenario(COLLIDE.format(duration=1.0, safety="[controller.safety]\nk1 = -1.0\n"))
+    with pytest.raises(ConfigError, match=r"controller\.safety"):
+        loads_scenario(COLLIDE.format(duration=1.0, safety="[controller.safety]\nmargin = 1.0\n"))
+    assert SafetyParams().margin_m == 0.2
