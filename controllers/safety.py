@@ -127,10 +127,10 @@ def project(tau_xy: np.ndarray, g: np.ndarray, c: np.ndarray) -> tuple[np.ndarra
     for k, j in itertools.combinations(range(len(c)), 2):
         a = g[[k, j]]
         det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-        if abs(det) < 1e-12 * (norm2[k] + norm2[j]):
+        if not abs(det) > 1e-9 * math.sqrt(norm2[k] * norm2[j]):  # parallel: a pair adds no corner
             continue
         x = np.linalg.solve(a, c[[k, j]])
-        lam = np.linalg.solve(a @ a.T, a @ (x - tau_xy))
+        lam = np.linalg.solve(a.T, x - tau_xy)  # x - tau_xy = a^T lam
         d = float(np.sum((x - tau_xy) ** 2))
         if d < best_d and np.all(lam >= 0.0) and np.all(g @ x >= c - 1e-9 * (1.0 + np.abs(c))):
             best, best_d, n_act = x, d, 2

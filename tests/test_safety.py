@@ -48,6 +48,13 @@ def test_single_constraint_is_the_closed_form_projection():
     assert project(x0, g, c)[0] is x0
 
 
+def test_parallel_constraints_keep_the_stricter():
+    # x >= 1 and 2 x >= 3 (the same direction): the nearest feasible point to the origin is x = 1.5
+    x, active = project(np.zeros(2), np.array([[1.0, 0.0], [2.0, 0.0]]), np.array([1.0, 3.0]))
+    np.testing.assert_allclose(x, [1.5, 0.0], atol=1e-12)
+    assert active == 1
+
+
 def _enumerated_qp(x0, g, c):
     """min |x - x0|^2 s.t. g x >= c, by trying every set of active constraints (KKT: x = x0 + g_A^T lam,
     lam >= 0, g_A x = c_A) and keeping the feasible one nearest x0."""
