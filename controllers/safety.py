@@ -29,8 +29,10 @@ at the optimum, so several are solved exactly by trying each one and each pair (
 / 2 tiny solves for K neighbours, microseconds; a QP solver's set-up alone costs more). When no constraint is
 active the law's command is returned unchanged, bit for bit.
 
-The filter sees only what the follower can know: its own state (``Measurement``) and its inbox (each
-neighbour's broadcast pose and world-frame rate). It never imports MuJoCo or the testbed.
+The filter sees only what the follower can know: its own state (``Measurement``), its inbox (each
+neighbour's broadcast pose and world-frame rate) and, with ``sonar_range_m`` > 0, its sonar's noisy ranges
+and bearings to the vehicles within range (``SafeLaw.sonar``, set by the testbed: auv_mujoco/loop/sonar.py),
+each taken as a vehicle at rest. It never imports MuJoCo or the testbed.
 """
 
 from __future__ import annotations
@@ -68,10 +70,19 @@ class SafetyParams:
     neighbour_accel_mps2: float = field(
         default=0.0, metadata={"doc": "Bound of a neighbour's acceleration towards the follower, >= 0.",
                                "unit": "m/s^2"})
+    sonar_range_m: float = field(
+        default=0.0, metadata={"doc": "Range of the follower's obstacle-avoidance sonar (ranges and bearings to "
+                                      "every vehicle centre within it, each kept away from like a neighbour at "
+                                      "rest); 0: no sonar, only the inbox's neighbours, >= 0.", "unit": "m"})
+    sonar_range_sigma_m: float = field(
+        default=0.02, metadata={"doc": "Standard deviation of the sonar's range noise, >= 0.", "unit": "m"})
+    sonar_bearing_sigma_rad: float = field(
+        default=0.01, metadata={"doc": "Standard deviation of the sonar's bearing noise, >= 0.", "unit": "rad"})
 
     def __post_init__(self) -> None:
         for name, positive in (("margin_m", False), ("k1", True), ("k2", True), ("neighbour_radius_m", True),
-                               ("neighbour_accel_mps2", False)):
+                               ("neighbour_accel_mps2", False), ("sonar_range_m", False),
+                               ("sonar_range_sigma_m", False), ("sonar_bearing_sigma_rad", False)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (
                     positive and v == 0):
@@ -166,6 +177,9 @@ class SafeLaw(Law):
         self._d_lin = np.asarray(ctx.vehicle.d_lin, dtype=float)
         self._d_quad = np.asarray(ctx.vehicle.d_quad, dtype=float)
         self._correction = np.zeros(3)
+        self.sonar: np.ndarray | None = None
+        """The sonar's reading of this step, (K, 2) [range m, body-frame bearing rad], set by the testbed before
+        each step when ``sonar_range_m`` > 0 (None: no sonar)."""
 
     def reset(self, own: Measurement, inbox: Sequence[Message]) -> None:
         self._correction = np.zeros(3)
@@ -174,7 +188,8 @@ class SafeLaw(Law):
     def step(self, own: Measurement, inbox: Sequence[Message]) -> np.ndarray:
         tau = np.asarray(self.inner.step(own, inbox), dtype=float)
         self._correction = np.zeros(3)
-        if not inbox or tau.shape != (3,):
+        sonar = self.sonar if self.sonar is not None else np.zeros((0, 2))
+        if (not inbox and not len(sonar)) or tau.shape != (3,):
             return tau
         eta, nu = own.eta, own.nu
         c, s = math.cos(eta[2]), math.sin(eta[2])
@@ -186,9 +201,12 @@ class SafeLaw(Law):
         nu_dot0 = -(cor + damp) / self._m[:2]
         a0 = rot @ (nu_dot0 + r * np.array([-v, u]))
         gain = rot / self._m[:2]  # R diag(1 / m11, 1 / m22)
-        pj = np.array([m.eta[:2] for m in inbox])
-        vj = np.array([m.eta_dot[:2] for m in inbox])
-        dist = np.full(len(inbox), self.own_radius_m + self.safety.neighbour_radius_m + self.safety.margin_m)
+        # the inbox's neighbours (pose and rate as broadcast) and the sonar's contacts (at rest: no rate measured)
+        ang = eta[2] + sonar[:, 1]
+        pj = np.concatenate((np.array([m.eta[:2] for m in inbox]).reshape(-1, 2),
+                             eta[:2] + sonar[:, :1] * np.column_stack((np.cos(ang), np.sin(ang)))))
+        vj = np.concatenate((np.array([m.eta_dot[:2] for m in inbox]).reshape(-1, 2), np.zeros((len(sonar), 2))))
+        dist = np.full(len(pj), self.own_radius_m + self.safety.neighbour_radius_m + self.safety.margin_m)
         g, cc = barrier_rows(eta[:2], rot @ nu[:2], a0, gain, pj, vj, dist, self.safety)
         xy, active = project(tau[:2], g, cc)
         if active == 0:

@@ -116,3 +116,47 @@ def test_bad_safety_values_name_the_key():
     with pytest.raises(ConfigError, match=r"controller\.safety"):
         loads_scenario(COLLIDE.format(duration=1.0, safety="[controller.safety]\nmargin = 1.0\n"))
     assert SafetyParams().margin_m == 0.2
+
+
+DEAF = COLLIDE.replace('edges = ["F1 <- L1", "F2 <- L1", "F1 <- F2", "F2 <- F1"]', 'edges = ["F1 <- L1", "F2 <- L1"]')
+SONAR = SAFETY + "sonar_range_m = 6.0\n"
+
+
+def test_the_sonar_reads_ranges_and_bearings_of_the_vehicles_in_range():
+    loop = ClosedLoop(loads_scenario(DEAF.format(duration=0.01, safety=SONAR.replace("6.0", "8.5"))))
+    loop.start()  # the sonar reads once before the laws' reset
+    r1, r2 = loop.laws[0].sonar, loop.laws[1].sonar
+    # F1 at (-4, 0.3) heading 0 sees the leader at (0, 0) and F2 at (4, -0.3), both within 8.5 m; F2 (heading pi)
+    # sees the same two; the noise is 0.02 m and 0.01 rad: 6 sigma bounds a draw (1e-9 to exceed)
+    true1 = sorted([(math.hypot(4.0, 0.3), math.atan2(-0.3, 4.0)), (math.hypot(8.0, 0.6), math.atan2(-0.6, 8.0))])
+    np.testing.assert_allclose(sorted(map(tuple, r1)), true1, atol=6 * 0.02)
+    assert r2.shape == (2, 2)
+    assert not np.allclose(sorted(map(tuple, r1)), true1, atol=1e-9)  # noisy, not the true values
+    again = ClosedLoop(loads_scenario(DEAF.format(duration=0.01, safety=SONAR.replace("6.0", "8.5"))))
+    again.start()
+    np.testing.assert_array_equal(again.laws[0].sonar, r1)  # the stream is seeded: the same run, the same noise
+
+
+@pytest.mark.slow  # two 4 s runs of per-vehicle laws in Python
+def test_the_sonar_keeps_the_margin_from_vehicles_the_follower_does_not_hear():
+    # the filter alone: F1 and F2 are not each other's in-neighbours, so it does not see the other coming
+    assert np.min(_run_deaf(SAFETY)["clearance_m"]) < -0.3
+    safe = _run_deaf(SONAR)
+    assert np.min(safe["clearance_m"]) >= 0.2 - 0.02  # the margin less the sampled-data allowance (above)
+
+
+def _run_deaf(safety: str, duration: float = 4.0):
+    return ClosedLoop(loads_scenario(DEAF.format(duration=duration, safety=safety))).run().arrays
+
+
+def test_the_sonar_runs_the_same_on_the_native_and_the_reference_paths():
+    from auv_mujoco import native
+
+    sc = loads_scenario(DEAF.format(duration=0.3, safety=SONAR))
+    with native.override("off"):
+        ref = ClosedLoop(sc).run().arrays
+    loop = ClosedLoop(sc)
+    got = loop.run().arrays
+    assert loop.native  # the C loop around the Python laws
+    for key in ("eta", "tau", "safety_correction", "clearance_m"):
+        np.testing.assert_array_equal(got[key], ref[key], err_msg=key)

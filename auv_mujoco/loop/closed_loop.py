@@ -34,6 +34,7 @@ from auv_mujoco.loop.leaders_table import TABLE_CHUNK, LeadersTable
 from auv_mujoco.loop.network_record import network_arrays, network_summary, true_z1
 from auv_mujoco.loop.profiler import TIMING_KEYS, Profiler
 from auv_mujoco.loop.recorder import Recorder, containment_error_record, derived_signals, force_arrays
+from auv_mujoco.loop.sonar import Sonar
 from auv_mujoco.loop.stages import (
     ChannelNetwork,
     FleetLawCall,
@@ -270,6 +271,8 @@ class ClosedLoop:
         else:
             self._law = VehicleLawCall(self.laws, self.fanout, self._network, plant, lambda: self.recorder,
                                        self.signals, sc.follower_names)
+            sonar = Sonar(self.laws, sc.follower_names, sc.simulation.seed)
+            self._law.sonar = sonar if sonar.active else None
         s = StepState(k=0, eta=eta, nu=nu)
         s.phi, s.phi_dot, s.t_s = self.leaders.at(0)
         self._law.reset(s)

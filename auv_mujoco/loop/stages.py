@@ -303,15 +303,22 @@ class VehicleLawCall:
         """Per follower, the signals its law declares (it must return exactly these)."""
         self._undeclared = [tuple(n for n in signals if n not in own) for own in self._declared]
         """Per follower, the fleet's other signals: NaN in its column."""
+        self.sonar: Any = None
+        """The safety filters' sonars (auv_mujoco.loop.sonar.Sonar), read before the laws' step; None: none."""
 
     def measure(self, s: StepState) -> None:
         self.network.fill(self.fanout, s, self.plant.tau)
 
     def reset(self, s: StepState) -> None:
         self.network.fill(self.fanout, s, None)
+        if self.sonar is not None:
+            self.sonar.reset()
+            self.sonar.sense(s.eta, s.phi)
         self.call("reset", 0.0)
 
     def step(self, s: StepState) -> np.ndarray:
+        if self.sonar is not None:
+            self.sonar.sense(s.eta, s.phi)
         return self.call("step", s.t_s).copy()
 
     def call(self, what: str, t_s: float) -> np.ndarray:

@@ -205,6 +205,8 @@ class NativeVehicleStepper(_NativeStepper):
         leaders = self.leaders
         t_s = float(leaders.t[k - leaders.k_base])
         law = self.law
+        if law.sonar is not None:
+            law.sonar.sense(fast.eta, leaders.phi[k - leaders.k_base])
         tau = law.call("step", t_s)
         values = law.signal_values(t_s) if k % self.every == 0 else None  # the laws' code: their time
         if tau_fn is not None:
