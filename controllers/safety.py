@@ -128,32 +128,41 @@ def project(tau_xy: np.ndarray, g: np.ndarray, c: np.ndarray) -> tuple[np.ndarra
     compromise."""
     if len(c) == 0 or np.all(g @ tau_xy >= c):
         return tau_xy, 0
+    # plain floats: a handful of 2-vectors, where numpy's per-call overhead would dominate
+    t0, t1 = float(tau_xy[0]), float(tau_xy[1])
+    rows = [(float(gx), float(gy), float(ck)) for (gx, gy), ck in zip(g, c, strict=True)]
+    tol = [1e-9 * (1.0 + abs(ck)) for _, _, ck in rows]
+
+    def feasible(x0: float, x1: float) -> bool:
+        return all(gx * x0 + gy * x1 >= ck - e for (gx, gy, ck), e in zip(rows, tol, strict=True))
+
     best, best_d, n_act = None, math.inf, 0
-    norm2 = np.sum(g * g, axis=1)
-    for k in range(len(c)):
-        x = tau_xy + max(0.0, (c[k] - g[k] @ tau_xy) / norm2[k]) * g[k]
-        d = float(np.sum((x - tau_xy) ** 2))
-        if d < best_d and np.all(g @ x >= c - 1e-9 * (1.0 + np.abs(c))):
-            best, best_d, n_act = x, d, 1
-    for k, j in itertools.combinations(range(len(c)), 2):
-        a = g[[k, j]]
-        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-        if not abs(det) > 1e-9 * math.sqrt(norm2[k] * norm2[j]):  # parallel: a pair adds no corner
+    for gx, gy, ck in rows:
+        n2 = gx * gx + gy * gy
+        step = max(0.0, (ck - gx * t0 - gy * t1) / n2)
+        x0, x1 = t0 + step * gx, t1 + step * gy
+        d = (x0 - t0) ** 2 + (x1 - t1) ** 2
+        if d < best_d and feasible(x0, x1):
+            best, best_d, n_act = (x0, x1), d, 1
+    for (ax, ay, ac), (bx, by, bc) in itertools.combinations(rows, 2):
+        det = ax * by - ay * bx
+        if not abs(det) > 1e-9 * math.sqrt((ax * ax + ay * ay) * (bx * bx + by * by)):  # parallel: no corner
             continue
-        x = np.linalg.solve(a, c[[k, j]])
-        lam = np.linalg.solve(a.T, x - tau_xy)  # x - tau_xy = a^T lam
-        d = float(np.sum((x - tau_xy) ** 2))
-        if d < best_d and np.all(lam >= 0.0) and np.all(g @ x >= c - 1e-9 * (1.0 + np.abs(c))):
-            best, best_d, n_act = x, d, 2
+        x0, x1 = (ac * by - ay * bc) / det, (ax * bc - ac * bx) / det  # a x = c by Cramer's rule
+        r0, r1 = x0 - t0, x1 - t1  # = a^T lam
+        lam_a, lam_b = (r0 * by - bx * r1) / det, (ax * r1 - r0 * ay) / det
+        d = r0 * r0 + r1 * r1
+        if d < best_d and lam_a >= 0.0 and lam_b >= 0.0 and feasible(x0, x1):
+            best, best_d, n_act = (x0, x1), d, 2
     if best is not None:
-        return best, n_act
-    lam, x = np.zeros(len(c)), tau_xy.copy()
+        return np.array(best), n_act
+    lam, x0, x1 = [0.0] * len(rows), t0, t1
     for _ in range(MAX_SWEEPS):
-        for k in range(len(c)):
-            step = max(-lam[k], (c[k] - g[k] @ x) / norm2[k])
+        for k, (gx, gy, ck) in enumerate(rows):
+            step = max(-lam[k], (ck - gx * x0 - gy * x1) / (gx * gx + gy * gy))
             lam[k] += step
-            x = x + step * g[k]
-    return x, len(c)
+            x0, x1 = x0 + step * gx, x1 + step * gy
+    return np.array([x0, x1]), len(rows)
 
 
 class SafeLaw(Law):

@@ -1,10 +1,10 @@
 """The containment-clearance trade-off of the safety filter (docs/bodies.md): scenarios/paper_safe.toml run with
 several `[controller.safety] margin_m` values and without the filter; its figure and its table.
 
-    python tools/bodies_tradeoff.py --duration 6 --out docs/img/bodies_tradeoff.png
+    python tools/bodies_tradeoff.py --law cre --duration 4 --margins 0 0.2 0.6 --out docs/img/bodies_tradeoff.png
 
 Prints one row per run (markdown): the margin, the smallest hull clearance, the largest distance to the target
-after 3 s, the largest distance to the leaders' hull after 3 s and the command's truncated L2 norm.
+after 2 s, the largest distance to the leaders' hull after 2 s and the command's truncated L2 norm.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 MARGINS_M = (0.0, 0.1, 0.2, 0.4, 0.6)
-AFTER_S = 3.0
+AFTER_S = 2.0
 """The steady-state window starts here (the paper run settles by 1.4 s)."""
 
 
@@ -47,11 +47,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument("--law", default="pndsc")
+    ap.add_argument("--margins", type=float, nargs="+", default=list(MARGINS_M), help="margin_m values, m")
     ap.add_argument("--out", type=Path, default=Path("docs/img/bodies_tradeoff.png"))
     args = ap.parse_args()
     rows = [(None, run(None, args.duration, args.law))]
-    rows += [(m, run(m, args.duration, args.law)) for m in MARGINS_M]
-    print("| margin_m | min clearance (m) | max target error after 3 s (m) | max hull distance after 3 s (m) | "
+    rows += [(m, run(m, args.duration, args.law)) for m in args.margins]
+    print("| margin_m | min clearance (m) | max target error after 2 s (m) | max hull distance after 2 s (m) | "
           "tau L2 |")
     print("|---|---|---|---|---|")
     for m, r in rows:
@@ -65,7 +66,7 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     ms = [m for m, _ in rows[1:]]
-    ax.plot(ms, [r["target_error_m"] for _, r in rows[1:]], "o-", label="max target error after 3 s")
+    ax.plot(ms, [r["target_error_m"] for _, r in rows[1:]], "o-", label="max target error after 2 s")
     ax.plot(ms, [r["min_clearance_m"] for _, r in rows[1:]], "s-", label="min hull clearance")
     ax.axhline(rows[0][1]["target_error_m"], color="C0", ls=":", label="target error, no filter")
     ax.axhline(rows[0][1]["min_clearance_m"], color="C1", ls=":", label="clearance, no filter")

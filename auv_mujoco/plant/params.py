@@ -71,7 +71,8 @@ class VehicleParams:
         metadata={
             "doc": "Length of the hull (its planar outline is an ellipse of this length and `hull_beam_m`, "
             "centred on the centre of mass; docs/bodies.md); absent: the model's (`models/auv`: 2 m). Used by the "
-            "clearance and, with `physics.contacts`, the contact geom.",
+            "clearance, the safety filter's bounding disc (radius: half the length) and, with `physics.contacts`, "
+            "the contact geom.",
             "unit": "m",
         },
     )
