@@ -286,3 +286,11 @@ def test_a_nearest_vehicle_in_a_diagonal_cell_is_found():
                                                                   np.array(c[:2]), c[2], np.array(AUV)) < 0.5
     np.testing.assert_array_less(got[0], ref + 3e-6)
     np.testing.assert_array_less(ref - TOL_M - 1e-9, got[0])
+
+
+def test_min_clearance_check_is_a_lower_limit():
+    from auv_mujoco.analysis.summary import evaluate_checks
+
+    ok, low = evaluate_checks({"status": "ok", "min_clearance_m": 0.3}, {"min_clearance_m": 0.2})[0], \
+        evaluate_checks({"status": "ok", "min_clearance_m": -0.1}, {"min_clearance_m": 0.0})[0]
+    assert ok.passed and not low.passed

@@ -73,7 +73,7 @@ def main() -> None:
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("[controller.safety] margin_m (m)")
     ax.set_ylabel("m")
-    ax.set_title(f"paper_safe, {args.law.upper()}, {args.duration:g} s: clearance bought with containment")
+    ax.set_title(f"paper_safe, {args.law.upper()}, {args.duration:g} s: containment error and clearance vs margin")
     ax.legend(fontsize=8)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
