@@ -66,6 +66,7 @@ nav:
       - The network: network.md
       - Ocean currents: currents.md
       - Thrusters: thrusters.md
+      - Vehicles with bodies: bodies.md
       - Learning: learning.md
   - Development:
       - Design: design.md

@@ -14,7 +14,7 @@ got (5, -1, 5)``; list entries are indexed from 0 (``followers[1].eta0``).
 Shape of a file (see docs/scenario-reference.md for every key)::
 
     name = "paper"
-    [simulation] [vehicle] [disturbance] [current] [logging] [metrics] [checks]
+    [simulation] [physics] [vehicle] [disturbance] [current] [logging] [metrics] [checks]
     [[followers]]  name, eta0, nu0, vehicle = {overrides of [vehicle]}, disturbance = {overrides}
     [paths.<name>] kind = "line" | "circle" | "sine" | "spline" + that kind's parameters
     [[leaders]]    name + EITHER kind + parameters (its own path)
@@ -43,6 +43,7 @@ import numpy as np
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.frames import DOF
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.scene import check_name
 from auv_mujoco.plant.thrusters import ThrusterParams
@@ -89,6 +90,7 @@ from controllers.dsc_law import DSCLaw
 from controllers.gains import GainError, Gains, InitialState, NeuralConfig
 from controllers.interface import LawError
 from controllers.registry import is_file_kind, make_params, normalise_kind, resolve
+from controllers.safety import SafetyParams
 
 __all__ = [
     "load_scenario",
@@ -386,6 +388,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
         raise Issue("name", "must not be empty")
     description = _str(data.get("description", field_specs(Scenario)["description"].default), "description")
     simulation = _section(SimulationSpec, data.get("simulation"), "simulation", ("simulation.",))
+    physics = _section(PhysicsSpec, data.get("physics"), "physics", ("physics.",))
 
     vbase = _coerce_table(VehicleParams, _table(data.get("vehicle"), "vehicle"), "vehicle")
     _construct(VehicleParams, vbase, "vehicle")
@@ -423,6 +426,7 @@ def validate_document(data: Mapping[str, Any], *, source: str = "<string>", base
         controller=controller,
         network=network,
         simulation=simulation,
+        physics=physics,
         logging=logging,
         metrics=metrics,
         checks=checks,
@@ -919,6 +923,8 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
     neural = _section(NeuralConfig, t.get("neural"), f"{p}.neural", ("neural.",))
     initial = _section(InitialState, t.get("initial"), f"{p}.initial", ("initial.",))
     params = dict(_table(t.get("params"), f"{p}.params"))
+    safety = None if t.get("safety") is None else _section(SafetyParams, t.get("safety"), f"{p}.safety",
+                                                           ("safety.",))
     if issubclass(cls, DSCLaw):
         if params and not dataclasses.fields(cls.Extra):
             raise Issue(f"{p}.params", f"{kind} takes no [controller.params]: its parameters are "
@@ -933,7 +939,7 @@ def _controller(value: Any, p: str = "controller", base_dir: Path | None = None)
         except LawError as e:
             raise _issue_of(str(e)) from None
     return ControllerSpec(kind=kind, params=params, gains=gains, neural=neural, nominal_mass_scale=scale,
-                          initial=initial)
+                          initial=initial, safety=safety)
 
 
 def _issue_of(msg: str) -> Issue:

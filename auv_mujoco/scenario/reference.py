@@ -13,6 +13,7 @@ import json
 import math
 from typing import Any
 
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.plant.thrusters import ThrusterParams
 from auv_mujoco.scenario.fields import FieldSpec, field_specs, labels, plain, table_fields
@@ -46,6 +47,7 @@ from auv_mujoco.world.network_params import (
 )
 from controllers.gains import Gains, InitialState, NeuralConfig
 from controllers.registry import BUILTIN
+from controllers.safety import SafetyParams
 
 __all__ = ["Row", "Section", "reference_table", "sections"]
 
@@ -144,6 +146,7 @@ def sections() -> tuple[Section, ...]:
             (_row(sc["name"]), _row(sc["description"])),
         ),
         Section("simulation", "`[simulation]`", sc["simulation"].doc, _rows(SimulationSpec)),
+        Section("physics", "`[physics]`", sc["physics"].doc, _rows(PhysicsSpec)),
         Section("vehicle", "`[vehicle]`", TOP_TABLES["vehicle"], _rows(VehicleParams)),
         Section(
             "vehicle.thrusters",
@@ -225,7 +228,7 @@ def sections() -> tuple[Section, ...]:
                        "half-duplex modems, collisions, medium access (docs/network.md).", _rows(MediumParams)))
     crows = []
     for name, f in ctl.items():
-        if name in ("gains", "neural", "initial"):
+        if name in ("gains", "neural", "initial", "safety"):
             continue
         if name == "kind":
             crows.append(
@@ -240,6 +243,7 @@ def sections() -> tuple[Section, ...]:
         Section("controller", "`[controller]`", sc["controller"].doc, tuple(crows)),
         Section("controller.gains", "`[controller.gains]`", ctl["gains"].doc, _rows(Gains)),
         Section("controller.neural", "`[controller.neural]`", ctl["neural"].doc, _rows(NeuralConfig)),
+        Section("controller.safety", "`[controller.safety]`", ctl["safety"].doc, _rows(SafetyParams)),
         Section("controller.initial", "`[controller.initial]`", ctl["initial"].doc, _rows(InitialState)),
     ]
     arows = [

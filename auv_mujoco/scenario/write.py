@@ -13,6 +13,7 @@ from typing import Any
 import tomli_w
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.plant.contacts import PhysicsSpec
 from auv_mujoco.plant.params import VehicleParams
 from auv_mujoco.scenario.fields import dataclass_table, file_keys, plain
 from auv_mujoco.scenario.load import valid_name
@@ -97,6 +98,8 @@ def scenario_document(scenario: Scenario) -> dict[str, Any]:
     s = scenario
     doc: dict[str, Any] = {"name": s.name, "description": s.description}
     doc["simulation"] = dataclass_table(s.simulation)
+    if s.physics != PhysicsSpec():  # files without contacts unchanged
+        doc["physics"] = dataclass_table(s.physics)
     vbase = _most_common([f.vehicle for f in s.followers], VehicleParams())
     dbase = _most_common([f.disturbance for f in s.followers], DisturbanceParams())
     doc["vehicle"] = dataclass_table(vbase)
@@ -221,6 +224,8 @@ def _controller_table(c: ControllerSpec) -> dict[str, Any]:
         out["params"] = {k: plain(v) for k, v in c.params.items()}
     out.update({"nominal_mass_scale": plain(c.nominal_mass_scale), "gains": dataclass_table(c.gains),
                 "neural": dataclass_table(c.neural), "initial": dataclass_table(c.initial)})
+    if c.safety is not None:
+        out["safety"] = dataclass_table(c.safety)
     return out
 
 
