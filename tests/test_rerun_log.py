@@ -466,11 +466,8 @@ def test_a_fleet_is_one_batch_with_fleet_series(tmp_path):
     np.testing.assert_allclose(hd[:, 1], np.median(a["hull_distance_m"][k], axis=1), rtol=1e-12, atol=1e-12)
     s = rerun_log.summarize_rrd(p)
     assert len(s.splitlines()) <= 23 and max(map(len, s.splitlines())) <= 120
-    assert "/fleet/clearance" not in data  # no shipped run measures clearance
-    clear = np.random.default_rng(5).uniform(0.5, 3.0, a["hull_distance_m"].shape)  # the hook: a run that does
-    with_clearance = dataclasses.replace(result, arrays={**a, "clearance_m": clear})
-    c = read_rrd(rerun_log.write_recording(with_clearance, tmp_path / "clear.rrd"))["/fleet/clearance"]
-    got = np.array(c["columns"]["Scalars:scalars"])
+    clear = a["clearance_m"]  # every run measures each follower's hull clearance
+    got = np.array(data["/fleet/clearance"]["columns"]["Scalars:scalars"])
     np.testing.assert_allclose(got[:, 0], clear[k].min(axis=1), rtol=1e-12)  # worst = the smallest
     np.testing.assert_allclose(got[:, 1], np.median(clear[k], axis=1), rtol=1e-12)
 

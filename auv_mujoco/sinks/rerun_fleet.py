@@ -29,8 +29,8 @@ from auv_mujoco.sinks.rerun_layout import AXES, HULL_TOL_M, time_index
 __all__ = ["CLEARANCE_KEY", "FLEET_SERIES", "inside_fraction", "log_fleet", "log_fleet_static", "worst_and_median"]
 
 CLEARANCE_KEY = "clearance_m"
-"""The arrays' key of each follower's clearance (K, M), m, e.g. to the nearest other vehicle or obstacle:
-no shipped run records it yet; when a run does, ``/fleet/clearance`` draws its worst (smallest) value."""
+"""The arrays' key of each follower's hull clearance (K, M), m (auv_mujoco.analysis.clearance): every run
+records it, and ``/fleet/clearance`` draws its worst (smallest) and median values."""
 
 FLEET_SERIES = {
     "/fleet/hull_distance": (["worst (max)", "median"], [(213, 94, 0), (86, 180, 233)]),
