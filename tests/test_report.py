@@ -34,7 +34,9 @@ CHECK_METRIC = {  # docs/run-directory.md "Metrics": the metric each [checks] bo
     "max_w_hat_dot_l2": "w_hat_dot_l2",
     "max_saturation_fraction": "thrust_saturation_fraction",
     "max_thrust_energy_J": "thrust_energy_J",
+    "min_clearance_m": "min_clearance_m",
 }
+LOWER = {"min_clearance_m"}  # docs/run-directory.md "Checks": the one bound that is a lower limit (measured >= bound)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_FIGURE_PX = 600
 """A paper figure is FIGSIZE * DPI pixels: at least 6.5 in * 150 = 975 on each side; 600 leaves room and still
@@ -113,7 +115,9 @@ def shown(v) -> str:
 
 def passes(metrics: dict, name: str, bound: float) -> bool:
     value = metrics.get(CHECK_METRIC[name])
-    return metrics["status"] == "ok" and value is not None and value <= bound
+    if metrics["status"] != "ok" or value is None:
+        return False
+    return value >= bound if name in LOWER else value <= bound
 
 
 def report(args: list[str], capsys) -> tuple[int, str, str]:
@@ -176,18 +180,21 @@ def test_metrics_are_those_of_metrics_json(run_dir, tmp_path, capsys):
 
 def test_every_check_row_is_the_bound_against_the_metric(edited, tmp_path, capsys):
     metrics = json.loads((edited / "metrics.json").read_text())
-    # bounds at the measured value (passes: <=) and just below it (fails), besides the paper's own four
+    # bounds at the measured value (passes: <=) and just below it (fails), besides the paper's own four; the
+    # lower limit just above the measured clearance (fails)
     _add_checks(edited, {"max_tau_norm_N": metrics["tau_peak_N"] * (1 - 1e-12),
                          "max_w_hat_dot_l2": metrics["w_hat_dot_l2"],
+                         "min_clearance_m": metrics["min_clearance_m"] + 1e-9,
                          "max_thrust_energy_J": 1e9})  # no thrusters: undefined, so it fails
     out = tmp_path / "r.html"
     assert report([str(edited), "--out", str(out), "--no-figures"], capsys)[0] == 0
     bounds = tomllib.loads((edited / "scenario.toml").read_text())["checks"]
-    assert len(bounds) == 7
+    assert len(bounds) == 8
     rows = {a["data-key"]: (a.get("class"), row) for a, row in _page(out).table("checks") if "data-key" in a}
     assert set(rows) == set(bounds)
     expected = {name: passes(metrics, name, b) for name, b in bounds.items()}
     assert expected["max_w_hat_dot_l2"] and not expected["max_tau_norm_N"]  # both sides of the boundary
+    assert not expected["min_clearance_m"]
     assert not expected["max_z1_norm"]  # 2 s end before the 10-s transient: undefined
     for name, (cls, row) in rows.items():
         mark = "PASS" if expected[name] else "FAIL"

@@ -162,7 +162,7 @@ def checks_table(metrics: Mapping[str, Any], checks: Mapping[str, float]) -> tup
     """The [checks] table (what ``check`` prints, one row per bound) and the numbers passed and failed."""
     if not checks:
         return None, 0, 0
-    from auv_mujoco.analysis.summary import CHECK_TO_METRIC, evaluate_checks
+    from auv_mujoco.analysis.summary import CHECK_TO_METRIC, LOWER_CHECKS, evaluate_checks
 
     results = evaluate_checks(dict(metrics), dict(checks))
     rows, marks = [], []
@@ -173,7 +173,9 @@ def checks_table(metrics: Mapping[str, Any], checks: Mapping[str, float]) -> tup
                      Cell(unit), Cell("PASS" if c.passed else "FAIL"), Cell(c.note)))
         marks.append("pass" if c.passed else "fail")
     failed = sum(not c.passed for c in results)
-    table = Table("Checks ([checks] of scenario.toml: each bound is an upper limit, measured <= bound)",
+    lower = ", ".join(LOWER_CHECKS)
+    table = Table(f"Checks ([checks] of scenario.toml: each bound is an upper limit, measured <= bound, except "
+                  f"{lower}: a lower limit, measured >= bound)",
                   ("check", "metric", "measured", "bound", "unit", "result", "note"), tuple(rows),
                   tuple(c.name for c in results), tuple(marks), kind="checks")
     return table, len(results) - failed, failed
