@@ -441,7 +441,7 @@ def test_the_extension_is_built_from_the_header_field_by_field(lib):
     """The compiled module's structs are the header's (names, order, types); offsets are the compiler's."""
     declared = _declared_structs()
     assert set(declared) == {"auv_func", "auv_math", "auv_thrusters", "auv_plant", "auv_ctrl", "auv_channel",
-                             "auv_loop"}
+                             "auv_grid", "auv_loop"}
     for name, fields in declared.items():
         compiled = lib.ffi.typeof(name).fields
         assert [(f, _cname(ft.type)) for f, ft in compiled] == fields, name

@@ -166,6 +166,77 @@ void auv_field_eval(const auv_math *math, int kind, const double *p, const doubl
   }
 }
 
+/* numpy.searchsorted(a, v, side="right"): the number of a's n increasing values <= v. */
+static int count_at_most(const double *a, int n, double v) {
+  int lo = 0, hi = n;
+  while (lo < hi) {
+    int mid = lo + (hi - lo) / 2;
+    if (a[mid] <= v)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
+static int clip_int(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+/* One time slice's bilinear interpolation at cell (ix, iy) of the window (ny_w cells per row), in the order of
+ * GridField.velocity_world: ((1 - fx)(1 - fy) s00 + fx (1 - fy) s10) + (1 - fx) fy s01) + fx fy s11. */
+static double bilinear(const double *s, int ny_w, int ix, int iy, double fx, double fy) {
+  const double *r0 = s + (ptrdiff_t)ix * ny_w + iy, *r1 = r0 + ny_w;
+  return (1.0 - fx) * (1.0 - fy) * r0[0] + fx * (1.0 - fy) * r1[0] + (1.0 - fx) * fy * r0[1] + fx * fy * r1[1];
+}
+
+/* auv_mujoco.world.current_grid.GridField.velocity_world: the same steps in the same order (time index and
+ * weight, clip to the grid, cell and fractions, the two slices' bilinear values weighted 1 - a and a, the second
+ * skipped when a == 0, then zeros for masked cells and, under "zero", for vehicles outside). */
+int auv_grid_eval(const auv_grid *g, const double *x, const double *y, double t, int n, double *out) {
+  const double *ts = g->t_s, *gx = g->x_m, *gy = g->y_m;
+  const int nx = g->nx, ny = g->ny;
+  int i = 0;
+  double a = 0.0;
+  for (int v = 0; v < 3 * n; v++) out[v] = 0.0;
+  if (g->n_t > 1) {
+    if (!(ts[0] <= t && t <= ts[g->n_t - 1])) {
+      if (g->policy == 0) return 1;
+      if (g->policy == 2) return 0;
+      t = fmin(fmax(t, ts[0]), ts[g->n_t - 1]);
+    }
+    i = count_at_most(ts, g->n_t, t) - 1;
+    if (i > g->n_t - 2) i = g->n_t - 2;
+    a = (t - ts[i]) / (ts[i + 1] - ts[i]);
+  }
+  /* the window must hold slices i and i + 1 (i alone for a file of one time) */
+  const int last = i + 1 < g->n_t ? i + 1 : i;
+  if (g->ns <= 0 || i < g->w0 || last >= g->w0 + g->ns) return 1;
+  const int j = i - g->w0, j1 = j + 1 < g->ns ? j + 1 : g->ns - 1;
+  const int nyw = g->y1 - g->y0 + 1;
+  const ptrdiff_t slice = (ptrdiff_t)(g->x1 - g->x0 + 1) * nyw;
+  for (int v = 0; v < n; v++) {
+    const int outside = x[v] < gx[0] || x[v] > gx[nx - 1] || y[v] < gy[0] || y[v] > gy[ny - 1];
+    if (outside && g->policy == 0) return 1;
+    const double xc = fmin(fmax(x[v], gx[0]), gx[nx - 1]), yc = fmin(fmax(y[v], gy[0]), gy[ny - 1]);
+    const int ix = clip_int(count_at_most(gx, nx, xc) - 1, 0, nx - 2);
+    const int iy = clip_int(count_at_most(gy, ny, yc) - 1, 0, ny - 2);
+    if (ix < g->x0 || ix + 1 > g->x1 || iy < g->y0 || iy + 1 > g->y1) return 1;
+    const double fx = (xc - gx[ix]) / (gx[ix + 1] - gx[ix]);
+    const double fy = (yc - gy[iy]) / (gy[iy + 1] - gy[iy]);
+    const int cx = ix - g->x0, cy = iy - g->y0;
+    for (int c = 0; c < 2; c++) {
+      const double *data = c == 0 ? g->wu : g->wv;
+      double val = 0.0;
+      val += (1.0 - a) * bilinear(data + j * slice, nyw, cx, cy, fx, fy);
+      if (a != 0.0) val += a * bilinear(data + j1 * slice, nyw, cx, cy, fx, fy);
+      out[3 * v + c] = val;
+    }
+    const int bad = !(isfinite(out[3 * v]) && isfinite(out[3 * v + 1]));
+    if (bad && g->policy == 0) return 1;
+    if (bad || (outside && g->policy == 2)) out[3 * v] = out[3 * v + 1] = 0.0;
+  }
+  return 0;
+}
+
 static _Thread_local auv_plant *active_plant = NULL;
 
 /* Make p the plant the callback serves in this thread (NULL: none). Returns the previous one. */
@@ -837,21 +908,26 @@ int auv_loop_finish(auv_loop *L, long long k, const double *tau) {
     L->warned = warned;
     return 2;
   }
+  L->k_done = k + 1;
   if (L->field_kind) { /* the field at each vehicle's new position, held over the next step (CurrentFieldStage) */
     double *fx = L->field_scratch, *fy = L->field_scratch + n;
     for (int i = 0; i < n; i++) {
       fx[i] = L->d->qpos[p->qadr[3 * i]];
       fy[i] = L->d->qpos[p->qadr[3 * i + 1]];
     }
-    auv_field_eval(L->math, L->field_kind, L->field_p, fx, fy, (double)(k + 1) * L->field_dt, n,
-                   L->field_scratch + 2 * n, p->current_each);
+    const double t_next = (double)(k + 1) * L->field_dt;
+    if (L->field_kind == AUV_FIELD_GRID) {
+      if (auv_grid_eval(L->grid, fx, fy, t_next, n, p->current_each)) return L->status = 4;
+    } else {
+      auv_field_eval(L->math, L->field_kind, L->field_p, fx, fy, t_next, n, L->field_scratch + 2 * n,
+                     p->current_each);
+    }
   }
-  L->k_done = k + 1;
   return 0;
 }
 
-/* Control steps k0 .. k1 - 1 with the law's own commands; stops at the first failure (see L->status), or before a
- * step the channel has no room for (status 3). */
+/* Control steps k0 .. k1 - 1 with the law's own commands; stops at the first failure (see L->status), before a
+ * step the channel has no room for (status 3), or after a step whose grid field Python must evaluate (status 4). */
 int auv_loop_run(auv_loop *L, long long k0, long long k1) {
   for (long long k = k0; k < k1; k++) {
     int here = chan_here(L, k);

@@ -59,10 +59,28 @@ typedef struct {
 #define AUV_FIELD_NONE 0
 #define AUV_FIELD_VORTEX 1
 #define AUV_FIELD_SHEAR 2
+#define AUV_FIELD_GRID 3
 
 /* V (n, 3) of field `kind` (parameters p) at the positions x, y (n,) at time t; scratch (2 n). */
 void auv_field_eval(const auv_math *math, int kind, const double *p, const double *x, const double *y, double t,
                     int n, double *scratch, double *out);
+
+/* A gridded field (auv_mujoco.world.current_grid.GridField): the file's time and world axes, and the window of
+ * it Python has read: time slices w0 .. w0 + ns - 1 of the cells x0 .. x1, y0 .. y1 (world indices, inclusive). */
+typedef struct {
+  int policy;               /* out_of_grid: 0 error, 1 clamp, 2 zero (current_grid.OUT_OF_GRID) */
+  int n_t, nx, ny;
+  const double *t_s;        /* (n_t,) the file's times, s, increasing */
+  const double *x_m, *y_m;  /* (nx,), (ny,) the world axes (north, east), m, increasing */
+  int w0, ns;               /* the window's first time slice and its number of slices (0: none read) */
+  int x0, x1, y0, y1;       /* the window's cells */
+  const double *wu, *wv;    /* (ns, x1 - x0 + 1, y1 - y0 + 1) world x and y water velocity, m/s */
+} auv_grid;
+
+/* GridField.velocity_world, the same operations in the same order, into out (n, 3): 0, or 1 when Python must
+ * evaluate instead (a stencil or a time slice outside the window, which Python reads; or out_of_grid = "error"
+ * with a vehicle outside the grid, next to a masked cell, or a time outside the file: Python raises). */
+int auv_grid_eval(const auv_grid *g, const double *x, const double *y, double t, int n, double *out);
 
 /* The followers' thrusters (reference: auv_mujoco.plant.thrusters.ThrusterBank; docs/thrusters.md): allocation
  * of the law's body-frame command, exact first-order dynamics over a control period, rate limit and bounds.
@@ -204,8 +222,9 @@ typedef struct {
   long long seq_k0;
   /* a spatial current field evaluated after each step at every vehicle's new position and t_k+1, into
    * plant->current_each (auv_mujoco.world.current_fields; 0: none) */
-  int field_kind;         /* AUV_FIELD_VORTEX or AUV_FIELD_SHEAR */
+  int field_kind;         /* AUV_FIELD_VORTEX, AUV_FIELD_SHEAR or AUV_FIELD_GRID */
   const double *field_p;  /* its parameters (vortex_params, shear_params) */
+  const auv_grid *grid;   /* AUV_FIELD_GRID: the grid and its window (NULL otherwise) */
   double field_dt;        /* the control period: t_k+1 = (k + 1) field_dt */
   double *field_scratch;  /* (4 M): x, y, then auv_field_eval's scratch */
   /* recorder arrays (trajectory.npz layout) */
@@ -228,7 +247,8 @@ typedef struct {
   long long chan_skip;    /* the step whose channel step Python has done (events, topology switches), or -1 */
   /* outcome of the last call */
   long long k_done;       /* control steps completed (the next k) */
-  int status;             /* output: 0 ok, 1 non-finite command, 2 the plant diverged, 3 the channel needs service */
+  int status;             /* output: 0 ok, 1 non-finite command, 2 the plant diverged, 3 the channel needs service,
+                           * 4 step k_done - 1 is done but the grid field at k_done needs Python (auv_grid_eval) */
   int bad;                /* output: follower with the non-finite command (status 1) */
   int warned;             /* output: a MuJoCo warning was raised (status 2) */
   double t_before;        /* output: simulated time before the failed plant step (status 2) */

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.native.loader import NativeLibrary
+from auv_mujoco.world.current_models import FIELD_IN_C
 from controllers.planar import DOF
 from controllers.registry import native_kind
 
@@ -22,12 +23,16 @@ OUTPUT_FIELDS: dict[str, frozenset[str]] = {
     "auv_thrusters": frozenset(),
     "auv_ctrl": frozenset(),
     "auv_channel": frozenset(),
+    "auv_grid": frozenset(),
     "auv_loop": frozenset({"status", "bad", "warned", "t_before", "t_control", "t_record", "t_step"}),
 }
 """Fields only the C code writes (zero-initialised by ffi.new); every other field is filled by a binding."""
 
 FILLED: dict[str, frozenset[str]] = {}
 """The fields :func:`fill_struct` was given, per struct type (tests/test_native.py checks them)."""
+
+GRID_KIND = FIELD_IN_C["grid"]
+"""``auv_loop.field_kind`` of a gridded field (AUV_FIELD_GRID)."""
 
 _C_TYPES = {"double": np.dtype(np.float64), "int": np.dtype(np.int32), "long long": np.dtype(np.int64),
             "unsigned char": np.dtype(np.bool_)}
@@ -301,6 +306,47 @@ class ChannelBinding:
         self.lib.lib.auv_channel_step(self.struct, k, self.lib.ffi.from_buffer("double[]", node))
 
 
+class GridBinding:
+    """The C view of a GridField (auv_grid): the file's axes and the window the field holds, made anew after the
+    field reads another (its ``reads`` count moved)."""
+
+    def __init__(self, lib: NativeLibrary, field: Any) -> None:
+        from auv_mujoco.world.current_grid import OUT_OF_GRID
+
+        self.lib, self.field = lib, field
+        self._policy = OUT_OF_GRID.index(field.policy)
+        self._axes = (_f64(field.t_s), _f64(field.x_m), _f64(field.y_m))
+        self._seen = -1
+        self.struct: Any = None
+        self.refresh()
+
+    def refresh(self) -> bool:
+        """Make the struct anew if the field has read a window since the last call; returns whether it did."""
+        field = self.field
+        if field.reads == self._seen:
+            return False
+        self._seen = field.reads
+        w0, wu, wv, (x0, x1, y0, y1) = field.window
+        ts, xs, ys = self._axes
+        self._keep: list[Any] = [field]
+        self.struct = fill_struct(self.lib.ffi, "auv_grid", {
+            "policy": self._policy, "n_t": ts.size, "nx": xs.size, "ny": ys.size, "t_s": ts, "x_m": xs, "y_m": ys,
+            "w0": w0, "ns": wu.shape[0] if wu.ndim == 3 else 0, "x0": x0, "x1": x1, "y0": y0, "y1": y1,
+            "wu": _f64(wu), "wv": _f64(wv),
+        }, self._keep)
+        return True
+
+    def velocity_world(self, x_m: np.ndarray, y_m: np.ndarray, t_s: float) -> np.ndarray | None:
+        """auv_grid_eval on the window held: V (M, 3), or None where C hands the evaluation to Python."""
+        ffi = self.lib.ffi
+        x, y = _f64(x_m), _f64(y_m)
+        out = np.zeros((x.size, DOF))
+        status = self.lib.lib.auv_grid_eval(self.struct, ffi.from_buffer("double[]", x),
+                                            ffi.from_buffer("double[]", y), float(t_s), x.size,
+                                            ffi.from_buffer("double[]", out))
+        return None if status else out
+
+
 RECORDED = {"r_t": "t_s", "r_eta": "eta", "r_nu": "nu", "r_tau": "tau", "r_tau_w": "tau_w", "r_f": "f",
             "r_f_hat": "f_hat", "r_z1": "z1", "r_z2": "z2", "r_nu_d": "nu_d", "r_nu_hat": "nu_hat",
             "r_wnorm": "w_hat_dot_norm", "r_leaders_eta": "leaders_eta", "r_leaders_eta_dot": "leaders_eta_dot",
@@ -335,6 +381,8 @@ class LoopBinding:
         field = loop.current_field  # a spatial field the C core evaluates (stages.runs_in_c), or None
         self.field_p = np.zeros(1) if field is None else _f64(field.c_params)
         self.field_scratch = np.zeros(4 * m)
+        self.grid = None if field is None or field.c_kind != GRID_KIND else GridBinding(lib, field)
+        self._inputs, self._dt_s = loop.inputs, float(loop.dt_s)  # Python's evaluation of a grid step (status 4)
         self.eta, self.nu, self.tau_law, self.tau_applied = (np.zeros((m, DOF)) for _ in range(4))
         self.scratch = np.zeros(DOF * m)
         rec = loop.recorder.arrays
@@ -377,6 +425,7 @@ class LoopBinding:
             "tau_w_seq": self.tau_w_seq, "current_seq": self.current_seq, "seq_k0": 0,
             "field_kind": 0 if field is None else int(field.c_kind), "field_p": self.field_p,
             "field_dt": float(loop.dt_s), "field_scratch": self.field_scratch,
+            "grid": self.grid.struct if self.grid is not None else ffi.NULL,
             **{field: rec.get(name) for field, name in RECORDED.items()}, **fanout,
             **{field: rec.get(name) for field, name in RECORDED_THRUSTERS.items()},
             "rec_count": loop.recorder.count, "eta": self.eta, "nu": self.nu, "tau_law": self.tau_law,
@@ -416,7 +465,19 @@ class LoopBinding:
             tau = _f64(tau)
             self._tau_ptr = self.lib.ffi.from_buffer("double[]", tau)
             self._tau_src = src if tau is src else None
-        return int(self._finish(self.struct, k, self._tau_ptr))
+        status = int(self._finish(self.struct, k, self._tau_ptr))
+        if status == 4:
+            self.grid_service()
+            return 0
+        return status
+
+    def grid_service(self) -> None:
+        """Status 4: step k_done - 1 is done and Python evaluates the grid at step k_done, at every vehicle's new
+        position (reading the window it needs, or raising the out_of_grid error); C is then pointed at the
+        window held."""
+        self._inputs.evaluate_field(int(self.struct.k_done) * self._dt_s)
+        if self.grid.refresh():
+            self.struct.grid = self.grid.struct
 
     def run(self, k0: int, k1: int) -> int:
         if self.ctrl is None:
@@ -425,6 +486,12 @@ class LoopBinding:
         stuck = -1
         while True:
             status = int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
+            if status == 4:  # the grid needs another window (or an error is due): Python evaluates this step's
+                self.grid_service()
+                k0 = int(self.struct.k_done)
+                if k0 >= k1:
+                    return 0
+                continue
             if status != 3:
                 return status
             k0 = int(self.struct.k_done)  # the channel had no room for step k0: make it, go on from there

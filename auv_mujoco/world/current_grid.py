@@ -17,6 +17,10 @@ does not grow with the file. Between slices V is linear in time; within a slice 
 or the first or last time) or ``zero`` (still water there). A masked cell (NaN, e.g. land) in a vehicle's stencil
 counts as outside the grid.
 
+The native loop evaluates the same in C (``auv_grid_eval``, the same operations in the same order) on the window
+read here; a step whose vehicles or time leave the window, or that must raise the "error", comes back to
+:meth:`GridField.velocity_world`, which reads the next window (``auv_mujoco.native.bindings.GridBinding``).
+
 xarray, h5netcdf and h5py are the ``ocean`` extra (``pip install 'auv-mujoco[ocean]'``).
 """
 
@@ -29,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from auv_mujoco.errors import ConfigError
+from auv_mujoco.world.current_models import FIELD_IN_C
 
 EARTH_RADIUS_M = 6371008.8
 """The mean Earth radius (IUGG) of the local tangent-plane conversion."""
@@ -161,6 +166,18 @@ class GridField:
         self.reads = 0
         """How many windows have been read from the file."""
 
+    c_kind = FIELD_IN_C["grid"]
+    """The C core evaluates the grid too (AUV_FIELD_GRID, ``auv_grid_eval``) on the window read here, and hands
+    a step back to :meth:`velocity_world` when it needs another window (or an error is due)."""
+    c_params = np.zeros(1)
+    """No analytic parameters (the C core reads :attr:`window` instead)."""
+
+    @property
+    def window(self) -> tuple[int, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
+        """What is held: the first time slice (-1: nothing read yet), the world x and y velocity (slices, x
+        cells, y cells) and the cells' box (x0, x1, y0, y1), world indices, inclusive."""
+        return self._w0, self._wu, self._wv, self._wbox
+
     def close(self) -> None:
         self._ds.close()
 
@@ -171,10 +188,10 @@ class GridField:
         every vehicle's stencil stay inside."""
         x0, x1, y0, y1 = box
         w = self._wbox
-        if (self._w0 >= 0 and self._w0 <= i and i + 1 < self._w0 + self._wu.shape[0]
+        n_t, nx, ny = self.t_s.size, self.x_m.size, self.y_m.size
+        if (self._w0 >= 0 and self._w0 <= i and min(i + 1, n_t - 1) < self._w0 + self._wu.shape[0]
                 and w[0] <= x0 and x1 <= w[1] and w[2] <= y0 and y1 <= w[3]):
             return
-        n_t, nx, ny = self.t_s.size, self.x_m.size, self.y_m.size
         i0 = max(0, min(i, n_t - 2)) if n_t > 1 else 0
         i1 = min(n_t, i0 + WINDOW_SLICES)
         mx, my = max(8, (x1 - x0) // 4), max(8, (y1 - y0) // 4)  # room for the fleet to move before a new read
@@ -188,8 +205,9 @@ class GridField:
             u, v = u[:, ::-1], v[:, ::-1]
         if self._flip[1]:
             u, v = u[:, :, ::-1], v[:, :, ::-1]
-        # world frame: x north (the file's v), y east (the file's u)
-        self._w0, self._wu, self._wv, self._wbox = i0, v, u, (x0, x1, y0, y1)
+        # world frame: x north (the file's v), y east (the file's u); C-ordered, as the C core reads them
+        self._w0, self._wu, self._wv = i0, np.ascontiguousarray(v), np.ascontiguousarray(u)
+        self._wbox = (x0, x1, y0, y1)
         self.reads += 1
 
     # ------------------------------------------------------------------ evaluation

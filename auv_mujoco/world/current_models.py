@@ -29,8 +29,9 @@ from auv_mujoco.world.current_fields import (
     vortex_world,
 )
 
-FIELD_IN_C = {"vortex": 1, "shear": 2}
-"""The fields the C core evaluates too (``auv_loop.field_kind``: AUV_FIELD_VORTEX, AUV_FIELD_SHEAR)."""
+FIELD_IN_C = {"vortex": 1, "shear": 2, "grid": 3}
+"""The fields the C core evaluates too (``auv_loop.field_kind``: AUV_FIELD_VORTEX, AUV_FIELD_SHEAR,
+AUV_FIELD_GRID)."""
 
 
 class CurrentField(Protocol):
