@@ -233,3 +233,20 @@ def test_leaving_the_grid_stops_the_native_run_as_the_reference(tmp_path):
     assert messages["all"] == messages["off"]
     assert messages["all"].startswith("current.out_of_grid: at t = 0.")
     assert " F4 at (-5.00" in messages["all"] and "outside the grid" in messages["all"]
+
+
+def test_the_memory_budget_counts_the_grids_window(tmp_path):
+    """estimate_run's ``current`` part: 2 slices x 2 variables x 8 bytes x the layer's 81 x 61 points, times the
+    read's factor 3.5 (counted by hand), under key current.file; the window a run really holds is within it."""
+    from auv_mujoco.loop.budget import estimate_run
+
+    path = _eddy_grid(tmp_path / "e.nc", x=(-10.0, 6.0), y=(-6.0, 6.0), h=0.2, times=np.arange(0.0, 1.01, 0.2))
+    sc = _scenario({"kind": "grid", "file": str(path)}, 0.05)
+    est = estimate_run(sc)
+    assert est.parts["current"] == 3.5 * 2 * 2 * 8 * 81 * 61
+    assert est.keys["current"] == "current.file"
+    assert "current" not in estimate_run(_scenario({"kind": "vortex"}, 0.05)).parts
+    loop = ClosedLoop(sc)
+    loop.run()
+    _, wu, wv, _ = loop.current_field.window
+    assert 0 < wu.nbytes + wv.nbytes <= est.parts["current"] / 3.5

@@ -26,6 +26,8 @@ The estimate (bytes) adds named parts, each counted from the shapes the run allo
   end, and the run's peak grows by ``RRD_MEMORY_FACTOR`` times its encoded size, counted as
   ``RRD_BYTES_PER_VEHICLE_FRAME`` per vehicle per frame at ``[logging] rerun_rate_hz`` plus
   ``RRD_BYTES_PER_FOLLOWER`` per follower (its entities' chunks);
+* ``current``: a ``grid`` current's window (:func:`auv_mujoco.world.current_grid.window_bytes_bound`: two time
+  slices of u and v over at most the whole layer, with the temporaries of reading the next);
 * ``graph``: the communication graph's dense adjacency, ``M (M + L)`` floats, ``GRAPH_COPIES`` times (it is
   a model of the graph, :class:`auv_mujoco.world.graph.Graph`, quadratic in the fleet: 8 GB at 32 000 followers);
 * ``base``: a fixed ``BASE_BYTES`` for MuJoCo, the interpreter and the imports.
@@ -364,6 +366,13 @@ def estimate_run(scenario: object, *, recording: bool = False,
     if n_thr:
         parts["thrusters"] = m * 2.0**n_thr * n_thr * _DOF * _FLOAT
     parts["graph"] = graph_bytes(m_i, nl_i)
+    cur = sc.current  # type: ignore[attr-defined]
+    if cur.active and cur.kind == "grid":
+        from auv_mujoco.world.current_grid import window_bytes_bound
+
+        parts["current"] = window_bytes_bound(cur)
+        keys["current"] = "current.file"
+        hints["current"] = "use a file with fewer points per layer (its window is read over the fleet's box)"
     parts["base"] = BASE_BYTES
     if recording:
         rate = _f(sc.logging.rerun_rate_hz)  # type: ignore[attr-defined]

@@ -258,6 +258,27 @@ class GridField:
         return out
 
 
+WINDOW_READ_FACTOR = 3.5
+"""Peak bytes of the window per byte held: the window held (u and v, float64) while the next is read: each
+variable as the file stores it (float32: half), as float64, and its C-ordered copy when an axis is flipped, so
+1 + (0.5 + 1 + 1) = 3.5 at most."""
+
+
+def window_bytes_bound(p: Any) -> float:
+    """An upper bound of the memory the window of ``[current]`` p takes at its peak, bytes: WINDOW_SLICES time
+    slices of u and v over the box, at most the whole layer (the file's north and east points), as float64,
+    times WINDOW_READ_FACTOR; 0 for a file that cannot be read (the run stops on it, naming the key)."""
+    try:
+        g = GridField(p)
+    except ConfigError:
+        return 0.0
+    try:
+        slices, cells = min(WINDOW_SLICES, g.t_s.size), g.x_m.size * g.y_m.size
+    finally:
+        g.close()
+    return WINDOW_READ_FACTOR * 2 * 8 * slices * cells
+
+
 def _datetime(text: str) -> np.datetime64:
     try:
         return np.datetime64(text, "ns")
