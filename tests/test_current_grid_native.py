@@ -203,6 +203,19 @@ def test_a_grid_run_in_c_is_the_reference_run(tmp_path, monkeypatch):
     assert np.ptp(out["all"]["current_world"][..., 0]) > 0.05  # the vehicles do meet different water
 
 
+@pytest.mark.slow
+def test_a_grid_run_of_per_vehicle_laws_in_c_is_the_reference_run(tmp_path, monkeypatch):
+    """Per-vehicle laws (CRE: NativeVehicleStepper, C's finish step by step) over a grid written every 0.05 s
+    for 0.2 s: the window moves on at each slice, and the record is the reference's, bit for bit."""
+    path = _eddy_grid(tmp_path / "e.nc", x=(-10.0, 2.0), y=(-6.0, 6.0), h=0.25, times=np.arange(0.0, 0.51, 0.05))
+    sc = ff.scenario(current={"kind": "grid", "file": str(path)},
+                     **{"simulation.duration_s": 0.2, "controller.kind": "cre", "controller.gains": None,
+                        "controller.neural": None, **{f"followers.{i}.eta0": e for i, e in enumerate(ETA0)}})
+    out = _runs(sc, monkeypatch)
+    assert {c[1] for c in out["all-calls"]} >= {0, 1, 2, 3}
+    assert len(out["all-calls"]) < out["all-steps"] / 20
+
+
 @pytest.mark.parametrize("policy", [pytest.param("clamp", marks=pytest.mark.slow), "zero"])
 def test_a_grid_run_over_the_edge_in_c_is_the_reference_run(tmp_path, monkeypatch, policy):
     """The grid ends at x = -5 m, which the fleet crosses in its first 0.3 s: clamped to the edge or still water
