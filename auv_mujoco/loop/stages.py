@@ -591,8 +591,9 @@ class CurrentFieldStage:
     def __init__(self, inputs: Inputs, dt_s: float) -> None:
         self.inputs, self.dt_s = inputs, dt_s
         self.in_c = getattr(inputs.field, "c_kind", 0) > 0
-        """The C core evaluates the analytic fields (vortex, shear) itself, bit for bit; others are Python
-        only, and their scenarios run the reference stepper."""
+        """The C core evaluates the vortex, the shear layer and the grid itself, bit for bit (a grid's step that
+        needs another window comes back to :meth:`Inputs.evaluate_field`); a user's field is Python only, and its
+        scenarios run the reference stepper."""
 
     def __call__(self, s: StepState) -> None:
         self.inputs.evaluate_field((s.k + 1) * self.dt_s)
