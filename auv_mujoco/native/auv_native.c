@@ -182,7 +182,7 @@ static int count_at_most(const double *a, int n, double v) {
 static int clip_int(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* One time slice's bilinear interpolation at cell (ix, iy) of the window (ny_w cells per row), in the order of
- * GridField.velocity_world: ((1 - fx)(1 - fy) s00 + fx (1 - fy) s10) + (1 - fx) fy s01) + fx fy s11. */
+ * GridField.velocity_world: (((1 - fx)(1 - fy) s00 + fx (1 - fy) s10) + (1 - fx) fy s01) + fx fy s11. */
 static double bilinear(const double *s, int ny_w, int ix, int iy, double fx, double fy) {
   const double *r0 = s + (ptrdiff_t)ix * ny_w + iy, *r1 = r0 + ny_w;
   return (1.0 - fx) * (1.0 - fy) * r0[0] + fx * (1.0 - fy) * r1[0] + (1.0 - fx) * fy * r0[1] + fx * fy * r1[1];
