@@ -263,3 +263,14 @@ def test_the_memory_budget_counts_the_grids_window(tmp_path):
     loop.run()
     _, wu, wv, _ = loop.current_field.window
     assert 0 < wu.nbytes + wv.nbytes <= est.parts["current"] / 3.5
+
+
+def test_a_file_of_one_time_is_read_once_and_evaluated_in_c(tmp_path, native_lib):
+    """A steady file (one time): one window serves every time, in numpy and in C, the same bits."""
+    path = _eddy_grid(tmp_path / "e.nc", x=(-10.0, 4.0), y=(-6.0, 6.0), h=0.5, times=np.array([0.0]))
+    field = make_current(CurrentParams(kind="grid", file=str(path)), dt_s=0.1, seed=0)
+    x, y = np.array([-2.0, 0.5]), np.array([1.0, -3.0])
+    for t in (0.0, 7.5, 1e4):
+        _compare_at(native_lib, field, x, y, t)
+    assert field.reads == 1
+    field.close()
