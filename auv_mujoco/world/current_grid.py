@@ -261,7 +261,8 @@ class GridField:
 WINDOW_READ_FACTOR = 3.5
 """Peak bytes of the window per byte held: the window held (u and v, float64) while the next is read: each
 variable as the file stores it (float32: half), as float64, and its C-ordered copy when an axis is flipped, so
-1 + (0.5 + 1 + 1) = 3.5 at most."""
+1 + (0.5 + 1 + 1) = 3.5 at most (measured with tracemalloc, a window of 801 x 801 cells read while the last is
+held: 2.25 times what is held, 3.0 with a flipped axis)."""
 
 
 def window_bytes_bound(p: Any) -> float:
