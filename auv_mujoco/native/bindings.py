@@ -486,7 +486,7 @@ class LoopBinding:
         stuck = -1
         while True:
             status = int(self.lib.lib.auv_loop_run(self.struct, k0, k1))
-            if status == 4:  # the grid needs another window (or an error is due): Python evaluates this step's
+            if status == 4:  # the grid needs another window (or an error is due): Python evaluates it, C goes on
                 self.grid_service()
                 k0 = int(self.struct.k_done)
                 if k0 >= k1:
