@@ -13,6 +13,11 @@ Record (only when the reference itself has to change, with the lowest versions i
     PIP_CONSTRAINT=constraints/lowest.txt PIP_BUILD_CONSTRAINT=constraints/lowest.txt pip install .
     python tests/release_reference.py record
 
+or, when only arrays computed after the loop from the record change (``clearance_m``: its kernel), with any
+versions whose other arrays are bit-identical to the reference::
+
+    python tests/release_reference.py record --only clearance_m
+
 Compare without pytest (prints one line per case)::
 
     python tests/release_reference.py compare [--full]
@@ -106,10 +111,22 @@ def versions() -> dict[str, str]:
     return {p: metadata.version(p) for p in ("mujoco", "numpy", "dm-control", "scipy")}
 
 
-def record(path: Path = REFERENCE) -> None:
+def record(path: Path = REFERENCE, only: tuple[str, ...] = ()) -> None:
+    """Record every case's arrays; with ``only``, just those arrays, keeping the rest of the reference (refused
+    unless every other array of every case is bit-identical to it: the entries stay those of the versions the
+    reference was recorded with)."""
     out: dict[str, np.ndarray] = {"versions": np.array(json.dumps(versions()))}
+    if only:
+        out = load_reference(path)
     for case in CASES:
-        for key, a in run_arrays(case).items():
+        arrays = run_arrays(case)
+        if only:
+            other = [c for c in compare(case, load_reference(path), arrays) if c.key not in only]
+            if other:
+                raise RuntimeError(f"{case.name}: other arrays differ from the reference: "
+                                   + "; ".join(c.line() for c in other))
+            arrays = {k: v for k, v in arrays.items() if k in only}
+        for key, a in arrays.items():
             out[f"{case.name}/{key}/sha256"] = np.array(digest(a))
             out[f"{case.name}/{key}/shape"] = np.array(a.shape, dtype=np.int64)
             out[f"{case.name}/{key}/thin"] = thin(a)
@@ -171,9 +188,11 @@ def _main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=("record", "compare"))
     ap.add_argument("--full", action="store_true", help="compare: digests of the whole shipped runs, printed")
+    ap.add_argument("--only", action="append", default=[], metavar="ARRAY",
+                    help="record: only this array of every case (repeatable); the others must be unchanged")
     args = ap.parse_args(argv)
     if args.what == "record":
-        record()
+        record(only=tuple(args.only))
         return 0
     if args.full:  # the full-length runs: their digests, to compare between two environments by eye or diff
         for name in SCENARIOS:

@@ -40,7 +40,25 @@ densely sampled boundaries and the shortest separating translation found by bise
 **A follower's clearance** is the smallest signed distance to any other vehicle (followers and leaders). Its
 pairs are first bounded in closed form (:func:`_minimise`): a pair whose lower bound is above the best upper
 bound among the follower's pairs cannot be the smallest and is not solved, so in a dense fleet about one pair
-per follower is. Only pairs whose centres are within ``2 a_max + SEARCH_M`` are considered (a uniform grid of
+per follower is. What makes that safe: each pair p of a follower gets a value r_p <= sd_p (any -U is a lower
+bound), and r_p >= C - tol for the follower's clearance C, either because p was solved to tol (r_p >=
+sd_p - tol >= C - tol) or because r_p >= H for an upper bound H of C (H: the smallest certified upper bound
+of sd among the follower's pairs); then min_p r_p lies in [C - tol, C].
+
+**The C kernel** (``auv_clearance_minimise`` and ``auv_clearance_dense`` in auv_mujoco/native/auv_native.c,
+used whenever the native core loads: :func:`minimise_pairs`) runs the same cells, bounds and Newton steps pair
+by pair, with the pruning per follower in order: its pairs sorted by the closed-form lower bound -g(theta_c)
+of sd, each solved in turn (to tol, or until -U >= H, the branch and bound stopped early at the end of a
+level) until the next pair's lower bound is at least H; H starts at the smallest closed-form upper bound of
+the follower's pairs and drops to -L (L the pair's certified lower bound of min g) after each solve. Every
+pair not solved has r_p = -g(theta_c) >= H, and every pair stopped early r_p = -U >= H at the time, so the
+argument above holds. A pair shared by two followers stopped early for the first is solved again from the
+start for the second when its r_p is below the second's H (the cells visited do not depend on where it
+stops, so its U only drops: r_p only rises and stays >= the first's H). Up to DENSE_MAX vehicles it takes
+every pair of each sample (no neighbour search); beyond, it solves the pairs the search below finds. Its
+values agree with the numpy code's within tol, not bit for bit (tests/test_clearance_native.py).
+
+Only pairs whose centres are within ``2 a_max + SEARCH_M`` are considered (a uniform grid of
 cells of that size over a chunk of samples, :func:`grid_pairs`): a pair further apart has a signed distance above
 SEARCH_M (each hull lies in the disc of its larger semi-axis). For a follower with none of its pairs within
 SEARCH_M the search is repeated with twice the radius until it finds a vehicle (:func:`grid_neighbours`); then
@@ -54,7 +72,7 @@ import math
 
 import numpy as np
 
-__all__ = ["SEARCH_M", "TOL_M", "clearance_record", "collisions", "signed_distance"]
+__all__ = ["DENSE_MAX", "SEARCH_M", "TOL_M", "clearance_record", "collisions", "signed_distance"]
 
 TOL_M = 1e-4
 """The error bound of every signed distance the clearance reports, m: the value is within TOL_M below the
@@ -64,6 +82,9 @@ one more level of cells for the deep overlaps."""
 SEARCH_M = 0.5
 """The clearance beyond which the neighbour search of the first pass stops looking, m (larger clearances are
 found exactly by a second pass)."""
+
+DENSE_MAX = 16
+"""Up to this many vehicles, the C kernel takes every pair of each sample (no neighbour search)."""
 
 _N0 = 8
 """Cells covering the circle of directions at the start of the branch and bound."""
@@ -94,8 +115,8 @@ def _terms(ct: np.ndarray, st: np.ndarray, p: dict[str, np.ndarray], idx: np.nda
 
 
 def signed_distance(c1: np.ndarray, psi1: np.ndarray, ab1: np.ndarray, c2: np.ndarray, psi2: np.ndarray,
-                    ab2: np.ndarray, *, tol_m: float = TOL_M, with_bound: bool = False
-                    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                    ab2: np.ndarray, *, tol_m: float = TOL_M, with_bound: bool = False,
+                    native: bool | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The signed distance between pairs of ellipses, m: the distance when apart, minus the penetration depth
     when overlapping (module docstring), within ``tol_m`` below the true value.
 
@@ -105,13 +126,59 @@ def signed_distance(c1: np.ndarray, psi1: np.ndarray, ab1: np.ndarray, c2: np.nd
         ab1, ab2: (P, 2) semi-axes [a along the heading, b across it], m, > 0.
         tol_m: the error bound, m, > 0.
         with_bound: also return each pair's certified bound (<= tol_m).
+        native: the implementation (:func:`minimise_pairs`).
 
     Returns:
         (P,) signed distances (and (P,) bounds: the true value lies in [sd, sd + bound]).
     """
     n = np.asarray(c1).shape[0]
-    upper, lower = _minimise(_pairs(c1, psi1, ab1, c2, psi2, ab2), np.arange(n), np.full(n, n), n, tol_m)
+    upper, lower = minimise_pairs(c1, psi1, ab1, c2, psi2, ab2, np.arange(n), np.full(n, n), n, tol_m,
+                                  native=native)
     return (-upper, np.maximum(upper - lower, 0.0)) if with_bound else -upper
+
+
+def native_kernel() -> object | None:
+    """The loaded native core whose ``auv_clearance_minimise`` runs the branch and bound, or None (then the numpy
+    code below runs). It is used whenever it loads, whatever AUV_MUJOCO_NATIVE says: the clearance is computed
+    from the record after the loop, so the native and the reference loop paths get the same numbers."""
+    from auv_mujoco.native.loader import NativeUnavailable, load
+
+    try:
+        return load()
+    except NativeUnavailable:
+        return None
+
+
+def minimise_pairs(c1: np.ndarray, psi1: np.ndarray, ab1: np.ndarray, c2: np.ndarray, psi2: np.ndarray,
+                   ab2: np.ndarray, owner1: np.ndarray, owner2: np.ndarray, n_owner: int, tol_m: float, *,
+                   native: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_minimise` of the pairs (c1, psi1, ab1) - (c2, psi2, ab2): by the C kernel when the native core
+    loads (``native`` None) or when ``native`` is True, by numpy otherwise. Both return upper bounds U of min g
+    whose smallest per owner is within ``tol_m`` of the smallest min g (module docstring); the two may differ by
+    up to ``tol_m``, and where they prune differently, in the U of a pair that cannot hold its owner's clearance.
+
+    Raises:
+        RuntimeError: ``native`` is True and the native core does not load, or it ran out of memory.
+    """
+    core = native_kernel() if native is not False else None
+    if native and core is None:
+        raise RuntimeError("the native core is not available for the clearance")
+    if core is None:
+        return _minimise(_pairs(c1, psi1, ab1, c2, psi2, ab2), np.asarray(owner1), np.asarray(owner2), n_owner,
+                         tol_m)
+    n = np.asarray(c1).shape[0]
+    arr = [np.ascontiguousarray(x, dtype=np.float64).reshape(shape) for x, shape in
+           ((c1, (n, 2)), (psi1, (n,)), (ab1, (n, 2)), (c2, (n, 2)), (psi2, (n,)), (ab2, (n, 2)))]
+    own = [np.ascontiguousarray(o, dtype=np.int64).reshape(n) for o in (owner1, owner2)]
+    upper, lower = np.empty(n), np.empty(n)
+    ffi = core.ffi
+    rc = core.lib.auv_clearance_minimise(
+        n, *(ffi.cast("const double *", a.ctypes.data) for a in arr),
+        *(ffi.cast("const long long *", o.ctypes.data) for o in own), int(n_owner), float(tol_m),
+        ffi.cast("double *", upper.ctypes.data), ffi.cast("double *", lower.ctypes.data))
+    if rc != 0:
+        raise RuntimeError("auv_clearance_minimise ran out of memory")
+    return upper, lower
 
 
 def _pairs(c1: np.ndarray, psi1: np.ndarray, ab1: np.ndarray, c2: np.ndarray, psi2: np.ndarray,
@@ -275,8 +342,8 @@ def _newton(t0: np.ndarray, d1: np.ndarray, d2: np.ndarray, h: float, idx: np.nd
 
 
 def clearance_record(eta: np.ndarray, leaders_eta: np.ndarray, semi_followers: np.ndarray,
-                     semi_leaders: np.ndarray, *, tol_m: float = TOL_M, chunk_points: int = 1 << 13
-                     ) -> np.ndarray:
+                     semi_leaders: np.ndarray, *, tol_m: float = TOL_M, chunk_points: int = 1 << 13,
+                     native: bool | None = None) -> np.ndarray:
     """Each follower's clearance at every sample: its smallest signed hull distance to any other vehicle, m.
 
     Args:
@@ -286,6 +353,8 @@ def clearance_record(eta: np.ndarray, leaders_eta: np.ndarray, semi_followers: n
         semi_leaders: (L, 2) leader hull semi-axes, m.
         tol_m: the error bound of each value, m (it is within tol_m below the true clearance).
         chunk_points: about how many vehicle poses are searched at once (samples are taken in chunks).
+        native: the implementation of the branch and bound (:func:`minimise_pairs`): None the C kernel when the
+            native core loads, else numpy; True the C kernel; False numpy.
 
     Returns:
         (K, M) clearances, m (negative: minus the penetration depth of the deepest overlap). NaN where the
@@ -300,15 +369,39 @@ def clearance_record(eta: np.ndarray, leaders_eta: np.ndarray, semi_followers: n
         return out
     semi = np.concatenate((np.asarray(semi_followers, dtype=float).reshape(m, 2),
                            np.asarray(semi_leaders, dtype=float).reshape(nl, 2)))
+    core = native_kernel() if native is not False else None
+    if native and core is None:
+        raise RuntimeError("the native core is not available for the clearance")
+    if core is not None and m + nl <= DENSE_MAX:
+        out = _dense_native(core, np.concatenate((eta, lead), axis=1), m, semi, tol_m)
+        out[~np.isfinite(eta).all(axis=2)] = np.nan
+        return out
     per = max(1, chunk_points // (m + nl))
     for s0 in range(0, k, per):
         poses = np.concatenate((eta[s0:s0 + per], lead[s0:s0 + per]), axis=1)  # (B, N, 3)
-        out[s0:s0 + per] = _chunk_clearance(poses, m, semi, tol_m)
+        out[s0:s0 + per] = _chunk_clearance(poses, m, semi, tol_m, native)
     out[~np.isfinite(eta).all(axis=2)] = np.nan
     return out
 
 
-def _chunk_clearance(poses: np.ndarray, m: int, semi: np.ndarray, tol_m: float) -> np.ndarray:
+def _dense_native(core: object, poses: np.ndarray, m: int, semi: np.ndarray, tol_m: float) -> np.ndarray:
+    """clearance_record by the C kernel over every pair of vehicles of each sample; poses (K, N, 3) followers
+    first."""
+    k, n = poses.shape[:2]
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    semi = np.ascontiguousarray(semi, dtype=np.float64)
+    out = np.empty((k, m))
+    ffi = core.ffi
+    rc = core.lib.auv_clearance_dense(k, n, m, ffi.cast("const double *", poses.ctypes.data),
+                                      ffi.cast("const double *", semi.ctypes.data), float(tol_m),
+                                      ffi.cast("double *", out.ctypes.data))
+    if rc != 0:
+        raise RuntimeError("auv_clearance_dense ran out of memory")
+    return out
+
+
+def _chunk_clearance(poses: np.ndarray, m: int, semi: np.ndarray, tol_m: float, native: bool | None
+                     ) -> np.ndarray:
     """clearance_record for the samples of one chunk; poses (B, N, 3) followers first."""
     b, n = poses.shape[:2]
     out = np.full(b * m, np.inf)
@@ -319,7 +412,7 @@ def _chunk_clearance(poses: np.ndarray, m: int, semi: np.ndarray, tol_m: float) 
     vid = np.tile(np.arange(n), b)  # the vehicle of each flat row
     a_max = float(semi.max())
     i, j = grid_pairs(flat[rows, :2], rows // n, 2.0 * a_max + SEARCH_M)
-    _owner_minimum(flat, rows[i], rows[j], vid, n, m, semi, tol_m, out, both=True)
+    _owner_minimum(flat, rows[i], rows[j], vid, n, m, semi, tol_m, out, both=True, native=native)
 
     # followers with no vehicle within SEARCH_M: search again, doubling the radius until a vehicle is found; then
     # every vehicle whose centre is within (that clearance + a_i + a_max) may be nearer, and is solved too
@@ -330,7 +423,7 @@ def _chunk_clearance(poses: np.ndarray, m: int, semi: np.ndarray, tol_m: float) 
         qi, pj = grid_neighbours(flat[lone, :2], lone // n, flat[rows, :2], rows // n, radius)
         ii, jj = lone[qi], rows[pj]
         sel = ii != jj
-        _owner_minimum(flat, ii[sel], jj[sel], vid, n, m, semi, tol_m, out, both=False)
+        _owner_minimum(flat, ii[sel], jj[sel], vid, n, m, semi, tol_m, out, both=False, native=native)
         found = np.isfinite(out[_owner(lone, vid, n, m)])
         reach = out[_owner(lone, vid, n, m)] + tol_m + semi[vid[lone]].max(axis=1) + a_max
         done = found & (reach <= radius)
@@ -429,7 +522,7 @@ def _owner(rows: np.ndarray, vid: np.ndarray, n: int, m: int) -> np.ndarray:
 
 
 def _owner_minimum(flat: np.ndarray, i: np.ndarray, j: np.ndarray, vid: np.ndarray, n: int, m: int,
-                   semi: np.ndarray, tol_m: float, out: np.ndarray, *, both: bool) -> None:
+                   semi: np.ndarray, tol_m: float, out: np.ndarray, *, both: bool, native: bool | None) -> None:
     """Lower ``out`` ((B * M,) clearances) by the signed distances of the pairs of flat rows (i, j) of the same
     sample: for row i's follower, and with ``both`` for row j's too (leader-leader pairs are skipped)."""
     vi, vj = vid[i], vid[j]
@@ -440,8 +533,8 @@ def _owner_minimum(flat: np.ndarray, i: np.ndarray, j: np.ndarray, vid: np.ndarr
     nobody = len(out)
     o1 = np.where(vi < m, _owner(i, vid, n, m) if m else 0, nobody)
     o2 = np.where((vj < m) & both, _owner(j, vid, n, m), nobody)
-    p = _pairs(flat[i, :2], flat[i, 2], semi[vi], flat[j, :2], flat[j, 2], semi[vj])
-    upper, _ = _minimise(p, o1, o2, nobody, tol_m)
+    upper, _ = minimise_pairs(flat[i, :2], flat[i, 2], semi[vi], flat[j, :2], flat[j, 2], semi[vj], o1, o2, nobody,
+                              tol_m, native=native)
     best = np.full(nobody + 1, np.inf)
     np.minimum.at(best, o1, -upper)
     np.minimum.at(best, o2, -upper)

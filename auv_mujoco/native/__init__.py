@@ -7,7 +7,10 @@ operations):
   evaluated at every RK4 stage without the GIL or a Python frame;
 * the PNDSC/NDSC law (reference: ``controllers.dsc.NeuralDSC.step``), one call per control step;
 * the loop body of ``ClosedLoop.step`` (leaders, measurement, law, record, plant step), so that ``run()`` makes
-  one Python call per block of control steps.
+  one Python call per block of control steps;
+* the hull clearance's branch and bound (reference: ``auv_mujoco.analysis.clearance``), computed from the
+  record after the loop. It is not a transcription: its values are certified to the same bound as the numpy
+  code's and may differ from them within it.
 
 Exactness: sums run in numpy's order, the build turns floating-point contraction off, and the transcendental
 functions are numpy's own float64 inner loops (read from the ufunc objects and validated bit for bit at load
@@ -23,7 +26,8 @@ this package's folder (``loader``).
 The callback serves the plant activated *in the calling thread* (a thread-local pointer set around each step);
 it does nothing for any other MjData, so it cannot be handed to ``mujoco.batch`` or rollout threads as is.
 
-Switches: ``AUV_MUJOCO_NATIVE=0`` (or off/false/no) disables all native code; ``AUV_MUJOCO_NATIVE=forces`` keeps
+Switches: ``AUV_MUJOCO_NATIVE=0`` (or off/false/no) disables all native code of the loop (the clearance uses the
+C kernel whenever the core loads, whatever the switch, so both loop paths record the same clearance); ``AUV_MUJOCO_NATIVE=forces`` keeps
 only the force callback (numpy controller, per-step Python loop). Where the extension is absent (no compiler
 at install), stale or built for another MuJoCo, the Python implementation runs, with one warning.
 

@@ -24,6 +24,7 @@
 #include <limits.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
@@ -861,4 +862,365 @@ int auv_loop_run(auv_loop *L, long long k0, long long k1) {
     if (st) return st;
   }
   return 0;
+}
+
+/* ------------------------------------------------------------------------------------------- hull clearance */
+/* The branch and bound of auv_mujoco.analysis.clearance (module docstring: the error bound, the convex interval
+ * around the best point, the closed-form bounds), one pair at a time. */
+
+#define CLR_N0 8         /* cells covering the circle at the start (clearance._N0) */
+#define CLR_MAX_LEVELS 24 /* splits of a cell at most (clearance._MAX_LEVELS) */
+
+typedef struct {
+  double dx, dy, cp[2], sp[2], aa[2], bb[2], big[2], small[2];
+} clr_pair;
+
+typedef struct {
+  double *theta, *ct, *st, *g, *g1; /* the cells of the current level: centre, its direction, g and g' there */
+  double *next, *nct, *nst;         /* the kept cells: the parents of the next level */
+  long long cap;
+} clr_cells;
+
+/* g, g' and g'' at the direction (ct, st) (clearance._terms; 1 / s once per ellipse). */
+static void clr_terms(const clr_pair *p, double ct, double st, double *g, double *g1, double *g2) {
+  double gv = ct * p->dx + st * p->dy;
+  double d1 = ct * p->dy - st * p->dx;
+  double rho = 0.0;
+  for (int e = 0; e < 2; e++) {
+    double c = ct * p->cp[e] + st * p->sp[e];
+    double s = st * p->cp[e] - ct * p->sp[e];
+    double sup = sqrt(p->aa[e] * c * c + p->bb[e] * s * s);
+    double inv = 1.0 / sup;
+    gv += sup;
+    d1 += (p->bb[e] - p->aa[e]) * s * c * inv;
+    rho += p->aa[e] * p->bb[e] * (inv * inv * inv);
+  }
+  *g = gv;
+  *g1 = d1;
+  *g2 = rho - gv;
+}
+
+static int clr_grow(double **a, long long cap) {
+  double *p = realloc(*a, (size_t)cap * sizeof(double));
+  if (!p) return -1;
+  *a = p;
+  return 0;
+}
+
+static int clr_reserve(clr_cells *w, long long n) {
+  if (n <= w->cap) return 0;
+  long long cap = w->cap ? w->cap : 64;
+  while (cap < n) cap *= 2;
+  if (clr_grow(&w->theta, cap) || clr_grow(&w->ct, cap) || clr_grow(&w->st, cap) || clr_grow(&w->g, cap) ||
+      clr_grow(&w->g1, cap) || clr_grow(&w->next, cap) || clr_grow(&w->nct, cap) || clr_grow(&w->nst, cap))
+    return -1;
+  w->cap = cap;
+  return 0;
+}
+
+static void clr_free(clr_cells *w) {
+  free(w->theta);
+  free(w->ct);
+  free(w->st);
+  free(w->g);
+  free(w->g1);
+  free(w->next);
+  free(w->nct);
+  free(w->nst);
+}
+
+/* The convex interval around the lowest Newton point (clearance._Star). */
+typedef struct {
+  double theta, g, width, lower;
+} clr_star;
+
+static void clr_star_update(clr_star *s, double t, double gv, double d1, double rho_min, double g2_max) {
+  if (!(gv < s->g)) return;
+  d1 = fabs(d1);
+  double slack = rho_min - gv;
+  double width = slack > 0.0 ? (sqrt(d1 * d1 + 2.0 * g2_max * slack) - d1) / g2_max : -1.0;
+  s->theta = t;
+  s->g = gv;
+  s->width = width;
+  s->lower = width >= 0.0 ? gv - d1 * width : -INFINITY;
+}
+
+/* Two Newton steps from the best cell centre t0 (g' = d1, g'' = d2 there), kept within the cell; every value
+ * taken lowers *upper (clearance._newton). */
+static void clr_newton(const clr_pair *p, double t0, double d1, double d2, double h, double *upper,
+                       clr_star *star, double rho_min, double g2_max) {
+  double t = t0, gv = INFINITY;
+  for (int i = 0; i < 2; i++) {
+    double step = d2 > 0.0 ? -d1 / d2 : 0.0;
+    t += step;
+    if (t < t0 - h) t = t0 - h;
+    if (t > t0 + h) t = t0 + h;
+    clr_terms(p, cos(t), sin(t), &gv, &d1, &d2);
+    if (gv < *upper) *upper = gv;
+  }
+  clr_star_update(star, t, gv, d1, rho_min, g2_max);
+}
+
+/* The branch and bound of one pair to tol: lowers *upper (>= min g) and sets *lower (<= min g). It stops early,
+ * returning 2 (else 0; -1 out of memory), at the end of a level where -*upper >= stop (the pair's sd is then
+ * surely at least stop); *lower is then the smallest bound of every cell, kept or dropped. The cells it visits do
+ * not depend on stop: a later call with a smaller stop goes through the same values and on. */
+static int clr_solve(const clr_pair *p, double m, double d, double tol, double stop, clr_cells *w, double *upper,
+                     double *lower) {
+  double rho_min = p->small[0] * p->small[0] / p->big[0] + p->small[1] * p->small[1] / p->big[1];
+  double g2_max = p->big[0] * p->big[0] / p->small[0] + p->big[1] * p->big[1] / p->small[1] + d + p->big[0] +
+                  p->big[1];
+  clr_star star = {0.0, INFINITY, -1.0, -INFINITY};
+  double h = M_PI / CLR_N0;
+  double lo = INFINITY;
+  long long n = CLR_N0;
+  if (clr_reserve(w, 4 * n)) return -1;
+  for (int k = 0; k < CLR_N0; k++) {
+    w->theta[k] = (k + 0.5) * (2.0 * h);
+    w->ct[k] = cos(w->theta[k]);
+    w->st[k] = sin(w->theta[k]);
+  }
+  for (int level = 0; level <= CLR_MAX_LEVELS; level++) {
+    long long best = 0;
+    double best_g2 = 0.0;
+    for (long long c = 0; c < n; c++) {
+      double g2;
+      clr_terms(p, w->ct[c], w->st[c], &w->g[c], &w->g1[c], &g2);
+      if (c == 0 || w->g[c] < w->g[best]) {
+        best = c;
+        best_g2 = g2;
+      }
+    }
+    if (w->g[best] < *upper) *upper = w->g[best];
+    clr_newton(p, w->theta[best], w->g1[best], best_g2, h, upper, &star, rho_min, g2_max);
+    long long kept = 0;
+    double lo_kept = INFINITY;
+    for (long long c = 0; c < n; c++) {
+      double lb = w->g[c] - fabs(w->g1[c]) * h - 0.5 * m * h * h;
+      double off = fmod(w->theta[c] - star.theta + M_PI, 2.0 * M_PI);
+      if (off < 0.0) off += 2.0 * M_PI;
+      if (fabs(off - M_PI) + h <= star.width && star.lower > lb) lb = star.lower;
+      if (lb < *upper - tol && level < CLR_MAX_LEVELS) {
+        w->next[kept] = w->theta[c];
+        w->nct[kept] = w->ct[c];
+        w->nst[kept] = w->st[c];
+        kept++;
+        if (lb < lo_kept) lo_kept = lb;
+      } else if (lb < lo) {
+        lo = lb;
+      }
+    }
+    if (!kept) break;
+    if (-*upper >= stop) {
+      *lower = lo < lo_kept ? lo : lo_kept;
+      return 2;
+    }
+    if (clr_reserve(w, 4 * kept)) return -1;
+    /* the four quarters of each kept cell, in order; their directions by rotating the parent's through the
+     * offsets (within a few ulps of cos and sin of the centre: a relative change of g below 1e-13) */
+    static const double quarter[4] = {-0.75, -0.25, 0.25, 0.75};
+    double co[4], so[4];
+    for (int q = 0; q < 4; q++) {
+      co[q] = cos(quarter[q] * h);
+      so[q] = sin(quarter[q] * h);
+    }
+    for (long long c = 0; c < kept; c++) {
+      double t = w->next[c], pc = w->nct[c], ps = w->nst[c];
+      for (int q = 0; q < 4; q++) {
+        w->theta[4 * c + q] = t + quarter[q] * h;
+        w->ct[4 * c + q] = pc * co[q] - ps * so[q];
+        w->st[4 * c + q] = ps * co[q] + pc * so[q];
+      }
+    }
+    n = 4 * kept;
+    h /= 4.0;
+  }
+  *lower = lo;
+  return 0;
+}
+
+/* Sort idx[0..k) by key, then index (insertion sort: an owner has a few pairs). */
+static void clr_sort(long long *idx, long long k, const double *key) {
+  for (long long q = 1; q < k; q++) {
+    long long i = idx[q];
+    long long r = q;
+    while (r > 0 && (key[idx[r - 1]] > key[i] || (key[idx[r - 1]] == key[i] && idx[r - 1] > i))) {
+      idx[r] = idx[r - 1];
+      r--;
+    }
+    idx[r] = i;
+  }
+}
+
+/* The numbers g is made of for one pair (clearance._pairs). */
+static void clr_fill(clr_pair *p, double dx, double dy, double cp1, double sp1, double cp2, double sp2,
+                     const double *ab1, const double *ab2) {
+  p->dx = dx;
+  p->dy = dy;
+  p->cp[0] = cp1;
+  p->sp[0] = sp1;
+  p->cp[1] = cp2;
+  p->sp[1] = sp2;
+  const double *ab[2] = {ab1, ab2};
+  for (int e = 0; e < 2; e++) {
+    p->aa[e] = ab[e][0] * ab[e][0];
+    p->bb[e] = ab[e][1] * ab[e][1];
+    p->big[e] = ab[e][0] > ab[e][1] ? ab[e][0] : ab[e][1];
+    p->small[e] = ab[e][0] < ab[e][1] ? ab[e][0] : ab[e][1];
+  }
+}
+
+/* auv_clearance_minimise on filled pairs. */
+static int clr_core(long long n, const clr_pair *pr, const long long *owner1, const long long *owner2,
+                    long long n_owner, double tol_m, double *upper, double *lower) {
+  if (n <= 0) return 0;
+  int rc = -1;
+  double *sd_low = malloc((size_t)n * sizeof(double));  /* -g(theta_c) <= sd */
+  double *sd_high = malloc((size_t)n * sizeof(double)); /* closed-form sd upper bound */
+  double *mm = malloc((size_t)n * sizeof(double));
+  double *dd = malloc((size_t)n * sizeof(double));
+  unsigned char *state = calloc((size_t)n, 1); /* 1: solved to tol (or within tol in closed form), 2: stopped */
+  long long *start = calloc((size_t)n_owner + 2, sizeof(long long));
+  long long *list = malloc((size_t)(2 * n) * sizeof(long long));
+  long long *cursor = NULL;
+  clr_cells w = {NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, 0};
+  if (!sd_low || !sd_high || !mm || !dd || !state || !start || !list) goto done;
+
+  for (long long i = 0; i < n; i++) {
+    const clr_pair *p = &pr[i];
+    double d = hypot(p->dx, p->dy);
+    double ct = d > 0.0 ? -p->dx / d : 1.0, st = d > 0.0 ? -p->dy / d : 0.0;
+    double g, g1, g2, radial = 0.0;
+    clr_terms(p, ct, st, &g, &g1, &g2); /* g(theta_c) */
+    for (int e = 0; e < 2; e++) {
+      double c = ct * p->cp[e] + st * p->sp[e];
+      double s = st * p->cp[e] - ct * p->sp[e];
+      radial += sqrt(p->aa[e] * p->bb[e] / (p->bb[e] * c * c + p->aa[e] * s * s));
+    }
+    double inscribed = d - p->small[0] - p->small[1];
+    double crossing = d - radial > 0.0 ? d - radial : 0.0;
+    sd_high[i] = inscribed < crossing ? inscribed : crossing;
+    sd_low[i] = -g;
+    upper[i] = g;
+    lower[i] = -sd_high[i];
+    double mv = d + p->big[0] + p->big[1] - p->small[0] * p->small[0] / p->big[0] -
+                p->small[1] * p->small[1] / p->big[1];
+    mm[i] = mv > 0.0 ? mv : 0.0;
+    dd[i] = d;
+    if (g - lower[i] <= tol_m) state[i] = 1; /* the closed form is within tol already */
+  }
+
+  /* each owner's pairs (CSR), then per owner: the pairs in order of sd_low, solved until the next sd_low is at
+   * least H, the smallest certified upper bound of sd among the owner's pairs so far */
+  for (long long i = 0; i < n; i++) {
+    if (owner1[i] >= 0 && owner1[i] < n_owner) start[owner1[i] + 1]++;
+    if (owner2[i] >= 0 && owner2[i] < n_owner && owner2[i] != owner1[i]) start[owner2[i] + 1]++;
+  }
+  for (long long o = 0; o < n_owner; o++) start[o + 1] += start[o];
+  cursor = malloc((size_t)(n_owner + 1) * sizeof(long long));
+  if (!cursor) goto done;
+  memcpy(cursor, start, (size_t)(n_owner + 1) * sizeof(long long));
+  for (long long i = 0; i < n; i++) {
+    if (owner1[i] >= 0 && owner1[i] < n_owner) list[cursor[owner1[i]]++] = i;
+    if (owner2[i] >= 0 && owner2[i] < n_owner && owner2[i] != owner1[i]) list[cursor[owner2[i]]++] = i;
+  }
+  for (long long o = 0; o < n_owner; o++) {
+    long long a = start[o], b = start[o + 1];
+    clr_sort(list + a, b - a, sd_low);
+    double high = INFINITY;
+    for (long long q = a; q < b; q++)
+      if (sd_high[list[q]] < high) high = sd_high[list[q]];
+    for (long long q = a; q < b; q++) {
+      long long i = list[q];
+      if (sd_low[i] >= high) break; /* this pair and every later one: sd >= high >= the owner's clearance */
+      if (state[i] == 0 || (state[i] == 2 && -upper[i] < high)) {
+        /* unsolved, or stopped early above another owner's bound but not above this one's: solve from the
+         * start again (the same cells, further) until its sd is surely >= high or it is solved to tol */
+        upper[i] = -sd_low[i];
+        int r = clr_solve(&pr[i], mm[i], dd[i], tol_m, high, &w, &upper[i], &lower[i]);
+        if (r < 0) goto done;
+        state[i] = r == 2 ? 2 : 1;
+        if (lower[i] < -sd_high[i]) lower[i] = -sd_high[i]; /* the closed form bounds min g from below too */
+      }
+      if (-lower[i] < high) high = -lower[i];
+    }
+  }
+  rc = 0;
+done:
+  free(cursor);
+  free(sd_low);
+  free(sd_high);
+  free(mm);
+  free(dd);
+  free(state);
+  free(start);
+  free(list);
+  clr_free(&w);
+  return rc;
+}
+
+int auv_clearance_minimise(long long n, const double *c1, const double *psi1, const double *ab1, const double *c2,
+                           const double *psi2, const double *ab2, const long long *owner1, const long long *owner2,
+                           long long n_owner, double tol_m, double *upper, double *lower) {
+  if (n <= 0) return 0;
+  clr_pair *pr = malloc((size_t)n * sizeof(clr_pair));
+  if (!pr) return -1;
+  for (long long i = 0; i < n; i++)
+    clr_fill(&pr[i], c1[2 * i] - c2[2 * i], c1[2 * i + 1] - c2[2 * i + 1], cos(psi1[i]), sin(psi1[i]),
+             cos(psi2[i]), sin(psi2[i]), ab1 + 2 * i, ab2 + 2 * i);
+  int rc = clr_core(n, pr, owner1, owner2, n_owner, tol_m, upper, lower);
+  free(pr);
+  return rc;
+}
+
+int auv_clearance_dense(long long b, int n, int m, const double *poses, const double *semi, double tol_m,
+                        double *out) {
+  long long cap = (long long)n * (n - 1) / 2;
+  if (b <= 0 || m <= 0) return 0;
+  int rc = -1;
+  clr_pair *pr = malloc((size_t)(cap > 0 ? cap : 1) * sizeof(clr_pair));
+  long long *o1 = malloc((size_t)(cap > 0 ? cap : 1) * sizeof(long long));
+  long long *o2 = malloc((size_t)(cap > 0 ? cap : 1) * sizeof(long long));
+  double *up = malloc((size_t)(cap > 0 ? cap : 1) * sizeof(double));
+  double *lo = malloc((size_t)(cap > 0 ? cap : 1) * sizeof(double));
+  double *cs = malloc((size_t)(2 * n) * sizeof(double));
+  unsigned char *ok = malloc((size_t)n);
+  if (!pr || !o1 || !o2 || !up || !lo || !cs || !ok) goto done;
+  for (long long k = 0; k < b; k++) {
+    const double *q = poses + 3 * n * k;
+    double *res = out + (long long)m * k;
+    for (int v = 0; v < n; v++) {
+      ok[v] = isfinite(q[3 * v]) && isfinite(q[3 * v + 1]) && isfinite(q[3 * v + 2]);
+      cs[2 * v] = ok[v] ? cos(q[3 * v + 2]) : 0.0;
+      cs[2 * v + 1] = ok[v] ? sin(q[3 * v + 2]) : 0.0;
+    }
+    for (int v = 0; v < m; v++) res[v] = INFINITY;
+    long long np = 0;
+    for (int i = 0; i < n && i < m; i++) { /* every pair with a follower i < j, both finite */
+      if (!ok[i]) continue;
+      for (int j = i + 1; j < n; j++) {
+        if (!ok[j]) continue;
+        clr_fill(&pr[np], q[3 * i] - q[3 * j], q[3 * i + 1] - q[3 * j + 1], cs[2 * i], cs[2 * i + 1], cs[2 * j],
+                 cs[2 * j + 1], semi + 2 * i, semi + 2 * j);
+        o1[np] = i;
+        o2[np] = j < m ? j : m;
+        np++;
+      }
+    }
+    if (clr_core(np, pr, o1, o2, m, tol_m, up, lo)) goto done;
+    for (long long p = 0; p < np; p++) {
+      if (-up[p] < res[o1[p]]) res[o1[p]] = -up[p];
+      if (o2[p] < m && -up[p] < res[o2[p]]) res[o2[p]] = -up[p];
+    }
+  }
+  rc = 0;
+done:
+  free(pr);
+  free(o1);
+  free(o2);
+  free(up);
+  free(lo);
+  free(cs);
+  free(ok);
+  return rc;
 }

@@ -260,6 +260,20 @@ int auv_channel_ready(const auv_channel *c, long long k);
 void auv_channel_step(auv_channel *c, long long k, const double *node);  /* node: (N, 10) broadcasts */
 int auv_loop_run(auv_loop *L, long long k0, long long k1);
 
+/* Hull clearance (reference: auv_mujoco.analysis.clearance._minimise; the proof is that module's docstring): per
+ * pair of ellipses (centres c (n, 2), headings psi (n,), semi-axes ab (n, 2)), upper[p] >= min_theta g >= lower[p]
+ * of the support-function gap g, for the pairs that may hold an owner's clearance (owner1, owner2 in
+ * [0, n_owner]; n_owner is nobody); the other pairs keep upper = g(theta_c) and their closed-form lower bound.
+ * Returns 0, or -1 when out of memory. */
+int auv_clearance_minimise(long long n, const double *c1, const double *psi1, const double *ab1, const double *c2,
+                           const double *psi2, const double *ab2, const long long *owner1, const long long *owner2,
+                           long long n_owner, double tol_m, double *upper, double *lower);
+/* Every follower's clearance at each of b samples from every pair of vehicles (poses (b, n, 3), followers first,
+ * m of them; semi-axes (n, 2)): out (b, m), +inf without another finite vehicle. Returns 0, or -1 when out of
+ * memory. */
+int auv_clearance_dense(long long b, int n, int m, const double *poses, const double *semi, double tol_m,
+                        double *out);
+
 /* ---- cdef end ---- */
 
 #endif /* AUV_NATIVE_H */
