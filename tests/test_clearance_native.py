@@ -83,3 +83,22 @@ def test_c_and_numpy_agree_on_a_recorded_run(native_lib, tmp_path):
     c = clearance_record(d["eta"], d["leaders_eta"], semi_f, semi_l, native=True)
     assert np.array_equal(c, d["clearance_m"])
     _agree(c, clearance_record(d["eta"], d["leaders_eta"], semi_f, semi_l, native=False))
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_both_implementations_meet_the_bound_against_brute_force(request, native):
+    """Each implementation on its own (the fallback too): within TOL_M below the brute-force clearance of
+    tests/test_clearance.py (a dense grid of directions over every other vehicle, <= 3e-6 below the truth),
+    never above it; a fleet of 6 (every pair in C) and of 14 followers with 3 leaders (the neighbour search)."""
+    from test_clearance import _brute_clearance
+
+    if native:
+        request.getfixturevalue("native_lib")  # fails under CI=true, else skips loudly, without the core
+    for m in (6, 14):
+        rng = np.random.default_rng(m)
+        eta, lead, semi_f, semi_l = _fleet(rng, 2, m, 3, 4.0)
+        c = clearance_record(eta, lead, semi_f, semi_l, native=native)
+        for s in range(2):
+            ref = _brute_clearance(eta[s], lead[s], semi_f, semi_l)
+            np.testing.assert_array_less(c[s], ref + 3e-6)
+            np.testing.assert_array_less(ref - TOL_M - 1e-9, c[s])
