@@ -102,3 +102,16 @@ def test_both_implementations_meet_the_bound_against_brute_force(request, native
             ref = _brute_clearance(eta[s], lead[s], semi_f, semi_l)
             np.testing.assert_array_less(c[s], ref + 3e-6)
             np.testing.assert_array_less(ref - TOL_M - 1e-9, c[s])
+
+
+def test_without_the_native_core_the_numpy_code_runs(monkeypatch):
+    """No native core: the default is the numpy code (bit for bit native=False); asking for C is an error."""
+    from auv_mujoco.analysis import clearance
+
+    rng = np.random.default_rng(3)
+    eta, lead, semi_f, semi_l = _fleet(rng, 5, 5, 3, 3.0)
+    want = clearance_record(eta, lead, semi_f, semi_l, native=False)
+    monkeypatch.setattr(clearance, "native_kernel", lambda: None)
+    assert np.array_equal(clearance_record(eta, lead, semi_f, semi_l), want)
+    with pytest.raises(RuntimeError, match="not available"):
+        clearance_record(eta, lead, semi_f, semi_l, native=True)
