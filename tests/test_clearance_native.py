@@ -115,3 +115,20 @@ def test_without_the_native_core_the_numpy_code_runs(monkeypatch):
     assert np.array_equal(clearance_record(eta, lead, semi_f, semi_l), want)
     with pytest.raises(RuntimeError, match="not available"):
         clearance_record(eta, lead, semi_f, semi_l, native=True)
+
+
+def test_the_neighbour_search_with_the_c_kernel(native_lib, monkeypatch):
+    """tests/test_clearance.py's fleets have at most DENSE_MAX vehicles, so the C kernel takes every pair there;
+    its neighbour-search tests again with the search forced (DENSE_MAX = 0), the C kernel solving the pairs."""
+    import test_clearance as tc
+
+    from auv_mujoco.analysis import clearance
+
+    monkeypatch.setattr(clearance, "DENSE_MAX", 0)
+    dense = []
+    monkeypatch.setattr(clearance, "_dense_native", lambda *a: dense.append(a))
+    tc.test_a_nearest_vehicle_in_a_diagonal_cell_is_found()
+    tc.test_clearance_record_is_the_minimum_over_all_vehicles(6.0, 10)
+    tc.test_clearance_record_is_the_minimum_over_all_vehicles(40.0, 10)
+    tc.test_non_finite_pose_gives_nan_and_others_ignore_it()
+    assert not dense
