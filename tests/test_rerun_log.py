@@ -6,6 +6,7 @@ Every test reads the .rrd back with ``rerun.chunk.RrdReader`` (no viewer, no net
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 from collections import defaultdict
@@ -67,8 +68,13 @@ class CountingSink(rerun_log.RerunSink):
 
 
 def read_rrd(path: Path) -> dict[str, dict]:
-    """entity -> {"t": sim_time (s) of the rows, "columns": {name: [values]}, "static": {name: value}}."""
-    out: dict[str, dict] = defaultdict(lambda: {"t": [], "columns": defaultdict(list), "static": {}})
+    """entity -> {"t": sim_time (s) of the rows, "columns": {name: [values]}, "static": {name: value},
+    "labels": {"t": ..., "columns": {"Points2D:labels": [...]}}}: rows that carry labels only (the hover labels,
+    sent on the trail grid) are under "labels", with their own times."""
+    def group():
+        return {"t": [], "columns": defaultdict(list)}
+
+    out: dict[str, dict] = defaultdict(lambda: {**group(), "static": {}, "labels": group()})
     for chunk in RrdReader(path).stream():
         rb = chunk.to_record_batch()
         e = out[chunk.entity_path]
@@ -77,15 +83,17 @@ def read_rrd(path: Path) -> dict[str, dict]:
             for n in names:
                 e["static"][n] = rb.column(n).to_pylist()[-1]
             continue
-        e["t"] += list(np.asarray(rb.column("sim_time").cast(pa.int64())) * 1e-9)
+        g = e["labels"] if names and all(n.endswith(":labels") for n in names) else e
+        g["t"] += list(np.asarray(rb.column("sim_time").cast(pa.int64())) * 1e-9)
         for n in names:
             rows = rb.column(n).to_pylist()
-            e["columns"][n] += [r[0] for r in rows] if n.startswith("TextLog:") else rows  # one line per row
+            g["columns"][n] += [r[0] for r in rows] if n.startswith("TextLog:") else rows  # one line per row
     for e in out.values():  # chunks of one entity may come in any order: sort rows by time
-        order = np.argsort(e["t"], kind="stable")
-        e["t"] = np.asarray(e["t"])[order]
-        for n, v in e["columns"].items():
-            e["columns"][n] = [v[i] for i in order]
+        for g in (e, e["labels"]):
+            order = np.argsort(g["t"], kind="stable")
+            g["t"] = np.asarray(g["t"])[order]
+            for n, v in g["columns"].items():
+                g["columns"][n] = [v[i] for i in order]
     return dict(out)
 
 
@@ -125,7 +133,7 @@ def test_entity_layout_and_ids(run):
     assert len(reader.blueprints()) == 1
     assert "TextDocument:text" in data["/scenario"]["static"]
     assert data["/learning/F1/u"]["static"]["SeriesLines:names"] == ["f_u", "f_hat_u"]
-    assert data["/world/leaders"]["static"]["Points2D:labels"] == list(sc.leader_names)
+    assert data["/world/leaders"]["static"]["Arrows2D:labels"] == list(sc.leader_names)  # drawn by the arrows
     assert "name = 'x'" in run["stream_data"]["/scenario"]["static"]["TextDocument:text"][0]
 
 
@@ -511,3 +519,55 @@ def test_trail_segments_make_the_whole_path(tmp_path):
         last = np.searchsorted(a["t_s"], data["/metrics/z1_norm"]["t"][-1:] - 1e-9)  # the trail ends at the last drawn
         ref = np.concatenate([ref, rerun_log.plan_xy(eta[last, :2])]) if len(pts) == len(ref) + 1 else ref
         np.testing.assert_allclose(pts, ref, atol=1e-5)  # float32
+
+
+LABEL = re.compile(r"^(\S+) \(t = (-?\d+\.\d\d) s\): north (-?\d+\.\d\d) m, east (-?\d+\.\d\d) m$")
+START = re.compile(r"^(\S+) start: north (-?\d+\.\d\d) m, east (-?\d+\.\d\d) m$")
+
+
+@pytest.mark.parametrize("scenario, duration_s", [("paper", 1.0), ("large", 1.0)])
+def test_hover_labels_say_north_and_east_of_the_trajectory(tmp_path, scenario, duration_s):
+    """Hovering a follower, a leader or a start marker shows its north and east (the plan view's own hover
+    values are (east, -north)): every label, in the per-follower layout (paper, 5 followers) and the fleet layout
+    (large, 24), names a vehicle and a time and gives that vehicle's position in the run's trajectory.npz at
+    that time; the labels come 5 times a simulated second from t = 0 (so every time has one)."""
+    from auv_mujoco.apps.cli import main
+    from auv_mujoco.sinks.rerun_layout import fleet_mode
+
+    out = tmp_path / scenario
+    assert main(["run", scenario, "--duration", str(duration_s), "--out", str(out), "--quiet"]) == 0
+    z = np.load(out / "trajectory.npz")
+    followers, leaders = [str(n) for n in z["follower_names"]], [str(n) for n in z["leader_names"]]
+    data = read_rrd(out / "recording.rrd")
+    fleet = fleet_mode(len(followers))
+    assert fleet == (scenario == "large")
+    # (entity, names of its instances in order, their positions (K, n, 2) north/east)
+    vehicles = [("/world/leaders", leaders, z["leaders_eta"][..., :2])]
+    if fleet:
+        vehicles.append(("/world/followers", followers, z["eta"][..., :2]))
+    else:
+        vehicles += [(f"/world/followers/{n}", [n], z["eta"][:, i: i + 1, :2]) for i, n in enumerate(followers)]
+    half_cent = 0.005 + 1e-9  # the labels give metres and seconds to 2 decimals
+    for entity, names, ne in vehicles:
+        lab = data[entity]["labels"]
+        rows = lab["columns"]["Points2D:labels"]
+        assert len(rows) == round(duration_s * 5.0), (entity, len(rows))  # the 5 Hz grid, 0 .. duration - 0.2
+        np.testing.assert_allclose(lab["t"], np.arange(len(rows)) * 0.2, atol=0.011)  # within a recorded step
+        for t_row, row in zip(lab["t"], rows, strict=True):
+            k = int(np.argmin(np.abs(z["t_s"] - t_row)))
+            assert abs(z["t_s"][k] - t_row) < 1e-6, (entity, t_row)  # a label row sits on a recorded sample
+            assert len(row) == len(names)
+            for i, (text, name) in enumerate(zip(row, names, strict=True)):
+                m = LABEL.match(text)
+                assert m, text
+                assert m[1] == name and abs(float(m[2]) - t_row) <= half_cent, (text, t_row)
+                assert abs(float(m[3]) - ne[k, i, 0]) <= half_cent, (text, ne[k, i])  # north = x
+                assert abs(float(m[4]) - ne[k, i, 1]) <= half_cent, (text, ne[k, i])  # east = y
+    starts = data["/world/start"]["static"]["Points2D:labels"]
+    start_ne = np.concatenate([z["eta"][0, :, :2], z["leaders_eta"][0, :, :2]])
+    assert len(starts) == len(followers) + len(leaders)
+    for text, name, (north, east) in zip(starts, followers + leaders, start_ne, strict=True):
+        m = START.match(text)
+        assert m and m[1] == name, text
+        assert abs(float(m[2]) - north) <= half_cent and abs(float(m[3]) - east) <= half_cent, (text, north, east)
+    assert data["/world/leaders"]["static"]["Points2D:show_labels"] == [False]  # hover only; the names are drawn

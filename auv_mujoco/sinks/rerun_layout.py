@@ -84,6 +84,7 @@ __all__ = [
     "fleet_mode",
     "follower_color",
     "heading_vectors",
+    "hover_labels",
     "legend_document",
     "log_static",
     "plan_xy",
@@ -155,6 +156,25 @@ def plan_xy(xy_north_east: np.ndarray) -> np.ndarray:
     """North-east positions [..., (x north, y east)] to Rerun 2-D coordinates (east, -north), m."""
     p = np.asarray(xy_north_east, dtype=float)
     return np.stack([p[..., 1], -p[..., 0]], axis=-1)
+
+
+def hover_labels(names: Sequence[str], xy_north_east: np.ndarray, t_s: np.ndarray | None = None) -> list[Any]:
+    """Hover labels in north/east (the plan view's own coordinates are (east, -north)).
+
+    Args:
+        names: one name per vehicle.
+        xy_north_east: (n, 2) positions, or (r, n, 2) with ``t_s``; [x north, y east], m.
+        t_s: (r,) the times of the rows, s; the label says which time it refers to.
+
+    Returns:
+        n labels "F1: north 3.21 m, east -1.00 m", or with ``t_s`` r lists of n labels
+        "F1 (t = 12.20 s): north 3.21 m, east -1.00 m".
+    """
+    p = np.asarray(xy_north_east, dtype=float)
+    if t_s is None:
+        return [f"{n}: north {x:.2f} m, east {y:.2f} m" for n, (x, y) in zip(names, p.tolist(), strict=True)]
+    return [[f"{n} (t = {t:.2f} s): north {x:.2f} m, east {y:.2f} m" for n, (x, y) in zip(names, row, strict=True)]
+            for t, row in zip(np.asarray(t_s, dtype=float).tolist(), p.tolist(), strict=True)]
 
 
 def heading_vectors(psi: np.ndarray, length_m: float = _ARROW_M) -> np.ndarray:
@@ -354,9 +374,11 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     nl = len(leader_names)
     rec.log("/legend", rr.TextDocument(legend_document(names, network=network, forces=forces),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.2],
-                                                      colors=[_LEADER], show_labels=True), static=True)
-    rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
+    # the dots' labels are the hover labels in north/east, sent with the samples (not drawn); the names are
+    # the heading arrows' labels, drawn
+    rec.log("/world/leaders", rr.Points2D.from_fields(radii=[0.2], colors=[_LEADER], show_labels=False), static=True)
+    rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1), labels=list(leader_names),
+                                                      show_labels=True), static=True)
     for path in ("/world/leaders/trail", "/world/leaders/trail/done"):
         rec.log(path, rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],

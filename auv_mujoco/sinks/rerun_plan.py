@@ -6,7 +6,7 @@ start markers. Pure functions of plan coordinates (:func:`auv_mujoco.sinks.rerun
 |---|---|---|
 | `/world/hull/fill` | LineStrips2D | the leaders' hull shaded: `HULL_FILL_LINES` abutting horizontal strokes clipped to the hull |
 | `/world/grid` | LineStrips2D, static | grid lines every `grid_spacing_m` m (1, 2 or 5 x 10^k) over everything drawn; hover: "north 10 m" |
-| `/world/start` | Points2D, static | where each vehicle started (followers and leaders); hover: "F1 start" |
+| `/world/start` | Points2D, static | where each vehicle started (followers and leaders); hover: "F1 start: north 0.00 m, east 0.00 m" |
 
 Rerun 0.41's 2-D view has no filled polygon and its line colours are drawn opaque, so the hull is shaded
 by strokes as wide as their spacing in a colour just darker than the plan views' white background, drawn
@@ -113,9 +113,9 @@ def log_grid(rec: rr.RecordingStream, lo: np.ndarray, hi: np.ndarray) -> float:
     return step
 
 
-def log_start(rec: rr.RecordingStream, positions: np.ndarray, names: Sequence[str], radius_ui: float) -> None:
-    """Log the static start markers: ``positions`` (n, 2) in plan coordinates, one per name, ``radius_ui``
-    screen points wide at any zoom (Rerun: a negative radius is in UI points)."""
+def log_start(rec: rr.RecordingStream, positions: np.ndarray, labels: Sequence[str], radius_ui: float) -> None:
+    """Log the static start markers: ``positions`` (n, 2) in plan coordinates, one hover label each,
+    ``radius_ui`` screen points wide at any zoom (Rerun: a negative radius is in UI points)."""
     rec.log("/world/start", rr.Points2D(np.asarray(positions, dtype=float), radii=[-radius_ui], colors=[START_COLOR],
-                                        labels=[f"{n} start" for n in names], show_labels=False), static=True)
+                                        labels=list(labels), show_labels=False), static=True)
 

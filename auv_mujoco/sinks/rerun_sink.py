@@ -69,6 +69,7 @@ from auv_mujoco.sinks.rerun_layout import (
     fleet_mode,
     follower_color,
     heading_vectors,
+    hover_labels,
     legend_document,
     log_static,
     plan_xy,
@@ -182,8 +183,7 @@ class RerunSink:
         self._scanned = 0  # recorder samples looked at so far
         self._last_tick = -1  # rate-grid tick of the last kept sample
         self._last_trail_tick = -1
-        self._label_tick = -1
-        self._labels: list[str] | None = None  # the hover labels of the last row sent
+        self._label_tick = -1  # trail-grid tick of the last hover labels sent
         self._trail_n = 0
         self._segments_done = 0  # complete trail segments logged to .../trail/done
         n_trail = math.ceil(scenario.simulation.duration_s * self.trail_rate_hz) + 2
@@ -431,13 +431,12 @@ class RerunSink:
         fxy = plan_xy(eta[..., :2])  # (k, M, 2)
         heading = heading_vectors(eta[..., 2])
         colors = np.where(inside[..., None], np.array(GREEN, np.uint8), np.array(RED, np.uint8))
-        self._extend_box(fxy, lxy, idx)
-        labels = self._hover_labels(a, idx)  # (k, M) str objects
+        self._extend_box(fxy, lxy, idx, eta, leaders)
+        self._send_labels(a, idx)
         ones = [1] * k
         if self.fleet:
             rec.send_columns("/world/followers", indexes=times, columns=[
-                *rr.Points2D.columns(positions=fxy.reshape(-1, 2), colors=colors.reshape(-1, 4),
-                                     labels=labels.reshape(-1)).partition([m] * k),
+                *rr.Points2D.columns(positions=fxy.reshape(-1, 2), colors=colors.reshape(-1, 4)).partition([m] * k),
                 *rr.Arrows2D.columns(origins=fxy.reshape(-1, 2), vectors=heading.reshape(-1, 2),
                                      colors=colors.reshape(-1, 4)).partition([m] * k),
             ])
@@ -445,7 +444,7 @@ class RerunSink:
         f, f_hat = a["f"][idx], (a["f_hat"][idx] if "f_hat" in a else None)
         for i, n in enumerate(() if self.fleet else self.names):
             rec.send_columns(f"/world/followers/{n}", indexes=times, columns=[
-                *rr.Points2D.columns(positions=fxy[:, i], colors=colors[:, i], labels=labels[:, i]).partition(ones),
+                *rr.Points2D.columns(positions=fxy[:, i], colors=colors[:, i]).partition(ones),
                 *rr.Arrows2D.columns(origins=fxy[:, i], vectors=heading[:, i], colors=colors[:, i]
                                      ).partition(ones),
             ])
@@ -477,41 +476,48 @@ class RerunSink:
         if self.network or self.forces:
             self._sent_idx.append(np.asarray(idx))
 
-    def _hover_labels(self, a: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
-        """(k, M) hover labels "F1 (t = 12.20 s): north 3.21 m, east -1.00 m" (the plan view's coordinates are
-        (east, -north)): formatted on the trail grid only (formatting is the cost), each row holding those of
-        the latest trail-grid sample at or before it."""
+    def _send_labels(self, a: dict[str, np.ndarray], idx: np.ndarray) -> None:
+        """The hover labels of the followers and leaders, "F1 (t = 12.20 s): north 3.21 m, east -1.00 m" (the plan
+        view's coordinates are (east, -north)), on the trail grid only: label-only rows of the vehicles'
+        Points2D, which the viewer joins to every later position until the next (formatting and storing a
+        label per recorded sample would be most of the recording's cost)."""
         t = np.asarray(a["t_s"][idx], dtype=float)
         ticks = np.floor(t * self.trail_rate_hz + 1e-6).astype(np.int64)
-        prev = np.concatenate([[self._label_tick], ticks[:-1]])
-        new = np.flatnonzero(ticks > prev)
-        if self._labels is None and (new.size == 0 or new[0] != 0):
-            new = np.concatenate([[0], new])  # the first row ever gets its own
+        prev = np.concatenate([[self._label_tick], np.maximum.accumulate(ticks)[:-1]])
+        rows = np.flatnonzero(ticks > prev)
         if ticks.size:
             self._label_tick = max(self._label_tick, int(ticks.max()))
-        out = np.empty((len(idx), len(self.names)), dtype=object)
-        src = np.full(len(idx), -1)
-        src[new] = new
-        src = np.maximum.accumulate(src)  # the latest formatted row (-1: the previous batch's last)
-        xy = a["eta"][idx[new], :, :2].tolist()
-        rows = {int(r): [f"{n} (t = {t[r]:.2f} s): north {x:.2f} m, east {y:.2f} m"
-                         for n, (x, y) in zip(self.names, p, strict=True)] for r, p in zip(new, xy, strict=True)}
-        for r in range(len(idx)):
-            out[r] = rows[int(src[r])] if src[r] >= 0 else self._labels
-        if len(idx):
-            self._labels = out[-1].tolist()
-        return out
+        if rows.size == 0:
+            return
+        at, r = idx[rows], len(rows)
+        times = time_index(t[rows])
+        m, nl = len(self.names), len(self.leader_names)
+        follower_text = hover_labels(self.names, a["eta"][at, :, :2], t[rows])  # r lists of M
+        if self.fleet:
+            self.rec.send_columns("/world/followers", indexes=times, columns=rr.Points2D.columns(
+                labels=[x for row in follower_text for x in row]).partition([m] * r))
+        for i, n in enumerate(() if self.fleet else self.names):
+            self.rec.send_columns(f"/world/followers/{n}", indexes=times, columns=rr.Points2D.columns(
+                labels=[row[i] for row in follower_text]).partition([1] * r))
+        if nl:
+            leader_text = hover_labels(self.leader_names, a["leaders_eta"][at, :, :2], t[rows])
+            self.rec.send_columns("/world/leaders", indexes=times, columns=rr.Points2D.columns(
+                labels=[x for row in leader_text for x in row]).partition([nl] * r))
 
-    def _extend_box(self, fxy: np.ndarray, lxy: np.ndarray, idx: np.ndarray) -> None:
-        """Grow the drawn box by these plan positions; at the first sample, log the start markers and a grid."""
+    def _extend_box(self, fxy: np.ndarray, lxy: np.ndarray, idx: np.ndarray, eta: np.ndarray,
+                    leaders: np.ndarray) -> None:
+        """Grow the drawn box by these plan positions; at the first sample, log the start markers (hover: north
+        and east, from the poses ``eta`` and ``leaders``) and a grid."""
         pts = np.concatenate([fxy.reshape(-1, 2), lxy.reshape(-1, 2)])
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         if pts.size:
             self._lo, self._hi = np.minimum(self._lo, pts.min(axis=0)), np.maximum(self._hi, pts.max(axis=0))
         if self._last_sent is None and int(idx[0]) == 0:
             m = len(self.names)
+            names = [f"{n} start" for n in self.names + self.leader_names]
             log_start(self.rec, np.concatenate([fxy[0], lxy[: len(self.leader_names)]]),
-                      self.names + self.leader_names, radius_ui=4.0 if m <= PER_FOLLOWER_MAX else 1.0)
+                      hover_labels(names, np.concatenate([eta[0, :, :2], leaders[0, :, :2]])),
+                      radius_ui=4.0 if m <= PER_FOLLOWER_MAX else 1.0)
             self._log_grid()
 
     def _send_trail(self, a: dict[str, np.ndarray], idx: np.ndarray, *, force: bool = False) -> None:
