@@ -133,7 +133,7 @@ def test_entity_layout_and_ids(run):
     assert len(reader.blueprints()) == 1
     assert "TextDocument:text" in data["/scenario"]["static"]
     assert data["/learning/F1/u"]["static"]["SeriesLines:names"] == ["f_u", "f_hat_u"]
-    assert data["/world/leaders"]["static"]["Arrows2D:labels"] == list(sc.leader_names)  # drawn by the arrows
+    assert data["/world/headings/leaders"]["static"]["Arrows2D:labels"] == list(sc.leader_names)  # drawn
     assert "name = 'x'" in run["stream_data"]["/scenario"]["static"]["TextDocument:text"][0]
 
 
@@ -289,7 +289,9 @@ def test_summary_and_headless_replay(run, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     s = rerun_log.summarize_rrd(run["oneshot"])
     assert "'auv_mujoco'" in s and "'oneshot-run'" in s
-    assert "/learning/<name>/u" in s and "F1, F2, F3, F4, F5" in s and "250" in s
+    # the learning axes are one line, or three when the screen has room (siblings merge to fit 24 lines)
+    assert ("/learning/<name>/{r, u, v}" in s or "/learning/<name>/u" in s) and "F1, F2, F3, F4, F5" in s
+    assert "250" in s
     assert "0.000 s .. 5.000 s" in s
     assert rerun_log.replay(run["oneshot"]) == s  # no display: the summary, at once
     forced = rerun_log.replay(run["oneshot"], spawn_viewer=True)
@@ -571,3 +573,8 @@ def test_hover_labels_say_north_and_east_of_the_trajectory(tmp_path, scenario, d
         assert m and m[1] == name, text
         assert abs(float(m[2]) - north) <= half_cent and abs(float(m[3]) - east) <= half_cent, (text, north, east)
     assert data["/world/leaders"]["static"]["Points2D:show_labels"] == [False]  # hover only; the names are drawn
+    # Rerun 0.41's hover tooltip lists an instance's labels only for an entity of one archetype (measured in the
+    # browser: the Points2D + Arrows2D entity showed "2 archetypes" and no values): the arrows are elsewhere
+    for entity, _, _ in vehicles[: 2 if fleet else 1]:
+        names = set(data[entity]["columns"]) | set(data[entity]["static"]) | set(data[entity]["labels"]["columns"])
+        assert {n.split(":")[0] for n in names} == {"Points2D"}, (entity, sorted(names))

@@ -7,7 +7,8 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
 | `/summary` | TextDocument, static | scenario, law, seed, status, each `[checks]` bound PASS/FAIL, key metrics (:mod:`auv_mujoco.sinks.rerun_summary`) |
 | `/legend` | TextDocument, static | what the plan view's colours and marks mean, the grid's spacing (shown under it) |
-| `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
+| `/world/leaders` | Points2D | leader positions; hover label with the name and north/east (5 Hz) |
+| `/world/headings/leaders` | Arrows2D | the leaders' 1 m heading arrows, labelled with their names (drawn) |
 | `/world/leaders/trail` | LineStrips2D | the leaders' paths so far, updated at `trail_rate_hz` (5 Hz), segmented as the followers' |
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
 | `/world/hull/fill`, `/world/grid`, `/world/start` | LineStrips2D, Points2D | the hull's shade, the metric grid, the start markers: :mod:`auv_mujoco.sinks.rerun_plan` |
@@ -23,7 +24,7 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/world/links`, `/world/links/down`, `/network/age/<name>` | LineStrips2D, Scalars | with a non-ideal channel only: see :mod:`auv_mujoco.sinks.rerun_network` |
 
 A fleet of more than ``PER_FOLLOWER_MAX`` (20) followers has no ``<name>`` entity: ``/world/followers`` draws
-them all as one batch (no trails) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
+them all as one batch (no trails; hover labels in north/east; heading arrows in ``/world/headings/followers``) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
 (:mod:`auv_mujoco.sinks.rerun_fleet`).
 
 Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
@@ -71,8 +72,10 @@ __all__ = [
     "AGE_STALE_S",
     "APPLICATION_ID",
     "AXES",
+    "FLEET_HEADINGS",
     "FOLLOWER_PALETTE",
     "HULL_TOL_M",
+    "LEADER_HEADINGS",
     "LEARNING_WINDOW_S",
     "PER_FOLLOWER_MAX",
     "PER_FOLLOWER_PARENTS",
@@ -129,6 +132,11 @@ not Okabe-Ito's bluish green and vermillion (the membership colours are green an
 or yellow (unreadable on the white plan view)."""
 _COLOR_NAMES = ("orange", "sky blue", "blue", "pink", "indigo")
 """Names of the FOLLOWER_PALETTE colours, for the legend."""
+LEADER_HEADINGS = "/world/headings/leaders"
+FLEET_HEADINGS = "/world/headings/followers"
+"""The heading arrows of the leaders and of a fleet's followers: entities of their own, so that the dots'
+entities hold one archetype, whose hover tooltip (Rerun 0.41) lists the labels (north/east); an entity of
+two archetypes lists none."""
 PER_FOLLOWER_MAX = 20
 """Fleets of at most this many followers get per-follower entities (a trail, series and learning tab each);
 larger ones are drawn as one batch with fleet-level series (:mod:`auv_mujoco.sinks.rerun_fleet`). See
@@ -377,8 +385,8 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     # the dots' labels are the hover labels in north/east, sent with the samples (not drawn); the names are
     # the heading arrows' labels, drawn
     rec.log("/world/leaders", rr.Points2D.from_fields(radii=[0.2], colors=[_LEADER], show_labels=False), static=True)
-    rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1), labels=list(leader_names),
-                                                      show_labels=True), static=True)
+    rec.log(LEADER_HEADINGS, rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1), labels=list(leader_names),
+                                                     show_labels=True), static=True)
     for path in ("/world/leaders/trail", "/world/leaders/trail/done"):
         rec.log(path, rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],

@@ -58,8 +58,10 @@ from auv_mujoco.sinks.rerun_forces import has_forces, log_forces
 from auv_mujoco.sinks.rerun_layout import (
     APPLICATION_ID,
     AXES,
+    FLEET_HEADINGS,
     GREEN,
     HULL_TOL_M,
+    LEADER_HEADINGS,
     LEARNING_SIGNALS,
     PER_FOLLOWER_MAX,
     RED,
@@ -417,11 +419,9 @@ class RerunSink:
         inside = hull <= HULL_TOL_M  # NaN -> outside
 
         lxy = plan_xy(leaders[..., :2]).reshape(-1, 2)
-        rec.send_columns("/world/leaders", indexes=times, columns=[
-            *rr.Points2D.columns(positions=lxy).partition([nl] * k),
-            *rr.Arrows2D.columns(origins=lxy, vectors=heading_vectors(leaders[..., 2]).reshape(-1, 2)
-                                 ).partition([nl] * k),
-        ])
+        rec.send_columns("/world/leaders", indexes=times, columns=rr.Points2D.columns(positions=lxy).partition([nl] * k))
+        rec.send_columns(LEADER_HEADINGS, indexes=times, columns=rr.Arrows2D.columns(
+            origins=lxy, vectors=heading_vectors(leaders[..., 2]).reshape(-1, 2)).partition([nl] * k))
         strips = plan_xy(metrics.hull_polygons(leaders[..., :2]))  # (k, L + 1, 2): Rerun's numpy fast path
         rec.send_columns("/world/hull", indexes=times,
                          columns=rr.LineStrips2D.columns(strips=strips).partition([1] * k))
@@ -435,11 +435,11 @@ class RerunSink:
         self._send_labels(a, idx)
         ones = [1] * k
         if self.fleet:
-            rec.send_columns("/world/followers", indexes=times, columns=[
-                *rr.Points2D.columns(positions=fxy.reshape(-1, 2), colors=colors.reshape(-1, 4)).partition([m] * k),
-                *rr.Arrows2D.columns(origins=fxy.reshape(-1, 2), vectors=heading.reshape(-1, 2),
-                                     colors=colors.reshape(-1, 4)).partition([m] * k),
-            ])
+            rec.send_columns("/world/followers", indexes=times, columns=rr.Points2D.columns(
+                positions=fxy.reshape(-1, 2), colors=colors.reshape(-1, 4)).partition([m] * k))
+            rec.send_columns(FLEET_HEADINGS, indexes=times, columns=rr.Arrows2D.columns(
+                origins=fxy.reshape(-1, 2), vectors=heading.reshape(-1, 2), colors=colors.reshape(-1, 4)
+            ).partition([m] * k))
             log_fleet(rec, a, idx, hull)
         f, f_hat = a["f"][idx], (a["f_hat"][idx] if "f_hat" in a else None)
         for i, n in enumerate(() if self.fleet else self.names):
