@@ -13,7 +13,7 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
 | `/world/hull/fill`, `/world/grid`, `/world/start` | LineStrips2D, Points2D | the hull's shade, the metric grid, the start markers: :mod:`auv_mujoco.sinks.rerun_plan` |
 | `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
-| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; hover label with the name and north/east |
+| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; a label with the name and north/east (5 Hz; Rerun 0.41's tooltip does not list it for a one-point entity) |
 | `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz): the open segment of up to `TRAIL_SEGMENT` points; the completed ones in `.../trail/done` (a row each time one completes) |
 | `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
 | `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
@@ -27,15 +27,16 @@ A fleet of more than ``PER_FOLLOWER_MAX`` (20) followers has no ``<name>`` entit
 them all as one batch (no trails; hover labels in north/east; heading arrows in ``/world/headings/followers``) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
 (:mod:`auv_mujoco.sinks.rerun_fleet`).
 
-Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
+Series styles (``SeriesLines`` names and colours) and the leaders' names (on their heading arrows) are logged once, static
 (:func:`log_static`). Each follower has one colour (``FOLLOWER_PALETTE``) in its trail and in every series.
 
 Readability of the plan view (checked on screenshots of the web viewer in headless Chromium): the plan views
 have a white background whatever the viewer's theme, and the colours are chosen against it. Once the followers
 are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their names are not drawn
-(``show_labels=False``: hovering a follower shows its name and its north/east position) and each follower is
+(``show_labels=False``; their labels hold the name and north/east) and each follower is
 known by its trail's colour, listed in the legend under the plan views; the dot and heading arrow stay green
-(inside the hull) or red (outside). The leaders, several metres apart, keep their labels. Two plan views:
+(inside the hull) or red (outside). The leaders, several metres apart, keep their names drawn (by their heading
+arrows; hovering a leader's dot shows its name and north/east). Two plan views:
 "paths" shows everything (the whole trails, the grid, the start markers, so the formation is small after a
 long run) and "formation now" the same without those, so that Rerun's automatic bounds frame the leaders' hull
 and the followers at the time cursor. The learning plots show a window of the last ``LEARNING_WINDOW_S``
@@ -47,8 +48,11 @@ Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coor
 rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
 ``(east, -north) = (y, -x)``; a heading psi (from north, clockwise towards east) is the arrow
 ``(sin psi, -cos psi)``. Read on screen, right is east and up is north; Rerun's own hover shows the logged
-(east, -north), so each follower's hover label gives its north and east in metres (formatted on the trail
-grid, 5 Hz, with the time it refers to: formatting every sample would cost a quarter of the recording's time).
+(east, -north), so each vehicle's label gives its north and east in metres, with the time it refers to: sent
+on the trail grid (5 Hz) as rows of labels only, which the viewer joins to the positions that follow (a label
+in every 50 Hz row would be a tenth of the recording's bytes). Rerun 0.41's hover tooltip lists the labels of a
+point of an entity of one archetype and several points (the leaders, a fleet, the start markers); for a
+follower's own entity (one point) it lists no values.
 """
 
 from __future__ import annotations
@@ -347,11 +351,11 @@ def legend_document(follower_names: Sequence[str], *, network: bool = False, for
                "heading arrow green inside the leaders' hull, red outside; no trails at this fleet size. ")
     else:
         trails = ", ".join(f"{n} {_COLOR_NAMES[i % len(_COLOR_NAMES)]}" for i, n in enumerate(follower_names))
-        who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
-               f"name and north/east); trails and series {trails}. ")
+        who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside; trails and "
+               f"series {trails}. ")
     grid = f"**grid** every {grid_m:g} m" if grid_m else "**grid** lines (hover for north/east)"
-    text = (who + "**Leaders**: black, labelled, grey trails; **hull**: shaded; **targets** phi_d: grey dots; "
-            f"**start**: magenta dots; {grid}.\n")
+    text = (who + "**Leaders**: black, labelled, grey trails (hover for north/east); **hull**: shaded; **targets** "
+            f"phi_d: grey dots; **start**: magenta dots (hover for north/east); {grid}.\n")
     if network:
         text += ("\n**Links** (sender -> receiver, drawn just right of the line between them; hover for the edge and "
                  "age): colour = age of the message the receiver holds on it, **green 0 s -> yellow "

@@ -33,8 +33,9 @@ after ``finish``, and the run's summary with its ``[checks]`` results once the c
 (``finish(result, summary=..., checks=...)`` or :meth:`RerunSink.log_summary` before :meth:`close`; the CLI's
 run directory does, after metrics.json is written).
 
-Cost: the hull's shade and the followers' hover labels are made on the trail grid (5 Hz), not at every
-recorded sample: at 50 Hz they would double the 80-s paper recording's time.
+Cost: the hull's shade and the vehicles' hover labels are made on the trail grid (5 Hz), not at every
+recorded sample: at 50 Hz they would double the 80-s paper recording's time; the labels are label-only rows
+(the viewer joins them to the positions that follow), not copied into each 50 Hz row.
 """
 
 from __future__ import annotations
