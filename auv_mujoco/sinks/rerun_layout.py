@@ -7,12 +7,13 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/scenario` | TextDocument, static | the resolved scenario (TOML when given, else its repr) |
 | `/summary` | TextDocument, static | scenario, law, seed, status, each `[checks]` bound PASS/FAIL, key metrics (:mod:`auv_mujoco.sinks.rerun_summary`) |
 | `/legend` | TextDocument, static | what the plan view's colours and marks mean, the grid's spacing (shown under it) |
-| `/world/leaders` | Points2D + Arrows2D | leader positions (labels static), 1 m heading arrows |
+| `/world/leaders` | Points2D | leader positions; hover label with the name and north/east (5 Hz) |
+| `/world/headings/leaders` | Arrows2D | the leaders' 1 m heading arrows, labelled with their names (drawn) |
 | `/world/leaders/trail` | LineStrips2D | the leaders' paths so far, updated at `trail_rate_hz` (5 Hz), segmented as the followers' |
 | `/world/hull` | LineStrips2D | the leaders' convex hull as a closed polygon |
 | `/world/hull/fill`, `/world/grid`, `/world/start` | LineStrips2D, Points2D | the hull's shade, the metric grid, the start markers: :mod:`auv_mujoco.sinks.rerun_plan` |
 | `/world/targets` | Points2D | containment targets phi_d (eq. 8), one per follower |
-| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; hover label with the name and north/east |
+| `/world/followers/<name>` | Points2D + Arrows2D | position, 1 m heading arrow; green in the hull, red out; a label with the name and north/east (5 Hz; Rerun 0.41's tooltip does not list it for a one-point entity) |
 | `/world/followers/<name>/trail` | LineStrips2D | path so far, updated at `trail_rate_hz` (5 Hz): the open segment of up to `TRAIL_SEGMENT` points; the completed ones in `.../trail/done` (a row each time one completes) |
 | `/metrics/z1_norm` | Scalars | ‖z1(t)‖, all followers stacked (m and rad mixed, as in Fig. 4) |
 | `/metrics/tau_norm` | Scalars | ‖tau(t)‖, all followers stacked (N and N m, as in Fig. 7) |
@@ -23,18 +24,19 @@ Entity layout (timeline ``sim_time``: simulated time, a duration in seconds; SI 
 | `/world/links`, `/world/links/down`, `/network/age/<name>` | LineStrips2D, Scalars | with a non-ideal channel only: see :mod:`auv_mujoco.sinks.rerun_network` |
 
 A fleet of more than ``PER_FOLLOWER_MAX`` (20) followers has no ``<name>`` entity: ``/world/followers`` draws
-them all as one batch (no trails) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
+them all as one batch (no trails; hover labels in north/east; heading arrows in ``/world/headings/followers``) and ``/fleet/...`` holds fleet-level series instead of the per-follower ones
 (:mod:`auv_mujoco.sinks.rerun_fleet`).
 
-Series styles (``SeriesLines`` names and colours) and the leaders' labels are logged once, static
+Series styles (``SeriesLines`` names and colours) and the leaders' names (on their heading arrows) are logged once, static
 (:func:`log_static`). Each follower has one colour (``FOLLOWER_PALETTE``) in its trail and in every series.
 
 Readability of the plan view (checked on screenshots of the web viewer in headless Chromium): the plan views
 have a white background whatever the viewer's theme, and the colours are chosen against it. Once the followers
 are inside the leaders' hull they are about 1 m apart, closer than a label is wide, so their names are not drawn
-(``show_labels=False``: hovering a follower shows its name and its north/east position) and each follower is
+(``show_labels=False``; their labels hold the name and north/east) and each follower is
 known by its trail's colour, listed in the legend under the plan views; the dot and heading arrow stay green
-(inside the hull) or red (outside). The leaders, several metres apart, keep their labels. Two plan views:
+(inside the hull) or red (outside). The leaders, several metres apart, keep their names drawn (by their heading
+arrows; hovering a leader's dot shows its name and north/east). Two plan views:
 "paths" shows everything (the whole trails, the grid, the start markers, so the formation is small after a
 long run) and "formation now" the same without those, so that Rerun's automatic bounds frame the leaders' hull
 and the followers at the time cursor. The learning plots show a window of the last ``LEARNING_WINDOW_S``
@@ -46,8 +48,11 @@ Plan-view convention: **north up, east right.** Rerun's 2-D view uses image coor
 rerun-io/rerun#1387), so a pose eta = [x north, y east, psi] is logged at the 2-D position
 ``(east, -north) = (y, -x)``; a heading psi (from north, clockwise towards east) is the arrow
 ``(sin psi, -cos psi)``. Read on screen, right is east and up is north; Rerun's own hover shows the logged
-(east, -north), so each follower's hover label gives its north and east in metres (formatted on the trail
-grid, 5 Hz, with the time it refers to: formatting every sample would cost a quarter of the recording's time).
+(east, -north), so each vehicle's label gives its north and east in metres, with the time it refers to: sent
+on the trail grid (5 Hz) as rows of labels only, which the viewer joins to the positions that follow (a label
+in every 50 Hz row would be a tenth of the recording's bytes). Rerun 0.41's hover tooltip lists the labels of a
+point of an entity of one archetype and several points (the leaders, a fleet, the start markers); for a
+follower's own entity (one point) it lists no values.
 """
 
 from __future__ import annotations
@@ -71,8 +76,10 @@ __all__ = [
     "AGE_STALE_S",
     "APPLICATION_ID",
     "AXES",
+    "FLEET_HEADINGS",
     "FOLLOWER_PALETTE",
     "HULL_TOL_M",
+    "LEADER_HEADINGS",
     "LEARNING_WINDOW_S",
     "PER_FOLLOWER_MAX",
     "PER_FOLLOWER_PARENTS",
@@ -84,6 +91,7 @@ __all__ = [
     "fleet_mode",
     "follower_color",
     "heading_vectors",
+    "hover_labels",
     "legend_document",
     "log_static",
     "plan_xy",
@@ -128,6 +136,11 @@ not Okabe-Ito's bluish green and vermillion (the membership colours are green an
 or yellow (unreadable on the white plan view)."""
 _COLOR_NAMES = ("orange", "sky blue", "blue", "pink", "indigo")
 """Names of the FOLLOWER_PALETTE colours, for the legend."""
+LEADER_HEADINGS = "/world/headings/leaders"
+FLEET_HEADINGS = "/world/headings/followers"
+"""The heading arrows of the leaders and of a fleet's followers: entities of their own, so that the dots'
+entities hold one archetype, whose hover tooltip (Rerun 0.41) lists the labels (north/east); an entity of
+two archetypes lists none."""
 PER_FOLLOWER_MAX = 20
 """Fleets of at most this many followers get per-follower entities (a trail, series and learning tab each);
 larger ones are drawn as one batch with fleet-level series (:mod:`auv_mujoco.sinks.rerun_fleet`). See
@@ -155,6 +168,25 @@ def plan_xy(xy_north_east: np.ndarray) -> np.ndarray:
     """North-east positions [..., (x north, y east)] to Rerun 2-D coordinates (east, -north), m."""
     p = np.asarray(xy_north_east, dtype=float)
     return np.stack([p[..., 1], -p[..., 0]], axis=-1)
+
+
+def hover_labels(names: Sequence[str], xy_north_east: np.ndarray, t_s: np.ndarray | None = None) -> list[Any]:
+    """Hover labels in north/east (the plan view's own coordinates are (east, -north)).
+
+    Args:
+        names: one name per vehicle.
+        xy_north_east: (n, 2) positions, or (r, n, 2) with ``t_s``; [x north, y east], m.
+        t_s: (r,) the times of the rows, s; the label says which time it refers to.
+
+    Returns:
+        n labels "F1: north 3.21 m, east -1.00 m", or with ``t_s`` r lists of n labels
+        "F1 (t = 12.20 s): north 3.21 m, east -1.00 m".
+    """
+    p = np.asarray(xy_north_east, dtype=float)
+    if t_s is None:
+        return [f"{n}: north {x:.2f} m, east {y:.2f} m" for n, (x, y) in zip(names, p.tolist(), strict=True)]
+    return [[f"{n} (t = {t:.2f} s): north {x:.2f} m, east {y:.2f} m" for n, (x, y) in zip(names, row, strict=True)]
+            for t, row in zip(np.asarray(t_s, dtype=float).tolist(), p.tolist(), strict=True)]
 
 
 def heading_vectors(psi: np.ndarray, length_m: float = _ARROW_M) -> np.ndarray:
@@ -319,11 +351,11 @@ def legend_document(follower_names: Sequence[str], *, network: bool = False, for
                "heading arrow green inside the leaders' hull, red outside; no trails at this fleet size. ")
     else:
         trails = ", ".join(f"{n} {_COLOR_NAMES[i % len(_COLOR_NAMES)]}" for i, n in enumerate(follower_names))
-        who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside (hover for the "
-               f"name and north/east); trails and series {trails}. ")
+        who = ("**Followers**: dot and heading arrow green inside the leaders' hull, red outside; trails and "
+               f"series {trails}. ")
     grid = f"**grid** every {grid_m:g} m" if grid_m else "**grid** lines (hover for north/east)"
-    text = (who + "**Leaders**: black, labelled, grey trails; **hull**: shaded; **targets** phi_d: grey dots; "
-            f"**start**: magenta dots; {grid}.\n")
+    text = (who + "**Leaders**: black, labelled, grey trails (hover for north/east); **hull**: shaded; **targets** "
+            f"phi_d: grey dots; **start**: magenta dots (hover for north/east); {grid}.\n")
     if network:
         text += ("\n**Links** (sender -> receiver, drawn just right of the line between them; hover for the edge and "
                  "age): colour = age of the message the receiver holds on it, **green 0 s -> yellow "
@@ -354,9 +386,11 @@ def log_static(rec: rr.RecordingStream, scenario: Scenario, scenario_text: str, 
     nl = len(leader_names)
     rec.log("/legend", rr.TextDocument(legend_document(names, network=network, forces=forces),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log("/world/leaders", rr.Points2D.from_fields(labels=list(leader_names), radii=[0.2],
-                                                      colors=[_LEADER], show_labels=True), static=True)
-    rec.log("/world/leaders", rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1)), static=True)
+    # the dots' labels are the hover labels in north/east, sent with the samples (not drawn); the names are
+    # the heading arrows' labels, drawn
+    rec.log("/world/leaders", rr.Points2D.from_fields(radii=[0.2], colors=[_LEADER], show_labels=False), static=True)
+    rec.log(LEADER_HEADINGS, rr.Arrows2D.from_fields(colors=[_LEADER] * max(nl, 1), labels=list(leader_names),
+                                                     show_labels=True), static=True)
     for path in ("/world/leaders/trail", "/world/leaders/trail/done"):
         rec.log(path, rr.LineStrips2D.from_fields(colors=[_LEADER_TRAIL], radii=[0.03]), static=True)
     rec.log("/world/hull", rr.LineStrips2D.from_fields(colors=[_HULL], radii=[0.04], labels=["leaders' hull"],
