@@ -128,6 +128,7 @@ def test_fleet_process_measures_a_fresh_run_and_its_memory():
     assert "whole process, fresh" in bench.format_fleet_process(r)
 
 
+@pytest.mark.slow  # three channel benches: the full-length pass
 def test_bench_channels_times_the_ideal_own_and_preset_channels():
     args = bench.build_args(["paper_acoustic", "--duration", "0.2", "--channels", "--no-startup"])
     data = bench.run_bench(args)

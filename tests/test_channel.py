@@ -127,7 +127,8 @@ def test_adding_an_edge_leaves_the_other_edges_streams_unchanged() -> None:
     assert all(da[name] == db[name] for name in da)
 
 
-@pytest.mark.parametrize("hold", ["zoh", "dead_reckoning"])
+# dead reckoning on every path runs in the full-length pass (marked slow); zoh covers the paths by default
+@pytest.mark.parametrize("hold", ["zoh", pytest.param("dead_reckoning", marks=pytest.mark.slow)])
 def test_every_loop_path_gives_the_same_run_with_a_channel(monkeypatch: pytest.MonkeyPatch, hold: str) -> None:
     extra = (f'hold = "{hold}"\nbroadcast_period_s = 0.2\nbroadcast_jitter_s = 0.05\n'
              'latency = { kind = "range", processing_s = 0.05 }\nloss = { kind = "gilbert_elliott", '
@@ -148,6 +149,7 @@ def test_every_loop_path_gives_the_same_run_with_a_channel(monkeypatch: pytest.M
     assert not np.array_equal(other.arrays["tau"], ref.arrays["tau"])  # the hold reaches the law
 
 
+@pytest.mark.slow  # a long statistical run: the full-length pass
 def test_gilbert_elliott_losses_come_in_bursts_with_the_stationary_rate() -> None:
     p_gb, p_bg = 0.1, 0.3
     spec = NetworkSpec(channel=ChannelParams(loss=LossParams(kind="gilbert_elliott", p_good_to_bad=p_gb,
@@ -241,7 +243,9 @@ def _deliveries(loop) -> list[tuple[int, int, float]]:
     return list(zip(d["step"].tolist(), d["edge"].tolist(), d["sent_s"].tolist(), strict=True))
 
 
-@pytest.mark.parametrize("name", list(COSTLY))
+# the first case by default, the others in the full-length pass (marked slow)
+@pytest.mark.parametrize("name", [n if i == 0 else pytest.param(n, marks=pytest.mark.slow)
+                                  for i, n in enumerate(COSTLY)])
 def test_the_native_channel_is_the_python_one_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
     """The C channel (auv_channel_step, inside the native blocks) against Channel.process (the numpy path), with
     buffers so short that the C loop stops for Channel.service() every few steps (refills of 5-draw stream buffers,

@@ -260,7 +260,9 @@ def test_zero_residual_reproduces_run_bit_for_bit(
     assert compute_summary(got)["max_z1_norm"] == compute_summary(ref)["max_z1_norm"]
 
 
-@pytest.mark.parametrize("name", shipped_scenarios())
+# the 1000-follower swarm in the full-length pass (marked slow); tests/test_scenarios.py runs it briefly by default
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "swarm" else n
+                                  for n in shipped_scenarios()])
 def test_every_shipped_scenario(name: str, short_run) -> None:
     """Any scenario file: the spec holds, and a zero residual on every follower is `run` (a few periods)."""
     sc, ref = short_run(name)

@@ -318,6 +318,7 @@ def test_law_objects_see_only_their_context() -> None:
     assert isinstance(loop.fanout.own[0], Measurement) and all(isinstance(m, Message) for m in loop.fanout.inbox[0])
 
 
+@pytest.mark.slow  # three laws compared over a run: the full-length pass (tests/test_controller_override.py runs compare --controllers by default)
 def test_compare_runs_a_user_law_beside_the_built_ins(tmp_path: Path, cli) -> None:
     law = f"{EXAMPLE.parent / 'pd_containment.py'}:PDContainment"
     out = tmp_path / "cmp"

@@ -294,7 +294,9 @@ def test_the_docs_example_runs(capsys) -> None:
 
 
 @NEEDS_PZ
-@pytest.mark.parametrize("name", shipped_scenarios())
+# the 1000-follower swarm in the full-length pass (marked slow); tests/test_scenarios.py runs it briefly by default
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "swarm" else n
+                                  for n in shipped_scenarios()])
 def test_every_shipped_scenario(name: str, short_run) -> None:
     """Any scenario file: observations lie in their spaces, and zero residuals on every follower are `run`."""
     sc, ref = short_run(name)

@@ -58,6 +58,9 @@ METRIC_KEYS = (
     "settle_fraction",
     "transient_s",
     "oscillation_band_N",
+    "min_clearance_m",
+    "collision_count",
+    "overlap_time_s",
     "n_followers",
     "n_leaders",
 )
