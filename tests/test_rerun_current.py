@@ -12,7 +12,6 @@ from test_current_fields import VORTEX, vortex_hand
 
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.sinks import rerun_current as rc
-from auv_mujoco.sinks.rrd_read import summarize_rrd
 from auv_mujoco.world.currents import make_current
 
 
@@ -44,6 +43,14 @@ def test_a_uniform_current_is_drawn_as_recorded():
 def test_the_recording_has_the_current(tmp_path: Path, cli) -> None:
     r = cli("run", "paper_eddy", "--duration", "0.6", "--out", tmp_path / "e")
     assert r.returncode == 0, r.stderr
-    assert "/world/current" in summarize_rrd(tmp_path / "e" / "recording.rrd")
+    assert "/world/current" in _entities(tmp_path / "e" / "recording.rrd")
     r = cli("run", "paper", "--duration", "0.3", "--out", tmp_path / "p")
-    assert "/world/current" not in summarize_rrd(tmp_path / "p" / "recording.rrd")
+    assert r.returncode == 0, r.stderr
+    assert "/world/current" not in _entities(tmp_path / "p" / "recording.rrd")
+
+
+def _entities(path: Path) -> set[str]:
+    """Every entity path of a recording, read with Rerun's own reader (the one-screen summary folds them)."""
+    from rerun.chunk import RrdReader
+
+    return {ch.entity_path for ch in RrdReader(path).stream()}
