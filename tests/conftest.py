@@ -53,6 +53,16 @@ def release(version: str) -> tuple[int, ...]:
     return tuple(parts)
 
 
+def tool_module(name: str):
+    """A script of tools/ (not a package) loaded as a module, e.g. ``tool_module("make_swarm")``."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def native_reason() -> str | None:
     """Why the native core cannot be loaded here (whatever AUV_MUJOCO_NATIVE says), or None."""
     from auv_mujoco import native

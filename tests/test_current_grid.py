@@ -12,28 +12,16 @@ from pathlib import Path
 import fleet_fixtures as ff
 import numpy as np
 import pytest
+import xarray as xr  # the ocean extra is part of the test extra: missing, these tests fail
+from conftest import tool_module
 from test_current_fields import _passive, vortex_hand
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop
+from auv_mujoco.world.current_grid import OutsideGrid
 from auv_mujoco.world.currents import CurrentParams, make_current
 
-xr = pytest.importorskip("xarray", reason="the ocean extra (xarray, h5netcdf, h5py) is not installed")
-
-from auv_mujoco.world.current_grid import OutsideGrid
-
-
-def _tool(name: str):
-    """A script of tools/ (not a package) as a module."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-mcg = _tool("make_current_grid")
+mcg = tool_module("make_current_grid")
 
 SMALL_EDDY = {"centre_m": (-1.0, 0.5), "circulation_m2ps": 6.0, "core_radius_m": 3.0, "drift_mps": (0.04, -0.02)}
 

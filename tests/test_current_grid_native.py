@@ -6,28 +6,18 @@ stops the native run with the reference's message. Needs the ocean extra (xarray
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import fleet_fixtures as ff
 import numpy as np
 import pytest
+from conftest import tool_module
 
 from auv_mujoco.errors import ConfigError
 from auv_mujoco.loop.closed_loop import ClosedLoop
 from auv_mujoco.world.currents import CurrentParams, make_current
 
-pytest.importorskip("xarray", reason="the ocean extra (xarray, h5netcdf, h5py) is not installed")
-
-
-def _tool(name: str):
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-mcg = _tool("make_current_grid")
+mcg = tool_module("make_current_grid")
 
 EDDY = {"centre_m": (-1.0, 0.5), "circulation_m2ps": 6.0, "core_radius_m": 3.0, "drift_mps": (0.04, -0.02)}
 

@@ -8,20 +8,17 @@ exactly what the generator makes of the committed JSON. No timing is compared wi
 from __future__ import annotations
 
 import copy
-import importlib.util
 from pathlib import Path
 
 import pytest
+from conftest import tool_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def perf_page():
-    spec = importlib.util.spec_from_file_location("perf_page", ROOT / "tools" / "perf_page.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return tool_module("perf_page")
 
 
 def _result(total_us: float, *, followers: int = 5, scenario: str = "paper", controller: str = "pndsc",

@@ -34,11 +34,10 @@ def test_swarm_memory_estimate_is_under_two_gigabytes() -> None:
 
 def test_the_generator_makes_the_shipped_file() -> None:
     """tools/make_swarm.py is how scenarios/swarm.toml was made (the file stays the source of truth)."""
-    import importlib.util
     from pathlib import Path
 
+    from conftest import tool_module
+
     root = Path(__file__).resolve().parent.parent
-    spec = importlib.util.spec_from_file_location("make_swarm", root / "tools" / "make_swarm.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = tool_module("make_swarm")
     assert mod.swarm_toml(1000) == (root / "scenarios" / "swarm.toml").read_text()
