@@ -235,23 +235,30 @@ def test_collision_metrics_by_hand():
     assert out["overlap_time_s"] == pytest.approx(0.3)  # samples 1, 2, 3 hold 0.1 s each; the last holds none
 
 
-def test_recorded_clearance_recomputed_from_the_run_directory(tmp_path):
-    """A shipped run's trajectory.npz holds clearance_m; recompute it for some samples from the recorded poses
-    and the hulls of the model files (read here from the XML), and its metrics from the array."""
-    import json
+def recorded_paper_run(out):
+    """A 1.5 s paper run written to ``out``: its trajectory.npz, and the followers' and leaders' hull semi-axes
+    read here from the model files' XML (the hull ellipsoid's first two sizes, the leader marker's radius)."""
     import xml.etree.ElementTree as ET
 
     from auv_mujoco.apps.cli import main
     from auv_mujoco.resources import model_path
 
-    out = tmp_path / "run"
     assert main(["run", "paper", "--duration", "1.5", "--no-rrd", "--out", str(out), "--quiet"]) == 0
     d = np.load(out / "trajectory.npz")
     geoms = {g.get("name"): g for kind in ("auv", "leader") for g in ET.parse(model_path(kind)).iter("geom")}
     hull = [float(x) for x in geoms["hull"].get("size").split()]
     disc = float(geoms["marker"].get("size").split()[0])
     m, nl = d["eta"].shape[1], d["leaders_eta"].shape[1]
-    semi_f, semi_l = np.tile(hull[:2], (m, 1)), np.full((nl, 2), disc)
+    return d, np.tile(hull[:2], (m, 1)), np.full((nl, 2), disc)
+
+
+def test_recorded_clearance_recomputed_from_the_run_directory(tmp_path):
+    """A shipped run's trajectory.npz holds clearance_m; recompute it for some samples from the recorded poses
+    and the hulls of the model files (read here from the XML), and its metrics from the array."""
+    import json
+
+    out = tmp_path / "run"
+    d, semi_f, semi_l = recorded_paper_run(out)
     c = d["clearance_m"]
     assert c.shape == d["hull_distance_m"].shape
     for k in (0, 400, len(c) - 1):

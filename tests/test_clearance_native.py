@@ -67,19 +67,9 @@ def test_c_and_numpy_agree_on_random_pairs(native_lib):
 def test_c_and_numpy_agree_on_a_recorded_run(native_lib, tmp_path):
     """The poses of a 1.5 s paper run (its trajectory.npz): the recorded clearance_m is the C kernel's, and the
     numpy code gives it within TOL_M."""
-    import xml.etree.ElementTree as ET
+    from test_clearance import recorded_paper_run
 
-    from auv_mujoco.apps.cli import main
-    from auv_mujoco.resources import model_path
-
-    out = tmp_path / "run"
-    assert main(["run", "paper", "--duration", "1.5", "--no-rrd", "--out", str(out), "--quiet"]) == 0
-    d = np.load(out / "trajectory.npz")
-    geoms = {g.get("name"): g for kind in ("auv", "leader") for g in ET.parse(model_path(kind)).iter("geom")}
-    hull = [float(x) for x in geoms["hull"].get("size").split()]
-    disc = float(geoms["marker"].get("size").split()[0])
-    m, nl = d["eta"].shape[1], d["leaders_eta"].shape[1]
-    semi_f, semi_l = np.tile(hull[:2], (m, 1)), np.full((nl, 2), disc)
+    d, semi_f, semi_l = recorded_paper_run(tmp_path / "run")
     c = clearance_record(d["eta"], d["leaders_eta"], semi_f, semi_l, native=True)
     assert np.array_equal(c, d["clearance_m"])
     _agree(c, clearance_record(d["eta"], d["leaders_eta"], semi_f, semi_l, native=False))
